@@ -1,0 +1,1 @@
+"""The graph's contract shared by every service: settings, node models, Cypher, migrations."""

@@ -1,0 +1,38 @@
+"""Driver construction from settings: one driver per process, verified before use."""
+
+from __future__ import annotations
+
+import neo4j
+
+from kg_schema.errors import ConfigError, StoreUnavailable
+from kg_schema.settings import Neo4jConfig
+
+# Server notifications (e.g. "property key does not exist" on an empty graph) are not errors here.
+_QUIET = {"notifications_min_severity": "OFF"}
+
+
+def _auth(cfg: Neo4jConfig) -> tuple[str, str]:
+    if cfg.neo4j_password is None:
+        raise ConfigError(
+            "EVENTKG_NEO4J_PASSWORD is not set (run `eventkg neo4j install` for a local server, "
+            "or export the password of yours)"
+        )
+    return cfg.neo4j_user, cfg.neo4j_password.get_secret_value()
+
+
+def open_driver(cfg: Neo4jConfig, verify: bool = True) -> neo4j.Driver:
+    driver = neo4j.GraphDatabase.driver(cfg.neo4j_uri, auth=_auth(cfg), **_QUIET)
+    if verify:
+        try:
+            driver.verify_connectivity()
+        except (neo4j.exceptions.ServiceUnavailable, OSError) as exc:
+            driver.close()
+            raise StoreUnavailable(f"Neo4j at {cfg.neo4j_uri} is not reachable: {exc}") from exc
+        except neo4j.exceptions.AuthError as exc:
+            driver.close()
+            raise ConfigError(f"Neo4j at {cfg.neo4j_uri} refused the credentials of {cfg.neo4j_user!r}") from exc
+    return driver
+
+
+def open_async_driver(cfg: Neo4jConfig) -> neo4j.AsyncDriver:
+    return neo4j.AsyncGraphDatabase.driver(cfg.neo4j_uri, auth=_auth(cfg), **_QUIET)
