@@ -1,0 +1,1 @@
+"""Building the event knowledge graph: dataset readers, subtask extraction, conceptualisation, load."""
