@@ -36,3 +36,9 @@ def open_driver(cfg: Neo4jConfig, verify: bool = True) -> neo4j.Driver:
 
 def open_async_driver(cfg: Neo4jConfig) -> neo4j.AsyncDriver:
     return neo4j.AsyncGraphDatabase.driver(cfg.neo4j_uri, auth=_auth(cfg), **_QUIET)
+
+
+def run_autocommit(driver: neo4j.Driver, database: str, query: str, **params: object) -> neo4j.ResultSummary:
+    """Run in an implicit transaction: needed by `CALL { ... } IN TRANSACTIONS` batches."""
+    with driver.session(database=database) as session:
+        return session.run(query, params).consume()  # type: ignore[arg-type]

@@ -17,6 +17,7 @@ from pathlib import Path
 import neo4j
 import pytest
 
+from kg_schema.db import run_autocommit
 from kg_schema.errors import MigrationError
 from kg_schema.migrations import Migrator
 from kg_schema.paths import MIGRATIONS_DIR, PROJECT_ROOT
@@ -93,8 +94,7 @@ def session_driver(neo4j_server: Neo4jServer) -> Iterator[neo4j.Driver]:
 
 def wipe(driver: neo4j.Driver, database: str = "neo4j", schema: bool = False) -> None:
     """Delete every node; with schema=True also every constraint and index (a pristine database)."""
-    driver.execute_query("MATCH (n) CALL (n) { DETACH DELETE n } IN TRANSACTIONS OF 10000 ROWS",
-                         database_=database)
+    run_autocommit(driver, database, "MATCH (n) CALL (n) { DETACH DELETE n } IN TRANSACTIONS OF 10000 ROWS")
     if schema:
         for name in [r["name"] for r in driver.execute_query("SHOW CONSTRAINTS YIELD name", database_=database)[0]]:
             driver.execute_query(f"DROP CONSTRAINT `{name}` IF EXISTS", database_=database)
@@ -115,12 +115,40 @@ def graph_db(session_driver: neo4j.Driver, neo4j_server: Neo4jServer) -> neo4j.D
     """A clean graph with the schema applied (data deleted; constraints and indexes kept)."""
     migrator = Migrator(session_driver, neo4j_server.database, MIGRATIONS_DIR, EMBEDDING_DIM)
     # Keep the schema and its migration records, so it is not rebuilt for every test.
-    session_driver.execute_query(
-        "MATCH (n) WHERE NOT n:SchemaMigration CALL (n) { DETACH DELETE n } IN TRANSACTIONS OF 10000 ROWS",
-        database_=neo4j_server.database)
+    run_autocommit(session_driver, neo4j_server.database,
+                   "MATCH (n) WHERE NOT n:SchemaMigration CALL (n) { DETACH DELETE n } IN TRANSACTIONS OF 10000 ROWS")
     try:
         migrator.migrate(timeout=120)
     except MigrationError:  # a migration test left a doctored history behind
         wipe(session_driver, neo4j_server.database, schema=True)
         migrator.migrate(timeout=120)
     return session_driver
+
+
+# --- CI guard: the suite must not pass while its real-Neo4j tests were skipped or absent. ---
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption("--require-integration", action="store_true",
+                     help="fail the run when no integration test ran or any was skipped")
+
+
+_integration = {"passed": 0, "failed": 0, "skipped": 0}
+
+
+def pytest_runtest_logreport(report: pytest.TestReport) -> None:
+    if "integration" not in report.keywords:
+        return
+    if report.skipped:
+        _integration["skipped"] += 1
+    elif report.when == "call":
+        _integration["passed" if report.passed else "failed"] += 1
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    if not session.config.getoption("--require-integration", default=False):
+        return
+    ran = _integration["passed"] + _integration["failed"]
+    if ran == 0 or _integration["skipped"]:
+        session.config.get_terminal_writer().line(
+            f"--require-integration: {ran} integration tests ran, {_integration['skipped']} skipped", red=True)
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
