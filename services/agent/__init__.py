@@ -1,0 +1,1 @@
+"""The agent side of EventNav: backtracking controller, episode loop, environments, evaluation."""

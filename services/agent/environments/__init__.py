@@ -1,0 +1,1 @@
+"""Environments an episode runs in. Each names itself for what it is (see `Environment.name`)."""

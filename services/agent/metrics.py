@@ -1,0 +1,134 @@
+"""Evaluation metrics: ALFRED's SR, GC, PLWSR, PLWGC and the R2R/REVERIE TL, NE, SR, SPL, OSR.
+
+Pure functions over numbers. ALFRED aggregation follows the official evaluation
+(askforalfred/alfred `models/eval/eval_task.py`): SR is the mean of episode successes, GC is
+micro-averaged (completed goal conditions over all goal conditions), and the path-length-weighted
+metrics are averaged with each episode weighted by its expert path length L*.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+SUCCESS_DISTANCE_M = 3.0  # R2R/REVERIE: success is stopping within 3 m of the goal
+
+
+def path_weight(expert_length: float, agent_length: float) -> float:
+    """L* / max(L, L*): 1 for a path no longer than the expert's, less for a longer one.
+
+    Both zero (nothing to do, nothing done) weighs 1.
+    """
+    if expert_length < 0 or agent_length < 0:
+        raise ValueError(f"path lengths must be >= 0, got L*={expert_length}, L={agent_length}")
+    longest = max(agent_length, expert_length)
+    return 1.0 if longest == 0 else expert_length / longest
+
+
+def path_weighted(score: float, expert_length: float, agent_length: float) -> float:
+    """A metric in [0, 1] weighted by path length: score x L* / max(L, L*) (ALFRED's PLW*)."""
+    return score * path_weight(expert_length, agent_length)
+
+
+def alfred_episode(completed: int, total: int, expert_length: int, agent_length: int) -> dict[str, float]:
+    """One ALFRED episode's metrics from its goal conditions and path lengths.
+
+    SR = 1 if every goal condition is met, GC = completed / total, PLWSR = SR x L*/max(L, L*),
+    PLWGC = GC x L*/max(L, L*).
+    """
+    if total < 1 or not 0 <= completed <= total:
+        raise ValueError(f"need 0 <= completed <= total and total >= 1, got {completed}/{total}")
+    sr = 1.0 if completed == total else 0.0
+    gc = completed / total
+    return {"SR": sr, "GC": gc, "PLWSR": path_weighted(sr, expert_length, agent_length),
+            "PLWGC": path_weighted(gc, expert_length, agent_length)}
+
+
+def alfred_summary(episodes: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
+    """Aggregate episode metric dicts (keys `completed`, `total`, `expert_path_length`,
+    `path_length`, as `AlfredReplayEnvironment.measure()` gives) the official ALFRED way:
+
+    SR = mean success; GC = sum(completed) / sum(total); PLWSR = sum(SR_e x w_e x L*_e) / sum(L*_e)
+    and PLWGC = sum(GC_e x w_e x L*_e) / sum(L*_e), with w_e = L*_e / max(L_e, L*_e).
+    The result names the environment(s) the episodes came from.
+    """
+    rows = list(episodes)
+    if not rows:
+        raise ValueError("no episodes to aggregate")
+    per = [alfred_episode(e["completed"], e["total"], e["expert_path_length"], e["path_length"])
+           for e in rows]
+    expert = [float(e["expert_path_length"]) for e in rows]
+    total_expert = sum(expert)
+
+    def weighted(key: str) -> float:
+        if total_expert == 0:
+            return sum(p[key] for p in per) / len(per)
+        return sum(p[key] * w for p, w in zip(per, expert, strict=True)) / total_expert
+
+    return {
+        "environment": sorted({str(e.get("environment", "unknown")) for e in rows}),
+        "episodes": len(rows),
+        "SR": sum(p["SR"] for p in per) / len(per),
+        "GC": sum(e["completed"] for e in rows) / sum(e["total"] for e in rows),
+        "PLWSR": weighted("PLWSR"),
+        "PLWGC": weighted("PLWGC"),
+    }
+
+
+# --- R2R / REVERIE (for navigation-graph environments) ---
+
+def trajectory_length(edge_lengths: Iterable[float]) -> float:
+    """TL: the length in metres of the path the agent walked (sum of its traversed edges)."""
+    return float(sum(edge_lengths))
+
+
+def navigation_error(final_distance: float) -> float:
+    """NE: geodesic distance in metres from the agent's final position to the goal (identity; for
+    symmetry with the other helpers, and to reject negative distances)."""
+    if final_distance < 0:
+        raise ValueError(f"distance must be >= 0, got {final_distance}")
+    return float(final_distance)
+
+
+def nav_success(final_distance: float, threshold: float = SUCCESS_DISTANCE_M) -> float:
+    """SR of one episode: 1 when the agent stops within `threshold` metres (3 m) of the goal."""
+    return 1.0 if navigation_error(final_distance) <= threshold else 0.0
+
+
+def spl(success: float, shortest_length: float, path_length: float) -> float:
+    """SPL of one episode (Anderson et al. 2018): S x l / max(p, l), l the shortest-path length from
+    start to goal and p the length walked."""
+    return path_weighted(success, shortest_length, path_length)
+
+
+def oracle_success(distances_along_path: Sequence[float], threshold: float = SUCCESS_DISTANCE_M) -> float:
+    """OSR of one episode, R2R style: 1 when some position along the trajectory came within
+    `threshold` of the goal. REVERIE's variant (a viewpoint on the trajectory from which the target
+    object is visible) is a boolean the caller computes from the BBox files and passes as
+    `oracle` to `vln_episode`."""
+    if not distances_along_path:
+        raise ValueError("need at least one position along the path")
+    return 1.0 if min(distances_along_path) <= threshold else 0.0
+
+
+def vln_episode(path_length: float, shortest_length: float, final_distance: float,
+                distances_along_path: Sequence[float] | None = None, oracle: bool | None = None,
+                threshold: float = SUCCESS_DISTANCE_M) -> dict[str, float]:
+    """TL, NE, SR, SPL and OSR of one R2R/REVERIE episode. OSR comes from `oracle` when given,
+    else from `distances_along_path`, else from the final distance alone."""
+    sr = nav_success(final_distance, threshold)
+    if oracle is not None:
+        osr = 1.0 if oracle else 0.0
+    else:
+        osr = oracle_success(distances_along_path or [final_distance], threshold)
+    return {"TL": float(path_length), "NE": navigation_error(final_distance), "SR": sr,
+            "SPL": spl(sr, shortest_length, path_length), "OSR": osr}
+
+
+def vln_summary(episodes: Iterable[Mapping[str, float]]) -> dict[str, float]:
+    """Means of TL, NE, SR, SPL, OSR over episodes (R2R/REVERIE report plain means)."""
+    rows = list(episodes)
+    if not rows:
+        raise ValueError("no episodes to aggregate")
+    keys = ("TL", "NE", "SR", "SPL", "OSR")
+    return {"episodes": len(rows), **{k: sum(float(r[k]) for r in rows) / len(rows) for k in keys}}
