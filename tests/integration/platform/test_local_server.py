@@ -5,6 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import httpx
 import neo4j
 import pytest
 
@@ -37,9 +38,7 @@ def test_start_status_stop(server):
     with neo4j.GraphDatabase.driver(server.bolt_uri, auth=("neo4j", "local-test-pw")) as driver:
         assert driver.execute_query("RETURN 1 AS x")[0][0]["x"] == 1
     assert server.start().pid == status.pid  # already running: the same process, no second server
-    browser = subprocess.run(["curl", "-s", "-o", "/dev/null", "-w", "%{http_code}", status.browser_url],
-                             capture_output=True, text=True, check=False)
-    assert browser.stdout == "200"
+    assert httpx.get(status.browser_url, timeout=10).status_code == 200
     assert server.stop() is True
     assert not server.status().running
     assert server.stop() is False
