@@ -37,18 +37,18 @@ class AgentSettings(BaseSettings):
         env_prefix="EVENTKG_", env_file=str(LOCAL_ENV_FILE), env_file_encoding="utf-8", extra="ignore"
     )
 
-    backtracking: bool = Field(True, description="Enable priority 2 (re-plan a failing subtask)")
-    backtrack_threshold: float = Field(0.25, ge=0.0, le=1.0, description="x: R < x means failing")
+    backtracking: bool = Field(default=True, description="Enable priority 2 (re-plan a failing subtask)")
+    backtrack_threshold: float = Field(default=0.25, ge=0.0, le=1.0, description="x: R < x means failing")
     backtrack_window: int | None = Field(
-        None, ge=1, description="W given directly; overrides multiplier x D_avg when set")
-    r2r_window_multiplier: float = Field(PAPER_WINDOW_MULTIPLIER[Dataset.R2R], gt=0)
-    reverie_window_multiplier: float = Field(PAPER_WINDOW_MULTIPLIER[Dataset.REVERIE], gt=0)
-    alfred_window_multiplier: float = Field(PAPER_WINDOW_MULTIPLIER[Dataset.ALFRED], gt=0)
-    r2r_d_avg: float = Field(PAPER_D_AVG[Dataset.R2R], gt=0, description="mean actions per R2R subtask")
-    reverie_d_avg: float = Field(PAPER_D_AVG[Dataset.REVERIE], gt=0)
-    alfred_d_avg: float = Field(PAPER_D_AVG[Dataset.ALFRED], gt=0)
-    max_subtasks: int = Field(50, ge=1, description="episode limit on executed subtasks, re-plans included")
-    max_actions: int = Field(1000, ge=1, description="episode limit on primitive actions (ALFRED's 1000)")
+        default=None, ge=1, description="W given directly; overrides multiplier x D_avg when set")
+    r2r_window_multiplier: float = Field(default=PAPER_WINDOW_MULTIPLIER[Dataset.R2R], gt=0)
+    reverie_window_multiplier: float = Field(default=PAPER_WINDOW_MULTIPLIER[Dataset.REVERIE], gt=0)
+    alfred_window_multiplier: float = Field(default=PAPER_WINDOW_MULTIPLIER[Dataset.ALFRED], gt=0)
+    r2r_d_avg: float = Field(default=PAPER_D_AVG[Dataset.R2R], gt=0)  # D_avg
+    reverie_d_avg: float = Field(default=PAPER_D_AVG[Dataset.REVERIE], gt=0)
+    alfred_d_avg: float = Field(default=PAPER_D_AVG[Dataset.ALFRED], gt=0)
+    max_subtasks: int = Field(default=50, ge=1, description="episode limit: executed subtasks incl. re-plans")
+    max_actions: int = Field(default=1000, ge=1, description="episode limit: primitive actions")
 
     def window_multiplier(self, dataset: Dataset | str) -> float:
         return float(getattr(self, f"{Dataset(dataset).value}_window_multiplier"))
