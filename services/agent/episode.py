@@ -16,7 +16,7 @@ included), or at `max_actions` primitive actions (the subtask running then is cu
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from enum import StrEnum
 from typing import Any
 
@@ -59,6 +59,10 @@ class EpisodeResult:
     def planned(self) -> list[PlanStep]:
         """Every subtask the planner proposed and the agent executed, failed ones included."""
         return [a.step for a in self.attempts]
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready; `environment` names where the episode ran (e.g. the ALFRED subgoal replay)."""
+        return asdict(self)
 
 
 def run_episode(planner: Planner, env: Environment, task: TaskRecord, controller: BacktrackingController,

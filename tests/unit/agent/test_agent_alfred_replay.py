@@ -125,6 +125,9 @@ def test_wrong_subgoal_corrected_on_replan_succeeds_with_a_longer_path(alfred_ta
     assert m["path_length"] == expert + failed.actions
     assert m["PLWSR"] == pytest.approx(expert / (expert + failed.actions)) and m["PLWSR"] < 1.0
     assert ("replan", index, failed.reason) in planner.calls
+    record = json.loads(json.dumps(result.as_dict()))
+    assert record["environment"] == record["metrics"]["environment"] == ENVIRONMENT_NAME
+    assert record["attempts"][index]["outcome"] == "backtracked" and record["replans"] == 1
 
 
 @pytest.mark.parametrize(("budget", "spent", "reason"), [
