@@ -12,6 +12,7 @@ from kg_schema.errors import EventKGError
 _AREAS = [
     "services.neo4j_local.cli",
     "services.schema_cli",
+    "services.serve_cli",
 ]
 
 

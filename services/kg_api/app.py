@@ -1,0 +1,94 @@
+"""The FastAPI app: `create_app(settings)`; the lifespan owns the process's one Neo4j driver."""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from functools import partial
+
+from fastapi import Depends, FastAPI
+from fastapi.middleware.cors import CORSMiddleware
+
+from kg_schema.embedding import embed, model_dimension
+from kg_schema.errors import StoreUnavailable
+from services.kg_api import ops, routes
+from services.kg_api.deps import Runtime, require_api_key
+from services.kg_api.embedder import Embedder
+from services.kg_api.errors import install_error_handlers
+from services.kg_api.metrics import Metrics, MetricsMiddleware
+from services.kg_api.retrieval import Retriever
+from services.kg_api.settings import KgApiSettings, get_settings
+from services.kg_api.store import GraphStore, StoredVectors, open_driver
+
+log = logging.getLogger("services.kg_api")
+
+API_VERSION = "1.0.0"
+DESCRIPTION = """The VLN-EventKG knowledge service: for the subtask just done, the top-k most similar
+subtasks (events) in the event knowledge graph and what followed them (NEXT, by count); at the start
+of a task, the most similar coarse tasks and their first subtasks. Mode `fused` searches every
+dataset's events, `separate` one dataset's (the paper's planF / planS).
+
+When the service sets `EVENTKG_API_KEY`, every /v1 route needs it in `X-API-Key` or as a Bearer token.
+Errors have the body `{"error": {"code", "message", "fields"?}}`; 503 answers carry `Retry-After`."""
+
+
+def _encoder(settings: KgApiSettings) -> partial:
+    return partial(embed, name=settings.embedding_model, device=settings.embedding_device,
+                   batch_size=settings.embedding_batch_size)
+
+
+@asynccontextmanager
+async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+    settings: KgApiSettings = app.state.settings
+    metrics: Metrics = app.state.metrics
+    driver = open_driver(settings)
+    store = GraphStore(driver, settings.neo4j_database, settings.neo4j_query_timeout)
+    embedder: Embedder | None = None
+    try:
+        try:
+            await store.verify()
+        except StoreUnavailable as exc:
+            # Serve anyway: /readyz says not ready and requests get 503 until Neo4j answers.
+            log.warning("Neo4j is not reachable at startup: %s", exc)
+        # Loading the model takes seconds: do it now, in a thread, not on the first request.
+        dimension = await asyncio.to_thread(model_dimension, settings.embedding_model,
+                                            settings.embedding_device)
+        stored = StoredVectors(store, settings.embedding_model) if settings.reuse_stored_embeddings else None
+        embedder = Embedder(_encoder(settings), cache_size=settings.embedding_cache_size,
+                            max_batch=settings.embedding_max_batch,
+                            window_s=settings.embedding_batch_window_ms / 1000, stored=stored,
+                            metrics=metrics)
+        retriever = Retriever(store, embedder, settings.max_text_length)
+        app.state.runtime = Runtime(settings, store, embedder, retriever, metrics, dimension)
+        yield
+    finally:
+        app.state.runtime = None
+        if embedder is not None:
+            await embedder.close()
+        await driver.close()
+
+
+def create_app(settings: KgApiSettings | None = None) -> FastAPI:
+    settings = settings or get_settings()
+    app = FastAPI(title="VLN-EventKG knowledge service", version=API_VERSION, description=DESCRIPTION,
+                  lifespan=lifespan)
+    app.state.settings = settings
+    app.state.metrics = Metrics()
+    app.state.runtime = None
+    install_error_handlers(app, settings.retry_after_s)
+    app.add_middleware(MetricsMiddleware, metrics=app.state.metrics)
+    if settings.cors_origins:  # closed unless configured
+        app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["GET", "POST"],
+                           allow_headers=["Content-Type", "Authorization", "X-API-Key"])
+    app.include_router(ops.router)
+    app.include_router(routes.router, prefix="/v1", dependencies=[Depends(require_api_key)])
+    return app
+
+
+def openapi_json(app: FastAPI) -> str:
+    """The schema as committed in docs/openapi.json (`eventkg serve kg-api --print-openapi`)."""
+    import json
+
+    return json.dumps(app.openapi(), indent=2, ensure_ascii=False) + "\n"

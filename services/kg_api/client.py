@@ -1,0 +1,322 @@
+"""Python clients of the knowledge service: `KgApiClient` (sync) and `AsyncKgApiClient`, typed with
+the service's own response models.
+
+Every call is a read, so it is retried, with exponential backoff, on 503 (honouring Retry-After, capped)
+and on connection errors and timeouts. Errors arrive as the domain errors of kg_schema.errors:
+`KgApiBadInput` (a BadInput, 422), `KgApiNotFound` (a NotFound, 404), `KgApiUnavailable` (a
+StoreUnavailable, 503 or unreachable after the retries), `KgApiError` for anything else.
+
+    with KgApiClient("http://127.0.0.1:8100") as kg:
+        hits = kg.retrieve("pick up the apple", k=5, mode="separate", dataset="alfred").hits
+"""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import random
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Generic, TypeVar
+from urllib.parse import quote
+
+import httpx
+from pydantic import BaseModel
+
+from kg_schema.errors import BadInput, EventKGError, NotFound, StoreUnavailable
+from services.kg_api.schemas import (
+    BatchRetrieveResponse,
+    ConceptNextResponse,
+    EventResponse,
+    Health,
+    Readiness,
+    RetrieveRequest,
+    RetrieveResponse,
+    StartResponse,
+    StatsResponse,
+    TaskResponse,
+)
+
+DEFAULT_URL = "http://127.0.0.1:8100"
+M = TypeVar("M", bound=BaseModel)
+
+
+class KgApiError(EventKGError):
+    def __init__(self, message: str, status: int | None = None, code: str | None = None,
+                 body: Any = None) -> None:
+        super().__init__(message)
+        self.status = status
+        self.code = code
+        self.body = body
+
+
+class KgApiBadInput(KgApiError, BadInput):
+    pass
+
+
+class KgApiNotFound(KgApiError, NotFound):
+    pass
+
+
+class KgApiUnavailable(KgApiError, StoreUnavailable):
+    pass
+
+
+class KgApiUnauthorized(KgApiError):
+    pass
+
+
+_BY_STATUS: dict[int, type[KgApiError]] = {401: KgApiUnauthorized, 404: KgApiNotFound, 422: KgApiBadInput,
+                                           503: KgApiUnavailable}
+_RETRYABLE_ERRORS = (httpx.TransportError,)  # connect/read errors and timeouts
+
+
+@dataclass(frozen=True)
+class RetryPolicy:
+    retries: int = 3              # attempts after the first
+    backoff_s: float = 0.25       # first delay; doubled each attempt, with jitter
+    max_backoff_s: float = 5.0    # cap, also on the server's Retry-After
+
+    def delay(self, attempt: int, retry_after: str | None = None) -> float:
+        if retry_after is not None:
+            try:
+                return min(max(float(retry_after), 0.0), self.max_backoff_s)
+            except ValueError:
+                pass
+        base = min(self.backoff_s * (2 ** attempt), self.max_backoff_s)
+        return base * random.uniform(0.5, 1.0)
+
+
+@dataclass(frozen=True)
+class _Call(Generic[M]):
+    method: str
+    path: str
+    model: type[M]
+    json: Any = None
+    params: dict[str, Any] = field(default_factory=dict)
+    retry: bool = True
+    ok_statuses: tuple[int, ...] = (200,)
+
+
+def _error(response: httpx.Response) -> KgApiError:
+    try:
+        body = response.json()
+        detail = body.get("error", {}) if isinstance(body, dict) else {}
+    except ValueError:
+        body, detail = response.text, {}
+    message = detail.get("message") or f"HTTP {response.status_code}"
+    kind = _BY_STATUS.get(response.status_code, KgApiError)
+    return kind(f"{response.request.method} {response.request.url.path}: {message}",
+                status=response.status_code, code=detail.get("code"), body=body)
+
+
+def _decode(call: _Call[M], response: httpx.Response) -> M:
+    if response.status_code not in call.ok_statuses:
+        raise _error(response)
+    return call.model.model_validate_json(response.content)
+
+
+def _query_body(query: RetrieveRequest | dict[str, Any]) -> dict[str, Any]:
+    if isinstance(query, RetrieveRequest):
+        return query.model_dump(mode="json", exclude_none=True)
+    return dict(query)
+
+
+class _Requests:
+    """The calls of the API; the two clients only differ in how they send them."""
+
+    @staticmethod
+    def retrieve(text: str, k: int, mode: str, dataset: str | None,
+                 successors: int) -> _Call[RetrieveResponse]:
+        body = {"text": text, "k": k, "mode": mode, "successors": successors}
+        if dataset is not None:
+            body["dataset"] = dataset
+        return _Call("POST", "/v1/retrieve", RetrieveResponse, json=body)
+
+    @staticmethod
+    def retrieve_batch(queries: Sequence[RetrieveRequest | dict[str, Any]]) -> _Call[BatchRetrieveResponse]:
+        return _Call("POST", "/v1/retrieve/batch", BatchRetrieveResponse,
+                     json={"queries": [_query_body(q) for q in queries]})
+
+    @staticmethod
+    def retrieve_start(task: str, k: int, mode: str, dataset: str | None) -> _Call[StartResponse]:
+        body: dict[str, Any] = {"task": task, "k": k, "mode": mode}
+        if dataset is not None:
+            body["dataset"] = dataset
+        return _Call("POST", "/v1/retrieve/start", StartResponse, json=body)
+
+    @staticmethod
+    def event(uid: str, limit: int) -> _Call[EventResponse]:
+        return _Call("GET", f"/v1/events/{_quote(uid)}", EventResponse, params={"limit": limit})
+
+    @staticmethod
+    def task(uid: str) -> _Call[TaskResponse]:
+        return _Call("GET", f"/v1/tasks/{_quote(uid)}", TaskResponse)
+
+    @staticmethod
+    def concept_next(key: str, dataset: str, limit: int) -> _Call[ConceptNextResponse]:
+        return _Call("GET", f"/v1/concepts/{_quote(key)}/next", ConceptNextResponse,
+                     params={"dataset": dataset, "limit": limit})
+
+    @staticmethod
+    def stats() -> _Call[StatsResponse]:
+        return _Call("GET", "/v1/stats", StatsResponse)
+
+    @staticmethod
+    def health() -> _Call[Health]:
+        return _Call("GET", "/healthz", Health, retry=False)
+
+    @staticmethod
+    def ready() -> _Call[Readiness]:
+        # Not ready is an answer, not an error: no retry, and the 503 body is returned.
+        return _Call("GET", "/readyz", Readiness, retry=False, ok_statuses=(200, 503))
+
+
+def _quote(part: str) -> str:
+    return quote(part, safe="")
+
+
+def _headers(api_key: str | None) -> dict[str, str]:
+    return {"X-API-Key": api_key} if api_key else {}
+
+
+def _base_url(base_url: str | None) -> str:
+    return base_url or os.environ.get("EVENTKG_KG_API_URL", DEFAULT_URL)
+
+
+def _api_key(api_key: str | None) -> str | None:
+    return api_key if api_key is not None else os.environ.get("EVENTKG_API_KEY") or None
+
+
+class KgApiClient:
+    """Sync client. base_url defaults to EVENTKG_KG_API_URL, api_key to EVENTKG_API_KEY."""
+
+    def __init__(self, base_url: str | None = None, *, api_key: str | None = None, timeout: float = 10.0,
+                 retry: RetryPolicy | None = None, transport: httpx.BaseTransport | None = None) -> None:
+        self.retry = retry or RetryPolicy()
+        self._http = httpx.Client(base_url=_base_url(base_url), headers=_headers(_api_key(api_key)),
+                                  timeout=timeout, transport=transport)
+
+    def _send(self, call: _Call[M]) -> M:
+        attempts = self.retry.retries + 1 if call.retry else 1
+        for attempt in range(attempts):
+            last = attempt == attempts - 1
+            try:
+                response = self._http.request(call.method, call.path, json=call.json, params=call.params)
+            except _RETRYABLE_ERRORS as exc:
+                if last:
+                    raise KgApiUnavailable(f"kg_api at {self._http.base_url} unreachable: {exc}") from exc
+                time.sleep(self.retry.delay(attempt))
+                continue
+            if response.status_code == 503 and not last and 503 not in call.ok_statuses:
+                time.sleep(self.retry.delay(attempt, response.headers.get("Retry-After")))
+                continue
+            return _decode(call, response)
+        raise AssertionError("unreachable")
+
+    def retrieve(self, text: str, *, k: int = 5, mode: str = "fused", dataset: str | None = None,
+                 successors: int = 5) -> RetrieveResponse:
+        return self._send(_Requests.retrieve(text, k, mode, dataset, successors))
+
+    def retrieve_batch(self, queries: Sequence[RetrieveRequest | dict[str, Any]]) -> list[RetrieveResponse]:
+        return self._send(_Requests.retrieve_batch(queries)).results
+
+    def retrieve_start(self, task: str, *, k: int = 5, mode: str = "fused",
+                       dataset: str | None = None) -> StartResponse:
+        return self._send(_Requests.retrieve_start(task, k, mode, dataset))
+
+    def event(self, uid: str, *, limit: int = 20) -> EventResponse:
+        return self._send(_Requests.event(uid, limit))
+
+    def task(self, uid: str) -> TaskResponse:
+        return self._send(_Requests.task(uid))
+
+    def concept_next(self, key: str, dataset: str, *, limit: int = 20) -> ConceptNextResponse:
+        return self._send(_Requests.concept_next(key, dataset, limit))
+
+    def stats(self) -> StatsResponse:
+        return self._send(_Requests.stats())
+
+    def health(self) -> Health:
+        return self._send(_Requests.health())
+
+    def ready(self) -> Readiness:
+        return self._send(_Requests.ready())
+
+    def close(self) -> None:
+        self._http.close()
+
+    def __enter__(self) -> KgApiClient:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class AsyncKgApiClient:
+    """Async client; the same calls as KgApiClient, awaited."""
+
+    def __init__(self, base_url: str | None = None, *, api_key: str | None = None, timeout: float = 10.0,
+                 retry: RetryPolicy | None = None, transport: httpx.AsyncBaseTransport | None = None) -> None:
+        self.retry = retry or RetryPolicy()
+        self._http = httpx.AsyncClient(base_url=_base_url(base_url), headers=_headers(_api_key(api_key)),
+                                       timeout=timeout, transport=transport)
+
+    async def _send(self, call: _Call[M]) -> M:
+        attempts = self.retry.retries + 1 if call.retry else 1
+        for attempt in range(attempts):
+            last = attempt == attempts - 1
+            try:
+                response = await self._http.request(call.method, call.path, json=call.json,
+                                                    params=call.params)
+            except _RETRYABLE_ERRORS as exc:
+                if last:
+                    raise KgApiUnavailable(f"kg_api at {self._http.base_url} unreachable: {exc}") from exc
+                await asyncio.sleep(self.retry.delay(attempt))
+                continue
+            if response.status_code == 503 and not last and 503 not in call.ok_statuses:
+                await asyncio.sleep(self.retry.delay(attempt, response.headers.get("Retry-After")))
+                continue
+            return _decode(call, response)
+        raise AssertionError("unreachable")
+
+    async def retrieve(self, text: str, *, k: int = 5, mode: str = "fused", dataset: str | None = None,
+                       successors: int = 5) -> RetrieveResponse:
+        return await self._send(_Requests.retrieve(text, k, mode, dataset, successors))
+
+    async def retrieve_batch(
+        self, queries: Sequence[RetrieveRequest | dict[str, Any]]
+    ) -> list[RetrieveResponse]:
+        return (await self._send(_Requests.retrieve_batch(queries))).results
+
+    async def retrieve_start(self, task: str, *, k: int = 5, mode: str = "fused",
+                             dataset: str | None = None) -> StartResponse:
+        return await self._send(_Requests.retrieve_start(task, k, mode, dataset))
+
+    async def event(self, uid: str, *, limit: int = 20) -> EventResponse:
+        return await self._send(_Requests.event(uid, limit))
+
+    async def task(self, uid: str) -> TaskResponse:
+        return await self._send(_Requests.task(uid))
+
+    async def concept_next(self, key: str, dataset: str, *, limit: int = 20) -> ConceptNextResponse:
+        return await self._send(_Requests.concept_next(key, dataset, limit))
+
+    async def stats(self) -> StatsResponse:
+        return await self._send(_Requests.stats())
+
+    async def health(self) -> Health:
+        return await self._send(_Requests.health())
+
+    async def ready(self) -> Readiness:
+        return await self._send(_Requests.ready())
+
+    async def aclose(self) -> None:
+        await self._http.aclose()
+
+    async def __aenter__(self) -> AsyncKgApiClient:
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        await self.aclose()

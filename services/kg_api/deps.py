@@ -1,0 +1,63 @@
+"""What routes receive through Depends: the per-process runtime and the API key check."""
+
+from __future__ import annotations
+
+import secrets
+from dataclasses import dataclass
+from typing import Annotated
+
+from fastapi import Depends, Request, Security
+from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
+
+from kg_schema.errors import StoreUnavailable
+from services.kg_api.embedder import Embedder
+from services.kg_api.errors import Unauthorized
+from services.kg_api.metrics import Metrics
+from services.kg_api.retrieval import Retriever
+from services.kg_api.settings import KgApiSettings
+from services.kg_api.store import GraphStore
+
+
+@dataclass
+class Runtime:
+    """Everything the lifespan creates once per process."""
+
+    settings: KgApiSettings
+    store: GraphStore
+    embedder: Embedder
+    retriever: Retriever
+    metrics: Metrics
+    dimension: int
+
+
+def get_runtime(request: Request) -> Runtime:
+    runtime: Runtime | None = getattr(request.app.state, "runtime", None)
+    if runtime is None:  # only outside a lifespan (e.g. a test client that skipped startup)
+        raise StoreUnavailable("the service is starting")
+    return runtime
+
+
+def get_settings_of_app(request: Request) -> KgApiSettings:
+    settings: KgApiSettings = request.app.state.settings
+    return settings
+
+
+RuntimeDep = Annotated[Runtime, Depends(get_runtime)]
+
+# auto_error=False: the key is optional unless configured, so the check below decides.
+_api_key_header = APIKeyHeader(name="X-API-Key", auto_error=False,
+                               description="the API key, when the service sets EVENTKG_API_KEY")
+_bearer = HTTPBearer(auto_error=False, description="the API key as a Bearer token (alternative to X-API-Key)")
+
+
+async def require_api_key(
+    settings: Annotated[KgApiSettings, Depends(get_settings_of_app)],
+    api_key: Annotated[str | None, Security(_api_key_header)],
+    bearer: Annotated[HTTPAuthorizationCredentials | None, Security(_bearer)],
+) -> None:
+    expected = settings.api_key
+    if expected is None:
+        return
+    given = api_key or (bearer.credentials if bearer is not None else None)
+    if given is None or not secrets.compare_digest(given.encode(), expected.get_secret_value().encode()):
+        raise Unauthorized("a valid API key is required (header X-API-Key or Authorization: Bearer)")

@@ -1,0 +1,85 @@
+"""Domain errors -> HTTP, in one place: 422 bad input (naming the field), 404 unknown, 401 no key,
+503 store unavailable (with Retry-After). Every error body is an `ErrorResponse`."""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from kg_schema.errors import BadInput, ConfigError, EventKGError, MigrationError, NotFound, StoreUnavailable
+
+log = logging.getLogger(__name__)
+
+
+class InvalidField(BadInput):
+    """Input that passed the schema but breaks a runtime rule (e.g. the max text length setting)."""
+
+    def __init__(self, loc: tuple[str | int, ...], message: str):
+        super().__init__(f"{'.'.join(map(str, loc))}: {message}")
+        self.loc = loc
+        self.reason = message
+
+
+class Unauthorized(EventKGError):
+    """The API key is required and missing or wrong."""
+
+
+def _body(code: str, message: str, fields: list[dict[str, Any]] | None = None) -> dict[str, Any]:
+    error: dict[str, Any] = {"code": code, "message": message}
+    if fields is not None:
+        error["fields"] = fields
+    return {"error": error}
+
+
+def _status_of(exc: EventKGError) -> tuple[int, str]:
+    if isinstance(exc, BadInput):
+        return 422, "bad_input"
+    if isinstance(exc, NotFound):
+        return 404, "not_found"
+    if isinstance(exc, Unauthorized):
+        return 401, "unauthorized"
+    if isinstance(exc, StoreUnavailable | MigrationError):
+        return 503, "store_unavailable"
+    if isinstance(exc, ConfigError):
+        return 500, "config_error"
+    return 500, "internal_error"
+
+
+def install_error_handlers(app: FastAPI, retry_after_s: int) -> None:
+    async def domain_error(request: Request, exc: Exception) -> JSONResponse:
+        assert isinstance(exc, EventKGError)
+        status, code = _status_of(exc)
+        fields = [{"loc": ["body", *exc.loc], "msg": exc.reason}] if isinstance(exc, InvalidField) else None
+        headers = {}
+        if status == 503:
+            headers["Retry-After"] = str(retry_after_s)
+            metrics = getattr(request.app.state, "metrics", None)
+            if metrics is not None:
+                metrics.store_errors.labels(kind=type(exc).__name__).inc()
+        elif status == 401:
+            headers["WWW-Authenticate"] = "Bearer"
+        if status >= 500:
+            log.warning("%s %s: %s", request.method, request.url.path, exc)
+        return JSONResponse(_body(code, str(exc), fields), status_code=status, headers=headers)
+
+    async def validation_error(request: Request, exc: Exception) -> JSONResponse:
+        assert isinstance(exc, RequestValidationError)
+        fields = [{"loc": list(e.get("loc", ())), "msg": e.get("msg", ""), "type": e.get("type", "")}
+                  for e in exc.errors()]
+        names = ", ".join(".".join(str(p) for p in f["loc"]) for f in fields)
+        return JSONResponse(_body("bad_input", f"invalid request: {names}", fields), status_code=422)
+
+    async def http_error(request: Request, exc: Exception) -> JSONResponse:
+        assert isinstance(exc, StarletteHTTPException)
+        code = {404: "not_found", 405: "method_not_allowed"}.get(exc.status_code, "http_error")
+        return JSONResponse(_body(code, str(exc.detail)), status_code=exc.status_code,
+                            headers=getattr(exc, "headers", None))
+
+    app.add_exception_handler(EventKGError, domain_error)
+    app.add_exception_handler(RequestValidationError, validation_error)
+    app.add_exception_handler(StarletteHTTPException, http_error)

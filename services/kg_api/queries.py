@@ -1,0 +1,139 @@
+"""Every Cypher statement the knowledge service runs: named, parameterised, read-only.
+
+Index names are passed as parameters (chosen from kg_schema.graph by the dataset enum), never
+spliced into the text. The only generated text is STATS_LABEL_COUNTS, built once from the fixed
+label names of kg_schema.graph so that each count is a static-label count (served by the count store).
+"""
+
+from __future__ import annotations
+
+from kg_schema.graph import Dataset, event_label, task_label
+
+_EVENT = "{.uid, .text, .dataset, .action, .args}"
+_TASK = "{.uid, .dataset, .split, .source_id, .text, .n_steps}"
+_CONCEPT = "{.uid, .dataset, .key, .action, .n_events}"
+
+PING = "RETURN 1 AS ok"
+
+VECTOR_INDEXES = (
+    "SHOW INDEXES YIELD name, type, state, options WHERE type = 'VECTOR' "
+    "RETURN name, state, options.indexConfig.`vector.dimensions` AS dimension"
+)
+
+# $queries: [{i, index, k, vector, successors}]. One round trip for a whole batch; per hit, the NEXT
+# successors are ordered by count (uid breaks ties, so answers are stable) and cut to q.successors.
+RETRIEVE_EVENTS = f"""
+UNWIND $queries AS q
+CALL (q) {{
+  CALL db.index.vector.queryNodes(q.index, q.k, q.vector) YIELD node, score
+  CALL (node) {{
+    MATCH (node)-[r:NEXT]->(s:Event)
+    WITH r, s ORDER BY r.count DESC, s.uid
+    RETURN collect({{event: s {_EVENT}, count: r.count, probability: r.probability}}) AS successors
+  }}
+  WITH node, score, successors ORDER BY score DESC, node.uid
+  RETURN collect({{event: node {_EVENT}, score: score, successors: successors[..q.successors]}}) AS hits
+}}
+RETURN q.i AS i, hits
+"""
+
+# Tasks similar to a coarse instruction, each with its first subtask (STEP i = 0).
+RETRIEVE_START = f"""
+CALL db.index.vector.queryNodes($index, $k, $vector) YIELD node, score
+CALL (node) {{
+  OPTIONAL MATCH (node)-[s:STEP {{i: 0}}]->(e:Event)
+  RETURN s, e LIMIT 1
+}}
+RETURN node {_TASK} AS task, score,
+       CASE WHEN e IS NULL THEN null ELSE {{i: s.i, text: s.text, event: e {_EVENT}}} END AS first
+ORDER BY score DESC, task.uid
+"""
+
+# Stored embeddings of events whose text equals a query text (index event_text).
+STORED_EMBEDDINGS = """
+UNWIND $texts AS t
+CALL (t) {
+  MATCH (e:Event) WHERE e.text = t AND e.embedding IS NOT NULL
+  RETURN e.embedding AS embedding LIMIT 1
+}
+RETURN t AS text, embedding
+"""
+
+EVENT_DETAIL = f"""
+MATCH (e:Event {{uid: $uid}})
+CALL (e) {{
+  MATCH (e)-[r:NEXT]->(s:Event)
+  WITH r, s ORDER BY r.count DESC, s.uid LIMIT $limit
+  RETURN collect({{event: s {_EVENT}, count: r.count, probability: r.probability}}) AS successors
+}}
+CALL (e) {{
+  MATCH (p:Event)-[r:NEXT]->(e)
+  WITH r, p ORDER BY r.count DESC, p.uid LIMIT $limit
+  RETURN collect({{event: p {_EVENT}, count: r.count, probability: r.probability}}) AS predecessors
+}}
+RETURN e {{.uid, .text, .dataset, .action, .args, .norm, .concept, .frequency}} AS event,
+       successors, predecessors
+"""
+
+TASK_DETAIL = f"""
+MATCH (t:Task {{uid: $uid}})
+CALL (t) {{
+  MATCH (t)-[s:STEP]->(e:Event)
+  WITH s, e ORDER BY s.i
+  RETURN collect({{i: s.i, text: s.text, event: e {_EVENT}}}) AS steps
+}}
+RETURN t {{.uid, .dataset, .split, .source_id, .text, .n_steps, .scan, .task_type}} AS task, steps
+"""
+
+CONCEPT_NEXT = f"""
+MATCH (c:Concept {{uid: $uid}})
+CALL (c) {{
+  MATCH (c)-[r:NEXT]->(:Concept)
+  RETURN coalesce(sum(r.count), 0) AS out_count
+}}
+CALL (c) {{
+  MATCH (c)-[r:NEXT]->(n:Concept)
+  WITH r, n ORDER BY r.count DESC, n.uid LIMIT $limit
+  RETURN collect({{concept: n {_CONCEPT}, count: r.count, probability: r.probability}}) AS successors
+}}
+RETURN c {_CONCEPT} AS concept, out_count, successors
+"""
+
+
+def _label_counts() -> str:
+    labels = ["Task", "Event", "Concept", "Load"]
+    for d in Dataset:
+        labels += [task_label(d), event_label(d)]
+    parts = [f"MATCH (n:{label}) RETURN '{label}' AS name, count(n) AS n" for label in labels]
+    return "\nUNION ALL\n".join(parts)
+
+
+STATS_LABEL_COUNTS = _label_counts()
+
+# NEXT joins events and joins concepts: counted apart (one-sided label counts use the count store).
+STATS_RELATIONSHIP_COUNTS = """
+MATCH ()-[r:STEP]->() RETURN 'STEP' AS name, count(r) AS n
+UNION ALL MATCH (:Event)-[r:NEXT]->() RETURN 'NEXT_EVENT' AS name, count(r) AS n
+UNION ALL MATCH (:Concept)-[r:NEXT]->() RETURN 'NEXT_CONCEPT' AS name, count(r) AS n
+UNION ALL MATCH ()-[r:IS_A]->() RETURN 'IS_A' AS name, count(r) AS n
+"""
+
+STATS_CONCEPTS_PER_DATASET = "MATCH (c:Concept) RETURN c.dataset AS dataset, count(c) AS n"
+
+STATS_LOADS = """
+MATCH (l:Load)
+RETURN l.dataset AS dataset, l.split AS split, l.status AS status, l.model AS model, l.counts AS counts,
+       toString(l.finished_at) AS finished_at
+ORDER BY finished_at DESC
+"""
+
+# Fallback when no Load record has the numbers: mean subtasks per task and D_avg (mean primitive
+# actions per subtask, STEP.n_actions), from the graph itself. Scans every STEP: keep it off hot paths.
+STATS_STEPS_PER_DATASET = """
+MATCH (t:Task) WITH t.dataset AS dataset, avg(t.n_steps) AS mean_steps
+CALL (dataset) {
+  MATCH (t:Task {dataset: dataset})-[s:STEP]->()
+  RETURN avg(s.n_actions) AS d_avg
+}
+RETURN dataset, mean_steps, d_avg
+"""

@@ -1,0 +1,49 @@
+"""The retrieval contract (DESIGN.md, paper eq. 5-6): embed, vector search, NEXT successors."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from kg_schema.graph import event_index, task_index
+from services.kg_api.embedder import Embedder
+from services.kg_api.errors import InvalidField
+from services.kg_api.schemas import (
+    Mode,
+    RetrieveRequest,
+    RetrieveResponse,
+    StartRequest,
+    StartResponse,
+)
+from services.kg_api.store import GraphStore
+
+
+class Retriever:
+    def __init__(self, store: GraphStore, embedder: Embedder, max_text_length: int) -> None:
+        self.store = store
+        self.embedder = embedder
+        self.max_text_length = max_text_length
+
+    def _check_length(self, text: str, loc: tuple[str | int, ...]) -> None:
+        # A runtime setting, so it is checked here rather than in the (static) request schema.
+        if len(text) > self.max_text_length:
+            raise InvalidField(loc, f"text is {len(text)} characters; at most {self.max_text_length} allowed")
+
+    async def retrieve(self, requests: Sequence[RetrieveRequest],
+                       batched: bool = False) -> list[RetrieveResponse]:
+        for n, request in enumerate(requests):
+            self._check_length(request.text, ("queries", n, "text") if batched else ("text",))
+        vectors = await self.embedder.embed([r.text for r in requests])
+        batch = [
+            {"index": event_index(r.dataset if r.mode == Mode.SEPARATE else None), "k": r.k,
+             "vector": vector.tolist(), "successors": r.successors}
+            for r, vector in zip(requests, vectors, strict=True)
+        ]
+        hits = await self.store.retrieve_events(batch)
+        return [RetrieveResponse.model_validate({"hits": h}) for h in hits]
+
+    async def start(self, request: StartRequest) -> StartResponse:
+        self._check_length(request.task, ("task",))
+        (vector,) = await self.embedder.embed([request.task])
+        index = task_index(request.dataset if request.mode == Mode.SEPARATE else None)
+        rows = await self.store.retrieve_start(index, request.k, vector.tolist())
+        return StartResponse.model_validate({"hits": rows})

@@ -1,0 +1,221 @@
+"""Request and response models of the knowledge service: the OpenAPI contract its clients use."""
+
+from __future__ import annotations
+
+from enum import StrEnum
+from typing import Annotated, Any
+
+from pydantic import BaseModel, ConfigDict, Field, StringConstraints, ValidationInfo, field_validator
+
+from kg_schema.graph import Dataset
+
+QueryText = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1)]
+
+_SCORE = "Neo4j's cosine similarity score, (1 + cosine) / 2, in [0, 1]; higher is more similar"
+_TEXT_LIMIT = " (at most EVENTKG_MAX_TEXT_LENGTH characters, default 1000)"
+
+
+class Mode(StrEnum):
+    FUSED = "fused"
+    SEPARATE = "separate"
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+def _dataset_for_mode(value: Dataset | None, info: ValidationInfo) -> Dataset | None:
+    """separate needs the dataset whose own index to search; fused searches all, so a dataset would
+    be silently ignored: refuse it instead."""
+    mode = info.data.get("mode")
+    if mode == Mode.SEPARATE and value is None:
+        raise ValueError("dataset is required when mode is 'separate'")
+    if mode == Mode.FUSED and value is not None:
+        raise ValueError("dataset is only used with mode 'separate' (fused searches every dataset)")
+    return value
+
+
+# ---- graph objects ---------------------------------------------------------------------------------
+
+class EventRef(BaseModel):
+    uid: str = Field(description="the event's id", examples=["alfred:e:3f1c0a9d2b7e4c51"])
+    text: str = Field(description="the subtask, as most often written", examples=["pick up the apple"])
+    dataset: Dataset = Field(description="the dataset the event was mined from")
+    action: str | None = Field(None, description="ALFRED subgoal action (high_pddl)",
+                               examples=["PickupObject"])
+    args: list[str] | None = Field(None, description="ALFRED subgoal arguments", examples=[["apple"]])
+
+
+class EventDetail(EventRef):
+    norm: str = Field(description="normalised text the event is deduplicated on")
+    concept: str | None = Field(None, description="key of the event's concept",
+                                examples=["PickupObject apple"])
+    frequency: int = Field(0, description="how many task steps are this event")
+
+
+class Transition(BaseModel):
+    event: EventRef
+    count: int = Field(description="how many times the two events were consecutive subtasks", examples=[12])
+    probability: float = Field(
+        description="count / all NEXT counts out of the earlier event (for a predecessor: the "
+        "probability that the predecessor is followed by this event)", examples=[0.4])
+
+
+class TaskRef(BaseModel):
+    uid: str = Field(description="the task's id", examples=["alfred:train:trial_T2019_a:0"])
+    dataset: Dataset
+    split: str = Field(examples=["train"])
+    source_id: str = Field(description="the record's id in the source dataset")
+    text: str = Field(description="the coarse instruction", examples=["put a clean apple in the fridge"])
+    n_steps: int = Field(description="number of subtasks")
+
+
+class Step(BaseModel):
+    i: int = Field(description="position in the task's sequence, from 0")
+    text: str = Field(description="the subtask as written in this task")
+    event: EventRef
+
+
+class ConceptRef(BaseModel):
+    uid: str = Field(examples=["alfred:c:PickupObject apple"])
+    dataset: Dataset
+    key: str = Field(description="the conceptualised event", examples=["PickupObject apple"])
+    action: str | None = None
+    n_events: int | None = Field(None, description="events conceptualised as this concept")
+
+
+class ConceptTransition(BaseModel):
+    concept: ConceptRef
+    count: int = Field(description="consecutive occurrences, aggregated over the concepts' events")
+    probability: float = Field(description="count / all NEXT counts out of the source concept")
+
+
+# ---- retrieval -------------------------------------------------------------------------------------
+
+class RetrieveRequest(_Model):
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
+        {"text": "pick up the apple on the counter", "k": 5, "mode": "fused", "successors": 5},
+        {"text": "walk into the kitchen", "k": 3, "mode": "separate", "dataset": "r2r"},
+    ]})
+
+    text: QueryText = Field(description="the subtask just done (T_i)" + _TEXT_LIMIT)
+    k: int = Field(5, ge=1, le=50, description="how many similar events to return")
+    mode: Mode = Field(Mode.FUSED, description="fused: every dataset's events; separate: one dataset's")
+    dataset: Dataset | None = Field(
+        None, validate_default=True, description="required with mode=separate, refused with fused")
+    successors: int = Field(5, ge=0, le=100, description="most NEXT successors returned per hit, by count")
+
+    _check_dataset = field_validator("dataset")(_dataset_for_mode)
+
+
+class Hit(BaseModel):
+    event: EventRef
+    score: float = Field(description=_SCORE, examples=[0.97])
+    successors: list[Transition] = Field(description="what followed the event, by count (highest first)")
+
+
+class RetrieveResponse(BaseModel):
+    hits: list[Hit] = Field(description="the k most similar events, most similar first")
+
+
+class BatchRetrieveRequest(_Model):
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{"queries": [
+        {"text": "pick up the apple", "k": 3},
+        {"text": "go to the kitchen", "k": 3, "mode": "separate", "dataset": "reverie"},
+    ]}]})
+
+    queries: list[RetrieveRequest] = Field(min_length=1, max_length=256, description="1 to 256 queries")
+
+
+class BatchRetrieveResponse(BaseModel):
+    results: list[RetrieveResponse] = Field(description="one result per query, in the queries' order")
+
+
+class StartRequest(_Model):
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
+        {"task": "put a clean apple in the fridge", "k": 5, "mode": "separate", "dataset": "alfred"},
+    ]})
+
+    task: QueryText = Field(description="the coarse instruction (D)" + _TEXT_LIMIT)
+    k: int = Field(5, ge=1, le=50, description="how many similar tasks to return")
+    mode: Mode = Field(Mode.FUSED, description="fused: every dataset's tasks; separate: one dataset's")
+    dataset: Dataset | None = Field(
+        None, validate_default=True, description="required with mode=separate, refused with fused")
+
+    _check_dataset = field_validator("dataset")(_dataset_for_mode)
+
+
+class StartHit(BaseModel):
+    task: TaskRef
+    score: float = Field(description=_SCORE)
+    first: Step | None = Field(description="the task's first subtask (STEP i = 0)")
+
+
+class StartResponse(BaseModel):
+    hits: list[StartHit] = Field(description="the k most similar tasks, most similar first")
+
+
+# ---- browsing --------------------------------------------------------------------------------------
+
+class EventResponse(BaseModel):
+    event: EventDetail
+    successors: list[Transition] = Field(description="NEXT out of the event, by count (highest first)")
+    predecessors: list[Transition] = Field(description="NEXT into the event, by count (highest first)")
+
+
+class TaskDetail(TaskRef):
+    scan: str | None = Field(None, description="Matterport3D scan (R2R, REVERIE)")
+    task_type: str | None = Field(None, description="ALFRED task type")
+
+
+class TaskResponse(BaseModel):
+    task: TaskDetail
+    steps: list[Step] = Field(description="the ordered subtasks (STEP i = 0, 1, ...)")
+
+
+class ConceptNextResponse(BaseModel):
+    concept: ConceptRef
+    out_count: int = Field(description="sum of the counts of all NEXT out of the concept")
+    successors: list[ConceptTransition] = Field(description="NEXT out of the concept, by count")
+
+
+class ModelInfo(BaseModel):
+    name: str = Field(description="the configured embedding model")
+    dimension: int = Field(description="its embedding dimension")
+    index_dimension: int | None = Field(None, description="dimension of the fused event vector index")
+    graph_model: str | None = Field(None, description="model the latest load embedded with")
+
+
+class DatasetStats(BaseModel):
+    tasks: int
+    events: int
+    mean_steps: float | None = Field(None, description="mean subtasks per task")
+    d_avg: float | None = Field(None, description="D_avg: mean primitive actions per subtask")
+    source: str = Field(description="'load' (from the latest Load record) or 'graph' (computed)")
+
+
+class StatsResponse(BaseModel):
+    labels: dict[str, int] = Field(description="node count per label")
+    relationships: dict[str, int] = Field(description="relationship count per type (NEXT split by node kind)")
+    model: ModelInfo
+    datasets: dict[str, DatasetStats]
+
+
+class Health(BaseModel):
+    status: str = Field(examples=["ok"])
+
+
+class Readiness(BaseModel):
+    status: str = Field(description="'ready' or 'unavailable'")
+    checks: dict[str, str] = Field(description="each check and its outcome ('ok' or why not)")
+
+
+class ErrorDetail(BaseModel):
+    code: str = Field(description="bad_input | not_found | unauthorized | store_unavailable | ...")
+    message: str
+    fields: list[dict[str, Any]] | None = Field(
+        None, description="for bad input: each offending field's location (`loc`) and message (`msg`)")
+
+
+class ErrorResponse(BaseModel):
+    error: ErrorDetail

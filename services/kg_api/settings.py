@@ -1,0 +1,47 @@
+"""Settings of the knowledge service (`EVENTKG_` environment variables, then `.env`)."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from typing import Annotated
+
+from pydantic import Field, SecretStr, field_validator
+from pydantic_settings import NoDecode
+
+from kg_schema.settings import EmbeddingConfig, Neo4jConfig
+
+
+class KgApiSettings(Neo4jConfig, EmbeddingConfig):
+    kg_api_host: str = Field("127.0.0.1", description="interface `eventkg serve kg-api` binds")
+    kg_api_port: int = Field(8100, ge=1, le=65535, description="port `eventkg serve kg-api` binds")
+    api_key: SecretStr | None = Field(
+        None, description="when set, every /v1 route needs it as `X-API-Key` or `Authorization: Bearer`")
+    # NoDecode: a comma-separated list reads more naturally in an env file than JSON.
+    cors_origins: Annotated[list[str], NoDecode] = Field(
+        default_factory=list, description="comma-separated origins allowed by CORS; empty = CORS closed")
+    max_text_length: int = Field(1000, ge=1, description="longest query text (characters) accepted")
+    embedding_cache_size: int = Field(10_000, ge=0, description="query embeddings kept in the LRU cache")
+    embedding_max_batch: int = Field(256, ge=1, description="most texts embedded in one model call")
+    embedding_batch_window_ms: float = Field(
+        0.0, ge=0, description="extra wait for more texts before a model call (0: only what is queued)")
+    reuse_stored_embeddings: bool = Field(
+        True, description="a query equal to an event's text reuses that event's stored embedding")
+    # Short timeouts so a request fails fast with 503 while Neo4j is down, instead of hanging.
+    neo4j_connection_timeout: float = Field(2.0, gt=0, description="seconds to open a Bolt connection")
+    neo4j_acquisition_timeout: float = Field(3.0, gt=0, description="seconds to get a pooled connection")
+    neo4j_retry_time: float = Field(1.0, ge=0, description="seconds the driver retries a failed read")
+    neo4j_query_timeout: float = Field(10.0, gt=0, description="seconds a read may take before it is a 503")
+    neo4j_pool_size: int = Field(50, ge=1, description="Bolt connections per process")
+    retry_after_s: int = Field(5, ge=1, description="Retry-After seconds sent with 503 answers")
+
+    @field_validator("cors_origins", mode="before")
+    @classmethod
+    def _split_origins(cls, value: object) -> object:
+        if isinstance(value, str):
+            return [part.strip() for part in value.split(",") if part.strip()]
+        return value
+
+
+@lru_cache(maxsize=1)
+def get_settings() -> KgApiSettings:
+    return KgApiSettings()  # type: ignore[call-arg]  # every field has a default (pydantic-settings)

@@ -1,0 +1,121 @@
+"""Reads from Neo4j: the service's one async driver, its failure modes turned into domain errors."""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Sequence
+from typing import Any, LiteralString
+
+import neo4j
+import neo4j.exceptions as nx
+
+from kg_schema.errors import ConfigError, StoreUnavailable
+from services.kg_api import queries
+from services.kg_api.settings import KgApiSettings
+
+# Driver failures that mean "the store cannot answer now", as opposed to a bug in a query.
+_UNAVAILABLE = (nx.ServiceUnavailable, nx.SessionExpired, nx.TransientError, nx.DatabaseUnavailable,
+                nx.ConnectionAcquisitionTimeoutError, nx.IncompleteCommit, OSError, TimeoutError)
+
+
+def open_driver(settings: KgApiSettings) -> neo4j.AsyncDriver:
+    """kg_schema.db.open_async_driver, plus the short timeouts that make an outage a fast 503."""
+    if settings.neo4j_password is None:
+        raise ConfigError("EVENTKG_NEO4J_PASSWORD is not set (run `eventkg neo4j install` for a local "
+                          "server, or export the password of yours)")
+    return neo4j.AsyncGraphDatabase.driver(
+        settings.neo4j_uri,
+        auth=(settings.neo4j_user, settings.neo4j_password.get_secret_value()),
+        notifications_min_severity="OFF",
+        connection_timeout=settings.neo4j_connection_timeout,
+        connection_acquisition_timeout=settings.neo4j_acquisition_timeout,
+        max_transaction_retry_time=settings.neo4j_retry_time,
+        max_connection_pool_size=settings.neo4j_pool_size,
+        # A pooled connection idle this long is pinged first, so one left over from before a Neo4j
+        # restart is replaced instead of failing the request.
+        liveness_check_timeout=5.0,
+    )
+
+
+def _missing_index(exc: nx.Neo4jError) -> bool:
+    message = (exc.message or "").lower()
+    return "index" in message and ("no such" in message or "not exist" in message or "not found" in message)
+
+
+class GraphStore:
+    def __init__(self, driver: neo4j.AsyncDriver, database: str, query_timeout_s: float = 10.0) -> None:
+        self.driver = driver
+        self.database = database
+        self.query_timeout_s = query_timeout_s
+
+    async def read(self, query: LiteralString, **params: Any) -> list[dict[str, Any]]:
+        try:
+            async with asyncio.timeout(self.query_timeout_s):
+                result = await self.driver.execute_query(
+                    query, params, routing_=neo4j.RoutingControl.READ, database_=self.database)
+        except nx.AuthError as exc:
+            raise StoreUnavailable(f"Neo4j refused the credentials: {exc.message}") from exc
+        except nx.ClientError as exc:
+            if _missing_index(exc):
+                raise StoreUnavailable(f"a vector index is missing (run `eventkg migrate`): {exc.message}") \
+                    from exc
+            raise
+        except _UNAVAILABLE as exc:
+            raise StoreUnavailable(f"Neo4j is unavailable: {exc}") from exc
+        return [record.data() for record in result.records]
+
+    async def verify(self) -> None:
+        await self.read(queries.PING)
+
+    async def vector_indexes(self) -> list[dict[str, Any]]:
+        return await self.read(queries.VECTOR_INDEXES)
+
+    async def retrieve_events(self, batch: list[dict[str, Any]]) -> list[list[dict[str, Any]]]:
+        """batch: [{index, k, vector, successors}] -> hits per query, in order."""
+        params = [{**q, "i": i} for i, q in enumerate(batch)]
+        rows = await self.read(queries.RETRIEVE_EVENTS, queries=params)
+        by_i = {row["i"]: row["hits"] for row in rows}
+        return [by_i.get(i, []) for i in range(len(batch))]
+
+    async def retrieve_start(self, index: str, k: int, vector: list[float]) -> list[dict[str, Any]]:
+        return await self.read(queries.RETRIEVE_START, index=index, k=k, vector=vector)
+
+    async def stored_embeddings(self, texts: Sequence[str]) -> dict[str, list[float]]:
+        rows = await self.read(queries.STORED_EMBEDDINGS, texts=list(texts))
+        return {row["text"]: row["embedding"] for row in rows if row["embedding"] is not None}
+
+    async def event(self, uid: str, limit: int) -> dict[str, Any] | None:
+        rows = await self.read(queries.EVENT_DETAIL, uid=uid, limit=limit)
+        return rows[0] if rows else None
+
+    async def task(self, uid: str) -> dict[str, Any] | None:
+        rows = await self.read(queries.TASK_DETAIL, uid=uid)
+        return rows[0] if rows else None
+
+    async def concept_next(self, uid: str, limit: int) -> dict[str, Any] | None:
+        rows = await self.read(queries.CONCEPT_NEXT, uid=uid, limit=limit)
+        return rows[0] if rows else None
+
+    async def counts(self, query: LiteralString) -> dict[str, int]:
+        return {row["name"]: int(row["n"]) for row in await self.read(query)}
+
+
+class StoredVectors:
+    """The embedder's graph lookup: stored event embeddings for query texts equal to an event's text.
+
+    Only valid when the graph was embedded with the service's model, which the Load records say;
+    decided on the first successful call (Neo4j may be down at startup).
+    """
+
+    def __init__(self, store: GraphStore, model_name: str) -> None:
+        self.store = store
+        self.model_name = model_name
+        self.usable: bool | None = None
+
+    async def __call__(self, texts: Sequence[str]) -> dict[str, list[float]]:
+        if self.usable is None:
+            models = {row["model"] for row in await self.store.read(queries.STATS_LOADS) if row.get("model")}
+            self.usable = not models or models == {self.model_name}
+        if not self.usable:
+            return {}
+        return await self.store.stored_embeddings(texts)
