@@ -1,0 +1,13 @@
+"""`eventkg eval ...`: offline evaluations; each area adds its own subcommand here."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from services.ingest.eval_cli import register_extraction
+
+    p = sub.add_parser("eval", help="offline evaluations (subtask extraction, ...)")
+    eval_sub = p.add_subparsers(dest="eval_command", required=True)
+    register_extraction(eval_sub)
