@@ -59,7 +59,8 @@ _PARTICLE_VERB = {"into": "enter", "inside": "enter", "in": "enter", "indoors": 
 _TURN_BY_NOUN = frozenset({"make", "take", "hang", "bear", "veer"})  # "make a left" is a turn
 _STAIRS = frozenset({"stairs", "stair", "steps", "step", "staircase", "stairway", "stairwell", "staircases",
                      "ramp", "ladder", "flight"})
-_DIRECTIONS = frozenset({"left", "right", "around", "straight", "forward", "ahead", "back", "backwards"})
+_TURN_DIRECTIONS = frozenset({"left", "right", "around", "back"})
+_DIRECTIONS = _TURN_DIRECTIONS | {"straight", "forward", "ahead", "backwards"}
 # Words that are never the landmark: prepositions, conjunctions, pronouns, adverbs, copulas.
 _FUNCTION = frozenset({
     "to", "towards", "toward", "into", "in", "on", "at", "by", "of", "with", "past", "passed", "through",
@@ -127,7 +128,7 @@ def _vln_key(text: str) -> str:
         verb, surface, rest = _canonical_verb(words[at]) or "go", words[at], words[at + 1:]
     # Adverbs may stand between a verb and its particle or direction ("walk straight into").
     lead = 0
-    skippable = (_FUNCTION | _ORDINALS) - _PARTICLE_VERB.keys() - _DIRECTIONS - {"up", "down"}
+    skippable = (_FUNCTION | _ORDINALS) - _PARTICLE_VERB.keys() - _TURN_DIRECTIONS - {"up", "down"}
     while lead < len(rest) and rest[lead] in skippable:
         lead += 1
     nxt = rest[lead] if lead < len(rest) else ""

@@ -53,9 +53,10 @@ def load_json(path: Path) -> Any:
 
 def display_path(path: Path, data_dir: Path) -> str:
     """Provenance shown in records and reports: relative to the data root when below it."""
-    base = Path(data_dir) if Path(data_dir).is_dir() else Path(data_dir).parent
+    if not Path(data_dir).is_dir():  # a single file was given: show it as given
+        return str(path)
     try:
-        return str(Path(path).resolve().relative_to(base.resolve()))
+        return str(Path(path).resolve().relative_to(Path(data_dir).resolve()))
     except ValueError:
         return str(path)
 
