@@ -25,7 +25,7 @@ import hashlib
 import itertools
 import json
 import re
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from difflib import SequenceMatcher
 from pathlib import Path
@@ -35,6 +35,7 @@ import httpx
 from pydantic import Field, SecretStr
 from pydantic_settings import BaseSettings
 
+from kg_schema.errors import BadInput
 from kg_schema.paths import CACHE_DIR
 from kg_schema.settings import _config
 
@@ -195,10 +196,12 @@ class LLMExtractConfig(BaseSettings):
 
     model_config = _config()
 
-    extract_llm_base_url: str = Field("http://127.0.0.1:8080/v1", description="OpenAI-compatible base URL")
-    extract_llm_model: str = Field("smollm2-135m-instruct", description="chat model name")
-    extract_llm_api_key: SecretStr | None = Field(None, description="bearer token, if the endpoint needs one")
-    extract_llm_timeout: float = Field(60.0, gt=0, description="seconds per request")
+    extract_llm_base_url: str = Field(default="http://127.0.0.1:8080/v1",
+                                      description="OpenAI-compatible base URL")
+    extract_llm_model: str = Field(default="smollm2-135m-instruct", description="chat model name")
+    extract_llm_api_key: SecretStr | None = Field(default=None,
+                                                  description="bearer token, if the endpoint needs one")
+    extract_llm_timeout: float = Field(default=60.0, gt=0, description="seconds per request")
 
 
 @dataclass
@@ -299,9 +302,9 @@ class LLMExtractor:
 
 
 def make_extractor(name: str = "rule") -> Extractor:
-    extractors: dict[str, type] = {"rule": RuleExtractor, "punct": PunctuationExtractor, "llm": LLMExtractor}
+    """An extractor by name: `rule` (default), `punct` (baseline) or `llm` (LLMExtractConfig settings)."""
+    extractors: dict[str, Callable[[], Extractor]] = {
+        "rule": RuleExtractor, "punct": PunctuationExtractor, "llm": LLMExtractor}
     if name not in extractors:
-        from kg_schema.errors import BadInput
-
         raise BadInput(f"unknown extractor {name!r}; choose one of {sorted(extractors)}")
-    return extractors[name]()  # type: ignore[no-any-return]
+    return extractors[name]()

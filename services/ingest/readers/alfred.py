@@ -31,7 +31,14 @@ from typing import Any
 
 from kg_schema.errors import BadInput
 from kg_schema.graph import Dataset
-from services.ingest.readers.common import alfred_split, display_path, limited, locate, non_empty_str
+from services.ingest.readers.common import (
+    Malformed,
+    alfred_split,
+    display_path,
+    limited,
+    locate,
+    non_empty_str,
+)
 from services.ingest.records import ReadReport, Subtask, TaskRecord
 
 TRAJ_FILE = "traj_data.json"
@@ -46,10 +53,6 @@ _TEMPLATES = {
     "SliceObject": "slice the {0}",
     "ToggleObject": "turn on the {0}",
 }
-
-
-class _Malformed(ValueError):
-    """A record lacks a key or has the wrong type; the message is the reason reported."""
 
 
 @dataclass(frozen=True)
@@ -69,26 +72,26 @@ def subgoals(traj: Any) -> list[Subgoal]:
     """The non-NoOp subgoals of a trajectory, with their primitive-action counts."""
     plan = traj.get("plan") if isinstance(traj, dict) else None
     if not isinstance(plan, dict):
-        raise _Malformed("no plan")
+        raise Malformed("no plan")
     high, low = plan.get("high_pddl"), plan.get("low_actions")
     if not isinstance(high, list) or not isinstance(low, list):
-        raise _Malformed("plan lacks high_pddl or low_actions lists")
+        raise Malformed("plan lacks high_pddl or low_actions lists")
     try:
         per_subgoal = Counter(a["high_idx"] for a in low)
     except (KeyError, TypeError) as exc:
-        raise _Malformed("a low action has no high_idx") from exc
+        raise Malformed("a low action has no high_idx") from exc
     out = []
     for h in high:
         try:
             action, args, idx = h["discrete_action"]["action"], h["discrete_action"]["args"], h["high_idx"]
         except (KeyError, TypeError) as exc:
-            raise _Malformed("a high_pddl entry lacks discrete_action.action/args or high_idx") from exc
+            raise Malformed("a high_pddl entry lacks discrete_action.action/args or high_idx") from exc
         if not (isinstance(action, str) and isinstance(args, list) and all(isinstance(a, str) for a in args)):
-            raise _Malformed("a high_pddl discrete_action has the wrong types")
+            raise Malformed("a high_pddl discrete_action has the wrong types")
         if action != "NoOp":
             out.append(Subgoal(action, tuple(a.lower() for a in args), per_subgoal[idx]))
     if not out:
-        raise _Malformed("no subgoals besides NoOp")
+        raise Malformed("no subgoals besides NoOp")
     return out
 
 
@@ -120,9 +123,9 @@ def _annotations(traj: Any) -> list[Any]:
     try:
         anns = traj["turk_annotations"]["anns"]
     except (KeyError, TypeError) as exc:
-        raise _Malformed("no turk_annotations.anns") from exc
+        raise Malformed("no turk_annotations.anns") from exc
     if not isinstance(anns, list):
-        raise _Malformed("turk_annotations.anns is not a list")
+        raise Malformed("turk_annotations.anns is not a list")
     return anns
 
 
@@ -130,7 +133,7 @@ def _trajectory_tasks(traj: Any, traj_id: str, file: str, split: str,
                       report: ReadReport) -> Iterator[TaskRecord]:
     try:
         goals, anns = subgoals(traj), _annotations(traj)
-    except _Malformed as exc:
+    except Malformed as exc:
         report.records += 1
         report.skip(file, traj_id, str(exc))
         return
@@ -140,7 +143,7 @@ def _trajectory_tasks(traj: Any, traj_id: str, file: str, split: str,
         source_id = f"{traj_id}/ann{j}"
         descs = ann.get("high_descs") if isinstance(ann, dict) else None
         task_desc = ann.get("task_desc") if isinstance(ann, dict) else None
-        if not non_empty_str(task_desc):
+        if not isinstance(task_desc, str) or not task_desc.strip():
             report.skip(file, source_id, "task_desc missing or empty")
             continue
         if not isinstance(descs, list) or not descs or not all(non_empty_str(d) for d in descs):

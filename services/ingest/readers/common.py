@@ -67,6 +67,17 @@ def limited(records: Iterator[TaskRecord], limit: int | None) -> Iterator[TaskRe
     return records if limit is None else itertools.islice(records, limit)
 
 
+class Malformed(ValueError):
+    """A source record lacks a key or has the wrong type; the message is the reason reported."""
+
+
+def record_label(item: Any, id_key: str, position: int) -> str:
+    """How a skipped record is named: its id when it has one, else its position (`#3`)."""
+    if isinstance(item, dict) and isinstance(item.get(id_key), (int, str)):
+        return str(item[id_key])
+    return f"#{position}"
+
+
 def non_empty_str(value: object) -> bool:
     return isinstance(value, str) and bool(value.strip())
 

@@ -23,8 +23,16 @@ from typing import Any
 
 from kg_schema.graph import Dataset
 from services.ingest.extract import word_spans, words
-from services.ingest.readers.common import display_path, limited, locate, non_empty_str, vln_split
-from services.ingest.readers.r2r import distribute_edges, goal_task, load_items, path_fields
+from services.ingest.readers.common import (
+    Malformed,
+    display_path,
+    limited,
+    locate,
+    non_empty_str,
+    record_label,
+    vln_split,
+)
+from services.ingest.readers.r2r import distribute_edges, goal_task, list_field, load_items, path_fields
 from services.ingest.records import ReadReport, Subtask, TaskRecord
 
 
@@ -66,27 +74,30 @@ def human_boundaries(instruction: str, sub_tokens: tuple[tuple[str, ...], ...]) 
     return sorted({c for c in cuts if 0 < c < len(raw)})
 
 
+def _sub_token_lists(item: dict[str, Any]) -> list[list[list[str]]]:
+    """`new_instructions` parsed: per instruction, per sub-instruction, its tokens."""
+    try:
+        parsed = ast.literal_eval(item["new_instructions"])
+    except (KeyError, ValueError, SyntaxError, TypeError, MemoryError, RecursionError):
+        parsed = None
+    if not (isinstance(parsed, list) and all(
+            isinstance(sub, list) and all(isinstance(tok, list) and all(isinstance(t, str) for t in tok)
+                                          for tok in sub) for sub in parsed)):
+        raise Malformed("new_instructions is not a literal list of sub-instruction token lists")
+    return parsed
+
+
 def _parse_item(item: Any, report: ReadReport, file: str, n: int) -> Iterator[HumanSplit]:
-    fields = path_fields(item, "path_id")
-    reason = fields if isinstance(fields, str) else None
-    if reason is None and not isinstance(item.get("instructions"), list):
-        reason = "instructions missing or not a list"
-    if reason is None:
-        try:
-            parsed = ast.literal_eval(item["new_instructions"])
-        except (KeyError, ValueError, SyntaxError, TypeError, MemoryError, RecursionError):
-            parsed = None
-        if not (isinstance(parsed, list) and all(
-                isinstance(sub, list) and all(isinstance(tok, list) and all(isinstance(t, str) for t in tok)
-                                              for tok in sub) for sub in parsed)):
-            reason = "new_instructions is not a literal list of sub-instruction token lists"
-    if reason is not None:
+    try:
+        path_id, path, scan = path_fields(item, "path_id")
+        instructions = list_field(item, "instructions")
+        parsed = _sub_token_lists(item)
+    except Malformed as exc:
         report.records += 1
-        report.skip(file, str(item.get("path_id", f"#{n}")) if isinstance(item, dict) else f"#{n}", reason)
+        report.skip(file, record_label(item, "path_id", n), str(exc))
         return
-    path_id, path, scan = fields  # type: ignore[misc]
     views = item.get("chunk_view")
-    for i, instruction in enumerate(item["instructions"]):
+    for i, instruction in enumerate(instructions):
         report.records += 1
         if not non_empty_str(instruction):
             report.skip(file, f"{path_id}_{i}", "instruction is not a non-empty string")

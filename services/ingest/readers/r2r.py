@@ -27,11 +27,13 @@ from kg_schema.errors import BadInput
 from kg_schema.graph import Dataset
 from services.ingest.extract import Extractor, RuleExtractor
 from services.ingest.readers.common import (
+    Malformed,
     display_path,
     limited,
     load_json,
     locate,
     non_empty_str,
+    record_label,
     str_list,
     vln_split,
 )
@@ -91,18 +93,25 @@ def route_subtasks(paragraph: str, path: list[str], extractor: Extractor) -> tup
     return tuple(Subtask(text=t, n_actions=n) for t, n in zip(texts, edges, strict=True))
 
 
-def path_fields(item: Any, id_key: str) -> tuple[str, list[str], str] | str:
-    """(id, path, scan) of a path record, or the reason it is malformed."""
+def path_fields(item: Any, id_key: str) -> tuple[str, list[str], str]:
+    """(id, path, scan) of a path record; Malformed says what is wrong."""
     if not isinstance(item, dict):
-        return "not a JSON object"
+        raise Malformed("not a JSON object")
     record_id = item.get(id_key)
     if not isinstance(record_id, (int, str)) or isinstance(record_id, bool) or str(record_id) == "":
-        return f"no {id_key}"
+        raise Malformed(f"no {id_key}")
     if not str_list(item.get("path")):
-        return "path missing or not a non-empty list of viewpoint ids"
+        raise Malformed("path missing or not a non-empty list of viewpoint ids")
     if not non_empty_str(item.get("scan")):
-        return "scan missing or empty"
+        raise Malformed("scan missing or empty")
     return str(record_id), item["path"], item["scan"]
+
+
+def list_field(item: dict[str, Any], key: str) -> list[Any]:
+    value = item.get(key)
+    if not isinstance(value, list):
+        raise Malformed(f"{key} missing or not a list")
+    return value
 
 
 def load_items(file: Path) -> list[Any]:
@@ -115,15 +124,14 @@ def load_items(file: Path) -> list[Any]:
 def _records(items: list[Any], file: str, split: str, extractor: Extractor,
              report: ReadReport) -> Iterator[TaskRecord]:
     for n, item in enumerate(items):
-        fields = path_fields(item, "path_id")
-        if isinstance(fields, str) or not isinstance(item.get("instructions"), list):
+        try:
+            path_id, path, scan = path_fields(item, "path_id")
+            paragraphs = list_field(item, "instructions")
+        except Malformed as exc:
             report.records += 1
-            ident = str(item.get("path_id", f"#{n}")) if isinstance(item, dict) else f"#{n}"
-            reason = fields if isinstance(fields, str) else "instructions missing or not a list"
-            report.skip(file, ident, reason)
+            report.skip(file, record_label(item, "path_id", n), str(exc))
             continue
-        path_id, path, scan = fields
-        for i, paragraph in enumerate(item["instructions"]):
+        for i, paragraph in enumerate(paragraphs):
             report.records += 1
             source_id = f"{path_id}_{i}"
             if not non_empty_str(paragraph):

@@ -21,28 +21,31 @@ from typing import Any
 
 from kg_schema.graph import Dataset
 from services.ingest.extract import Extractor, RuleExtractor
-from services.ingest.readers.common import display_path, limited, locate, non_empty_str, vln_split
-from services.ingest.readers.r2r import load_items, path_fields, route_subtasks
+from services.ingest.readers.common import (
+    Malformed,
+    display_path,
+    limited,
+    locate,
+    non_empty_str,
+    record_label,
+    vln_split,
+)
+from services.ingest.readers.r2r import list_field, load_items, path_fields, route_subtasks
 from services.ingest.records import ReadReport, TaskRecord
 
 
 def _records(items: list[Any], file: str, split: str, extractor: Extractor,
              report: ReadReport) -> Iterator[TaskRecord]:
     for n, item in enumerate(items):
-        fields = path_fields(item, "id")
-        goals = item.get("instructions") if isinstance(item, dict) else None
-        routes = item.get("instructions_l") if isinstance(item, dict) else None
-        reason = fields if isinstance(fields, str) else None
-        if reason is None and (not isinstance(goals, list) or not isinstance(routes, list) or not routes):
-            reason = "instructions or instructions_l missing or not a list"
-        if reason is None and not all(non_empty_str(r) for r in routes):  # type: ignore[union-attr]
-            reason = "instructions_l holds an empty or non-string paragraph"
-        if reason is not None:
+        try:
+            record_id, path, scan = path_fields(item, "id")
+            goals, routes = list_field(item, "instructions"), list_field(item, "instructions_l")
+            if not routes or not all(non_empty_str(r) for r in routes):
+                raise Malformed("instructions_l is empty or holds an empty or non-string paragraph")
+        except Malformed as exc:
             report.records += 1
-            report.skip(file, str(item.get("id", f"#{n}")) if isinstance(item, dict) else f"#{n}", reason)
+            report.skip(file, record_label(item, "id", n), str(exc))
             continue
-        record_id, path, scan = fields  # type: ignore[misc]
-        assert isinstance(goals, list) and isinstance(routes, list)
         for _ in range(len(goals), len(routes)):
             report.count("reverie_route_unused")
         for i, goal in enumerate(goals):

@@ -293,9 +293,10 @@ def test_reverie_malformed_records(tmp_path: Path):
     _write_items(tmp_path / "REVERIE_train.json", items)
     records, report = drain(read_reverie(tmp_path, "train"))
     assert [r.source_id for r in records] == ["x2_1"]
-    assert report.skipped == ["REVERIE_train.json: x1: instructions or instructions_l missing or not a list",
-                              "REVERIE_train.json: x2_0: instruction is not a non-empty string",
-                              "REVERIE_train.json: #2: no id"]
+    f = "REVERIE_train.json"
+    assert report.skipped == [f"{f}: x1: instructions_l is empty or holds an empty or non-string paragraph",
+                              f"{f}: x2_0: instruction is not a non-empty string",
+                              f"{f}: #2: no id"]
 
 
 # ---- FGR2R ----------------------------------------------------------------------------------------
