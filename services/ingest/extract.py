@@ -7,7 +7,8 @@ Two extractors share one interface, `split(paragraph) -> list[str]`:
   2. a comma followed (after an optional "and"/"then") by a motion verb ("..., turn left");
   3. "and" / "and then" directly followed by a motion verb ("... and stop near the sink"),
   except where the clause before the cue cannot stand alone (rules 2 and 3 only):
-  a. a bare turn with no landmark ("turn left and walk to the door" is one step),
+  a. a bare turn with no landmark opening a sentence or following a comma ("turn left and walk to the
+     door" is one step; after "and"/"then", "... and turn left | and walk ..." does cut),
   b. an opening clause of at most two words ("go inside and wait by the bed"),
   c. a subordinate opener that only sets the context of the next action
      ("once in, turn right", "at the top of the stairs, go left", "with the sofa on your left, ...").
@@ -120,13 +121,15 @@ def _cues(tokens: list[_Token]) -> list[tuple[int, str]]:
     for i, tok in enumerate(tokens):
         if tok.text in _SENTENCE_END:
             cues.append((i + 1, "sentence"))
-        elif tok.text == ",":
-            if _next_word_after_conj(tokens, i + 1) in MOTION_VERBS:
-                cues.append((i + 1, "comma_verb"))
-        elif tok.low in _CONJ and i > 0 and tokens[i - 1].text != "," and tokens[i - 1].low != "and":
-            verb = _next_word_after_conj(tokens, i + 1) in MOTION_VERBS
-            if verb:
-                cues.append((i, "and_verb" if tok.low == "and" else "then_verb"))
+            continue
+        joint = tok.text == "," or tok.low in _CONJ
+        if not joint or _next_word_after_conj(tokens, i + 1) not in MOTION_VERBS:
+            continue  # only a comma or a conjunction before a motion verb can open a step
+        if tok.text == ",":
+            cues.append((i + 1, "comma_verb"))
+        # "and"/"then" right after a comma or another "and" belong to that earlier cue.
+        elif i > 0 and tokens[i - 1].text != "," and tokens[i - 1].low != "and":
+            cues.append((i, "and_verb" if tok.low == "and" else "then_verb"))
     return cues
 
 
