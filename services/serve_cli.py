@@ -8,6 +8,7 @@ import importlib
 # Add a service here (e.g. "services.planner.cli") and it appears under `eventkg serve`.
 _SERVICES = [
     "services.kg_api.cli",
+    "services.planner.cli",
 ]
 
 

@@ -1,0 +1,1 @@
+"""The planner service: next-subtask planning and re-planning over the knowledge service (paper eq. 4)."""

@@ -1,0 +1,185 @@
+"""Grounding a coarse ALFRED goal in the task's structure: its type and the objects it names.
+
+`ground(text)` reads the goal like ALFRED's `pddl_params`: the task type (one of the seven), the
+object to move (`obj`), the final receptacle (`recep`), a movable receptacle carried with it
+(`mrecep`), the lamp to switch on (`toggle`) and whether the object is sliced. Words come from the
+vocabulary (train subgoal args + synonyms); a word naming several classes ("table", "lamp", "cup") is
+resolved by `GroundingPriors` (how often that word meant each class in train goals, optionally in the
+same scene) when given, else by the vocabulary's default.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+
+from services.planner.alfred.vocabulary import (
+    LAMPS,
+    MOVABLE_RECEPTACLES,
+    RECEPTACLES,
+    Mention,
+    Vocabulary,
+    normalise,
+)
+
+PICK_PLACE = "pick_and_place_simple"
+PICK_TWO = "pick_two_obj_and_place"
+MOVABLE = "pick_and_place_with_movable_recep"
+LOOK_AT = "look_at_obj_in_light"
+HEAT = "pick_heat_then_place_in_recep"
+COOL = "pick_cool_then_place_in_recep"
+CLEAN = "pick_clean_then_place_in_recep"
+TASK_TYPES = (PICK_PLACE, PICK_TWO, MOVABLE, LOOK_AT, HEAT, COOL, CLEAN)
+
+# The appliance each transformation uses: named in the goal, it is a tool, not the final receptacle.
+APPLIANCE = {HEAT: "microwave", COOL: "fridge", CLEAN: "sinkbasin"}
+
+_WORDS = {
+    HEAT: r"heat|heats|heated|heating|warm|warmed|warming|warms|hot|cook|cooked|cooking|microwaved|"
+          r"microwave (?:the|a|an)\b|nuke|nuked|bake|baked|toast|toasted",
+    COOL: r"cool|cooled|cooling|cools|chill|chilled|chilling|chills|cold|refrigerate|refrigerated|"
+          r"freeze|frozen|froze|frosty|icy|iced",
+    CLEAN: r"clean|cleaned|cleaning|cleans|rinse|rinsed|rinsing|rinses|wash|washed|washing|washes|"
+           r"wet|scrub|scrubbed|soak|soaked",
+    LOOK_AT: r"look|looks|looking|examine|examines|examining|inspect|inspecting|inspects|study|"
+             r"studying|view|viewing|read|reading|check|observe|observing|see|light|lit|turn on|"
+             r"switch on|turned on|turning on",
+    "sliced": r"slice|sliced|slices|slicing|cut|cuts|piece|pieces|chunk|chunks|wedge|wedges|chopped|"
+              r"chop|half|halves|part",
+    "two": r"two|2|both|pair|couple|second|another|twice",
+}
+_PATTERNS = {k: re.compile(rf"\b(?:{v})\b") for k, v in _WORDS.items()}
+_TRANSFORM_BY_APPLIANCE = {"microwave": HEAT, "fridge": COOL, "sinkbasin": CLEAN}
+# "in/on the X" after the object: the receptacle slot is what follows a placement preposition.
+_PLACEMENT = frozenset({"in", "on", "into", "onto", "inside", "to", "at", "under", "underneath", "within",
+                        "upon", "atop", "beside", "next", "by", "near", "top", "towards", "toward"})
+_FILLED = re.compile(r"\b(?:fill|filled|full of water|with water|water in it)\b")
+_SOURCE = frozenset({"from", "off", "out"})  # "the pillow from the sofa": where it was, not where it goes
+
+
+@dataclass(frozen=True)
+class TaskFrame:
+    """What the goal asks for, in ALFRED's terms (lower-cased subgoal arg names)."""
+
+    task_type: str
+    obj: str | None = None
+    recep: str | None = None
+    mrecep: str | None = None
+    toggle: str | None = None
+    sliced: bool = False
+
+    def slots(self) -> dict[str, str]:
+        """Role name -> object, for the roles the frame fills (used to abstract plans into roles)."""
+        roles = {"O": self.obj, "R": self.recep, "M": self.mrecep, "T": self.toggle}
+        return {k: v for k, v in roles.items() if v}
+
+
+class GroundingPriors:
+    """How often an ambiguous word meant each class in train goals: (surface[, scene]) -> class -> count."""
+
+    def __init__(self, counts: Mapping[str, Mapping[str, int]],
+                 scene_counts: Mapping[str, Mapping[str, int]] | None = None) -> None:
+        self.counts = counts
+        self.scene_counts = scene_counts if scene_counts is not None else {}
+
+    def choose(self, mention: Mention, scene: str | None = None, role: str = "") -> str:
+        if len(mention.candidates) <= 1:
+            return mention.name
+        for table, key in ((self.scene_counts, f"{role}|{mention.surface}|{scene}"),
+                           (self.scene_counts, f"|{mention.surface}|{scene}"),
+                           (self.counts, f"{role}|{mention.surface}"), (self.counts, f"|{mention.surface}")):
+            if scene is None and table is self.scene_counts:
+                continue
+            counts = table.get(key)
+            if counts:
+                best = max(mention.candidates, key=lambda c: (counts.get(c, 0), -mention.candidates.index(c)))
+                if counts.get(best, 0) > 0:
+                    return best
+        return mention.name
+
+
+def _has(kind: str, text: str) -> bool:
+    return _PATTERNS[kind].search(text) is not None
+
+
+def task_type_of(text: str, mentions: list[Mention]) -> tuple[str, bool]:
+    """(task type, sliced) from the goal's words and the classes it names."""
+    norm = normalise(text)
+    words = norm.split()
+    names = [m.name for m in mentions]
+    sliced = _has("sliced", norm)
+    lamp = any(set(m.candidates) & LAMPS for m in mentions)
+    if _has(HEAT, norm):
+        return HEAT, sliced
+    if _has(COOL, norm):
+        return COOL, sliced
+    if _has(CLEAN, norm) or _FILLED.search(norm):
+        return CLEAN, sliced
+    # "put the egg in the fridge, then in the microwave": an appliance that is not where the object
+    # ends up (another receptacle follows it) is where it was transformed.
+    for i, m in enumerate(mentions):
+        kind = _TRANSFORM_BY_APPLIANCE.get(m.name)
+        later = [n for n in mentions[i + 1:] if n.name in RECEPTACLES and n.name != m.name]
+        if kind and later and not (m.start > 0 and words[m.start - 1] in _SOURCE):
+            return kind, sliced
+    if lamp and (_has(LOOK_AT, norm) or not any(n in RECEPTACLES for n in names)):
+        return LOOK_AT, sliced
+    carried = [m for m in mentions if m.name not in RECEPTACLES]
+    repeated = len(carried) > len({m.name for m in carried})
+    if _has("two", norm) or any(m.plural for m in carried[:1]) or repeated:
+        return PICK_TWO, sliced
+    containers = [m for m in carried if m.name in MOVABLE_RECEPTACLES]
+    if containers and len({m.name for m in carried}) >= 2:
+        return MOVABLE, sliced
+    return PICK_PLACE, sliced
+
+
+def _receptacle_after(mentions: list[Mention], words: list[str], exclude: set[str]) -> Mention | None:
+    """The last receptacle mention; preferring one right after a placement preposition."""
+    receptacles = [m for m in mentions if any(c in RECEPTACLES or c in MOVABLE_RECEPTACLES
+                                              for c in m.candidates) and m.name not in exclude]
+    def after(m: Mention, kinds: frozenset[str]) -> bool:
+        return any(m.start > j and words[m.start - 1 - j] in kinds for j in range(2))
+
+    sources = [m for m in receptacles if after(m, _SOURCE)]
+    placed = [m for m in receptacles if after(m, _PLACEMENT) and m not in sources]
+    pool = placed or [m for m in receptacles if m not in sources] or receptacles
+    return pool[0] if placed else (pool[-1] if pool else None)
+
+
+def ground(text: str, vocabulary: Vocabulary, priors: GroundingPriors | None = None,
+           scene: str | None = None) -> TaskFrame:
+    mentions = vocabulary.mentions(text)
+    words = normalise(text).split()
+    task_type, sliced = task_type_of(text, mentions)
+
+    def pick(m: Mention | None, role: str) -> str | None:
+        if m is None:
+            return None
+        return priors.choose(m, scene, role) if priors is not None else m.name
+
+    if task_type == LOOK_AT:
+        lamp = next((m for m in mentions if set(m.candidates) & LAMPS), None)
+        obj = next((m for m in mentions if not set(m.candidates) & LAMPS and m.name not in RECEPTACLES), None)
+        obj = obj or next((m for m in mentions if not set(m.candidates) & LAMPS), None)
+        toggle = pick(lamp, "T") if lamp is not None else None
+        if toggle not in LAMPS:
+            toggle = "desklamp"
+        return TaskFrame(task_type, obj=pick(obj, "O"), toggle=toggle, sliced=sliced)
+
+    carried = [m for m in mentions if m.name not in RECEPTACLES]
+    obj_m = carried[0] if carried else (mentions[0] if mentions else None)
+    frame = TaskFrame(task_type, obj=pick(obj_m, "O"), sliced=sliced)
+    rest = [m for m in mentions if m is not obj_m]
+    if task_type == MOVABLE:
+        # "put a box with keys in it on the couch": the container is the movable receptacle and the
+        # other carried thing the object, whichever is named first.
+        mrecep_m = next((m for m in carried if m.name in MOVABLE_RECEPTACLES), None)
+        obj_m = next((m for m in carried if m is not mrecep_m and m.name != getattr(mrecep_m, "name", None)),
+                     obj_m)
+        rest = [m for m in mentions if m is not obj_m and m is not mrecep_m]
+        frame = replace(frame, obj=pick(obj_m, "O"), mrecep=pick(mrecep_m, "M"))
+    exclude = {APPLIANCE[task_type]} if task_type in APPLIANCE else set()
+    recep_m = _receptacle_after(rest, words, exclude) or _receptacle_after(rest, words, set())
+    return replace(frame, recep=pick(recep_m, "R"))

@@ -1,0 +1,210 @@
+"""What the train plans teach about planning an ALFRED goal, as counts.
+
+Built from train (goal, subgoal sequence) pairs, the sequences the graph holds:
+- the vocabulary (every subgoal arg) and, for words naming several classes, which class they meant;
+- the concept chain: role tokens (see `roles`) and what followed each prefix of them, per task type,
+  with back-off to the last two tokens and the last one (the graph's concept transitions);
+- the location prior: where the agent went before a subgoal, P(GotoLocation target | the next
+  subgoal, the task's type and objects[, the scene]);
+- role fillers the goal rarely names: which knife slices, which receptacle an object usually ends in.
+Scene-conditioned tables are filled only when examples carry a scene; they are used only when a
+scene is passed in, so every number can be reported with and without them.
+"""
+
+from __future__ import annotations
+
+from collections import Counter, defaultdict
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, replace
+
+from services.planner.alfred.grounding import GroundingPriors, TaskFrame, ground
+from services.planner.alfred.roles import (
+    ANYWHERE,
+    END,
+    GOTO,
+    Roles,
+    Subgoal,
+    abstract,
+    abstract_plan,
+    instantiate,
+    roles_of_plan,
+)
+from services.planner.alfred.vocabulary import KNIVES, Vocabulary
+
+MAX_LOOKAHEAD = 4
+
+
+@dataclass(frozen=True)
+class PlanExample:
+    """One train goal and its expert subgoals (NoOp excluded)."""
+
+    text: str
+    task_type: str | None
+    plan: tuple[Subgoal, ...]
+    scene: str | None = None
+
+
+@dataclass(frozen=True)
+class Proposal:
+    """A ranked next step: a subgoal, or the end of the plan (`subgoal is None`)."""
+
+    subgoal: Subgoal | None
+    probability: float
+    token: str  # the role token it came from (END for the end)
+
+
+def _dist(counter: Counter | None) -> list[tuple[str, float]]:
+    if not counter:
+        return []
+    total = sum(counter.values())
+    # Highest count first, name breaking ties: the same counts always give the same plan.
+    return [(k, v / total) for k, v in sorted(counter.items(), key=lambda kv: (-kv[1], kv[0]))]
+
+
+class AlfredPlanModel:
+    def __init__(self) -> None:
+        self.vocabulary = Vocabulary.default()
+        self.chain: dict[tuple, Counter] = defaultdict(Counter)
+        self.location: dict[tuple, Counter] = defaultdict(Counter)
+        self.fillers: dict[tuple, Counter] = defaultdict(Counter)
+        self.grounding = GroundingPriors(defaultdict(Counter), defaultdict(Counter))
+        self.examples = 0
+
+    # --- building ---
+
+    @classmethod
+    def build(cls, examples: Iterable[PlanExample]) -> AlfredPlanModel:
+        model = cls()
+        rows = list(examples)
+        model.vocabulary = Vocabulary.from_names({a for ex in rows for _, args in ex.plan for a in args})
+        for ex in rows:
+            model._add(ex)
+        model.examples = len(rows)
+        return model
+
+    def _add(self, ex: PlanExample) -> None:
+        task_type = ex.task_type or ""
+        roles = roles_of_plan(task_type, ex.plan)
+        tokens = abstract_plan(ex.plan, roles)
+        sliced = "SliceObject O" in tokens
+        for i, nxt in enumerate((*tokens, END)):
+            prefix = tokens[:i]
+            self.chain[("prefix", task_type, sliced, prefix)][nxt] += 1
+            self.chain[("last2", task_type, prefix[-2:])][nxt] += 1
+            self.chain[("last1", task_type, prefix[-1:])][nxt] += 1
+            self.chain[("any", prefix[-1:])][nxt] += 1
+        for i, (action, args) in enumerate(ex.plan):
+            if action != GOTO or not args:
+                continue
+            following = next((s for s in ex.plan[i + 1:] if s[0] != GOTO), None)
+            for key in self._location_keys(following, task_type, roles, ex.scene):
+                self.location[key][args[0]] += 1
+        if roles.knife:
+            self.fillers[("knife", ex.scene)][roles.knife] += 1
+            self.fillers[("knife", None)][roles.knife] += 1
+        if roles.recep:
+            self.fillers[("recep", task_type, roles.obj)][roles.recep] += 1
+            self.fillers[("recep", task_type, None)][roles.recep] += 1
+        if roles.toggle:
+            self.fillers[("toggle", ex.scene)][roles.toggle] += 1
+        self._add_grounding(ex, roles)
+
+    def _add_grounding(self, ex: PlanExample, roles: Roles) -> None:
+        args = {a for _, sub_args in ex.plan for a in sub_args}
+        by_value = {v: r for r, v in roles.by_role().items()}
+        counts, scene_counts = self.grounding.counts, self.grounding.scene_counts
+        for m in self.vocabulary.mentions(ex.text):
+            meant = [c for c in m.candidates if c in args]
+            if len(m.candidates) < 2 or len(meant) != 1:
+                continue
+            role = by_value.get(meant[0], "")
+            for key in (f"{role}|{m.surface}", f"|{m.surface}"):
+                counts[key][meant[0]] += 1  # type: ignore[index]
+                if ex.scene:
+                    scene_counts[f"{key}|{ex.scene}"][meant[0]] += 1  # type: ignore[index]
+
+    @staticmethod
+    def _location_keys(following: Subgoal | None, task_type: str, roles: Roles,
+                       scene: str | None) -> list[tuple]:
+        nxt = following or ("<end>", ())
+        keys: list[tuple] = []
+        if scene:
+            keys += [("scene", nxt, task_type, scene), ("scene", nxt, scene)]
+        keys += [("params", nxt, task_type, roles.obj, roles.recep), ("type", nxt, task_type), ("next", nxt)]
+        return keys
+
+    # --- using ---
+
+    def ground(self, text: str, scene: str | None = None) -> TaskFrame:
+        return ground(text, self.vocabulary, self.grounding, scene)
+
+    def roles_for(self, frame: TaskFrame, history: Sequence[Subgoal] = (), scene: str | None = None) -> Roles:
+        """The frame's roles, completed from the history (what was actually done is evidence) and
+        from the fillers the goal leaves implicit (the knife, a usual receptacle)."""
+        roles = Roles(obj=frame.obj, recep=frame.recep, mrecep=frame.mrecep, toggle=frame.toggle)
+        seen = roles_of_plan(frame.task_type, history)
+        roles = replace(roles, obj=seen.obj or roles.obj, mrecep=seen.mrecep or roles.mrecep,
+                        toggle=seen.toggle or roles.toggle)
+        if frame.sliced:
+            knife = seen.knife or self._filler(("knife", scene), ("knife", None))
+            roles = replace(roles, knife=knife if knife in KNIVES else "butterknife")
+        if roles.recep is None:
+            roles = replace(roles, recep=self._filler(("recep", frame.task_type, roles.obj),
+                                                      ("recep", frame.task_type, None)))
+        return roles
+
+    def _filler(self, *keys: tuple) -> str | None:
+        for key in keys:
+            dist = _dist(self.fillers.get(key))
+            if dist:
+                return dist[0][0]
+        return None
+
+    def token_distribution(self, frame: TaskFrame, tokens: tuple[str, ...]) -> list[tuple[str, float]]:
+        """P(next role token | task type, what was done), backing off to shorter contexts."""
+        t = frame.task_type
+        for key in (("prefix", t, frame.sliced, tokens), ("last2", t, tokens[-2:]), ("last1", t, tokens[-1:]),
+                    ("any", tokens[-1:])):
+            dist = _dist(self.chain.get(key))
+            if dist:
+                return dist
+        return [(END, 1.0)]
+
+    def location_distribution(self, following: Subgoal | None, frame: TaskFrame, roles: Roles,
+                              scene: str | None) -> list[tuple[str, float]]:
+        for key in self._location_keys(following, frame.task_type, roles, scene):
+            dist = _dist(self.location.get(key))
+            if dist:
+                return dist
+        return []
+
+    def propose(self, frame: TaskFrame, history: Sequence[Subgoal], scene: str | None = None,
+                n: int = 5) -> list[Proposal]:
+        """The most likely next steps after `history`, best first (END = the task is done)."""
+        roles = self.roles_for(frame, history, scene)
+        tokens = tuple(abstract(s, roles) for s in history)
+        out: list[Proposal] = []
+        for token, p in self.token_distribution(frame, tokens):
+            if token == END:
+                out.append(Proposal(None, p, END))
+            elif token == f"{GOTO} {ANYWHERE}":
+                following = self._following(frame, (*tokens, token), roles)
+                for loc, q in self.location_distribution(following, frame, roles, scene)[:n]:
+                    out.append(Proposal((GOTO, (loc,)), p * q, token))
+            else:
+                subgoal = instantiate(token, roles)
+                if subgoal is not None:
+                    out.append(Proposal(subgoal, p, token))
+        out.sort(key=lambda pr: -pr.probability)
+        return out[:n]
+
+    def _following(self, frame: TaskFrame, tokens: tuple[str, ...], roles: Roles) -> Subgoal | None:
+        """The interaction the navigation is for: the likeliest non-navigation token that follows."""
+        for _ in range(MAX_LOOKAHEAD):
+            token = self.token_distribution(frame, tokens)[0][0]
+            if token == END:
+                return None
+            if not token.startswith(GOTO):
+                return instantiate(token, roles)
+            tokens = (*tokens, token)
+        return None

@@ -1,0 +1,67 @@
+"""One planning step: retrieve L for the last subtask (or the task, at the start), let the policy
+choose, and answer with timing. Used by the HTTP routes and, in-process, by the evaluation."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from kg_schema.errors import BadInput
+from services.planner.knowledge import Knowledge, RetrievalQuery
+from services.planner.policies.base import Decision, PlanContext, Policy, Step
+from services.planner.schemas import Candidate, PlanRequest, PlanResponse, ReplanRequest, Subtask
+from services.planner.settings import PolicyName
+
+
+def to_step(s: Subtask) -> Step:
+    return Step(s.text, s.action, tuple(s.args) if s.args is not None else None)
+
+
+def to_subtask(s: Step) -> Subtask:
+    return Subtask(text=s.text, action=s.action, args=list(s.args) if s.args is not None else None)
+
+
+def context_of(request: PlanRequest) -> PlanContext:
+    failed = to_step(request.failed_subtask) if isinstance(request, ReplanRequest) else None
+    reason = request.reason if isinstance(request, ReplanRequest) else None
+    return PlanContext(task=request.task, caption=request.caption,
+                       history=tuple(to_step(s) for s in request.history), dataset=request.dataset,
+                       mode=request.mode, scene=request.scene, failed=failed, reason=reason)
+
+
+def query_of(request: PlanRequest) -> RetrievalQuery:
+    last = request.query
+    return RetrievalQuery(text=last.text if last else request.task, start=last is None, k=request.k,
+                          mode=request.mode, dataset=request.dataset)
+
+
+@dataclass
+class PlannerCore:
+    knowledge: Knowledge
+    policies: dict[PolicyName, Policy]
+    default_policy: PolicyName = PolicyName.KG
+
+    def policy(self, name: PolicyName | None) -> Policy:
+        chosen = name or self.default_policy
+        policy = self.policies.get(chosen)
+        if policy is None:
+            raise BadInput(f"policy {chosen.value!r} is not configured here; available: "
+                           f"{', '.join(p.value for p in self.policies)}")
+        return policy
+
+    async def plan(self, request: PlanRequest) -> PlanResponse:
+        started = time.perf_counter()
+        policy = self.policy(request.policy)
+        candidates = await self.knowledge.candidates(query_of(request))
+        decision = await policy.decide(context_of(request), candidates)
+        return respond(request, policy, candidates, decision, started)
+
+
+def respond(request: PlanRequest, policy: Policy, candidates: Sequence[Candidate], decision: Decision,
+            started: float) -> PlanResponse:
+    return PlanResponse(
+        subtask=to_subtask(decision.step) if decision.step is not None else None, done=decision.done,
+        candidates=list(candidates), policy=PolicyName(policy.name), mode=request.mode,
+        fallback=decision.fallback, fallback_reason=decision.fallback_reason,
+        latency_ms=round((time.perf_counter() - started) * 1000, 3), grounding=decision.grounding)

@@ -1,0 +1,121 @@
+"""L: what the knowledge service says followed subtasks like the last one (paper eq. 5-6).
+
+The planner never touches Neo4j: it asks kg_api over HTTP. Candidates are aggregated per subgoal
+(ALFRED: per (action, args); elsewhere per text) with similarity-weighted NEXT counts,
+sum_j sim_j x count_j over the retrieved events j it followed, and normalised into a share.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from kg_schema.graph import Dataset
+from services.kg_api.client import AsyncKgApiClient
+from services.kg_api.schemas import EventRef, RetrieveResponse, StartResponse
+from services.planner.schemas import Candidate, PlanMode
+
+
+@dataclass(frozen=True)
+class RetrievalQuery:
+    """What to ask kg_api for one plan step: the last subtask (or, at the start, the task)."""
+
+    text: str
+    start: bool        # no subtask done yet: retrieve similar tasks and their first subtasks
+    k: int
+    mode: PlanMode
+    dataset: Dataset
+
+    def kg_mode(self) -> tuple[str, str | None]:
+        return ("separate", self.dataset.value) if self.mode is PlanMode.PLAN_S else ("fused", None)
+
+
+def _key(event: EventRef) -> tuple:
+    if event.action:
+        return (event.dataset, event.action, tuple(event.args or ()))
+    return (event.dataset, event.text.strip().lower())
+
+
+@dataclass
+class _Acc:
+    event: EventRef
+    weight: float = 0.0
+    count: int = 0
+    via: str = ""
+    similarity: float = -1.0
+
+
+def _add(acc: dict[tuple, _Acc], event: EventRef, weight: float, count: int, via: str, sim: float) -> None:
+    entry = acc.setdefault(_key(event), _Acc(event))
+    entry.weight += weight
+    entry.count += count
+    if sim > entry.similarity:
+        entry.via, entry.similarity = via, sim
+
+
+def _ranked(acc: dict[tuple, _Acc]) -> list[Candidate]:
+    total = sum(a.weight for a in acc.values()) or 1.0
+    rows = sorted(acc.values(), key=lambda a: (-a.weight, a.event.text))
+    return [Candidate(text=a.event.text, action=a.event.action, args=a.event.args,
+                      score=a.weight / total, count=a.count, via=a.via, similarity=a.similarity,
+                      dataset=a.event.dataset) for a in rows]
+
+
+def successor_candidates(response: RetrieveResponse) -> list[Candidate]:
+    acc: dict[tuple, _Acc] = {}
+    for hit in response.hits:
+        for succ in hit.successors:
+            _add(acc, succ.event, hit.score * succ.count, succ.count, hit.event.text, hit.score)
+    return _ranked(acc)
+
+
+def start_candidates(response: StartResponse) -> list[Candidate]:
+    acc: dict[tuple, _Acc] = {}
+    for hit in response.hits:
+        if hit.first is not None:
+            _add(acc, hit.first.event, hit.score, 1, hit.task.text, hit.score)
+    return _ranked(acc)
+
+
+class Knowledge:
+    """Retrieval through the async kg_api client; planD asks nothing."""
+
+    def __init__(self, client: AsyncKgApiClient, successors: int = 10) -> None:
+        self.client = client
+        self.successors = successors
+
+    async def candidates(self, query: RetrievalQuery) -> list[Candidate]:
+        if query.mode is PlanMode.PLAN_D:
+            return []
+        mode, dataset = query.kg_mode()
+        if query.start:
+            return start_candidates(await self.client.retrieve_start(query.text, k=query.k, mode=mode,
+                                                                     dataset=dataset))
+        response = await self.client.retrieve(query.text, k=query.k, mode=mode, dataset=dataset,
+                                              successors=self.successors)
+        return successor_candidates(response)
+
+    async def batch(self, queries: Sequence[RetrievalQuery]) -> list[list[Candidate]]:
+        """Many steps at once (evaluation): one /v1/retrieve/batch call for the subtask queries."""
+        out: list[list[Candidate] | None] = [None] * len(queries)
+        pending = []
+        for i, q in enumerate(queries):
+            if q.mode is PlanMode.PLAN_D:
+                out[i] = []
+            elif q.start:
+                out[i] = await self.candidates(q)
+            else:
+                pending.append(i)
+        for lo in range(0, len(pending), 256):  # the service's batch limit
+            chunk = pending[lo:lo + 256]
+            bodies = []
+            for i in chunk:
+                mode, dataset = queries[i].kg_mode()
+                body = {"text": queries[i].text, "k": queries[i].k, "mode": mode,
+                        "successors": self.successors}
+                if dataset:
+                    body["dataset"] = dataset
+                bodies.append(body)
+            for i, response in zip(chunk, await self.client.retrieve_batch(bodies), strict=True):
+                out[i] = successor_candidates(response)
+        return [c or [] for c in out]

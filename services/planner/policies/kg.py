@@ -1,0 +1,93 @@
+"""The kg policy: no LLM; the next subtask is chosen among what the graph says comes next.
+
+ALFRED: the goal is grounded (task type and objects), the plan model proposes the next subgoals by
+composing concept transitions and the location prior, and the retrieved successors (L) are mixed in by
+their similarity-weighted counts: score = (1 - w) P_model + w P_graph. The plan model's end token
+says when the task is done. Without a plan model (or for R2R/REVERIE) the choice is the retrieved
+successor with the highest similarity-weighted count that does not repeat the last subtask, and the
+task is done when nothing followed. planD (no graph) is the stated trivial baseline: a fixed recipe
+per grounded task type.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict
+
+from kg_schema.graph import Dataset
+from services.planner.alfred.grounding import ground
+from services.planner.alfred.plan_model import AlfredPlanModel
+from services.planner.alfred.recipe import next_from_recipe
+from services.planner.alfred.templates import describe
+from services.planner.alfred.vocabulary import Vocabulary
+from services.planner.policies.base import Decision, PlanContext, Step, Subgoal, candidate_step
+from services.planner.schemas import Candidate, PlanMode
+
+GRAPH_WEIGHT = 0.2
+
+
+class KgPolicy:
+    name = "kg"
+
+    def __init__(self, plan_model: AlfredPlanModel | None = None, max_steps: int = 30,
+                 graph_weight: float = GRAPH_WEIGHT) -> None:
+        self.plan_model = plan_model
+        self.max_steps = max_steps
+        self.graph_weight = graph_weight
+        self._default_vocabulary = Vocabulary.default()
+
+    async def decide(self, ctx: PlanContext, candidates: Sequence[Candidate]) -> Decision:
+        return self.choose(ctx, candidates)
+
+    def choose(self, ctx: PlanContext, candidates: Sequence[Candidate]) -> Decision:
+        """Synchronous core (no I/O): also the LLM policy's fallback."""
+        if len(ctx.history) >= self.max_steps:
+            return Decision(None)
+        if ctx.dataset is Dataset.ALFRED:
+            if ctx.mode is PlanMode.PLAN_D:
+                return self._recipe(ctx)
+            if self.plan_model is not None:
+                return self._alfred(ctx, self.plan_model, candidates)
+        return self._by_counts(ctx, candidates)
+
+    def _recipe(self, ctx: PlanContext) -> Decision:
+        frame = ground(ctx.task, self._default_vocabulary)
+        subgoal = next_from_recipe(frame, ctx.subgoals)
+        if subgoal is not None and ctx.failed is not None and _same(subgoal, ctx.failed):
+            subgoal = None  # the recipe has no second idea
+        step = Step(describe(*subgoal), subgoal[0], subgoal[1]) if subgoal else None
+        return Decision(step, grounding=asdict(frame))
+
+    def _alfred(self, ctx: PlanContext, model: AlfredPlanModel, candidates: Sequence[Candidate]) -> Decision:
+        frame = model.ground(ctx.task, ctx.scene)
+        graph = {(c.action, tuple(c.args or ())): c for c in candidates if c.action}
+        scores: dict[Subgoal | None, float] = {}
+        for proposal in model.propose(frame, ctx.subgoals, ctx.scene, n=8):
+            scores[proposal.subgoal] = (1 - self.graph_weight) * proposal.probability
+        for key, c in graph.items():
+            scores[key] = scores.get(key, 0.0) + self.graph_weight * c.score
+        if ctx.failed is not None:
+            scores = {k: v for k, v in scores.items() if k is None or not _same(k, ctx.failed)}
+        grounding = asdict(frame)
+        if not scores:
+            return Decision(None, grounding=grounding)
+        best = max(scores, key=lambda k: (scores[k], k is None, str(k)))
+        if best is None:
+            return Decision(None, grounding=grounding)
+        known = graph.get(best)
+        text = known.text if known is not None else describe(*best)
+        return Decision(Step(text, best[0], best[1]), grounding=grounding)
+
+    def _by_counts(self, ctx: PlanContext, candidates: Sequence[Candidate]) -> Decision:
+        last = ctx.history[-1] if ctx.history else None
+        for c in candidates:  # already ranked by similarity-weighted count
+            step = candidate_step(c)
+            repeats = last is not None and step.same_as(last)
+            if repeats or (ctx.failed is not None and step.same_as(ctx.failed)):
+                continue
+            return Decision(step)
+        return Decision(None)
+
+
+def _same(subgoal: Subgoal, step: Step) -> bool:
+    return step.subgoal is not None and Step("", subgoal[0], subgoal[1]).same_as(step)

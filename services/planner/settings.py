@@ -1,0 +1,49 @@
+"""Settings of the planner service (`EVENTKG_` environment variables, then `.env`)."""
+
+from __future__ import annotations
+
+from enum import StrEnum
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic import Field, SecretStr
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from kg_schema.paths import DEFAULT_DATA_DIR, LOCAL_ENV_FILE
+
+
+class PolicyName(StrEnum):
+    KG = "kg"
+    LLM = "llm"
+
+
+class PlannerSettings(BaseSettings):
+    model_config = SettingsConfigDict(
+        env_prefix="EVENTKG_", env_file=str(LOCAL_ENV_FILE), env_file_encoding="utf-8", extra="ignore"
+    )
+
+    kg_api_url: str = Field(default="http://127.0.0.1:8100", description="base URL of the knowledge service")
+    kg_api_key: SecretStr | None = Field(default=None, description="the knowledge service's API key, when it has one")
+    kg_api_timeout: float = Field(default=5.0, gt=0, description="seconds per knowledge-service request")
+    # Few retries: a planner request should fail fast with 503 rather than hang while kg_api is down.
+    kg_api_retries: int = Field(default=1, ge=0, le=10, description="retries of a failed knowledge-service call")
+    llm_base_url: str = Field(default="http://127.0.0.1:8200/v1",
+                              description="OpenAI-compatible API base (the part before /chat/completions)")
+    llm_model: str = Field(default="smollm2-135m-instruct", description="model name sent to the chat endpoint")
+    llm_api_key: SecretStr | None = Field(default=None, description="Bearer key of the chat endpoint (none locally)")
+    llm_timeout: float = Field(default=30.0, gt=0, description="seconds per chat request")
+    llm_retries: int = Field(default=2, ge=0, le=10, description="retries of a chat request on transport errors/5xx")
+    llm_max_tokens: int = Field(default=64, ge=8, le=4096, description="longest answer asked of the LLM")
+    default_policy: PolicyName = Field(default=PolicyName.KG, description="policy when a request names none")
+    planner_host: str = Field(default="127.0.0.1", description="interface `eventkg serve planner` binds")
+    planner_port: int = Field(default=8300, ge=1, le=65535, description="port `eventkg serve planner` binds")
+    alfred_data_dir: Path = Field(default=DEFAULT_DATA_DIR,
+                                  description="data root whose ALFRED train plans feed the kg policy's model")
+    plan_model_split: str = Field(default="train", description="split the ALFRED plan model is built from")
+    plan_model: bool = Field(default=True, description="build the ALFRED plan model at startup (kg policy)")
+    max_plan_steps: int = Field(default=30, ge=1, description="a plan this long is done, whatever the policy says")
+
+
+@lru_cache(maxsize=1)
+def get_settings() -> PlannerSettings:
+    return PlannerSettings()
