@@ -7,6 +7,7 @@ from settings at every start, `data/`, `logs/` (the server's console output in `
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import shutil
@@ -287,9 +288,7 @@ server.directories.import={self.home / "import"}
             os.kill(pid, signal.SIGKILL)
             while _pid_alive(pid):
                 time.sleep(0.1)
-        try:  # reap it when it is our child, so it does not linger as a zombie
+        with contextlib.suppress(ChildProcessError):  # reap our own child, so no zombie lingers
             os.waitpid(pid, os.WNOHANG)
-        except ChildProcessError:
-            pass
         self.pid_file.unlink(missing_ok=True)
         return True

@@ -60,14 +60,15 @@ def test_changed_applied_file_is_refused(empty_db, tmp_path):
     first.write_text(first.read_text() + "\nCREATE INDEX extra IF NOT EXISTS FOR (e:Event) ON (e.norm);\n")
     with pytest.raises(MigrationError, match="changed after it was applied"):
         _migrator(empty_db, folder).migrate(timeout=120)
-    assert [s.state for s in _migrator(empty_db, folder).status()][0] == "changed"
+    assert _migrator(empty_db, folder).status()[0].state == "changed"
 
 
 def test_pending_file_is_applied_later(empty_db, tmp_path):
     folder = tmp_path / "migrations"
     shutil.copytree(MIGRATIONS_DIR, folder)
     _migrator(empty_db, folder).migrate(timeout=120)
-    (folder / "V900__extra_index.cypher").write_text("CREATE INDEX extra_norm IF NOT EXISTS FOR (e:Event) ON (e.norm);\n")
+    extra = "CREATE INDEX extra_norm IF NOT EXISTS FOR (e:Event) ON (e.norm);\n"
+    (folder / "V900__extra_index.cypher").write_text(extra)
     assert [s.state for s in _migrator(empty_db, folder).status()][-1] == "pending"
     assert [f.version for f in _migrator(empty_db, folder).migrate(timeout=120)] == [900]
     names = {r["name"] for r in empty_db.execute_query("SHOW INDEXES YIELD name")[0]}

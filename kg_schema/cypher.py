@@ -1,0 +1,119 @@
+"""The Cypher that writes and summarises the graph, as named parameterised constants.
+
+Per-dataset statements differ only in the dataset label; they are generated from the `Dataset` enum
+(never from input), one constant per dataset.
+"""
+
+from __future__ import annotations
+
+from kg_schema.graph import Dataset, event_label, task_label
+
+
+def _per_dataset(template: str) -> dict[Dataset, str]:
+    return {d: template.replace("{EVENT}", event_label(d)).replace("{TASK}", task_label(d)) for d in Dataset}
+
+
+# --- ingest ---
+
+EXISTING_EVENTS = (
+    "MATCH (e:Event {dataset: $dataset}) WHERE e.embedding IS NOT NULL RETURN e.uid AS uid, e.text AS text"
+)
+EXISTING_TASKS = (
+    "MATCH (t:Task {dataset: $dataset, split: $split}) WHERE t.embedding IS NOT NULL RETURN t.uid AS uid"
+)
+
+# Events and their concepts. A concept that changed since an earlier load replaces the old IS_A.
+UPSERT_EVENTS = _per_dataset("""
+UNWIND $rows AS row
+MERGE (e:Event {uid: row.uid})
+SET e:{EVENT}, e.dataset = row.dataset, e.norm = row.norm, e.text = row.text, e.concept = row.concept,
+    e.action = row.action, e.args = row.args
+FOREACH (_ IN CASE WHEN row.embedding IS NULL THEN [] ELSE [1] END | SET e.embedding = row.embedding)
+MERGE (c:Concept {uid: row.concept_uid})
+  ON CREATE SET c.dataset = row.dataset, c.key = row.concept, c.action = row.action
+MERGE (e)-[:IS_A]->(c)
+WITH e, row
+OPTIONAL MATCH (e)-[old:IS_A]->(o:Concept) WHERE o.uid <> row.concept_uid
+DELETE old
+""")
+
+# A task and all its steps in one transaction, so no task is ever half-written.
+CREATE_TASKS = _per_dataset("""
+UNWIND $rows AS row
+MERGE (t:Task {uid: row.uid})
+  ON CREATE SET t:{TASK}, t += row.props, t.embedding = row.embedding
+WITH t, row
+WHERE NOT EXISTS { (t)-[:STEP]->() }
+UNWIND row.steps AS s
+MATCH (e:Event {uid: s.event_uid})
+CREATE (t)-[:STEP {i: s.i, text: s.text, n_actions: s.n_actions}]->(e)
+""")
+
+STEP_SEQUENCES = _per_dataset("""
+MATCH (t:{TASK})-[s:STEP]->(e:Event)
+RETURN t.uid AS task, s.i AS i, e.uid AS event, e.concept AS concept
+""")
+
+DELETE_EVENT_NEXT = _per_dataset(
+    "MATCH (:{EVENT})-[r:NEXT]->() CALL (r) { DELETE r } IN TRANSACTIONS OF 50000 ROWS"
+)
+DELETE_CONCEPT_NEXT = (
+    "MATCH (:Concept {dataset: $dataset})-[r:NEXT]->() CALL (r) { DELETE r } IN TRANSACTIONS OF 50000 ROWS"
+)
+CREATE_EVENT_NEXT = """
+UNWIND $rows AS row
+MATCH (a:Event {uid: row.a}), (b:Event {uid: row.b})
+CREATE (a)-[:NEXT {count: row.count, probability: row.probability}]->(b)
+"""
+CREATE_CONCEPT_NEXT = """
+UNWIND $rows AS row
+MATCH (a:Concept {uid: row.a}), (b:Concept {uid: row.b})
+CREATE (a)-[:NEXT {count: row.count, probability: row.probability}]->(b)
+"""
+SET_EVENT_FREQUENCY = "UNWIND $rows AS row MATCH (e:Event {uid: row.uid}) SET e.frequency = row.n"
+SET_CONCEPT_COUNTS = (
+    "UNWIND $rows AS row MATCH (c:Concept {uid: row.uid}) SET c.n_events = row.events, c.frequency = row.n"
+)
+# Concepts left without events by a changed conceptualisation.
+DELETE_ORPHAN_CONCEPTS = (
+    "MATCH (c:Concept {dataset: $dataset}) WHERE NOT EXISTS { (:Event)-[:IS_A]->(c) } DETACH DELETE c"
+)
+
+START_LOAD = """
+CREATE (l:Load {uid: $uid, dataset: $dataset, split: $split, files: $files, model: $model,
+                started_at: datetime(), status: 'running'})
+"""
+FINISH_LOAD = """
+MATCH (l:Load {uid: $uid})
+SET l.status = $status, l.counts = $counts, l.finished_at = datetime(), l.duration_s = $duration_s
+"""
+
+# --- statistics ---
+
+NODE_COUNTS = "MATCH (n) UNWIND labels(n) AS label RETURN label, count(*) AS n ORDER BY label"
+RELATIONSHIP_COUNTS = "MATCH ()-[r]->() RETURN type(r) AS type, count(*) AS n ORDER BY type"
+DATASET_STATS = """
+MATCH (t:Task) WITH t.dataset AS dataset, count(t) AS tasks
+CALL (dataset) {
+  MATCH (e:Event {dataset: dataset}) RETURN count(e) AS events
+}
+CALL (dataset) {
+  MATCH (c:Concept {dataset: dataset}) RETURN count(c) AS concepts
+}
+CALL (dataset) {
+  MATCH (:Task {dataset: dataset})-[s:STEP]->()
+  RETURN count(s) AS subtasks, avg(s.n_actions) AS d_avg
+}
+RETURN dataset, tasks, events, concepts, subtasks, d_avg ORDER BY dataset
+"""
+VECTOR_INDEXES = """
+SHOW INDEXES YIELD name, type, state, labelsOrTypes, properties, options WHERE type = 'VECTOR'
+RETURN name, state, labelsOrTypes AS labels, properties, options.indexConfig.`vector.dimensions` AS dimension
+ORDER BY name
+"""
+LATEST_LOADS = """
+MATCH (l:Load) WITH l ORDER BY l.started_at DESC
+RETURN l.uid AS uid, l.dataset AS dataset, l.split AS split, l.status AS status, l.model AS model,
+       l.counts AS counts, l.duration_s AS duration_s, toString(l.started_at) AS started_at
+LIMIT $limit
+"""

@@ -1,0 +1,99 @@
+"""`eventkg ingest ...` and `eventkg kg stats`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from kg_schema.errors import BadInput
+from kg_schema.graph import Dataset
+from kg_schema.paths import DEFAULT_DATA_DIR
+
+
+def _datasets(value: str) -> list[Dataset]:
+    try:
+        return [Dataset(v.strip().lower()) for v in value.split(",") if v.strip()]
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"datasets are a comma list of {', '.join(d.value for d in Dataset)}") from exc
+
+
+def _ingest(args: argparse.Namespace) -> int:
+    from kg_schema.db import open_driver
+    from kg_schema.settings import EmbeddingConfig, Neo4jConfig
+    from services.ingest.pipeline import ingest
+
+    if not args.data.is_dir():
+        raise BadInput(f"data directory not found: {args.data}")
+    neo4j_cfg, emb = Neo4jConfig(), EmbeddingConfig()
+    with open_driver(neo4j_cfg) as driver:
+        summaries = ingest(driver, neo4j_cfg.neo4j_database, args.data, args.datasets, args.split, emb,
+                           limit=args.limit, progress=not args.quiet, batch_size=args.batch_size)
+    for s in summaries:
+        print(f"{s.dataset}/{s.split}: {s.tasks_read:,} tasks read ({s.tasks_written:,} written), "
+              f"{s.subtasks:,} subtasks, {s.events:,} events ({s.events_embedded:,} embedded), "
+              f"{s.concepts:,} concepts, NEXT {s.event_next:,} event / {s.concept_next:,} concept; "
+              f"{len(s.skipped)} skipped; seconds {s.seconds}")
+        for rule, n in s.adjusted.items():
+            print(f"  adjusted ({rule}): {n}")
+        for line in s.skipped[:20]:
+            print(f"  skipped: {line}", file=sys.stderr)
+        if len(s.skipped) > 20:
+            print(f"  ... and {len(s.skipped) - 20} more skipped records", file=sys.stderr)
+    if summaries:
+        phases = {k: round(sum(s.seconds.get(k, 0.0) for s in summaries), 1)
+                  for k in ("read_extract", "embed", "load", "total")}
+        written = sum(s.written for s in summaries)
+        rate = written / phases["load"] if phases["load"] else 0.0
+        print(f"total: {phases['total']} s (read+extract {phases['read_extract']} s, embed {phases['embed']} s, "
+              f"load {phases['load']} s); {written:,} nodes+relationships written, {rate:,.0f}/s during load")
+    if args.json:
+        rows = [s.__dict__ | {"written": s.written, "load_rate": round(s.load_rate)} for s in summaries]
+        print(json.dumps(rows, indent=2))
+    return 0
+
+
+def _stats(args: argparse.Namespace) -> int:
+    from kg_schema.db import open_driver
+    from kg_schema.settings import Neo4jConfig
+    from services.ingest.stats import format_stats, graph_stats
+
+    cfg = Neo4jConfig()
+    with open_driver(cfg) as driver:
+        stats = graph_stats(driver, cfg.neo4j_database)
+    print(json.dumps(stats, indent=2, default=str) if args.json else format_stats(stats))
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from kg_schema.db import open_driver
+    from kg_schema.settings import Neo4jConfig
+    from services.ingest.report import write_plots
+
+    cfg = Neo4jConfig()
+    with open_driver(cfg) as driver:
+        for path in write_plots(driver, cfg.neo4j_database, args.out):
+            print(f"wrote {path}")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("ingest", help="build the event knowledge graph from the datasets")
+    p.add_argument("--data", type=Path, default=DEFAULT_DATA_DIR, help="folder holding alfred/, r2r/, reverie/")
+    p.add_argument("--datasets", type=_datasets, default=list(Dataset), help="comma list (default all)")
+    p.add_argument("--split", default="train", help="split to load (default train)")
+    p.add_argument("--limit", type=int, default=None, help="at most this many source records per dataset")
+    p.add_argument("--batch-size", type=int, default=2000, help="rows per write transaction")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--json", action="store_true", help="also print the summaries as JSON")
+    p.set_defaults(handler=_ingest)
+
+    kg = sub.add_parser("kg", help="inspect the graph")
+    kg_sub = kg.add_subparsers(dest="kg_command", required=True)
+    st = kg_sub.add_parser("stats", help="node, relationship, dataset and index statistics")
+    st.add_argument("--json", action="store_true")
+    st.set_defaults(handler=_stats)
+    rp = kg_sub.add_parser("report", help="plots of the graph statistics (PNG) for docs/kg.md")
+    rp.add_argument("--out", type=Path, default=Path("docs/img"))
+    rp.set_defaults(handler=_report)

@@ -1,0 +1,136 @@
+"""Writing graph rows to Neo4j in UNWIND batches; deriving NEXT from STEP.
+
+Resumable by construction: events are upserted; a task is written with all its steps in one
+transaction and skipped when already present; NEXT and frequencies are recomputed from the STEP
+relationships at the end of every load. A load killed at any point and run again converges to the
+graph a clean load gives.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter, defaultdict
+from collections.abc import Callable, Iterator, Sequence
+from itertools import pairwise
+from typing import Any
+
+import neo4j
+
+from kg_schema import cypher
+from kg_schema.db import run_autocommit
+from kg_schema.graph import Dataset, concept_uid
+
+Embedder = Callable[[list[str]], Any]  # texts -> array (n, dim)
+
+
+def batches(items: Sequence, size: int) -> Iterator[Sequence]:
+    for start in range(0, len(items), size):
+        yield items[start:start + size]
+
+
+class Loader:
+    def __init__(self, driver: neo4j.Driver, database: str, batch_size: int = 2000,
+                 progress: Callable[..., Any] | None = None):
+        self.driver = driver
+        self.database = database
+        self.batch_size = batch_size
+        self.progress = progress
+        self.timings: Counter[str] = Counter()
+
+    def run(self, query: str, **params: Any) -> None:
+        self.driver.execute_query(query, params, database_=self.database)
+
+    def _write(self, query: str, rows: list[dict], **params: Any) -> None:
+        self.run(query, rows=rows, **params)
+
+    def _read(self, query: str, **params: Any) -> list[neo4j.Record]:
+        records, _, _ = self.driver.execute_query(query, params, database_=self.database,
+                                                  routing_=neo4j.RoutingControl.READ)
+        return records
+
+    def _bar(self, total: int, desc: str):  # type: ignore[no-untyped-def]
+        if self.progress is None:
+            return _NullBar()
+        return self.progress(total=total, desc=desc, unit="row", leave=False)
+
+    def existing_events(self, dataset: Dataset) -> dict[str, str]:
+        """uid -> text of events that already carry an embedding."""
+        return {r["uid"]: r["text"] for r in self._read(cypher.EXISTING_EVENTS, dataset=dataset.value)}
+
+    def existing_tasks(self, dataset: Dataset, split: str) -> set[str]:
+        return {r["uid"] for r in self._read(cypher.EXISTING_TASKS, dataset=dataset.value, split=split)}
+
+    def write_events(self, dataset: Dataset, rows: list[dict]) -> None:
+        t0 = time.perf_counter()
+        with self._bar(len(rows), f"{dataset.value}: events") as bar:
+            for batch in batches(rows, self.batch_size):
+                self._write(cypher.UPSERT_EVENTS[dataset], list(batch))
+                bar.update(len(batch))
+        self.timings["load"] += time.perf_counter() - t0
+
+    def write_tasks(self, dataset: Dataset, rows: list[dict]) -> None:
+        t0 = time.perf_counter()
+        # Fewer rows per transaction: each task brings its steps.
+        size = max(1, self.batch_size // 4)
+        with self._bar(len(rows), f"{dataset.value}: tasks") as bar:
+            for batch in batches(rows, size):
+                self._write(cypher.CREATE_TASKS[dataset], list(batch))
+                bar.update(len(batch))
+        self.timings["load"] += time.perf_counter() - t0
+
+    def derive_next(self, dataset: Dataset) -> dict[str, int]:
+        """Recompute NEXT (event and concept level) and frequencies from all STEP of the dataset."""
+        t0 = time.perf_counter()
+        sequences: dict[str, list[tuple[int, str, str]]] = defaultdict(list)
+        for r in self._read(cypher.STEP_SEQUENCES[dataset]):
+            sequences[r["task"]].append((r["i"], r["event"], r["concept"]))
+        event_next: Counter[tuple[str, str]] = Counter()
+        concept_next: Counter[tuple[str, str]] = Counter()
+        event_freq: Counter[str] = Counter()
+        concept_freq: Counter[str] = Counter()
+        concept_events: dict[str, set[str]] = defaultdict(set)
+        for steps in sequences.values():
+            steps.sort()
+            for _, event, concept in steps:
+                cuid = concept_uid(dataset, concept)
+                event_freq[event] += 1
+                concept_freq[cuid] += 1
+                concept_events[cuid].add(event)
+            for (_, a, ca), (_, b, cb) in pairwise(steps):
+                event_next[(a, b)] += 1
+                concept_next[(concept_uid(dataset, ca), concept_uid(dataset, cb))] += 1
+
+        run_autocommit(self.driver, self.database, cypher.DELETE_EVENT_NEXT[dataset])
+        run_autocommit(self.driver, self.database, cypher.DELETE_CONCEPT_NEXT, dataset=dataset.value)
+        self._write_next(cypher.CREATE_EVENT_NEXT, event_next, f"{dataset.value}: event NEXT")
+        self._write_next(cypher.CREATE_CONCEPT_NEXT, concept_next, f"{dataset.value}: concept NEXT")
+        for batch in batches(sorted(event_freq.items()), self.batch_size * 5):
+            self._write(cypher.SET_EVENT_FREQUENCY, [{"uid": u, "n": n} for u, n in batch])
+        concept_rows = [{"uid": u, "n": n, "events": len(concept_events[u])} for u, n in sorted(concept_freq.items())]
+        for batch in batches(concept_rows, self.batch_size * 5):
+            self._write(cypher.SET_CONCEPT_COUNTS, list(batch))
+        self.run(cypher.DELETE_ORPHAN_CONCEPTS, dataset=dataset.value)
+        self.timings["load"] += time.perf_counter() - t0
+        return {"event_next": len(event_next), "concept_next": len(concept_next)}
+
+    def _write_next(self, query: str, counts: Counter[tuple[str, str]], desc: str) -> None:
+        out_totals: Counter[str] = Counter()
+        for (a, _), n in counts.items():
+            out_totals[a] += n
+        rows = [{"a": a, "b": b, "count": n, "probability": n / out_totals[a]}
+                for (a, b), n in sorted(counts.items())]
+        with self._bar(len(rows), desc) as bar:
+            for batch in batches(rows, self.batch_size * 5):
+                self._write(query, list(batch))
+                bar.update(len(batch))
+
+
+class _NullBar:
+    def __enter__(self) -> _NullBar:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+    def update(self, n: int) -> None:
+        return None
