@@ -13,6 +13,7 @@ _AREAS = [
     "services.neo4j_local.cli",
     "services.schema_cli",
     "services.serve_cli",
+    "services.ingest.cli",
     "services.eval_cli",
 ]
 
