@@ -22,6 +22,7 @@ def _datasets(value: str) -> list[Dataset]:
 def _ingest(args: argparse.Namespace) -> int:
     from kg_schema.db import open_driver
     from kg_schema.settings import EmbeddingConfig, Neo4jConfig
+    from services.ingest.extract import make_extractor
     from services.ingest.pipeline import ingest
 
     if not args.data.is_dir():
@@ -29,7 +30,8 @@ def _ingest(args: argparse.Namespace) -> int:
     neo4j_cfg, emb = Neo4jConfig(), EmbeddingConfig()
     with open_driver(neo4j_cfg) as driver:
         summaries = ingest(driver, neo4j_cfg.neo4j_database, args.data, args.datasets, args.split, emb,
-                           limit=args.limit, progress=not args.quiet, batch_size=args.batch_size)
+                           limit=args.limit, progress=not args.quiet, batch_size=args.batch_size,
+                           extractor=make_extractor(args.extractor))
     for s in summaries:
         print(f"{s.dataset}/{s.split}: {s.tasks_read:,} tasks read ({s.tasks_written:,} written), "
               f"{s.subtasks:,} subtasks, {s.events:,} events ({s.events_embedded:,} embedded), "
@@ -85,6 +87,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--split", default="train", help="split to load (default train)")
     p.add_argument("--limit", type=int, default=None, help="at most this many source records per dataset")
     p.add_argument("--batch-size", type=int, default=2000, help="rows per write transaction")
+    p.add_argument("--extractor", choices=["rule", "llm"], default="rule",
+                   help="R2R/REVERIE subtask extraction: offline rules (default) or an OpenAI-compatible LLM "
+                   "(EVENTKG_EXTRACT_LLM_* settings; answers cached in .cache/extract)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--json", action="store_true", help="also print the summaries as JSON")
     p.set_defaults(handler=_ingest)

@@ -17,6 +17,7 @@ from kg_schema.graph import Dataset
 from kg_schema.migrations import Migrator
 from kg_schema.paths import MIGRATIONS_DIR
 from kg_schema.settings import EmbeddingConfig
+from services.ingest.extract import Extractor
 from services.ingest.graph_build import build_rows
 from services.ingest.load import Loader
 from services.ingest.readers import read_dataset
@@ -67,11 +68,12 @@ def _progress(enabled: bool):  # type: ignore[no-untyped-def]
 
 def ingest(driver: neo4j.Driver, database: str, data_dir: Path, datasets: list[Dataset], split: str,
            emb: EmbeddingConfig, limit: int | None = None, progress: bool = True,
-           batch_size: int = 2000) -> list[DatasetSummary]:
+           batch_size: int = 2000, extractor: Extractor | None = None) -> list[DatasetSummary]:
+    """Load each dataset's split; `extractor` splits R2R/REVERIE paragraphs (default rule-based)."""
     dimension = model_dimension(emb.embedding_model, emb.embedding_device)
     Migrator(driver, database, MIGRATIONS_DIR, dimension).migrate()
     loader = Loader(driver, database, batch_size=batch_size, progress=_progress(progress))
-    return [_ingest_one(loader, data_dir, d, split, emb, limit, progress) for d in datasets]
+    return [_ingest_one(loader, data_dir, d, split, emb, limit, progress, extractor) for d in datasets]
 
 
 def _embed(texts: list[str], emb: EmbeddingConfig, progress: bool) -> list[list[float]]:
@@ -82,10 +84,10 @@ def _embed(texts: list[str], emb: EmbeddingConfig, progress: bool) -> list[list[
 
 
 def _ingest_one(loader: Loader, data_dir: Path, dataset: Dataset, split: str, emb: EmbeddingConfig,
-                limit: int | None, progress: bool) -> DatasetSummary:
+                limit: int | None, progress: bool, extractor: Extractor | None) -> DatasetSummary:
     started = time.perf_counter()
     summary = DatasetSummary(dataset.value, split)
-    records, report = read_dataset(dataset, data_dir, split, limit=limit)
+    records, report = read_dataset(dataset, data_dir, split, limit=limit, extractor=extractor)
     records = list(records)
     rows = build_rows(records)
     summary.seconds["read_extract"] = round(time.perf_counter() - started, 2)
