@@ -7,7 +7,9 @@ import argparse
 
 def register(sub: argparse._SubParsersAction) -> None:
     from services.ingest.eval_cli import register_extraction
+    from services.planner.eval_cli import register_plan
 
     p = sub.add_parser("eval", help="offline evaluations (subtask extraction, ...)")
     eval_sub = p.add_subparsers(dest="eval_command", required=True)
     register_extraction(eval_sub)
+    register_plan(eval_sub)

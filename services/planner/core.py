@@ -50,9 +50,10 @@ class PlannerCore:
                            f"{', '.join(p.value for p in self.policies)}")
         return policy
 
-    async def plan(self, request: PlanRequest) -> PlanResponse:
+    async def plan(self, request: PlanRequest, policy: Policy | None = None) -> PlanResponse:
+        """`policy` overrides the request's (the evaluation's baselines are policies too)."""
         started = time.perf_counter()
-        policy = self.policy(request.policy)
+        policy = policy or self.policy(request.policy)
         candidates = await self.knowledge.candidates(query_of(request))
         decision = await policy.decide(context_of(request), candidates)
         return respond(request, policy, candidates, decision, started)
@@ -62,6 +63,6 @@ def respond(request: PlanRequest, policy: Policy, candidates: Sequence[Candidate
             started: float) -> PlanResponse:
     return PlanResponse(
         subtask=to_subtask(decision.step) if decision.step is not None else None, done=decision.done,
-        candidates=list(candidates), policy=PolicyName(policy.name), mode=request.mode,
+        candidates=list(candidates), policy=policy.name, mode=request.mode,
         fallback=decision.fallback, fallback_reason=decision.fallback_reason,
         latency_ms=round((time.perf_counter() - started) * 1000, 3), grounding=decision.grounding)

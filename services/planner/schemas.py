@@ -79,7 +79,7 @@ class PlanResponse(BaseModel):
     subtask: Subtask | None = Field(description="the next subtask; null when done")
     done: bool = Field(description="the task is complete (no further subtask)")
     candidates: list[Candidate] = Field(description="L: the retrieved subtasks the plan was made with")
-    policy: PolicyName
+    policy: str = Field(description="the policy that planned it: kg or llm")
     mode: PlanMode
     fallback: bool = Field(False, description="the LLM's answer was unusable twice (or it was unreachable): "
                            "the best graph candidate was used instead")

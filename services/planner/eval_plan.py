@@ -1,0 +1,303 @@
+"""Offline plan evaluation on ALFRED (DESIGN.md "Evaluation"): plans from the goal alone, scored
+against the expert subgoals, plus episodes in the ALFRED subgoal replay environment.
+
+Metrics (NoOp is never part of a plan):
+- `hlp_accuracy`: the predicted (action, args) sequence, planned step by step from the goal alone
+  (each step sees its own earlier predictions as history), equals the expert's exactly, navigation
+  targets included (LLM-Planner's high-level-planning accuracy);
+- `interaction_accuracy`: the same with GotoLocation removed from both sequences;
+- `next_subtask_accuracy`: given the expert history, the next predicted (action, args) is right
+  (averaged over steps);
+- `replay`: SR, GC, PLWSR, PLWGC of episodes in the ALFRED subgoal replay environment
+  (services.agent; expert subgoals, not the AI2-THOR simulator), with the backtracking controller
+  on or off.
+The planner runs in-process; its knowledge comes from a live kg_api over HTTP (a graph built from
+the train split), and the kg policy's plan model from the train split of the same data folder.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from kg_schema.graph import Dataset
+from services.agent.backtracking import BacktrackingController
+from services.agent.environments.alfred_replay import AlfredReplayEnvironment, gold_subgoals
+from services.agent.episode import run_episode
+from services.agent.metrics import alfred_summary
+from services.agent.plan import PlanStep
+from services.agent.settings import AgentSettings
+from services.ingest.readers import read_dataset
+from services.ingest.records import TaskRecord
+from services.kg_api.client import AsyncKgApiClient
+from services.planner.alfred.plan_model import AlfredPlanModel
+from services.planner.alfred.source import load_plan_model
+from services.planner.core import PlannerCore
+from services.planner.knowledge import Knowledge
+from services.planner.policies.base import Decision, PlanContext, Policy, Step
+from services.planner.policies.kg import KgPolicy
+from services.planner.policies.llm import LlmPolicy
+from services.planner.policies.llm_client import ChatClient
+from services.planner.schemas import Candidate, PlanMode, PlanRequest, PlanResponse, ReplanRequest, Subtask
+from services.planner.settings import PlannerSettings, PolicyName
+
+Subgoal = tuple[str, tuple[str, ...]]
+NEAREST_GOAL = "nearest-goal"  # baseline: copy the plan of the most similar train goal
+EXTRA_STEPS = 10               # a rollout may run this many steps past the expert's length
+
+
+@dataclass(frozen=True)
+class EvalOptions:
+    alfred_dir: Path
+    split: str
+    policy: str = PolicyName.KG.value
+    mode: PlanMode = PlanMode.PLAN_S
+    backtrack: bool = False
+    limit: int | None = None
+    kg_url: str = "http://127.0.0.1:8100"
+    k: int = 5
+    use_scene: bool = False
+    train_split: str = "train"
+    concurrency: int = 8
+    progress: bool = True
+
+
+@dataclass
+class Episode:
+    record: TaskRecord
+    scene: str | None
+    gold: list[Subgoal]
+    predicted: list[Subgoal] = field(default_factory=list)
+    next_right: int = 0
+    fallbacks: int = 0
+
+
+def _norm(action: str | None, args: Sequence[str] | None) -> Subgoal:
+    return (action or "").strip(), tuple(a.strip().lower() for a in (args or ()))
+
+
+def interactions(plan: Sequence[Subgoal]) -> list[Subgoal]:
+    return [s for s in plan if s[0] != "GotoLocation"]
+
+
+def hlp_scores(pairs: Sequence[tuple[Sequence[Subgoal], Sequence[Subgoal]]]) -> dict[str, float]:
+    """(predicted, gold) plans -> exact-match accuracy with and without navigation."""
+    if not pairs:
+        return {"hlp_accuracy": 0.0, "interaction_accuracy": 0.0}
+    exact = sum(list(p) == list(g) for p, g in pairs)
+    inter = sum(interactions(p) == interactions(g) for p, g in pairs)
+    return {"hlp_accuracy": exact / len(pairs), "interaction_accuracy": inter / len(pairs)}
+
+
+class NearestGoalCopy:
+    """Calibration baseline: the plan of the train goal most similar to this one (MiniLM cosine, the
+    kg_api task index), copied subgoal by subgoal; no grounding, no composition."""
+
+    name = NEAREST_GOAL
+
+    def __init__(self, client: AsyncKgApiClient) -> None:
+        self.client = client
+        self._plans: dict[str, list[Step]] = {}
+
+    async def plan_for(self, task: str) -> list[Step]:
+        if task not in self._plans:
+            hits = (await self.client.retrieve_start(task, k=1, mode="separate", dataset="alfred")).hits
+            steps: list[Step] = []
+            if hits:
+                detail = await self.client.task(hits[0].task.uid)
+                steps = [Step(s.text, s.event.action, tuple(s.event.args or ())) for s in detail.steps]
+            self._plans[task] = steps
+        return self._plans[task]
+
+    async def decide(self, ctx: PlanContext, candidates: Sequence[Candidate]) -> Decision:
+        plan = await self.plan_for(ctx.task)
+        i = len(ctx.history)
+        if i >= len(plan) or (ctx.failed is not None and plan[i].same_as(ctx.failed)):
+            return Decision(None)
+        return Decision(plan[i])
+
+
+def _scene_of(record: TaskRecord, data_dir: Path, cache: dict[str, str | None]) -> str | None:
+    if record.file not in cache:
+        path = Path(record.file) if Path(record.file).is_absolute() else data_dir / record.file
+        try:
+            cache[record.file] = json.loads(path.read_text())["scene"]["floor_plan"]
+        except (OSError, ValueError, KeyError, TypeError):
+            cache[record.file] = None
+    return cache[record.file]
+
+
+def load_episodes(opts: EvalOptions) -> list[Episode]:
+    records, _ = read_dataset(Dataset.ALFRED, opts.alfred_dir, opts.split, limit=opts.limit)
+    scenes: dict[str, str | None] = {}
+    episodes = []
+    for r in records:
+        gold = [_norm(s.action, s.args) for s in gold_subgoals(r)]
+        if gold:
+            episodes.append(Episode(r, _scene_of(r, opts.alfred_dir, scenes) if opts.use_scene else None, gold))
+    return episodes
+
+
+class Evaluator:
+    def __init__(self, core: PlannerCore, policy: Policy, opts: EvalOptions) -> None:
+        self.core = core
+        self.policy = policy
+        self.opts = opts
+
+    async def plan(self, request: PlanRequest) -> PlanResponse:
+        return await self.core.plan(request, self.policy)
+
+    def request(self, ep: Episode, history: Sequence[Step], failed: Step | None = None,
+                reason: str | None = None) -> PlanRequest:
+        body: dict[str, Any] = {
+            "task": ep.record.text, "history": [_subtask(s) for s in history], "mode": self.opts.mode,
+            "dataset": Dataset.ALFRED, "k": self.opts.k, "scene": ep.scene}
+        if failed is not None:
+            return ReplanRequest(**body, failed_subtask=_subtask(failed), reason=reason or "failed")
+        return PlanRequest(**body)
+
+    async def rollout(self, ep: Episode) -> None:
+        history: list[Step] = []
+        for _ in range(len(ep.gold) + EXTRA_STEPS):
+            answer = await self.plan(self.request(ep, history))
+            ep.fallbacks += answer.fallback
+            if answer.done or answer.subtask is None:
+                break
+            history.append(_step(answer.subtask))
+        ep.predicted = [_norm(s.action, s.args) for s in history]
+
+    async def next_steps(self, ep: Episode) -> None:
+        gold = [Step(s.text, s.action, s.args) for s in gold_subgoals(ep.record)]
+        for i, expected in enumerate(ep.gold):
+            answer = await self.plan(self.request(ep, gold[:i]))
+            got = _norm(answer.subtask.action, answer.subtask.args) if answer.subtask else None
+            ep.next_right += got == expected
+
+
+class SyncPlanner:
+    """The episode loop's Planner protocol over the async core, for episodes run in worker threads."""
+
+    def __init__(self, evaluator: Evaluator, ep: Episode, loop: asyncio.AbstractEventLoop) -> None:
+        self.evaluator, self.ep, self.loop = evaluator, ep, loop
+
+    def _ask(self, request: PlanRequest) -> PlanStep:
+        answer: PlanResponse = asyncio.run_coroutine_threadsafe(self.evaluator.plan(request),
+                                                                self.loop).result()
+        if answer.done or answer.subtask is None:
+            return PlanStep(text="", done=True)
+        s = answer.subtask
+        return PlanStep(s.text, s.action, tuple(s.args) if s.args is not None else None)
+
+    def next(self, task: str, caption: str | None, history: Sequence[PlanStep],
+             last_subtask: PlanStep | None) -> PlanStep:
+        return self._ask(self.evaluator.request(self.ep, [_from_plan_step(h) for h in history]))
+
+    def replan(self, task: str, caption: str | None, history: Sequence[PlanStep], last_subtask: PlanStep | None,
+               failed_subtask: PlanStep, reason: str) -> PlanStep:
+        return self._ask(self.evaluator.request(self.ep, [_from_plan_step(h) for h in history],
+                                                _from_plan_step(failed_subtask), reason))
+
+
+def _subtask(s: Step) -> Subtask:
+    return Subtask(text=s.text, action=s.action, args=list(s.args) if s.args is not None else None)
+
+
+def _step(s: Subtask) -> Step:
+    return Step(s.text, s.action, tuple(s.args) if s.args is not None else None)
+
+
+def _from_plan_step(p: PlanStep) -> Step:
+    return Step(p.text or " ".join((p.action or "", *(p.args or ()))) or "subtask", p.action, p.args)
+
+
+async def _run_all(items: Sequence[Episode], fn: Callable[[Episode], Any], concurrency: int, desc: str,
+                   progress: bool) -> list[Any]:
+    from tqdm import tqdm
+
+    gate = asyncio.Semaphore(concurrency)
+    bar = tqdm(total=len(items), desc=desc, unit="ep", disable=not progress, leave=False)
+
+    async def one(ep: Episode) -> Any:
+        async with gate:
+            result = await fn(ep)
+            bar.update(1)
+            return result
+
+    try:
+        return await asyncio.gather(*(one(ep) for ep in items))
+    finally:
+        bar.close()
+
+
+async def evaluate_async(opts: EvalOptions, core: PlannerCore, policy: Policy) -> dict[str, Any]:
+    started = time.perf_counter()
+    episodes = load_episodes(opts)
+    if not episodes:
+        raise ValueError(f"no ALFRED episodes in {opts.alfred_dir} split {opts.split}")
+    ev = Evaluator(core, policy, opts)
+    await _run_all(episodes, ev.rollout, opts.concurrency, "goal-only plans", opts.progress)
+    await _run_all(episodes, ev.next_steps, opts.concurrency, "next subtask", opts.progress)
+
+    loop = asyncio.get_running_loop()
+    agent = AgentSettings(backtracking=opts.backtrack)
+    env_factory = AlfredReplayEnvironment
+
+    def episode(ep: Episode) -> dict[str, Any]:
+        controller = BacktrackingController.from_settings(agent, Dataset.ALFRED)
+        result = run_episode(SyncPlanner(ev, ep, loop), env_factory(), ep.record, controller,
+                             max_subtasks=len(ep.gold) + EXTRA_STEPS + 10, max_actions=agent.max_actions)
+        return {**result.metrics, "replans": result.replans}
+
+    async def replay(ep: Episode) -> dict[str, Any]:
+        return await asyncio.to_thread(episode, ep)
+
+    measured = await _run_all(episodes, replay, opts.concurrency, "replay episodes", opts.progress)
+    summary = alfred_summary(measured)
+    steps = sum(len(ep.gold) for ep in episodes)
+    return {
+        "split": opts.split, "policy": opts.policy, "mode": opts.mode.value, "backtrack": opts.backtrack,
+        "scene_priors": opts.use_scene, "k": opts.k, "episodes": len(episodes),
+        **hlp_scores([(ep.predicted, ep.gold) for ep in episodes]),
+        "next_subtask_accuracy": sum(ep.next_right for ep in episodes) / steps, "next_subtask_steps": steps,
+        "llm_fallbacks": sum(ep.fallbacks for ep in episodes),
+        "replay": {"environment": summary["environment"], "sr": summary["SR"], "gc": summary["GC"],
+                   "plwsr": summary["PLWSR"], "plwgc": summary["PLWGC"],
+                   "replans": sum(m["replans"] for m in measured)},
+        "seconds": round(time.perf_counter() - started, 1),
+    }
+
+
+def build_core(opts: EvalOptions, settings: PlannerSettings, client: AsyncKgApiClient,
+               plan_model: AlfredPlanModel | None, chat: ChatClient | None) -> tuple[PlannerCore, Policy]:
+    kg = KgPolicy(plan_model, max_steps=settings.max_plan_steps)
+    policies: dict[PolicyName, Policy] = {PolicyName.KG: kg}
+    if chat is not None:
+        vocabulary = plan_model.vocabulary.names if plan_model is not None else None
+        policies[PolicyName.LLM] = LlmPolicy(chat, kg, vocabulary)
+    core = PlannerCore(Knowledge(client), policies, PolicyName.KG)
+    if opts.policy == NEAREST_GOAL:
+        return core, NearestGoalCopy(client)
+    return core, core.policy(PolicyName(opts.policy))
+
+
+async def run_evaluation(opts: EvalOptions, settings: PlannerSettings) -> dict[str, Any]:
+    from services.planner.app import chat_client
+
+    plan_model = None
+    if opts.policy != NEAREST_GOAL:
+        plan_model = await asyncio.to_thread(load_plan_model, opts.alfred_dir, opts.train_split)
+    client = AsyncKgApiClient(opts.kg_url, timeout=settings.kg_api_timeout)
+    chat = chat_client(settings) if opts.policy == PolicyName.LLM.value else None
+    try:
+        await client.ready()  # fail early and clearly when kg_api is not there
+        core, policy = build_core(opts, settings, client, plan_model, chat)
+        return await evaluate_async(opts, core, policy)
+    finally:
+        await client.aclose()
+        if chat is not None:
+            await chat.aclose()
