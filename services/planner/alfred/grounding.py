@@ -50,6 +50,8 @@ _WORDS = {
     "two": r"two|2|both|pair|couple|second|another|twice",
 }
 _PATTERNS = {k: re.compile(rf"\b(?:{v})\b") for k, v in _WORDS.items()}
+_THROW_AWAY = re.compile(r"\b(?:throw|throws|threw|thrown|toss|tossed|discard|discarded|dispose|disposed|"
+                         r"trash|trashed|garbage)\b")
 _TRANSFORM_BY_APPLIANCE = {"microwave": HEAT, "fridge": COOL, "sinkbasin": CLEAN}
 # "in/on the X" after the object: the receptacle slot is what follows a placement preposition.
 _PLACEMENT = frozenset({"in", "on", "into", "onto", "inside", "to", "at", "under", "underneath", "within",
@@ -83,14 +85,19 @@ class GroundingPriors:
         self.counts = counts
         self.scene_counts = scene_counts if scene_counts is not None else {}
 
-    def choose(self, mention: Mention, scene: str | None = None, role: str = "") -> str:
+    def choose(self, mention: Mention, scene: str | None = None, role: str = "", context: str = "") -> str:
+        """The class `mention` most often meant: in this role with this context (the object, or for the
+        object itself the task type) and scene when known, backing off to fewer conditions."""
         if len(mention.candidates) <= 1:
             return mention.name
-        for table, key in ((self.scene_counts, f"{role}|{mention.surface}|{scene}"),
-                           (self.scene_counts, f"|{mention.surface}|{scene}"),
-                           (self.counts, f"{role}|{mention.surface}"), (self.counts, f"|{mention.surface}")):
-            if scene is None and table is self.scene_counts:
-                continue
+        surface = mention.surface
+        levels = [(self.counts, f"{role}|{surface}|{context}"), (self.counts, f"{role}|{surface}"),
+                  (self.counts, f"|{surface}")]
+        if scene is not None:
+            levels = [(self.scene_counts, f"{role}|{surface}|{context}|{scene}"),
+                      (self.scene_counts, f"{role}|{surface}|{scene}"),
+                      (self.scene_counts, f"|{surface}|{scene}"), *levels]
+        for table, key in levels:
             counts = table.get(key)
             if counts:
                 best = max(mention.candidates, key=lambda c: (counts.get(c, 0), -mention.candidates.index(c)))
@@ -126,12 +133,14 @@ def task_type_of(text: str, mentions: list[Mention]) -> tuple[str, bool]:
     if lamp and (_has(LOOK_AT, norm) or not any(n in RECEPTACLES for n in names)):
         return LOOK_AT, sliced
     carried = [m for m in mentions if m.name not in RECEPTACLES]
+    # A container and something else carried is a movable-receptacle task, even when "both" are
+    # moved: ALFRED's two-object tasks never put the objects into a carried container.
+    containers = {m.name for m in carried if m.name in MOVABLE_RECEPTACLES}
+    if containers and {m.name for m in carried} - containers:
+        return MOVABLE, sliced
     repeated = len(carried) > len({m.name for m in carried})
     if _has("two", norm) or any(m.plural for m in carried[:1]) or repeated:
         return PICK_TWO, sliced
-    containers = [m for m in carried if m.name in MOVABLE_RECEPTACLES]
-    if containers and len({m.name for m in carried}) >= 2:
-        return MOVABLE, sliced
     return PICK_PLACE, sliced
 
 
@@ -154,23 +163,24 @@ def ground(text: str, vocabulary: Vocabulary, priors: GroundingPriors | None = N
     words = normalise(text).split()
     task_type, sliced = task_type_of(text, mentions)
 
-    def pick(m: Mention | None, role: str) -> str | None:
+    def pick(m: Mention | None, role: str, context: str | None) -> str | None:
         if m is None:
             return None
-        return priors.choose(m, scene, role) if priors is not None else m.name
+        return priors.choose(m, scene, role, context or "") if priors is not None else m.name
 
     if task_type == LOOK_AT:
         lamp = next((m for m in mentions if set(m.candidates) & LAMPS), None)
         obj = next((m for m in mentions if not set(m.candidates) & LAMPS and m.name not in RECEPTACLES), None)
         obj = obj or next((m for m in mentions if not set(m.candidates) & LAMPS), None)
-        toggle = pick(lamp, "T") if lamp is not None else None
+        obj_name = pick(obj, "O", task_type)
+        toggle = pick(lamp, "T", obj_name) if lamp is not None else None
         if toggle not in LAMPS:
             toggle = "desklamp"
-        return TaskFrame(task_type, obj=pick(obj, "O"), toggle=toggle, sliced=sliced)
+        return TaskFrame(task_type, obj=obj_name, toggle=toggle, sliced=sliced)
 
     carried = [m for m in mentions if m.name not in RECEPTACLES]
-    obj_m = carried[0] if carried else (mentions[0] if mentions else None)
-    frame = TaskFrame(task_type, obj=pick(obj_m, "O"), sliced=sliced)
+    obj_m = carried[0] if carried else None
+    frame = TaskFrame(task_type, obj=pick(obj_m, "O", task_type), sliced=sliced)
     rest = [m for m in mentions if m is not obj_m]
     if task_type == MOVABLE:
         # "put a box with keys in it on the couch": the container is the movable receptacle and the
@@ -179,7 +189,11 @@ def ground(text: str, vocabulary: Vocabulary, priors: GroundingPriors | None = N
         obj_m = next((m for m in carried if m is not mrecep_m and m.name != getattr(mrecep_m, "name", None)),
                      obj_m)
         rest = [m for m in mentions if m is not obj_m and m is not mrecep_m]
-        frame = replace(frame, obj=pick(obj_m, "O"), mrecep=pick(mrecep_m, "M"))
+        obj_name = pick(obj_m, "O", task_type)
+        frame = replace(frame, obj=obj_name, mrecep=pick(mrecep_m, "M", obj_name))
     exclude = {APPLIANCE[task_type]} if task_type in APPLIANCE else set()
     recep_m = _receptacle_after(rest, words, exclude) or _receptacle_after(rest, words, set())
-    return replace(frame, recep=pick(recep_m, "R"))
+    recep = pick(recep_m, "R", frame.obj)
+    if recep is None and _THROW_AWAY.search(" ".join(words)):
+        recep = "garbagecan"
+    return replace(frame, recep=recep)

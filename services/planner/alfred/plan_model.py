@@ -32,6 +32,7 @@ from services.planner.alfred.roles import (
 from services.planner.alfred.vocabulary import KNIVES, Vocabulary
 
 MAX_LOOKAHEAD = 4
+_ROLE_NAMES = frozenset({"O", "R", "M", "T", "K"})
 
 
 @dataclass(frozen=True)
@@ -93,18 +94,27 @@ class AlfredPlanModel:
             self.chain[("last2", task_type, prefix[-2:])][nxt] += 1
             self.chain[("last1", task_type, prefix[-1:])][nxt] += 1
             self.chain[("any", prefix[-1:])][nxt] += 1
+        by_value = {v: r for r, v in roles.by_role().items()}
         for i, (action, args) in enumerate(ex.plan):
             if action != GOTO or not args:
                 continue
-            following = next((s for s in ex.plan[i + 1:] if s[0] != GOTO), None)
-            for key in self._location_keys(following, task_type, roles, ex.scene):
-                self.location[key][args[0]] += 1
+            j = next((j for j in range(i + 1, len(ex.plan)) if ex.plan[j][0] != GOTO), None)
+            following = ex.plan[j] if j is not None else None
+            token = tokens[j] if j is not None else END
+            for key in self._location_keys(following, token, task_type, roles, ex.scene):
+                # Token-level keys generalise across objects, so they count the role the target
+                # plays ("R": wherever the object goes) rather than its name.
+                target = by_value.get(args[0], args[0]) if key[0] == "token" else args[0]
+                self.location[key][target] += 1
         if roles.knife:
             self.fillers[("knife", ex.scene)][roles.knife] += 1
             self.fillers[("knife", None)][roles.knife] += 1
         if roles.recep:
             self.fillers[("recep", task_type, roles.obj)][roles.recep] += 1
             self.fillers[("recep", task_type, None)][roles.recep] += 1
+        if roles.obj:
+            self.fillers[("obj", task_type, roles.recep)][roles.obj] += 1
+            self.fillers[("obj", task_type, None)][roles.obj] += 1
         if roles.toggle:
             self.fillers[("toggle", ex.scene)][roles.toggle] += 1
         self._add_grounding(ex, roles)
@@ -118,19 +128,24 @@ class AlfredPlanModel:
             if len(m.candidates) < 2 or len(meant) != 1:
                 continue
             role = by_value.get(meant[0], "")
-            for key in (f"{role}|{m.surface}", f"|{m.surface}"):
+            # The same context `ground` conditions on: the task type for the object, else the object.
+            context = (ex.task_type or "") if role == "O" else (roles.obj or "")
+            for key in (f"{role}|{m.surface}|{context}", f"{role}|{m.surface}", f"|{m.surface}"):
                 counts[key][meant[0]] += 1  # type: ignore[index]
                 if ex.scene:
                     scene_counts[f"{key}|{ex.scene}"][meant[0]] += 1  # type: ignore[index]
 
     @staticmethod
-    def _location_keys(following: Subgoal | None, task_type: str, roles: Roles,
+    def _location_keys(following: Subgoal | None, token: str, task_type: str, roles: Roles,
                        scene: str | None) -> list[tuple]:
+        """Most specific first: the next subgoal with the task's type, objects and scene, down to the
+        next subgoal's role token alone."""
         nxt = following or ("<end>", ())
         keys: list[tuple] = []
         if scene:
             keys += [("scene", nxt, task_type, scene), ("scene", nxt, scene)]
-        keys += [("params", nxt, task_type, roles.obj, roles.recep), ("type", nxt, task_type), ("next", nxt)]
+        keys += [("params", nxt, task_type, roles.obj, roles.recep), ("type", nxt, task_type), ("next", nxt),
+                 ("token", token, task_type), ("token", token)]
         return keys
 
     # --- using ---
@@ -142,6 +157,9 @@ class AlfredPlanModel:
         """The frame's roles, completed from the history (what was actually done is evidence) and
         from the fillers the goal leaves implicit (the knife, a usual receptacle)."""
         roles = Roles(obj=frame.obj, recep=frame.recep, mrecep=frame.mrecep, toggle=frame.toggle)
+        if roles.obj is None:
+            roles = replace(roles, obj=self._filler(("obj", frame.task_type, roles.recep),
+                                                    ("obj", frame.task_type, None)))
         seen = roles_of_plan(frame.task_type, history)
         roles = replace(roles, obj=seen.obj or roles.obj, mrecep=seen.mrecep or roles.mrecep,
                         toggle=seen.toggle or roles.toggle)
@@ -170,10 +188,13 @@ class AlfredPlanModel:
                 return dist
         return [(END, 1.0)]
 
-    def location_distribution(self, following: Subgoal | None, frame: TaskFrame, roles: Roles,
+    def location_distribution(self, following: Subgoal | None, token: str, frame: TaskFrame, roles: Roles,
                               scene: str | None) -> list[tuple[str, float]]:
-        for key in self._location_keys(following, frame.task_type, roles, scene):
+        names = roles.by_role()
+        for key in self._location_keys(following, token, frame.task_type, roles, scene):
             dist = _dist(self.location.get(key))
+            if key[0] == "token":
+                dist = [(names.get(t, t), p) for t, p in dist if t in names or t not in _ROLE_NAMES]
             if dist:
                 return dist
         return []
@@ -188,8 +209,8 @@ class AlfredPlanModel:
             if token == END:
                 out.append(Proposal(None, p, END))
             elif token == f"{GOTO} {ANYWHERE}":
-                following = self._following(frame, (*tokens, token), roles)
-                for loc, q in self.location_distribution(following, frame, roles, scene)[:n]:
+                following, following_token = self._following(frame, (*tokens, token), roles)
+                for loc, q in self.location_distribution(following, following_token, frame, roles, scene)[:n]:
                     out.append(Proposal((GOTO, (loc,)), p * q, token))
             else:
                 subgoal = instantiate(token, roles)
@@ -198,13 +219,13 @@ class AlfredPlanModel:
         out.sort(key=lambda pr: -pr.probability)
         return out[:n]
 
-    def _following(self, frame: TaskFrame, tokens: tuple[str, ...], roles: Roles) -> Subgoal | None:
+    def _following(self, frame: TaskFrame, tokens: tuple[str, ...], roles: Roles) -> tuple[Subgoal | None, str]:
         """The interaction the navigation is for: the likeliest non-navigation token that follows."""
         for _ in range(MAX_LOOKAHEAD):
             token = self.token_distribution(frame, tokens)[0][0]
             if token == END:
-                return None
+                return None, END
             if not token.startswith(GOTO):
-                return instantiate(token, roles)
+                return instantiate(token, roles), token
             tokens = (*tokens, token)
-        return None
+        return None, END

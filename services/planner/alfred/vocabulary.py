@@ -36,13 +36,13 @@ SYNONYMS: dict[str, tuple[str, ...]] = {
     "coffeetable": ("coffee table",),
     "countertop": ("counter", "countertop", "counter top", "kitchen counter", "island"),
     "creditcard": ("credit card", "creditcard", "card", "debit card"),
-    "cup": ("cup",),
+    "cup": ("cup", "glass", "drinking glass", "glass cup"),
     "desk": ("desk",),
     "desklamp": ("desk lamp", "lamp", "light", "table lamp"),
     "diningtable": ("dining table", "table", "kitchen table", "dinner table"),
     "dishsponge": ("dish sponge", "sponge", "dishsponge"),
     "drawer": ("drawer",),
-    "dresser": ("dresser", "chest of drawers", "bureau", "tv stand"),
+    "dresser": ("dresser", "chest of drawers", "bureau", "tv stand", "television stand", "tv table"),
     "egg": ("egg",),
     "floorlamp": ("floor lamp", "standing lamp", "tall lamp"),
     "fork": ("fork",),
@@ -75,7 +75,8 @@ SYNONYMS: dict[str, tuple[str, ...]] = {
     "safe": ("safe",),
     "saltshaker": ("salt shaker", "salt", "saltshaker"),
     "shelf": ("shelf", "shelves", "bookshelf", "book shelf", "shelving"),
-    "sidetable": ("side table", "end table", "night stand", "nightstand", "bedside table", "stand"),
+    "sidetable": ("side table", "end table", "night stand", "nightstand", "bedside table", "stand", "small table",
+                  "little table", "night table"),
     "sinkbasin": ("sink", "basin", "sink basin", "kitchen sink", "bathroom sink"),
     "soapbar": ("soap bar", "bar of soap", "soap"),
     "soapbottle": ("soap bottle", "bottle of soap", "soap dispenser", "dispenser", "shampoo", "lotion"),
@@ -176,9 +177,13 @@ class Vocabulary:
         for name in sorted(known):
             for form in (*SYNONYMS.get(name, ()), name):
                 singular_forms.setdefault(normalise(form), []).append(name)
+        for form, names_meant in AMBIGUOUS.items():  # "cup" names a mug even where no cup is known
+            singular_forms.setdefault(form, []).extend(n for n in names_meant if n in known)
         surfaces: dict[str, tuple[str, ...]] = {}
         singular: dict[str, str] = {}
         for form, owners in singular_forms.items():
+            if not owners:
+                continue
             ambiguous = tuple(n for n in AMBIGUOUS.get(form, ()) if n in known)
             candidates = ambiguous or tuple(dict.fromkeys(owners))
             words = form.split()

@@ -1,0 +1,67 @@
+"""Grounding goals in ALFRED's terms: vocabulary mentions, task types, slots, ambiguous words."""
+
+from __future__ import annotations
+
+import pytest
+
+from services.planner.alfred import grounding as g
+from services.planner.alfred.grounding import GroundingPriors, TaskFrame, ground
+from services.planner.alfred.vocabulary import Vocabulary
+
+VOCAB = Vocabulary.default()
+
+
+def test_longest_surface_wins_and_synonyms_map_to_train_names() -> None:
+    names = [m.name for m in VOCAB.mentions("Put the butter knife in the refrigerator by the floor lamp")]
+    assert names == ["butterknife", "fridge", "floorlamp"]
+
+
+def test_plurals_and_irregular_plurals_are_mentions() -> None:
+    found = VOCAB.mentions("two tomatoes and the knives")
+    assert (found[0].name, found[0].plural) == ("tomato", True)
+    assert found[1].surface == "knife" and found[1].plural
+
+
+def test_ambiguous_word_lists_every_class_default_first() -> None:
+    (table,) = VOCAB.mentions("the table")
+    assert table.candidates[0] == "diningtable" and {"sidetable", "coffeetable"} <= set(table.candidates)
+
+
+def test_from_names_keeps_only_known_classes() -> None:
+    vocab = Vocabulary.from_names(["apple", "fridge"])
+    assert [m.name for m in vocab.mentions("put an apple in the fridge next to the microwave")] == ["apple", "fridge"]
+
+
+@pytest.mark.parametrize(("text", "frame"), [
+    ("Put a heated apple in the fridge.", TaskFrame(g.HEAT, obj="apple", recep="fridge")),
+    ("Place a chilled tomato on the counter.", TaskFrame(g.COOL, obj="tomato", recep="countertop")),
+    ("Rinse the mug and put it in the coffee maker.", TaskFrame(g.CLEAN, obj="mug", recep="coffeemachine")),
+    ("Examine the keys under the floor lamp.", TaskFrame(g.LOOK_AT, obj="keychain", toggle="floorlamp")),
+    ("Put two pencils in the drawer.", TaskFrame(g.PICK_TWO, obj="pencil", recep="drawer")),
+    ("Put a pen in a mug on the dresser.", TaskFrame(g.MOVABLE, obj="pen", recep="dresser", mrecep="mug")),
+    ("Put a box with keys in it on a couch.", TaskFrame(g.MOVABLE, obj="keychain", recep="sofa", mrecep="box")),
+    ("Put a slice of apple in the microwave.", TaskFrame(g.PICK_PLACE, obj="apple", recep="microwave", sliced=True)),
+    ("Move the pillow from the sofa to the bed.", TaskFrame(g.PICK_PLACE, obj="pillow", recep="bed")),
+    ("Throw away two pens.", TaskFrame(g.PICK_TWO, obj="pen", recep="garbagecan")),
+])
+def test_ground_reads_type_and_slots(text: str, frame: TaskFrame) -> None:
+    assert ground(text, VOCAB) == frame
+
+
+def test_appliance_named_before_the_destination_is_the_transformation() -> None:
+    frame = ground("Put the egg in the fridge, then put it in the microwave.", VOCAB)
+    assert (frame.task_type, frame.obj, frame.recep) == (g.COOL, "egg", "microwave")
+
+
+def test_priors_resolve_an_ambiguous_word_by_role_context_and_scene() -> None:
+    priors = GroundingPriors({"T|lamp|book": {"floorlamp": 3, "desklamp": 1}, "|lamp": {"desklamp": 9}},
+                             {"T|lamp|FloorPlan5": {"desklamp": 2}})
+    assert ground("Look at the book under the lamp", VOCAB, priors).toggle == "floorlamp"
+    assert ground("Look at the book under the lamp", VOCAB, priors, scene="FloorPlan5").toggle == "desklamp"
+    assert ground("Look at the vase under the lamp", VOCAB, priors).toggle == "desklamp"
+
+
+def test_plan_model_learns_ambiguous_words_from_train_goals(plan_model) -> None:  # type: ignore[no-untyped-def]
+    # "cup" meant mug in the train plans of the fixture, and "lamp" the floor lamp.
+    assert plan_model.ground("Put the cup on the desk.").obj == "mug"
+    assert plan_model.ground("Look at a book under the lamp.").toggle == "floorlamp"

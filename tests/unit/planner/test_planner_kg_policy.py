@@ -1,0 +1,105 @@
+"""The kg policy: task-conditioned choice among the graph's candidates, re-planning, planD, R2R."""
+
+from __future__ import annotations
+
+import asyncio
+
+from kg_schema.graph import Dataset
+from services.kg_api.schemas import RetrieveResponse, StartResponse
+from services.planner.alfred.plan_model import AlfredPlanModel
+from services.planner.knowledge import start_candidates, successor_candidates
+from services.planner.policies.base import PlanContext, Step
+from services.planner.policies.kg import KgPolicy
+from services.planner.schemas import Candidate, PlanMode
+
+
+def _ctx(task: str, history: list[Step] | None = None, mode: PlanMode = PlanMode.PLAN_S,
+         dataset: Dataset = Dataset.ALFRED, failed: Step | None = None) -> PlanContext:
+    return PlanContext(task=task, caption=None, history=tuple(history or ()), dataset=dataset, mode=mode,
+                       failed=failed, reason="r_below_threshold" if failed else None)
+
+
+def _candidate(text: str, action: str | None, args: list[str] | None, score: float,
+               dataset: Dataset = Dataset.ALFRED) -> Candidate:
+    return Candidate(text=text, action=action, args=args, score=score, count=1, via="x", similarity=0.9,
+                     dataset=dataset)
+
+
+def _event(uid: str, text: str, action: str | None = None, args: list[str] | None = None) -> dict:
+    return {"uid": uid, "text": text, "dataset": "alfred", "action": action, "args": args}
+
+
+def test_candidates_are_similarity_weighted_counts_aggregated_per_subgoal() -> None:
+    pick = _event("e1", "pick up the apple", "PickupObject", ["apple"])
+    pick2 = _event("e2", "grab the apple", "PickupObject", ["apple"])
+    heat = _event("e3", "heat the apple", "HeatObject", ["apple"])
+    response = RetrieveResponse.model_validate({"hits": [
+        {"event": _event("q1", "walk to the counter"), "score": 0.9,
+         "successors": [{"event": pick, "count": 3, "probability": 0.75},
+                        {"event": heat, "count": 1, "probability": 0.25}]},
+        {"event": _event("q2", "go to the counter"), "score": 0.5,
+         "successors": [{"event": pick2, "count": 2, "probability": 1.0}]},
+    ]})
+    ranked = successor_candidates(response)
+    assert [(c.action, c.count) for c in ranked] == [("PickupObject", 5), ("HeatObject", 1)]
+    weights = [0.9 * 3 + 0.5 * 2, 0.9 * 1]
+    assert abs(ranked[0].score - weights[0] / sum(weights)) < 1e-9
+    assert ranked[0].via == "walk to the counter" and ranked[0].similarity == 0.9
+
+
+def test_start_candidates_are_the_first_subtasks_of_similar_tasks() -> None:
+    task = {"uid": "t", "dataset": "alfred", "split": "train", "source_id": "s", "text": "heat an apple", "n_steps": 6}
+    first = {"i": 0, "text": "go to the counter", "event": _event("e", "go to the counter", "GotoLocation",
+                                                                     ["countertop"])}
+    ranked = start_candidates(StartResponse.model_validate({"hits": [{"task": task, "score": 0.8, "first": first}]}))
+    assert ranked[0].args == ["countertop"] and ranked[0].via == "heat an apple"
+
+
+def test_kg_policy_follows_the_plan_model_and_uses_the_graph_text(plan_model: AlfredPlanModel) -> None:
+    policy = KgPolicy(plan_model)
+    graph = [_candidate("Walk over to the counter.", "GotoLocation", ["countertop"], 0.6),
+             _candidate("Pick up the knife.", "PickupObject", ["knife"], 0.4)]
+    decision = policy.choose(_ctx("Put a heated apple in the fridge."), graph)
+    assert decision.step == Step("Walk over to the counter.", "GotoLocation", ("countertop",))
+    assert decision.grounding is not None and decision.grounding["obj"] == "apple"
+
+
+def test_kg_policy_says_done_when_the_plan_is_complete(plan_model: AlfredPlanModel) -> None:
+    from tests.unit.planner.conftest import HEAT_APPLE
+
+    history = [Step("x", a, args) for a, args in HEAT_APPLE]
+    assert KgPolicy(plan_model).choose(_ctx("Put a heated apple in the fridge.", history), []).done
+
+
+def test_replan_never_returns_the_failed_subtask(plan_model: AlfredPlanModel) -> None:
+    policy = KgPolicy(plan_model)
+    first = policy.choose(_ctx("Put a heated apple in the fridge."), [])
+    assert first.step is not None
+    again = policy.choose(_ctx("Put a heated apple in the fridge.", failed=first.step),
+                          [_candidate("go to the fridge", "GotoLocation", ["fridge"], 1.0)])
+    assert again.step is not None and not again.step.same_as(first.step)
+
+
+def test_plan_d_is_the_fixed_recipe_without_the_graph(plan_model: AlfredPlanModel) -> None:
+    policy = KgPolicy(plan_model)
+    history: list[Step] = []
+    while (d := policy.choose(_ctx("Put a heated apple in the fridge.", history, mode=PlanMode.PLAN_D), [])).step:
+        history.append(d.step)
+    assert [s.subgoal for s in history] == [
+        ("GotoLocation", ("countertop",)), ("PickupObject", ("apple",)), ("GotoLocation", ("microwave",)),
+        ("HeatObject", ("apple",)), ("GotoLocation", ("fridge",)), ("PutObject", ("apple", "fridge"))]
+
+
+def test_without_structure_the_best_counted_successor_that_is_not_a_repeat_wins() -> None:
+    policy = KgPolicy(None)
+    last = Step("walk down the hall")
+    cands = [_candidate("walk down the hall", None, None, 0.5, Dataset.R2R),
+             _candidate("turn left into the kitchen", None, None, 0.3, Dataset.R2R)]
+    ctx = _ctx("go to the kitchen", [last], dataset=Dataset.R2R, mode=PlanMode.PLAN_F)
+    assert policy.choose(ctx, cands).step == Step("turn left into the kitchen")
+    assert policy.choose(ctx, []).done
+
+
+def test_max_steps_ends_any_plan() -> None:
+    ctx = _ctx("go", [Step("a"), Step("b")], dataset=Dataset.R2R)
+    assert asyncio.run(KgPolicy(None, max_steps=2).decide(ctx, [_candidate("c", None, None, 1.0)])).done
