@@ -8,13 +8,13 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from functools import partial
 
-from fastapi import Depends, FastAPI
+from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 
 from kg_schema.embedding import embed, model_dimension
 from kg_schema.errors import StoreUnavailable
 from services.kg_api import ops, routes
-from services.kg_api.deps import Runtime, require_api_key
+from services.kg_api.deps import Runtime
 from services.kg_api.embedder import Embedder
 from services.kg_api.errors import install_error_handlers
 from services.kg_api.metrics import Metrics, MetricsMiddleware
@@ -60,7 +60,7 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
                             max_batch=settings.embedding_max_batch,
                             window_s=settings.embedding_batch_window_ms / 1000, stored=stored,
                             metrics=metrics)
-        retriever = Retriever(store, embedder, settings.max_text_length)
+        retriever = Retriever(store, embedder, settings.max_text_length, settings.vector_candidates)
         app.state.runtime = Runtime(settings, store, embedder, retriever, metrics, dimension)
         yield
     finally:
@@ -83,7 +83,7 @@ def create_app(settings: KgApiSettings | None = None) -> FastAPI:
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["GET", "POST"],
                            allow_headers=["Content-Type", "Authorization", "X-API-Key"])
     app.include_router(ops.router)
-    app.include_router(routes.router, prefix="/v1", dependencies=[Depends(require_api_key)])
+    app.include_router(routes.router)
     return app
 
 

@@ -45,7 +45,7 @@ class Metrics:
 def _route_of(scope: Scope) -> str:
     route: Any = scope.get("route")
     # The template, not the raw path, so /v1/events/{uid} is one series rather than one per uid.
-    return getattr(route, "path", None) or "unmatched"
+    return getattr(route, "path_format", None) or getattr(route, "path", None) or "unmatched"
 
 
 class MetricsMiddleware:

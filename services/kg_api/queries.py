@@ -20,12 +20,19 @@ VECTOR_INDEXES = (
     "RETURN name, state, options.indexConfig.`vector.dimensions` AS dimension"
 )
 
-# $queries: [{i, index, k, vector, successors}]. One round trip for a whole batch; per hit, the NEXT
-# successors are ordered by count (uid breaks ties, so answers are stable) and cut to q.successors.
+# $queries: [{i, index, candidates, k, vector, successors}]. One round trip for a whole batch.
+# The index is asked for `candidates` >= k neighbours and the best k kept: Neo4j's HNSW search explores
+# only as many candidates as asked, so asking for k alone misses close matches (even exact ones) at
+# small k. Per hit, NEXT successors by count (uid breaks ties, so answers are stable), cut to
+# q.successors.
 RETRIEVE_EVENTS = f"""
 UNWIND $queries AS q
 CALL (q) {{
-  CALL db.index.vector.queryNodes(q.index, q.k, q.vector) YIELD node, score
+  CALL db.index.vector.queryNodes(q.index, q.candidates, q.vector) YIELD node, score
+  WITH q, node, score ORDER BY score DESC, node.uid
+  WITH q, collect({{node: node, score: score}})[..q.k] AS top
+  UNWIND top AS hit
+  WITH q, hit.node AS node, hit.score AS score
   CALL (node) {{
     MATCH (node)-[r:NEXT]->(s:Event)
     WITH r, s ORDER BY r.count DESC, s.uid
@@ -37,9 +44,10 @@ CALL (q) {{
 RETURN q.i AS i, hits
 """
 
-# Tasks similar to a coarse instruction, each with its first subtask (STEP i = 0).
+# Tasks similar to a coarse instruction, each with its first subtask (STEP i = 0); candidates as above.
 RETRIEVE_START = f"""
-CALL db.index.vector.queryNodes($index, $k, $vector) YIELD node, score
+CALL db.index.vector.queryNodes($index, $candidates, $vector) YIELD node, score
+WITH node, score ORDER BY score DESC, node.uid LIMIT $k
 CALL (node) {{
   OPTIONAL MATCH (node)-[s:STEP {{i: 0}}]->(e:Event)
   RETURN s, e LIMIT 1

@@ -18,10 +18,12 @@ from services.kg_api.store import GraphStore
 
 
 class Retriever:
-    def __init__(self, store: GraphStore, embedder: Embedder, max_text_length: int) -> None:
+    def __init__(self, store: GraphStore, embedder: Embedder, max_text_length: int,
+                 vector_candidates: int = 100) -> None:
         self.store = store
         self.embedder = embedder
         self.max_text_length = max_text_length
+        self.vector_candidates = vector_candidates
 
     def _check_length(self, text: str, loc: tuple[str | int, ...]) -> None:
         # A runtime setting, so it is checked here rather than in the (static) request schema.
@@ -35,7 +37,8 @@ class Retriever:
         vectors = await self.embedder.embed([r.text for r in requests])
         batch = [
             {"index": event_index(r.dataset if r.mode == Mode.SEPARATE else None), "k": r.k,
-             "vector": vector.tolist(), "successors": r.successors}
+             "candidates": max(r.k, self.vector_candidates), "vector": vector.tolist(),
+             "successors": r.successors}
             for r, vector in zip(requests, vectors, strict=True)
         ]
         hits = await self.store.retrieve_events(batch)
@@ -45,5 +48,6 @@ class Retriever:
         self._check_length(request.task, ("task",))
         (vector,) = await self.embedder.embed([request.task])
         index = task_index(request.dataset if request.mode == Mode.SEPARATE else None)
-        rows = await self.store.retrieve_start(index, request.k, vector.tolist())
+        rows = await self.store.retrieve_start(index, request.k, max(request.k, self.vector_candidates),
+                                               vector.tolist())
         return StartResponse.model_validate({"hits": rows})

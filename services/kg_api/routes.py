@@ -4,11 +4,11 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Path, Query
+from fastapi import APIRouter, Depends, Path, Query
 
 from kg_schema.errors import NotFound
 from kg_schema.graph import Dataset, concept_uid
-from services.kg_api.deps import RuntimeDep
+from services.kg_api.deps import RuntimeDep, require_api_key
 from services.kg_api.schemas import (
     BatchRetrieveRequest,
     BatchRetrieveResponse,
@@ -27,12 +27,17 @@ from services.kg_api.stats import graph_stats
 _ERRORS: dict[int | str, dict[str, Any]] = {
     401: {"model": ErrorResponse, "description": "API key required (when EVENTKG_API_KEY is set)"},
     422: {"model": ErrorResponse, "description": "invalid input; `error.fields` names each field"},
-    503: {"model": ErrorResponse, "description": "Neo4j unavailable; retry after the Retry-After seconds"},
+    503: {"model": ErrorResponse, "description": "Neo4j unavailable; retry after the Retry-After seconds",
+          "headers": {"Retry-After": {"description": "seconds to wait before retrying",
+                                      "schema": {"type": "integer"}}}},
 }
 _NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {"model": ErrorResponse, "description": "no such node"}}
 
-router = APIRouter(responses=_ERRORS)
+# The prefix lives on the router (not on include_router) so each route's own path, the label of its
+# metrics, is the full template.
+router = APIRouter(prefix="/v1", responses=_ERRORS, dependencies=[Depends(require_api_key)])
 
+_TASK_UID = "alfred:train:pick_and_place_simple-Apple-None-Fridge-1/trial_T20190908_000000_000000/ann0"
 Limit = Annotated[int, Query(ge=1, le=1000, description="most neighbours returned per direction, by count")]
 
 
@@ -61,7 +66,7 @@ async def retrieve_start(request: StartRequest, rt: RuntimeDep) -> StartResponse
     return await rt.retriever.start(request)
 
 
-@router.get("/events/{uid}", response_model=EventResponse, responses=_NOT_FOUND, tags=["graph"],
+@router.get("/events/{uid:path}", response_model=EventResponse, responses=_NOT_FOUND, tags=["graph"],
             summary="One event with its successors and predecessors")
 async def get_event(
     uid: Annotated[str, Path(description="event uid", examples=["alfred:e:3f1c0a9d2b7e4c51"])],
@@ -73,9 +78,9 @@ async def get_event(
     return EventResponse.model_validate(row)
 
 
-@router.get("/tasks/{uid}", response_model=TaskResponse, responses=_NOT_FOUND, tags=["graph"],
+@router.get("/tasks/{uid:path}", response_model=TaskResponse, responses=_NOT_FOUND, tags=["graph"],
             summary="One task with its ordered subtasks")
-async def get_task(uid: Annotated[str, Path(description="task uid", examples=["r2r:train:4182_0"])],
+async def get_task(uid: Annotated[str, Path(description="task uid", examples=[_TASK_UID])],
                    rt: RuntimeDep) -> TaskResponse:
     row = await rt.store.task(uid)
     if row is None:

@@ -24,12 +24,17 @@ class KgApiSettings(Neo4jConfig, EmbeddingConfig):
     embedding_max_batch: int = Field(256, ge=1, description="most texts embedded in one model call")
     embedding_batch_window_ms: float = Field(
         0.0, ge=0, description="extra wait for more texts before a model call (0: only what is queued)")
+    vector_candidates: int = Field(
+        100, ge=1, le=10_000, description="neighbours asked of the vector index before the best k are kept "
+        "(its HNSW search explores only as many as asked: asking for k alone misses close matches)")
     reuse_stored_embeddings: bool = Field(
         True, description="a query equal to an event's text reuses that event's stored embedding")
     # Short timeouts so a request fails fast with 503 while Neo4j is down, instead of hanging.
     neo4j_connection_timeout: float = Field(2.0, gt=0, description="seconds to open a Bolt connection")
     neo4j_acquisition_timeout: float = Field(3.0, gt=0, description="seconds to get a pooled connection")
-    neo4j_retry_time: float = Field(1.0, ge=0, description="seconds the driver retries a failed read")
+    neo4j_retry_time: float = Field(
+        0.0, ge=0, description="seconds the driver retries a failed read (its retries sleep 1 s and more, "
+        "so 0 keeps an outage's 503 fast; the service itself retries once at once on a dropped connection)")
     neo4j_query_timeout: float = Field(10.0, gt=0, description="seconds a read may take before it is a 503")
     neo4j_pool_size: int = Field(50, ge=1, description="Bolt connections per process")
     retry_after_s: int = Field(5, ge=1, description="Retry-After seconds sent with 503 answers")

@@ -13,6 +13,7 @@ from kg_schema.errors import ConfigError, StoreUnavailable
 from services.kg_api import queries
 from services.kg_api.settings import KgApiSettings
 
+_RECONNECTABLE = (nx.SessionExpired, nx.ServiceUnavailable)
 # Driver failures that mean "the store cannot answer now", as opposed to a bug in a query.
 _UNAVAILABLE = (nx.ServiceUnavailable, nx.SessionExpired, nx.TransientError, nx.DatabaseUnavailable,
                 nx.ConnectionAcquisitionTimeoutError, nx.IncompleteCommit, OSError, TimeoutError)
@@ -50,9 +51,13 @@ class GraphStore:
 
     async def read(self, query: LiteralString, **params: Any) -> list[dict[str, Any]]:
         try:
-            async with asyncio.timeout(self.query_timeout_s):
-                result = await self.driver.execute_query(
-                    query, params, routing_=neo4j.RoutingControl.READ, database_=self.database)
+            try:
+                return await self._execute(query, params)
+            except _RECONNECTABLE:
+                # A pooled connection from before a Neo4j restart fails once; the second try gets a
+                # fresh one, and fails just as fast when the server is really down. (The driver's own
+                # retries sleep a second or more first: too slow for a 503.)
+                return await self._execute(query, params)
         except nx.AuthError as exc:
             raise StoreUnavailable(f"Neo4j refused the credentials: {exc.message}") from exc
         except nx.ClientError as exc:
@@ -62,6 +67,11 @@ class GraphStore:
             raise
         except _UNAVAILABLE as exc:
             raise StoreUnavailable(f"Neo4j is unavailable: {exc}") from exc
+
+    async def _execute(self, query: LiteralString, params: dict[str, Any]) -> list[dict[str, Any]]:
+        async with asyncio.timeout(self.query_timeout_s):
+            result = await self.driver.execute_query(
+                query, params, routing_=neo4j.RoutingControl.READ, database_=self.database)
         return [record.data() for record in result.records]
 
     async def verify(self) -> None:
@@ -71,14 +81,15 @@ class GraphStore:
         return await self.read(queries.VECTOR_INDEXES)
 
     async def retrieve_events(self, batch: list[dict[str, Any]]) -> list[list[dict[str, Any]]]:
-        """batch: [{index, k, vector, successors}] -> hits per query, in order."""
+        """batch: [{index, candidates, k, vector, successors}] -> hits per query, in order."""
         params = [{**q, "i": i} for i, q in enumerate(batch)]
         rows = await self.read(queries.RETRIEVE_EVENTS, queries=params)
         by_i = {row["i"]: row["hits"] for row in rows}
         return [by_i.get(i, []) for i in range(len(batch))]
 
-    async def retrieve_start(self, index: str, k: int, vector: list[float]) -> list[dict[str, Any]]:
-        return await self.read(queries.RETRIEVE_START, index=index, k=k, vector=vector)
+    async def retrieve_start(self, index: str, k: int, candidates: int,
+                             vector: list[float]) -> list[dict[str, Any]]:
+        return await self.read(queries.RETRIEVE_START, index=index, k=k, candidates=candidates, vector=vector)
 
     async def stored_embeddings(self, texts: Sequence[str]) -> dict[str, list[float]]:
         rows = await self.read(queries.STORED_EMBEDDINGS, texts=list(texts))
