@@ -43,9 +43,15 @@ def test_badly_named_migration_is_refused(tmp_path):
 
 
 def test_env_example_documents_every_setting():
-    from kg_schema import settings
+    import importlib
 
-    documented = (PROJECT_ROOT / ".env.example").read_text()
-    for cls in (settings.Neo4jConfig, settings.EmbeddingConfig, settings.LocalNeo4jConfig):
-        for name in cls.model_fields:
-            assert f"EVENTKG_{name.upper()}" in documented, name
+    spec = importlib.util.spec_from_file_location("gen_env", PROJECT_ROOT / "scripts" / "gen_env_example.py")
+    gen = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(gen)
+    documented = {line.split("=", 1)[0] for line in (PROJECT_ROOT / ".env.example").read_text().splitlines()
+                  if line and not line.startswith("#")}
+    for module, name, _ in gen.MODELS:
+        model = getattr(importlib.import_module(module), name)
+        for field in model.model_fields:
+            var = f"{model.model_config.get('env_prefix', '')}{field}".upper()
+            assert var in documented, f"{var} missing: run scripts/gen_env_example.py"
