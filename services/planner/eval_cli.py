@@ -20,7 +20,7 @@ def _run(args: argparse.Namespace) -> int:
     settings = get_settings()
     opts = EvalOptions(alfred_dir=args.alfred, split=args.split, policy=args.policy, mode=PlanMode(args.mode),
                        backtrack=args.backtrack, limit=args.limit, kg_url=args.kg_url or settings.kg_api_url,
-                       k=args.k, use_scene=args.scene, train_split=args.train_split,
+                       k=args.k, use_scene=args.scene, train_split=args.train_split, train_limit=args.train_limit,
                        concurrency=args.concurrency, progress=not args.quiet)
     result = asyncio.run(run_evaluation(opts, settings))
     print(json.dumps(result, indent=2) if args.json else _table(result))
@@ -46,6 +46,7 @@ def register_plan(eval_sub: argparse._SubParsersAction) -> None:
                    help="data root (or ALFRED folder) holding json_2.1.0/<split>")
     p.add_argument("--split", required=True, help="split to evaluate, e.g. valid_seen")
     p.add_argument("--train-split", default="train", help="split the kg policy's plan model learns from")
+    p.add_argument("--train-limit", type=int, help="at most this many train annotations for the plan model")
     p.add_argument("--policy", default="kg", choices=["kg", "llm", NEAREST_GOAL],
                    help=f"planner policy, or the {NEAREST_GOAL} baseline (copy the most similar train plan)")
     p.add_argument("--mode", default="planS", choices=["planD", "planS", "planF"])

@@ -63,6 +63,7 @@ class EvalOptions:
     k: int = 5
     use_scene: bool = False
     train_split: str = "train"
+    train_limit: int | None = None
     concurrency: int = 8
     progress: bool = True
 
@@ -290,7 +291,7 @@ async def run_evaluation(opts: EvalOptions, settings: PlannerSettings) -> dict[s
 
     plan_model = None
     if opts.policy != NEAREST_GOAL:
-        plan_model = await asyncio.to_thread(load_plan_model, opts.alfred_dir, opts.train_split)
+        plan_model = await asyncio.to_thread(load_plan_model, opts.alfred_dir, opts.train_split, opts.train_limit)
     client = AsyncKgApiClient(opts.kg_url, timeout=settings.kg_api_timeout)
     chat = chat_client(settings) if opts.policy == PolicyName.LLM.value else None
     try:

@@ -11,6 +11,7 @@ per grounded task type.
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import asdict
 
@@ -24,6 +25,7 @@ from services.planner.policies.base import Decision, PlanContext, Step, Subgoal,
 from services.planner.schemas import Candidate, PlanMode
 
 GRAPH_WEIGHT = 0.2
+MAX_REPEATS = 3
 
 
 class KgPolicy:
@@ -68,6 +70,10 @@ class KgPolicy:
             scores[key] = scores.get(key, 0.0) + self.graph_weight * c.score
         if ctx.failed is not None:
             scores = {k: v for k, v in scores.items() if k is None or not _same(k, ctx.failed)}
+        # No ALFRED plan does one subgoal more than three times: a fourth is a loop (e.g. a chain
+        # backed off to its last token), so it is never chosen.
+        done = Counter(ctx.subgoals)
+        scores = {k: v for k, v in scores.items() if k is None or done[k] < MAX_REPEATS}
         grounding = asdict(frame)
         if not scores:
             return Decision(None, grounding=grounding)

@@ -103,3 +103,11 @@ def test_without_structure_the_best_counted_successor_that_is_not_a_repeat_wins(
 def test_max_steps_ends_any_plan() -> None:
     ctx = _ctx("go", [Step("a"), Step("b")], dataset=Dataset.R2R)
     assert asyncio.run(KgPolicy(None, max_steps=2).decide(ctx, [_candidate("c", None, None, 1.0)])).done
+
+
+def test_a_subgoal_done_three_times_is_never_proposed_again(plan_model: AlfredPlanModel) -> None:
+    loop = [Step("go", "GotoLocation", ("microwave",)), Step("take", "PickupObject", ("apple",))] * 3
+    graph = [_candidate("go to the microwave", "GotoLocation", ["microwave"], 1.0)]
+    decision = KgPolicy(plan_model).choose(_ctx("Put a heated apple in the fridge.", loop), graph)
+    assert decision.step is None or decision.step.subgoal not in {("GotoLocation", ("microwave",)),
+                                                                  ("PickupObject", ("apple",))}
