@@ -15,6 +15,7 @@ _AREAS = [
     "services.serve_cli",
     "services.ingest.cli",
     "services.eval_cli",
+    "services.bench_cli",
 ]
 
 

@@ -17,7 +17,6 @@ from tests.conftest import DATA_DIR, EMBEDDING_DIM, Neo4jServer, wipe
 from tests.integration.planner.planner_harness import build_graph, serve_kg_api
 
 
-
 def _clean_graph(driver: neo4j.Driver, database: str) -> None:
     """What the `graph_db` fixture does, at package scope: no data, the schema applied."""
     migrator = Migrator(driver, database, MIGRATIONS_DIR, EMBEDDING_DIM)

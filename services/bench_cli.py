@@ -1,0 +1,13 @@
+"""`eventkg bench ...`: benchmarks; each area adds its own subcommand here."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from services.planner.bench_cli import register_planner_bench
+
+    p = sub.add_parser("bench", help="benchmarks (planner, ...)")
+    bench_sub = p.add_subparsers(dest="bench_command", required=True)
+    register_planner_bench(bench_sub)

@@ -1,0 +1,128 @@
+"""`eventkg bench planner`: latency of POST /v1/plan/next (kg policy, its kg_api call included).
+
+Requests replay real ALFRED goals step by step (expert history prefixes, so both the start retrieval
+and the subtask retrieval paths are measured). The planner is started in-process under uvicorn on a
+free local port unless --planner-url names a running one; kg_api must be running. Bounded: at most
+--requests timed requests after --warmup untimed ones, all to 127.0.0.1 unless told otherwise.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import socket
+import statistics
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import httpx
+
+from kg_schema.graph import Dataset
+from services.agent.environments.alfred_replay import gold_subgoals
+from services.ingest.readers import read_dataset
+
+
+@dataclass(frozen=True)
+class BenchOptions:
+    kg_url: str
+    alfred_dir: Path
+    split: str = "valid_seen"
+    requests: int = 500
+    warmup: int = 50
+    concurrency: int = 1
+    mode: str = "planS"
+    planner_url: str | None = None
+
+
+def request_bodies(opts: BenchOptions) -> list[dict[str, Any]]:
+    records, _ = read_dataset(Dataset.ALFRED, opts.alfred_dir, opts.split)
+    bodies: list[dict[str, Any]] = []
+    for record in records:
+        gold = [{"text": s.text, "action": s.action, "args": list(s.args or ())} for s in gold_subgoals(record)]
+        for i in range(len(gold)):
+            bodies.append({"task": record.text, "history": gold[:i], "mode": opts.mode, "dataset": "alfred",
+                           "k": 5, "policy": "kg"})
+            if len(bodies) >= opts.requests + opts.warmup:
+                return bodies
+    return bodies
+
+
+def percentile(values: list[float], q: float) -> float:
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, max(0, round(q / 100 * (len(ordered) - 1))))]
+
+
+@contextlib.contextmanager
+def local_planner(kg_url: str) -> Iterator[str]:
+    import uvicorn
+
+    from services.planner.app import create_app
+    from services.planner.settings import get_settings
+
+    sock = socket.socket()
+    sock.bind(("127.0.0.1", 0))
+    app = create_app(get_settings().model_copy(update={"kg_api_url": kg_url}))
+    server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="on"))
+    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 120
+    while not server.started:
+        if not thread.is_alive() or time.monotonic() > deadline:
+            raise RuntimeError("the planner did not start")
+        time.sleep(0.05)
+    try:
+        yield f"http://127.0.0.1:{sock.getsockname()[1]}"
+    finally:
+        server.should_exit = True
+        thread.join(timeout=30)
+        sock.close()
+
+
+async def _measure(url: str, bodies: list[dict[str, Any]], opts: BenchOptions) -> dict[str, Any]:
+    client_ms: list[float] = []
+    server_ms: list[float] = []
+    errors = 0
+    gate = asyncio.Semaphore(opts.concurrency)
+    async with httpx.AsyncClient(base_url=url, timeout=30) as client:
+        for body in bodies[:opts.warmup]:
+            await client.post("/v1/plan/next", json=body)
+
+        async def one(body: dict[str, Any]) -> None:
+            nonlocal errors
+            async with gate:
+                t0 = time.perf_counter()
+                r = await client.post("/v1/plan/next", json=body)
+                elapsed = (time.perf_counter() - t0) * 1000
+                if r.status_code != 200:
+                    errors += 1
+                    return
+                client_ms.append(elapsed)
+                server_ms.append(r.json()["latency_ms"])
+
+        started = time.perf_counter()
+        await asyncio.gather(*(one(b) for b in bodies[opts.warmup:]))
+        wall = time.perf_counter() - started
+    if not client_ms:
+        raise RuntimeError(f"no successful request ({errors} errors)")
+    return {
+        "endpoint": "POST /v1/plan/next", "policy": "kg", "mode": opts.mode, "requests": len(client_ms),
+        "errors": errors, "concurrency": opts.concurrency, "split": opts.split,
+        "p50_ms": round(percentile(client_ms, 50), 2), "p90_ms": round(percentile(client_ms, 90), 2),
+        "p99_ms": round(percentile(client_ms, 99), 2), "mean_ms": round(statistics.fmean(client_ms), 2),
+        "max_ms": round(max(client_ms), 2), "server_p50_ms": round(percentile(server_ms, 50), 2),
+        "server_p99_ms": round(percentile(server_ms, 99), 2), "throughput_rps": round(len(client_ms) / wall, 1),
+    }
+
+
+def run_bench(opts: BenchOptions) -> dict[str, Any]:
+    bodies = request_bodies(opts)
+    if len(bodies) <= opts.warmup:
+        raise RuntimeError(f"only {len(bodies)} requests could be built from {opts.split}")
+    if opts.planner_url:
+        return asyncio.run(_measure(opts.planner_url, bodies, opts))
+    with local_planner(opts.kg_url) as url:
+        return asyncio.run(_measure(url, bodies, opts))
