@@ -42,5 +42,27 @@ services:
         condition: service_healthy
     restart: "no"
 
+  kg_api:
+    build: .
+    image: vln-eventkg:latest
+    command: ["serve", "kg-api", "--host", "0.0.0.0", "--port", "8100"]
+    environment:
+      <<: *eventkg-env
+      EVENTKG_API_KEY: ${EVENTKG_API_KEY:-}
+      EVENTKG_CORS_ORIGINS: ${EVENTKG_CORS_ORIGINS:-}
+    ports:
+      - "127.0.0.1:8100:8100"
+    depends_on:
+      migrate:
+        condition: service_completed_successfully
+    healthcheck:
+      # /readyz: Neo4j reachable and every vector index ONLINE with the model's dimension.
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8100/readyz', timeout=3)"]
+      interval: 10s
+      timeout: 5s
+      retries: 12
+      start_period: 60s
+    restart: unless-stopped
+
 volumes:
   neo4j-data:

@@ -41,16 +41,16 @@ class EventRef(BaseModel):
     uid: str = Field(description="the event's id", examples=["alfred:e:3f1c0a9d2b7e4c51"])
     text: str = Field(description="the subtask, as most often written", examples=["pick up the apple"])
     dataset: Dataset = Field(description="the dataset the event was mined from")
-    action: str | None = Field(None, description="ALFRED subgoal action (high_pddl)",
+    action: str | None = Field(default=None, description="ALFRED subgoal action (high_pddl)",
                                examples=["PickupObject"])
-    args: list[str] | None = Field(None, description="ALFRED subgoal arguments", examples=[["apple"]])
+    args: list[str] | None = Field(default=None, description="ALFRED subgoal arguments", examples=[["apple"]])
 
 
 class EventDetail(EventRef):
     norm: str = Field(description="normalised text the event is deduplicated on")
-    concept: str | None = Field(None, description="key of the event's concept",
+    concept: str | None = Field(default=None, description="key of the event's concept",
                                 examples=["PickupObject apple"])
-    frequency: int = Field(0, description="how many task steps are this event")
+    frequency: int = Field(default=0, description="how many task steps are this event")
 
 
 class Transition(BaseModel):
@@ -81,7 +81,7 @@ class ConceptRef(BaseModel):
     dataset: Dataset
     key: str = Field(description="the conceptualised event", examples=["PickupObject apple"])
     action: str | None = None
-    n_events: int | None = Field(None, description="events conceptualised as this concept")
+    n_events: int | None = Field(default=None, description="events conceptualised as this concept")
 
 
 class ConceptTransition(BaseModel):
@@ -99,11 +99,11 @@ class RetrieveRequest(_Model):
     ]})
 
     text: QueryText = Field(description="the subtask just done (T_i)" + _TEXT_LIMIT)
-    k: int = Field(5, ge=1, le=50, description="how many similar events to return")
-    mode: Mode = Field(Mode.FUSED, description="fused: every dataset's events; separate: one dataset's")
+    k: int = Field(default=5, ge=1, le=50, description="how many similar events to return")
+    mode: Mode = Field(default=Mode.FUSED, description="fused: every dataset's events; separate: one dataset's")
     dataset: Dataset | None = Field(
-        None, validate_default=True, description="required with mode=separate, refused with fused")
-    successors: int = Field(5, ge=0, le=100, description="most NEXT successors returned per hit, by count")
+        default=None, validate_default=True, description="required with mode=separate, refused with fused")
+    successors: int = Field(default=5, ge=0, le=100, description="most NEXT successors returned per hit, by count")
 
     _check_dataset = field_validator("dataset")(_dataset_for_mode)
 
@@ -137,10 +137,10 @@ class StartRequest(_Model):
     ]})
 
     task: QueryText = Field(description="the coarse instruction (D)" + _TEXT_LIMIT)
-    k: int = Field(5, ge=1, le=50, description="how many similar tasks to return")
-    mode: Mode = Field(Mode.FUSED, description="fused: every dataset's tasks; separate: one dataset's")
+    k: int = Field(default=5, ge=1, le=50, description="how many similar tasks to return")
+    mode: Mode = Field(default=Mode.FUSED, description="fused: every dataset's tasks; separate: one dataset's")
     dataset: Dataset | None = Field(
-        None, validate_default=True, description="required with mode=separate, refused with fused")
+        default=None, validate_default=True, description="required with mode=separate, refused with fused")
 
     _check_dataset = field_validator("dataset")(_dataset_for_mode)
 
@@ -164,8 +164,8 @@ class EventResponse(BaseModel):
 
 
 class TaskDetail(TaskRef):
-    scan: str | None = Field(None, description="Matterport3D scan (R2R, REVERIE)")
-    task_type: str | None = Field(None, description="ALFRED task type")
+    scan: str | None = Field(default=None, description="Matterport3D scan (R2R, REVERIE)")
+    task_type: str | None = Field(default=None, description="ALFRED task type")
 
 
 class TaskResponse(BaseModel):
@@ -182,15 +182,15 @@ class ConceptNextResponse(BaseModel):
 class ModelInfo(BaseModel):
     name: str = Field(description="the configured embedding model")
     dimension: int = Field(description="its embedding dimension")
-    index_dimension: int | None = Field(None, description="dimension of the fused event vector index")
-    graph_model: str | None = Field(None, description="model the latest load embedded with")
+    index_dimension: int | None = Field(default=None, description="dimension of the fused event vector index")
+    graph_model: str | None = Field(default=None, description="model the latest load embedded with")
 
 
 class DatasetStats(BaseModel):
     tasks: int
     events: int
-    mean_steps: float | None = Field(None, description="mean subtasks per task")
-    d_avg: float | None = Field(None, description="D_avg: mean primitive actions per subtask")
+    mean_steps: float | None = Field(default=None, description="mean subtasks per task")
+    d_avg: float | None = Field(default=None, description="D_avg: mean primitive actions per subtask")
     source: str = Field(description="'load' (from the latest Load record) or 'graph' (computed)")
 
 
@@ -214,7 +214,7 @@ class ErrorDetail(BaseModel):
     code: str = Field(description="bad_input | not_found | unauthorized | store_unavailable | ...")
     message: str
     fields: list[dict[str, Any]] | None = Field(
-        None, description="for bad input: each offending field's location (`loc`) and message (`msg`)")
+        default=None, description="for bad input: each offending field's location (`loc`) and message (`msg`)")
 
 
 class ErrorResponse(BaseModel):

@@ -12,32 +12,40 @@ from kg_schema.settings import EmbeddingConfig, Neo4jConfig
 
 
 class KgApiSettings(Neo4jConfig, EmbeddingConfig):
-    kg_api_host: str = Field("127.0.0.1", description="interface `eventkg serve kg-api` binds")
-    kg_api_port: int = Field(8100, ge=1, le=65535, description="port `eventkg serve kg-api` binds")
+    kg_api_host: str = Field(default="127.0.0.1", description="interface `eventkg serve kg-api` binds")
+    kg_api_port: int = Field(default=8100, ge=1, le=65535, description="port `eventkg serve kg-api` binds")
     api_key: SecretStr | None = Field(
-        None, description="when set, every /v1 route needs it as `X-API-Key` or `Authorization: Bearer`")
+        default=None, description="when set, every /v1 route needs it as `X-API-Key` or `Authorization: Bearer`")
     # NoDecode: a comma-separated list reads more naturally in an env file than JSON.
     cors_origins: Annotated[list[str], NoDecode] = Field(
         default_factory=list, description="comma-separated origins allowed by CORS; empty = CORS closed")
-    max_text_length: int = Field(1000, ge=1, description="longest query text (characters) accepted")
-    embedding_cache_size: int = Field(10_000, ge=0, description="query embeddings kept in the LRU cache")
-    embedding_max_batch: int = Field(256, ge=1, description="most texts embedded in one model call")
+    max_text_length: int = Field(default=1000, ge=1, description="longest query text (characters) accepted")
+    embedding_cache_size: int = Field(default=10_000, ge=0, description="query embeddings kept in the LRU cache")
+    embedding_max_batch: int = Field(default=256, ge=1, description="most texts embedded in one model call")
     embedding_batch_window_ms: float = Field(
-        0.0, ge=0, description="extra wait for more texts before a model call (0: only what is queued)")
+        default=0.0, ge=0, description="extra wait for more texts before a model call (0: only what is queued)")
     vector_candidates: int = Field(
-        100, ge=1, le=10_000, description="neighbours asked of the vector index before the best k are kept "
+        default=100, ge=1, le=10_000, description="neighbours asked of the vector index before the best k are kept "
         "(its HNSW search explores only as many as asked: asking for k alone misses close matches)")
     reuse_stored_embeddings: bool = Field(
-        True, description="a query equal to an event's text reuses that event's stored embedding")
+        default=True, description="a query equal to an event's text reuses that event's stored embedding")
     # Short timeouts so a request fails fast with 503 while Neo4j is down, instead of hanging.
-    neo4j_connection_timeout: float = Field(2.0, gt=0, description="seconds to open a Bolt connection")
-    neo4j_acquisition_timeout: float = Field(3.0, gt=0, description="seconds to get a pooled connection")
+    neo4j_connection_timeout: float = Field(default=2.0, gt=0, description="seconds to open a Bolt connection")
+    neo4j_acquisition_timeout: float = Field(default=3.0, gt=0, description="seconds to get a pooled connection")
     neo4j_retry_time: float = Field(
-        0.0, ge=0, description="seconds the driver retries a failed read (its retries sleep 1 s and more, "
+        default=0.0, ge=0, description="seconds the driver retries a failed read (its retries sleep 1 s and more, "
         "so 0 keeps an outage's 503 fast; the service itself retries once at once on a dropped connection)")
-    neo4j_query_timeout: float = Field(10.0, gt=0, description="seconds a read may take before it is a 503")
-    neo4j_pool_size: int = Field(50, ge=1, description="Bolt connections per process")
-    retry_after_s: int = Field(5, ge=1, description="Retry-After seconds sent with 503 answers")
+    neo4j_query_timeout: float = Field(default=10.0, gt=0, description="seconds a read may take before it is a 503")
+    neo4j_pool_size: int = Field(default=50, ge=1, description="Bolt connections per process")
+    retry_after_s: int = Field(default=5, ge=1, description="Retry-After seconds sent with 503 answers")
+
+    @field_validator("api_key", mode="before")
+    @classmethod
+    def _empty_key_is_none(cls, value: object) -> object:
+        # `EVENTKG_API_KEY=` (as in .env.example and docker-compose) means no key, not the empty key.
+        if isinstance(value, str) and not value.strip():
+            return None
+        return value
 
     @field_validator("cors_origins", mode="before")
     @classmethod

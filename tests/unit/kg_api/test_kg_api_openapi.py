@@ -21,7 +21,7 @@ def test_committed_openapi_equals_the_apps_schema() -> None:
 
 def test_the_schema_does_not_depend_on_settings() -> None:
     plain = create_app(KgApiSettings(_env_file=None)).openapi()  # type: ignore[call-arg]
-    configured = create_app(KgApiSettings(_env_file=None, api_key="k", cors_origins=["http://x"],  # type: ignore[call-arg]
+    configured = create_app(KgApiSettings(_env_file=None, api_key="k", cors_origins=["http://x"],  # type: ignore[call-arg,arg-type]
                                           max_text_length=10)).openapi()
     assert plain == configured
 

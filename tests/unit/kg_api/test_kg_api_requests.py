@@ -67,3 +67,8 @@ def test_settings_defaults_are_closed(monkeypatch: pytest.MonkeyPatch) -> None:
         monkeypatch.delenv(name, raising=False)
     s = KgApiSettings(_env_file=None)  # type: ignore[call-arg]
     assert s.cors_origins == [] and s.kg_api_host == "127.0.0.1" and s.api_key is None
+
+
+def test_an_empty_api_key_means_none(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("EVENTKG_API_KEY", "")
+    assert KgApiSettings(_env_file=None).api_key is None  # type: ignore[call-arg]
