@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import neo4j
 
 from kg_schema.errors import ConfigError, StoreUnavailable
@@ -20,8 +22,8 @@ def _auth(cfg: Neo4jConfig) -> tuple[str, str]:
     return cfg.neo4j_user, cfg.neo4j_password.get_secret_value()
 
 
-def open_driver(cfg: Neo4jConfig, verify: bool = True) -> neo4j.Driver:
-    driver = neo4j.GraphDatabase.driver(cfg.neo4j_uri, auth=_auth(cfg), **_QUIET)
+def open_driver(cfg: Neo4jConfig, verify: bool = True, **options: Any) -> neo4j.Driver:
+    driver = neo4j.GraphDatabase.driver(cfg.neo4j_uri, auth=_auth(cfg), **_QUIET, **options)
     if verify:
         try:
             driver.verify_connectivity()
@@ -34,8 +36,9 @@ def open_driver(cfg: Neo4jConfig, verify: bool = True) -> neo4j.Driver:
     return driver
 
 
-def open_async_driver(cfg: Neo4jConfig) -> neo4j.AsyncDriver:
-    return neo4j.AsyncGraphDatabase.driver(cfg.neo4j_uri, auth=_auth(cfg), **_QUIET)
+def open_async_driver(cfg: Neo4jConfig, **options: Any) -> neo4j.AsyncDriver:
+    """Not verified here: a service starts while Neo4j is down and reports it on /readyz."""
+    return neo4j.AsyncGraphDatabase.driver(cfg.neo4j_uri, auth=_auth(cfg), **_QUIET, **options)
 
 
 def run_autocommit(driver: neo4j.Driver, database: str, query: str, **params: object) -> neo4j.ResultSummary:

@@ -9,7 +9,8 @@ from typing import Any, LiteralString
 import neo4j
 import neo4j.exceptions as nx
 
-from kg_schema.errors import ConfigError, StoreUnavailable
+from kg_schema.db import open_async_driver
+from kg_schema.errors import StoreUnavailable
 from services.kg_api import queries
 from services.kg_api.settings import KgApiSettings
 
@@ -20,14 +21,9 @@ _UNAVAILABLE = (nx.ServiceUnavailable, nx.SessionExpired, nx.TransientError, nx.
 
 
 def open_driver(settings: KgApiSettings) -> neo4j.AsyncDriver:
-    """kg_schema.db.open_async_driver, plus the short timeouts that make an outage a fast 503."""
-    if settings.neo4j_password is None:
-        raise ConfigError("EVENTKG_NEO4J_PASSWORD is not set (run `eventkg neo4j install` for a local "
-                          "server, or export the password of yours)")
-    return neo4j.AsyncGraphDatabase.driver(
-        settings.neo4j_uri,
-        auth=(settings.neo4j_user, settings.neo4j_password.get_secret_value()),
-        notifications_min_severity="OFF",
+    """The shared async driver, with the short timeouts that make an outage a fast 503."""
+    return open_async_driver(
+        settings,
         connection_timeout=settings.neo4j_connection_timeout,
         connection_acquisition_timeout=settings.neo4j_acquisition_timeout,
         max_transaction_retry_time=settings.neo4j_retry_time,
