@@ -9,6 +9,7 @@ import importlib
 _SERVICES = [
     "services.kg_api.cli",
     "services.planner.cli",
+    "services.planner.local_llm",
 ]
 
 
