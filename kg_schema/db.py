@@ -10,7 +10,7 @@ from kg_schema.errors import ConfigError, StoreUnavailable
 from kg_schema.settings import Neo4jConfig
 
 # Server notifications (e.g. "property key does not exist" on an empty graph) are not errors here.
-_QUIET = {"notifications_min_severity": "OFF"}
+_QUIET: dict[str, Any] = {"notifications_min_severity": "OFF"}
 
 
 def _auth(cfg: Neo4jConfig) -> tuple[str, str]:
@@ -44,4 +44,4 @@ def open_async_driver(cfg: Neo4jConfig, **options: Any) -> neo4j.AsyncDriver:
 def run_autocommit(driver: neo4j.Driver, database: str, query: str, **params: object) -> neo4j.ResultSummary:
     """Run in an implicit transaction: needed by `CALL { ... } IN TRANSACTIONS` batches."""
     with driver.session(database=database) as session:
-        return session.run(query, params).consume()  # type: ignore[arg-type]
+        return session.run(query, params).consume()

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+import neo4j
+
 from kg_schema.db import open_driver
 from kg_schema.embedding import model_dimension
 from kg_schema.migrations import Migrator
@@ -11,7 +13,7 @@ from kg_schema.paths import MIGRATIONS_DIR
 from kg_schema.settings import EmbeddingConfig, Neo4jConfig
 
 
-def migrator(driver, neo4j_cfg: Neo4jConfig, emb: EmbeddingConfig) -> Migrator:  # type: ignore[no-untyped-def]
+def migrator(driver: neo4j.Driver, neo4j_cfg: Neo4jConfig, emb: EmbeddingConfig) -> Migrator:
     return Migrator(driver, neo4j_cfg.neo4j_database, MIGRATIONS_DIR,
                     model_dimension(emb.embedding_model, emb.embedding_device))
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
 from kg_schema.graph import Dataset, concept_uid, event_uid, task_uid
 from services.ingest.normalize import concept_key, normalise_text
@@ -80,7 +81,7 @@ def build_rows(records: Iterable[TaskRecord]) -> GraphRows:
         if uid in seen_tasks:  # the same record twice in one input is one task
             continue
         seen_tasks.add(uid)
-        steps = []
+        steps: list[dict[str, Any]] = []
         for i, sub in enumerate(rec.subtasks):
             norm = normalise_text(sub.text)
             if not norm:
@@ -100,14 +101,15 @@ def build_rows(records: Iterable[TaskRecord]) -> GraphRows:
     return rows
 
 
-def _most_common(counter: Counter) -> object:
+def _most_common(counter: Counter[Any]) -> Any:
     # Highest count, ties broken by the smallest value, so the choice never depends on input order.
     return min(counter.items(), key=lambda kv: (-kv[1], repr(kv[0])))[0]
 
 
 def _settle(event: EventRow, rows: GraphRows) -> None:
     event.text = str(_most_common(event._surface))
-    action, args = _most_common(event._structured)  # type: ignore[misc]
+    structured: tuple[str | None, tuple[str, ...] | None] = _most_common(event._structured)
+    action, args = structured
     event.action, event.args = action, list(args) if args is not None else None
     sub = Subtask(text=event.text, action=action, args=args)
     event.concept = concept_key(event.dataset, sub)

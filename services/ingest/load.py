@@ -35,7 +35,7 @@ class Loader:
         self.database = database
         self.batch_size = batch_size
         self.progress = progress
-        self.timings: Counter[str] = Counter()
+        self.timings: dict[str, float] = defaultdict(float)
 
     def run(self, query: str, **params: Any) -> None:
         self.driver.execute_query(query, params, database_=self.database)
@@ -48,7 +48,7 @@ class Loader:
                                                   routing_=neo4j.RoutingControl.READ)
         return records
 
-    def _bar(self, total: int, desc: str):  # type: ignore[no-untyped-def]
+    def _bar(self, total: int, desc: str) -> Any:
         if self.progress is None:
             return _NullBar()
         return self.progress(total=total, desc=desc, unit="row", leave=False)

@@ -58,7 +58,7 @@ class DatasetSummary:
         return out
 
 
-def _progress(enabled: bool):  # type: ignore[no-untyped-def]
+def _progress(enabled: bool) -> Any:
     if not enabled:
         return None
     from tqdm import tqdm
@@ -87,8 +87,8 @@ def _ingest_one(loader: Loader, data_dir: Path, dataset: Dataset, split: str, em
                 limit: int | None, progress: bool, extractor: Extractor | None) -> DatasetSummary:
     started = time.perf_counter()
     summary = DatasetSummary(dataset.value, split)
-    records, report = read_dataset(dataset, data_dir, split, limit=limit, extractor=extractor)
-    records = list(records)
+    stream, report = read_dataset(dataset, data_dir, split, limit=limit, extractor=extractor)
+    records = list(stream)
     rows = build_rows(records)
     summary.seconds["read_extract"] = round(time.perf_counter() - started, 2)
     summary.files, summary.records, summary.tasks_read = len(report.files), report.records, len(records)
