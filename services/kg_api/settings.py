@@ -57,4 +57,4 @@ class KgApiSettings(Neo4jConfig, EmbeddingConfig):
 
 @lru_cache(maxsize=1)
 def get_settings() -> KgApiSettings:
-    return KgApiSettings()  # type: ignore[call-arg]  # every field has a default (pydantic-settings)
+    return KgApiSettings()
