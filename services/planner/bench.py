@@ -10,9 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import socket
 import statistics
-import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -23,6 +21,7 @@ import httpx
 
 from kg_schema.graph import Dataset
 from services.agent.environments.alfred_replay import gold_subgoals
+from services.benchmarking import percentile, serve_app_in_thread
 from services.ingest.readers import read_dataset
 
 
@@ -51,35 +50,14 @@ def request_bodies(opts: BenchOptions) -> list[dict[str, Any]]:
     return bodies
 
 
-def percentile(values: list[float], q: float) -> float:
-    ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, max(0, round(q / 100 * (len(ordered) - 1))))]
-
-
 @contextlib.contextmanager
 def local_planner(kg_url: str) -> Iterator[str]:
-    import uvicorn
-
     from services.planner.app import create_app
     from services.planner.settings import get_settings
 
-    sock = socket.socket()
-    sock.bind(("127.0.0.1", 0))
     app = create_app(get_settings().model_copy(update={"kg_api_url": kg_url}))
-    server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="on"))
-    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 120
-    while not server.started:
-        if not thread.is_alive() or time.monotonic() > deadline:
-            raise RuntimeError("the planner did not start")
-        time.sleep(0.05)
-    try:
-        yield f"http://127.0.0.1:{sock.getsockname()[1]}"
-    finally:
-        server.should_exit = True
-        thread.join(timeout=30)
-        sock.close()
+    with serve_app_in_thread(app, timeout_s=120, what="the planner") as url:
+        yield url
 
 
 async def _measure(url: str, bodies: list[dict[str, Any]], opts: BenchOptions) -> dict[str, Any]:

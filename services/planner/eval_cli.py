@@ -56,7 +56,7 @@ def register_plan(eval_sub: argparse._SubParsersAction) -> None:
     p.add_argument("--limit", type=int, help="at most this many annotations")
     p.add_argument("--k", type=int, default=5, help="similar subtasks retrieved per step")
     p.add_argument("--kg-url", help="knowledge service URL (default EVENTKG_KG_API_URL)")
-    p.add_argument("--concurrency", type=int, default=8, help="episodes planned at once")
+    p.add_argument("--concurrency", type=int, default=16, help="episodes planned at once")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(handler=_run)

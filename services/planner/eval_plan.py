@@ -37,7 +37,7 @@ from services.ingest.records import TaskRecord
 from services.kg_api.client import AsyncKgApiClient
 from services.planner.alfred.plan_model import AlfredPlanModel
 from services.planner.alfred.source import load_plan_model
-from services.planner.core import PlannerCore
+from services.planner.core import PlannerCore, query_of
 from services.planner.knowledge import Knowledge
 from services.planner.policies.base import Decision, PlanContext, Policy, Step
 from services.planner.policies.kg import KgPolicy
@@ -49,6 +49,7 @@ from services.planner.settings import PlannerSettings, PolicyName
 Subgoal = tuple[str, tuple[str, ...]]
 NEAREST_GOAL = "nearest-goal"  # baseline: copy the plan of the most similar train goal
 EXTRA_STEPS = 10               # a rollout may run this many steps past the expert's length
+EVAL_CACHE_SIZE = 200_000      # retrieval answers kept during one evaluation (see Knowledge)
 
 
 @dataclass(frozen=True)
@@ -64,7 +65,7 @@ class EvalOptions:
     use_scene: bool = False
     train_split: str = "train"
     train_limit: int | None = None
-    concurrency: int = 8
+    concurrency: int = 16
     progress: bool = True
 
 
@@ -173,7 +174,7 @@ class Evaluator:
         ep.predicted = [_norm(s.action, s.args) for s in history]
 
     async def next_steps(self, ep: Episode) -> None:
-        gold = [Step(s.text, s.action, s.args) for s in gold_subgoals(ep.record)]
+        gold = gold_steps(ep)
         for i, expected in enumerate(ep.gold):
             answer = await self.plan(self.request(ep, gold[:i]))
             got = _norm(answer.subtask.action, answer.subtask.args) if answer.subtask else None
@@ -202,6 +203,10 @@ class SyncPlanner:
                failed_subtask: PlanStep, reason: str) -> PlanStep:
         return self._ask(self.evaluator.request(self.ep, [_from_plan_step(h) for h in history],
                                                 _from_plan_step(failed_subtask), reason))
+
+
+def gold_steps(ep: Episode) -> list[Step]:
+    return [Step(s.text, s.action, s.args) for s in gold_subgoals(ep.record)]
 
 
 def _subtask(s: Step) -> Subtask:
@@ -242,6 +247,8 @@ async def evaluate_async(opts: EvalOptions, core: PlannerCore, policy: Policy) -
         raise ValueError(f"no ALFRED episodes in {opts.alfred_dir} split {opts.split}")
     ev = Evaluator(core, policy, opts)
     await _run_all(episodes, ev.rollout, opts.concurrency, "goal-only plans", opts.progress)
+    await core.knowledge.prefetch([query_of(ev.request(ep, gold_steps(ep)[:i]))
+                                   for ep in episodes for i in range(1, len(ep.gold))])
     await _run_all(episodes, ev.next_steps, opts.concurrency, "next subtask", opts.progress)
 
     loop = asyncio.get_running_loop()
@@ -280,7 +287,7 @@ def build_core(opts: EvalOptions, settings: PlannerSettings, client: AsyncKgApiC
     if chat is not None:
         vocabulary = plan_model.vocabulary.names if plan_model is not None else None
         policies[PolicyName.LLM] = LlmPolicy(chat, kg, vocabulary)
-    core = PlannerCore(Knowledge(client), policies, PolicyName.KG)
+    core = PlannerCore(Knowledge(client, cache_size=EVAL_CACHE_SIZE), policies, PolicyName.KG)
     if opts.policy == NEAREST_GOAL:
         return core, NearestGoalCopy(client)
     return core, core.policy(PolicyName(opts.policy))

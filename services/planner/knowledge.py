@@ -7,6 +7,7 @@ sum_j sim_j x count_j over the retrieved events j it followed, and normalised in
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -78,15 +79,47 @@ def start_candidates(response: StartResponse) -> list[Candidate]:
 
 
 class Knowledge:
-    """Retrieval through the async kg_api client; planD asks nothing."""
+    """Retrieval through the async kg_api client; planD asks nothing.
 
-    def __init__(self, client: AsyncKgApiClient, successors: int = 10) -> None:
+    `cache_size` > 0 keeps that many answers (LRU). The service runs without it, so every request
+    asks the graph; the offline evaluation turns it on, where the graph cannot change mid-run and
+    the same queries recur thousands of times."""
+
+    def __init__(self, client: AsyncKgApiClient, successors: int = 10, cache_size: int = 0) -> None:
         self.client = client
         self.successors = successors
+        self.cache_size = cache_size
+        self._cache: OrderedDict[RetrievalQuery, list[Candidate]] = OrderedDict()
 
     async def candidates(self, query: RetrievalQuery) -> list[Candidate]:
         if query.mode is PlanMode.PLAN_D:
             return []
+        cached = self._cache.get(query)
+        if cached is not None:
+            self._cache.move_to_end(query)
+            return cached
+        found = await self._retrieve(query)
+        self._remember(query, found)
+        return found
+
+    def _remember(self, query: RetrievalQuery, found: list[Candidate]) -> None:
+        if self.cache_size <= 0:
+            return
+        self._cache[query] = found
+        while len(self._cache) > self.cache_size:
+            self._cache.popitem(last=False)
+
+    async def prefetch(self, queries: Sequence[RetrievalQuery]) -> None:
+        """Fill the cache for many subtask queries with batched retrievals (the evaluation knows its
+        expert histories in advance)."""
+        if self.cache_size <= 0:
+            return
+        todo = list(dict.fromkeys(q for q in queries if q.mode is not PlanMode.PLAN_D and not q.start
+                                  and q not in self._cache))
+        for query, found in zip(todo, await self.batch(todo), strict=True):
+            self._remember(query, found)
+
+    async def _retrieve(self, query: RetrievalQuery) -> list[Candidate]:
         mode, dataset = query.kg_mode()
         if query.start:
             return start_candidates(await self.client.retrieve_start(query.text, k=query.k, mode=mode,
@@ -103,7 +136,7 @@ class Knowledge:
             if q.mode is PlanMode.PLAN_D:
                 out[i] = []
             elif q.start:
-                out[i] = await self.candidates(q)
+                out[i] = await self._retrieve(q)
             else:
                 pending.append(i)
         for lo in range(0, len(pending), 256):  # the service's batch limit
