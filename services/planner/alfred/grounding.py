@@ -192,7 +192,9 @@ def ground(text: str, vocabulary: Vocabulary, priors: GroundingPriors | None = N
         obj_name = pick(obj_m, "O", task_type)
         frame = replace(frame, obj=obj_name, mrecep=pick(mrecep_m, "M", obj_name))
     exclude = {APPLIANCE[task_type]} if task_type in APPLIANCE else set()
-    recep_m = _receptacle_after(rest, words, exclude) or _receptacle_after(rest, words, set())
+    # The appliance of a transformation is never the final receptacle in ALFRED (0 of 8,729 train
+    # heat/cool/clean plans): naming only it leaves the receptacle to the priors.
+    recep_m = _receptacle_after(rest, words, exclude)
     recep = pick(recep_m, "R", frame.obj)
     if recep is None and _THROW_AWAY.search(" ".join(words)):
         recep = "garbagecan"

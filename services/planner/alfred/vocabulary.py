@@ -55,7 +55,7 @@ SYNONYMS: dict[str, tuple[str, ...]] = {
     "kettle": ("kettle", "tea kettle", "teapot", "tea pot"),
     "keychain": ("keychain", "key chain", "keys", "key", "key ring"),
     "knife": ("knife",),
-    "ladle": ("ladle",),
+    "ladle": ("ladle", "scoop", "ice cream scoop", "serving spoon", "large spoon"),
     "laptop": ("laptop", "computer", "lap top"),
     "lettuce": ("lettuce", "head of lettuce", "cabbage"),
     "microwave": ("microwave", "microwave oven"),
@@ -147,6 +147,8 @@ AMBIGUOUS: dict[str, tuple[str, ...]] = {
     "bin": ("garbagecan",),
     "pan": ("pan", "pot"),
     "pot": ("pot", "pan", "kettle"),
+    "spoon": ("spoon", "ladle", "spatula"),
+    "shaker": ("saltshaker", "peppershaker"),
 }
 
 
