@@ -25,9 +25,11 @@ def to_subtask(s: Step) -> Subtask:
 def context_of(request: PlanRequest) -> PlanContext:
     failed = to_step(request.failed_subtask) if isinstance(request, ReplanRequest) else None
     reason = request.reason if isinstance(request, ReplanRequest) else None
+    earlier = tuple(to_step(s) for s in request.earlier_failures) if isinstance(request, ReplanRequest) else ()
     return PlanContext(task=request.task, caption=request.caption,
                        history=tuple(to_step(s) for s in request.history), dataset=request.dataset,
-                       mode=request.mode, scene=request.scene, failed=failed, reason=reason)
+                       mode=request.mode, scene=request.scene, failed=failed, reason=reason,
+                       earlier_failures=earlier)
 
 
 def query_of(request: PlanRequest) -> RetrievalQuery:

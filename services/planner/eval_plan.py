@@ -155,12 +155,13 @@ class Evaluator:
         return await self.core.plan(request, self.policy)
 
     def request(self, ep: Episode, history: Sequence[Step], failed: Step | None = None,
-                reason: str | None = None) -> PlanRequest:
+                reason: str | None = None, earlier: Sequence[Step] = ()) -> PlanRequest:
         body: dict[str, Any] = {
             "task": ep.record.text, "history": [_subtask(s) for s in history], "mode": self.opts.mode,
             "dataset": Dataset.ALFRED, "k": self.opts.k, "scene": ep.scene}
         if failed is not None:
-            return ReplanRequest(**body, failed_subtask=_subtask(failed), reason=reason or "failed")
+            return ReplanRequest(**body, failed_subtask=_subtask(failed), reason=reason or "failed",
+                                 earlier_failures=[_subtask(s) for s in earlier])
         return PlanRequest(**body)
 
     async def rollout(self, ep: Episode) -> None:
@@ -186,6 +187,7 @@ class SyncPlanner:
 
     def __init__(self, evaluator: Evaluator, ep: Episode, loop: asyncio.AbstractEventLoop) -> None:
         self.evaluator, self.ep, self.loop = evaluator, ep, loop
+        self._failures: list[Step] = []  # failed attempts at the current step, oldest first
 
     def _ask(self, request: PlanRequest) -> PlanStep:
         answer: PlanResponse = asyncio.run_coroutine_threadsafe(self.evaluator.plan(request),
@@ -197,12 +199,16 @@ class SyncPlanner:
 
     def next(self, task: str, caption: str | None, history: Sequence[PlanStep],
              last_subtask: PlanStep | None) -> PlanStep:
+        self._failures = []
         return self._ask(self.evaluator.request(self.ep, [_from_plan_step(h) for h in history]))
 
     def replan(self, task: str, caption: str | None, history: Sequence[PlanStep], last_subtask: PlanStep | None,
                failed_subtask: PlanStep, reason: str) -> PlanStep:
-        return self._ask(self.evaluator.request(self.ep, [_from_plan_step(h) for h in history],
-                                                _from_plan_step(failed_subtask), reason))
+        failed = _from_plan_step(failed_subtask)
+        request = self.evaluator.request(self.ep, [_from_plan_step(h) for h in history], failed, reason,
+                                         earlier=list(reversed(self._failures)))
+        self._failures.append(failed)
+        return self._ask(request)
 
 
 def gold_steps(ep: Episode) -> list[Step]:

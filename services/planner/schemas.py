@@ -58,6 +58,9 @@ class ReplanRequest(PlanRequest):
     model_config = ConfigDict(extra="forbid")
 
     failed_subtask: Subtask = Field(description="the subtask that was judged failing")
+    earlier_failures: list[Subtask] = Field(
+        default_factory=list, max_length=50,
+        description="subtasks that already failed at this same step before `failed_subtask` (none is proposed again)")
     reason: Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=200)] = Field(
         description="why it failed (a backtracking Reason, e.g. r_below_threshold)")
 

@@ -43,6 +43,12 @@ class PlanContext:
     scene: str | None = None
     failed: Step | None = None      # on re-plan: the subtask judged failing
     reason: str | None = None
+    earlier_failures: tuple[Step, ...] = ()  # earlier failed attempts at the same step
+
+    @property
+    def failures(self) -> tuple[Step, ...]:
+        """Every subtask that failed at this step: none of them is to be proposed again."""
+        return ((self.failed,) if self.failed is not None else ()) + self.earlier_failures
 
     @property
     def subgoals(self) -> list[Subgoal]:

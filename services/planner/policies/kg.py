@@ -55,7 +55,7 @@ class KgPolicy:
     def _recipe(self, ctx: PlanContext) -> Decision:
         frame = ground(ctx.task, self._default_vocabulary)
         subgoal = next_from_recipe(frame, ctx.subgoals)
-        if subgoal is not None and ctx.failed is not None and _same(subgoal, ctx.failed):
+        if subgoal is not None and any(_same(subgoal, f) for f in ctx.failures):
             subgoal = None  # the recipe has no second idea
         step = Step(describe(*subgoal), subgoal[0], subgoal[1]) if subgoal else None
         return Decision(step, grounding=asdict(frame))
@@ -68,8 +68,8 @@ class KgPolicy:
             scores[proposal.subgoal] = (1 - self.graph_weight) * proposal.probability
         for key, c in graph.items():
             scores[key] = scores.get(key, 0.0) + self.graph_weight * c.score
-        if ctx.failed is not None:
-            scores = {k: v for k, v in scores.items() if k is None or not _same(k, ctx.failed)}
+        if ctx.failures:
+            scores = {k: v for k, v in scores.items() if k is None or not any(_same(k, f) for f in ctx.failures)}
         # No ALFRED plan does one subgoal more than three times: a fourth is a loop (e.g. a chain
         # backed off to its last token), so it is never chosen.
         done = Counter(ctx.subgoals)
@@ -89,7 +89,7 @@ class KgPolicy:
         for c in candidates:  # already ranked by similarity-weighted count
             step = candidate_step(c)
             repeats = last is not None and step.same_as(last)
-            if repeats or (ctx.failed is not None and step.same_as(ctx.failed)):
+            if repeats or any(step.same_as(f) for f in ctx.failures):
                 continue
             return Decision(step)
         return Decision(None)

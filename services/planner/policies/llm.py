@@ -41,8 +41,8 @@ class LlmPolicy:
             if parsed.step is None and not ctx.history:
                 feedback = "the task has just started; it cannot be done already"
                 continue
-            if parsed.step is not None and ctx.failed is not None and parsed.step.same_as(ctx.failed):
-                feedback = "that is the subtask that just failed; propose a different one"
+            if parsed.step is not None and any(parsed.step.same_as(f) for f in ctx.failures):
+                feedback = "that subtask already failed at this step; propose a different one"
                 continue
             return Decision(parsed.step)
         return self._fall_back(ctx, candidates, f"unusable answer twice: {feedback}")

@@ -57,6 +57,8 @@ def build_messages(ctx: PlanContext, candidates: Sequence[Candidate],
     if ctx.failed is not None:
         lines.append(f"The subtask \"{_step_line(ctx.failed)}\" was attempted and failed ({ctx.reason}). "
                      "Propose a different subtask for this step.")
+        if ctx.earlier_failures:
+            lines.append("These also failed at this step: " + "; ".join(_step_line(s) for s in ctx.earlier_failures))
     if feedback:
         lines.append(f"Your previous answer could not be used: {feedback}")
     lines.append("What is the next subtask?")

@@ -111,3 +111,18 @@ def test_a_subgoal_done_three_times_is_never_proposed_again(plan_model: AlfredPl
     decision = KgPolicy(plan_model).choose(_ctx("Put a heated apple in the fridge.", loop), graph)
     assert decision.step is None or decision.step.subgoal not in {("GotoLocation", ("microwave",)),
                                                                   ("PickupObject", ("apple",))}
+
+
+def test_replan_skips_every_earlier_failure_at_the_step(plan_model: AlfredPlanModel) -> None:
+    policy = KgPolicy(plan_model)
+    task = "Put a heated apple in the fridge."
+    tried: list[Step] = []
+    for _ in range(3):
+        ctx = _ctx(task, failed=tried[-1] if tried else None)
+        ctx = PlanContext(**{**ctx.__dict__, "earlier_failures": tuple(tried[:-1])})
+        decision = policy.choose(ctx, [])
+        if decision.step is None:
+            break
+        assert all(not decision.step.same_as(t) for t in tried)
+        tried.append(decision.step)
+    assert len({s.subgoal for s in tried}) == len(tried)
