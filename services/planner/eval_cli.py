@@ -21,7 +21,8 @@ def _run(args: argparse.Namespace) -> int:
     opts = EvalOptions(alfred_dir=args.alfred, split=args.split, policy=args.policy, mode=PlanMode(args.mode),
                        backtrack=args.backtrack, limit=args.limit, kg_url=args.kg_url or settings.kg_api_url,
                        k=args.k, use_scene=args.scene, train_split=args.train_split, train_limit=args.train_limit,
-                       concurrency=args.concurrency, progress=not args.quiet)
+                       concurrency=args.concurrency, progress=not args.quiet,
+                       oracle_grounding=args.oracle_grounding)
     result = asyncio.run(run_evaluation(opts, settings))
     print(json.dumps(result, indent=2) if args.json else _table(result))
     return 0
@@ -39,7 +40,7 @@ def _table(r: dict[str, Any]) -> str:
 
 
 def register_plan(eval_sub: argparse._SubParsersAction) -> None:
-    from services.planner.eval_plan import NEAREST_GOAL
+    from services.planner.eval_baselines import NEAREST_GOAL, ORACLE_MODE_PLAN
 
     p = eval_sub.add_parser("plan", help="ALFRED plan accuracy from the goal alone (HLP) and replay episodes")
     p.add_argument("--alfred", type=Path, default=DEFAULT_DATA_DIR,
@@ -47,8 +48,11 @@ def register_plan(eval_sub: argparse._SubParsersAction) -> None:
     p.add_argument("--split", required=True, help="split to evaluate, e.g. valid_seen")
     p.add_argument("--train-split", default="train", help="split the kg policy's plan model learns from")
     p.add_argument("--train-limit", type=int, help="at most this many train annotations for the plan model")
-    p.add_argument("--policy", default="kg", choices=["kg", "llm", NEAREST_GOAL],
-                   help=f"planner policy, or the {NEAREST_GOAL} baseline (copy the most similar train plan)")
+    p.add_argument("--policy", default="kg", choices=["kg", "llm", NEAREST_GOAL, ORACLE_MODE_PLAN],
+                   help=f"planner policy; baselines: {NEAREST_GOAL} (copy the most similar train goal's plan), "
+                   f"{ORACLE_MODE_PLAN} (ORACLE: the gold pddl_params, then their most common train plan)")
+    p.add_argument("--oracle-grounding", action="store_true",
+                   help="ORACLE ablation: the kg policy gets the gold pddl_params instead of reading the goal")
     p.add_argument("--mode", default="planS", choices=["planD", "planS", "planF"])
     p.add_argument("--backtrack", action="store_true", help="replay episodes with the backtracking controller")
     p.add_argument("--scene", action="store_true",

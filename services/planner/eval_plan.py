@@ -22,6 +22,7 @@ import json
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -38,16 +39,23 @@ from services.kg_api.client import AsyncKgApiClient
 from services.planner.alfred.plan_model import AlfredPlanModel
 from services.planner.alfred.source import load_plan_model
 from services.planner.core import PlannerCore, query_of
+from services.planner.eval_baselines import (
+    NEAREST_GOAL,
+    ORACLE_MODE_PLAN,
+    NearestGoalCopy,
+    OracleFrameKg,
+    OracleModePlan,
+    gold_frame,
+)
 from services.planner.knowledge import Knowledge
-from services.planner.policies.base import Decision, PlanContext, Policy, Step
+from services.planner.policies.base import Policy, Step
 from services.planner.policies.kg import KgPolicy
 from services.planner.policies.llm import LlmPolicy
 from services.planner.policies.llm_client import ChatClient
-from services.planner.schemas import Candidate, PlanMode, PlanRequest, PlanResponse, ReplanRequest, Subtask
+from services.planner.schemas import PlanMode, PlanRequest, PlanResponse, ReplanRequest, Subtask
 from services.planner.settings import PlannerSettings, PolicyName
 
 Subgoal = tuple[str, tuple[str, ...]]
-NEAREST_GOAL = "nearest-goal"  # baseline: copy the plan of the most similar train goal
 EXTRA_STEPS = 10               # a rollout may run this many steps past the expert's length
 EVAL_CACHE_SIZE = 200_000      # retrieval answers kept during one evaluation (see Knowledge)
 
@@ -65,6 +73,7 @@ class EvalOptions:
     use_scene: bool = False
     train_split: str = "train"
     train_limit: int | None = None
+    oracle_grounding: bool = False  # ablation: the kg policy is given the gold pddl_params as its frame
     concurrency: int = 16
     progress: bool = True
 
@@ -96,34 +105,6 @@ def hlp_scores(pairs: Sequence[tuple[Sequence[Subgoal], Sequence[Subgoal]]]) -> 
     return {"hlp_accuracy": exact / len(pairs), "interaction_accuracy": inter / len(pairs)}
 
 
-class NearestGoalCopy:
-    """Calibration baseline: the plan of the train goal most similar to this one (MiniLM cosine, the
-    kg_api task index), copied subgoal by subgoal; no grounding, no composition."""
-
-    name = NEAREST_GOAL
-
-    def __init__(self, client: AsyncKgApiClient) -> None:
-        self.client = client
-        self._plans: dict[str, list[Step]] = {}
-
-    async def plan_for(self, task: str) -> list[Step]:
-        if task not in self._plans:
-            hits = (await self.client.retrieve_start(task, k=1, mode="separate", dataset="alfred")).hits
-            steps: list[Step] = []
-            if hits:
-                detail = await self.client.task(hits[0].task.uid)
-                steps = [Step(s.text, s.event.action, tuple(s.event.args or ())) for s in detail.steps]
-            self._plans[task] = steps
-        return self._plans[task]
-
-    async def decide(self, ctx: PlanContext, candidates: Sequence[Candidate]) -> Decision:
-        plan = await self.plan_for(ctx.task)
-        i = len(ctx.history)
-        if i >= len(plan) or (ctx.failed is not None and plan[i].same_as(ctx.failed)):
-            return Decision(None)
-        return Decision(plan[i])
-
-
 def _scene_of(record: TaskRecord, data_dir: Path, cache: dict[str, str | None]) -> str | None:
     if record.file not in cache:
         path = Path(record.file) if Path(record.file).is_absolute() else data_dir / record.file
@@ -132,6 +113,33 @@ def _scene_of(record: TaskRecord, data_dir: Path, cache: dict[str, str | None]) 
         except (OSError, ValueError, KeyError, TypeError):
             cache[record.file] = None
     return cache[record.file]
+
+
+def gold_frames(opts: EvalOptions) -> dict[str, Any]:
+    """Oracle ablations only: each evaluated goal's gold pddl_params as a frame, by goal text."""
+    records, _ = read_dataset(Dataset.ALFRED, opts.alfred_dir, opts.split, limit=opts.limit)
+    return {r.text: gold_frame(_traj(r, opts.alfred_dir)) for r in records}
+
+
+def load_train_plans(opts: EvalOptions) -> list[tuple[Any, tuple[Subgoal, ...]]]:
+    """(gold frame, plan) of every train annotation, for the oracle most-common-plan baseline."""
+    records, _ = read_dataset(Dataset.ALFRED, opts.alfred_dir, opts.train_split, limit=opts.train_limit)
+    out = []
+    for r in records:
+        plan = tuple(_norm(s.action, s.args) for s in gold_subgoals(r))
+        out.append((gold_frame(_traj(r, opts.alfred_dir)), plan))
+    return out
+
+
+@lru_cache(maxsize=8192)
+def _read_traj(path: Path) -> dict[str, Any]:
+    loaded: dict[str, Any] = json.loads(path.read_text())
+    return loaded
+
+
+def _traj(record: TaskRecord, data_dir: Path) -> dict[str, Any]:
+    """The record's traj_data.json (several annotations share one file: read once)."""
+    return _read_traj(Path(record.file) if Path(record.file).is_absolute() else data_dir / record.file)
 
 
 def load_episodes(opts: EvalOptions) -> list[Episode]:
@@ -275,6 +283,7 @@ async def evaluate_async(opts: EvalOptions, core: PlannerCore, policy: Policy) -
     steps = sum(len(ep.gold) for ep in episodes)
     return {
         "split": opts.split, "policy": opts.policy, "mode": opts.mode.value, "backtrack": opts.backtrack,
+        "oracle_grounding": opts.oracle_grounding,
         "scene_priors": opts.use_scene, "k": opts.k, "episodes": len(episodes),
         **hlp_scores([(ep.predicted, ep.gold) for ep in episodes]),
         "next_subtask_accuracy": sum(ep.next_right for ep in episodes) / steps, "next_subtask_steps": steps,
@@ -287,7 +296,9 @@ async def evaluate_async(opts: EvalOptions, core: PlannerCore, policy: Policy) -
 
 
 def build_core(opts: EvalOptions, settings: PlannerSettings, client: AsyncKgApiClient,
-               plan_model: AlfredPlanModel | None, chat: ChatClient | None) -> tuple[PlannerCore, Policy]:
+               plan_model: AlfredPlanModel | None, chat: ChatClient | None,
+               frames: dict[str, Any] | None = None) -> tuple[PlannerCore, Policy]:
+    frames = frames or {}
     kg = KgPolicy(plan_model, max_steps=settings.max_plan_steps)
     policies: dict[PolicyName, Policy] = {PolicyName.KG: kg}
     if chat is not None:
@@ -296,6 +307,10 @@ def build_core(opts: EvalOptions, settings: PlannerSettings, client: AsyncKgApiC
     core = PlannerCore(Knowledge(client, cache_size=EVAL_CACHE_SIZE), policies, PolicyName.KG)
     if opts.policy == NEAREST_GOAL:
         return core, NearestGoalCopy(client)
+    if opts.policy == ORACLE_MODE_PLAN:
+        return core, OracleModePlan(load_train_plans(opts), frames)
+    if opts.oracle_grounding:
+        return core, OracleFrameKg(plan_model, frames, max_steps=settings.max_plan_steps)
     return core, core.policy(PolicyName(opts.policy))
 
 
@@ -303,13 +318,14 @@ async def run_evaluation(opts: EvalOptions, settings: PlannerSettings) -> dict[s
     from services.planner.app import chat_client
 
     plan_model = None
-    if opts.policy != NEAREST_GOAL:
+    if opts.policy not in (NEAREST_GOAL, ORACLE_MODE_PLAN):
         plan_model = await asyncio.to_thread(load_plan_model, opts.alfred_dir, opts.train_split, opts.train_limit)
     client = AsyncKgApiClient(opts.kg_url, timeout=settings.kg_api_timeout)
     chat = chat_client(settings) if opts.policy == PolicyName.LLM.value else None
     try:
         await client.ready()  # fail early and clearly when kg_api is not there
-        core, policy = build_core(opts, settings, client, plan_model, chat)
+        frames = gold_frames(opts) if opts.oracle_grounding or opts.policy == ORACLE_MODE_PLAN else {}
+        core, policy = build_core(opts, settings, client, plan_model, chat, frames)
         return await evaluate_async(opts, core, policy)
     finally:
         await client.aclose()

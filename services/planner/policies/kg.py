@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from dataclasses import asdict
 
 from kg_schema.graph import Dataset
-from services.planner.alfred.grounding import ground
+from services.planner.alfred.grounding import TaskFrame, ground
 from services.planner.alfred.plan_model import AlfredPlanModel
 from services.planner.alfred.recipe import next_from_recipe
 from services.planner.alfred.templates import describe
@@ -52,6 +52,10 @@ class KgPolicy:
                 return self._alfred(ctx, self.plan_model, candidates)
         return self._by_counts(ctx, candidates)
 
+    def frame(self, ctx: PlanContext, model: AlfredPlanModel) -> TaskFrame:
+        """The goal read in ALFRED's terms (the evaluation's oracle-grounding ablation overrides it)."""
+        return model.ground(ctx.task, ctx.scene)
+
     def _recipe(self, ctx: PlanContext) -> Decision:
         frame = ground(ctx.task, self._default_vocabulary)
         subgoal = next_from_recipe(frame, ctx.subgoals)
@@ -61,7 +65,7 @@ class KgPolicy:
         return Decision(step, grounding=asdict(frame))
 
     def _alfred(self, ctx: PlanContext, model: AlfredPlanModel, candidates: Sequence[Candidate]) -> Decision:
-        frame = model.ground(ctx.task, ctx.scene)
+        frame = self.frame(ctx, model)
         graph = {(c.action, tuple(c.args or ())): c for c in candidates if c.action}
         scores: dict[Subgoal | None, float] = {}
         for proposal in model.propose(frame, ctx.subgoals, ctx.scene, n=8):

@@ -33,3 +33,12 @@ def test_eval_plan_kg_reports_every_metric(capsys: pytest.CaptureFixture[str], k
 def test_eval_plan_nearest_goal_baseline(capsys: pytest.CaptureFixture[str], kg_url: str) -> None:
     result = _eval(capsys, kg_url, "--policy", "nearest-goal")
     assert result["policy"] == "nearest-goal" and result["episodes"] == 6 and result["next_subtask_accuracy"] >= 0
+
+
+def test_bench_planner_measures_plan_next(capsys: pytest.CaptureFixture[str], kg_url: str) -> None:
+    code = main(["bench", "planner", "--kg-url", kg_url, "--alfred", str(DATA_DIR), "--requests", "20",
+                 "--warmup", "3", "--json"])
+    assert code == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["requests"] == 20 and result["errors"] == 0 and result["policy"] == "kg"
+    assert 0 < result["p50_ms"] <= result["p99_ms"] <= result["max_ms"]
