@@ -22,7 +22,7 @@ def _run(args: argparse.Namespace) -> int:
                        backtrack=args.backtrack, limit=args.limit, kg_url=args.kg_url or settings.kg_api_url,
                        k=args.k, use_scene=args.scene, train_split=args.train_split, train_limit=args.train_limit,
                        concurrency=args.concurrency, progress=not args.quiet,
-                       oracle_grounding=args.oracle_grounding)
+                       oracle_grounding=args.oracle_grounding, graph_weight=args.graph_weight)
     result = asyncio.run(run_evaluation(opts, settings))
     print(json.dumps(result, indent=2) if args.json else _table(result))
     return 0
@@ -51,6 +51,8 @@ def register_plan(eval_sub: argparse._SubParsersAction) -> None:
     p.add_argument("--policy", default="kg", choices=["kg", "llm", NEAREST_GOAL, ORACLE_MODE_PLAN],
                    help=f"planner policy; baselines: {NEAREST_GOAL} (copy the most similar train goal's plan), "
                    f"{ORACLE_MODE_PLAN} (ORACLE: the gold pddl_params, then their most common train plan)")
+    p.add_argument("--graph-weight", type=float, default=0.2,
+                   help="ablation: weight w of the retrieved L in the kg policy's score (1-w) P_model + w P_graph")
     p.add_argument("--oracle-grounding", action="store_true",
                    help="ORACLE ablation: the kg policy gets the gold pddl_params instead of reading the goal")
     p.add_argument("--mode", default="planS", choices=["planD", "planS", "planF"])

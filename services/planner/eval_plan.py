@@ -49,7 +49,7 @@ from services.planner.eval_baselines import (
 )
 from services.planner.knowledge import Knowledge
 from services.planner.policies.base import Policy, Step
-from services.planner.policies.kg import KgPolicy
+from services.planner.policies.kg import GRAPH_WEIGHT, KgPolicy
 from services.planner.policies.llm import LlmPolicy
 from services.planner.policies.llm_client import ChatClient
 from services.planner.schemas import PlanMode, PlanRequest, PlanResponse, ReplanRequest, Subtask
@@ -74,6 +74,7 @@ class EvalOptions:
     train_split: str = "train"
     train_limit: int | None = None
     oracle_grounding: bool = False  # ablation: the kg policy is given the gold pddl_params as its frame
+    graph_weight: float = GRAPH_WEIGHT  # ablation: the kg policy's weight of the retrieved L
     concurrency: int = 16
     progress: bool = True
 
@@ -283,7 +284,7 @@ async def evaluate_async(opts: EvalOptions, core: PlannerCore, policy: Policy) -
     steps = sum(len(ep.gold) for ep in episodes)
     return {
         "split": opts.split, "policy": opts.policy, "mode": opts.mode.value, "backtrack": opts.backtrack,
-        "oracle_grounding": opts.oracle_grounding,
+        "oracle_grounding": opts.oracle_grounding, "graph_weight": opts.graph_weight,
         "scene_priors": opts.use_scene, "k": opts.k, "episodes": len(episodes),
         **hlp_scores([(ep.predicted, ep.gold) for ep in episodes]),
         "next_subtask_accuracy": sum(ep.next_right for ep in episodes) / steps, "next_subtask_steps": steps,
@@ -299,7 +300,7 @@ def build_core(opts: EvalOptions, settings: PlannerSettings, client: AsyncKgApiC
                plan_model: AlfredPlanModel | None, chat: ChatClient | None,
                frames: dict[str, Any] | None = None) -> tuple[PlannerCore, Policy]:
     frames = frames or {}
-    kg = KgPolicy(plan_model, max_steps=settings.max_plan_steps)
+    kg = KgPolicy(plan_model, max_steps=settings.max_plan_steps, graph_weight=opts.graph_weight)
     policies: dict[PolicyName, Policy] = {PolicyName.KG: kg}
     if chat is not None:
         vocabulary = plan_model.vocabulary.names if plan_model is not None else None
@@ -310,7 +311,8 @@ def build_core(opts: EvalOptions, settings: PlannerSettings, client: AsyncKgApiC
     if opts.policy == ORACLE_MODE_PLAN:
         return core, OracleModePlan(load_train_plans(opts), frames)
     if opts.oracle_grounding:
-        return core, OracleFrameKg(plan_model, frames, max_steps=settings.max_plan_steps)
+        return core, OracleFrameKg(plan_model, frames, max_steps=settings.max_plan_steps,
+                                   graph_weight=opts.graph_weight)
     return core, core.policy(PolicyName(opts.policy))
 
 
