@@ -3,7 +3,8 @@
 Requests replay real ALFRED goals step by step (expert history prefixes, so both the start retrieval
 and the subtask retrieval paths are measured). The planner is started in-process under uvicorn on a
 free local port unless --planner-url names a running one; kg_api must be running. Bounded: at most
---requests timed requests after --warmup untimed ones, all to 127.0.0.1 unless told otherwise.
+--requests timed requests after --warmup untimed ones, within --max-seconds, all to 127.0.0.1 unless
+told otherwise.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from kg_schema.graph import Dataset
 from services.agent.environments.alfred_replay import gold_subgoals
 from services.benchmarking import percentile, serve_app_in_thread
 from services.ingest.readers import read_dataset
+from services.kg_api.client import AsyncKgApiClient
 
 
 @dataclass(frozen=True)
@@ -35,6 +37,7 @@ class BenchOptions:
     concurrency: int = 1
     mode: str = "planS"
     planner_url: str | None = None
+    max_seconds: float = 300.0  # wall-clock budget of the timed requests: the loop always stops
 
 
 def request_bodies(opts: BenchOptions) -> list[dict[str, Any]]:
@@ -69,9 +72,13 @@ async def _measure(url: str, bodies: list[dict[str, Any]], opts: BenchOptions) -
         for body in bodies[:opts.warmup]:
             await client.post("/v1/plan/next", json=body)
 
+        deadline = time.monotonic() + opts.max_seconds
+
         async def one(body: dict[str, Any]) -> None:
             nonlocal errors
             async with gate:
+                if time.monotonic() > deadline:
+                    return
                 t0 = time.perf_counter()
                 r = await client.post("/v1/plan/next", json=body)
                 elapsed = (time.perf_counter() - t0) * 1000
@@ -84,6 +91,7 @@ async def _measure(url: str, bodies: list[dict[str, Any]], opts: BenchOptions) -
         started = time.perf_counter()
         await asyncio.gather(*(one(b) for b in bodies[opts.warmup:]))
         wall = time.perf_counter() - started
+    kg_ms = await _kg_api_alone(opts.kg_url, bodies[opts.warmup:])
     if not client_ms:
         raise RuntimeError(f"no successful request ({errors} errors)")
     return {
@@ -93,7 +101,28 @@ async def _measure(url: str, bodies: list[dict[str, Any]], opts: BenchOptions) -
         "p99_ms": round(percentile(client_ms, 99), 2), "mean_ms": round(statistics.fmean(client_ms), 2),
         "max_ms": round(max(client_ms), 2), "server_p50_ms": round(percentile(server_ms, 50), 2),
         "server_p99_ms": round(percentile(server_ms, 99), 2), "throughput_rps": round(len(client_ms) / wall, 1),
+        # The same retrievals sent to kg_api directly: the part of the latency that is the graph's.
+        "kg_api_p50_ms": round(percentile(kg_ms, 50), 2), "kg_api_p99_ms": round(percentile(kg_ms, 99), 2),
     }
+
+
+async def _kg_api_alone(kg_url: str, bodies: list[dict[str, Any]]) -> list[float]:
+    from services.planner.core import query_of
+    from services.planner.knowledge import Knowledge
+    from services.planner.schemas import PlanRequest
+
+    client = AsyncKgApiClient(kg_url, timeout=30)
+    knowledge = Knowledge(client)
+    out = []
+    try:
+        for body in bodies:
+            query = query_of(PlanRequest.model_validate(body))
+            t0 = time.perf_counter()
+            await knowledge.candidates(query)
+            out.append((time.perf_counter() - t0) * 1000)
+    finally:
+        await client.aclose()
+    return out
 
 
 def run_bench(opts: BenchOptions) -> dict[str, Any]:

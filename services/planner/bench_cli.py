@@ -15,7 +15,7 @@ def _run(args: argparse.Namespace) -> int:
 
     opts = BenchOptions(kg_url=args.kg_url or get_settings().kg_api_url, alfred_dir=args.alfred, split=args.split,
                         requests=args.requests, warmup=args.warmup, concurrency=args.concurrency, mode=args.mode,
-                        planner_url=args.planner_url)
+                        planner_url=args.planner_url, max_seconds=args.max_seconds)
     result = run_bench(opts)
     if args.json:
         print(json.dumps(result, indent=2))
@@ -34,6 +34,7 @@ def register_planner_bench(bench_sub: argparse._SubParsersAction) -> None:
     p.add_argument("--requests", type=int, default=500, help="timed requests")
     p.add_argument("--warmup", type=int, default=50, help="untimed requests first")
     p.add_argument("--concurrency", type=int, default=1, help="requests in flight")
+    p.add_argument("--max-seconds", type=float, default=300.0, help="wall-clock budget of the timed requests")
     p.add_argument("--mode", default="planS", choices=["planD", "planS", "planF"])
     p.add_argument("--json", action="store_true")
     p.set_defaults(handler=_run)
