@@ -34,9 +34,18 @@ When the service sets `EVENTKG_API_KEY`, every /v1 route needs it in `X-API-Key`
 Errors have the body `{"error": {"code", "message", "fields"?}}`; 503 answers carry `Retry-After`."""
 
 
+def _embedding_thread_init(threads: int) -> None:
+    # Runs in the embedding worker thread: torch's intra-op pool size is per calling thread, so this
+    # sizes only the service's model calls, not other users of torch in the process.
+    if threads > 0:
+        import torch
+
+        torch.set_num_threads(threads)
+
+
 def _encoder(settings: KgApiSettings) -> partial:
     return partial(embed, name=settings.embedding_model, device=settings.embedding_device,
-                   batch_size=settings.embedding_batch_size)
+                   batch_size=settings.embedding_forward_batch)
 
 
 @asynccontextmanager
@@ -46,6 +55,8 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     driver = open_driver(settings)
     store = GraphStore(driver, settings.neo4j_database, settings.neo4j_query_timeout)
     embedder: Embedder | None = None
+    stored: StoredVectors | None = None
+    retriever: Retriever | None = None
     try:
         try:
             await store.verify()
@@ -55,16 +66,23 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         # Loading the model takes seconds: do it now, in a thread, not on the first request.
         dimension = await asyncio.to_thread(model_dimension, settings.embedding_model,
                                             settings.embedding_device)
-        stored = StoredVectors(store, settings.embedding_model) if settings.reuse_stored_embeddings else None
+        stored = (StoredVectors(store, settings.embedding_model, settings.graph_batch_in_flight,
+                                settings.graph_max_batch) if settings.reuse_stored_embeddings else None)
         embedder = Embedder(_encoder(settings), cache_size=settings.embedding_cache_size,
                             max_batch=settings.embedding_max_batch,
                             window_s=settings.embedding_batch_window_ms / 1000, stored=stored,
-                            metrics=metrics)
-        retriever = Retriever(store, embedder, settings.max_text_length, settings.vector_candidates)
+                            metrics=metrics,
+                            thread_init=partial(_embedding_thread_init, settings.embedding_threads))
+        retriever = Retriever(store, embedder, settings.max_text_length, settings.vector_candidates,
+                              settings.graph_batch_in_flight, settings.graph_max_batch)
         app.state.runtime = Runtime(settings, store, embedder, retriever, metrics, dimension)
         yield
     finally:
         app.state.runtime = None
+        if retriever is not None:
+            await retriever.close()
+        if stored is not None:
+            await stored.close()
         if embedder is not None:
             await embedder.close()
         await driver.close()

@@ -52,7 +52,8 @@ class MicroBatcher:
     """Feeds a blocking `encode` from many coroutines; one call in flight, the rest queue behind it."""
 
     def __init__(self, encode: Encode, max_batch: int = 256, window_s: float = 0.0,
-                 on_batch: Callable[[int], None] | None = None) -> None:
+                 on_batch: Callable[[int], None] | None = None,
+                 thread_init: Callable[[], None] | None = None) -> None:
         self._encode = encode
         self._max_batch = max_batch
         self._window_s = window_s
@@ -61,7 +62,9 @@ class MicroBatcher:
         self._waiting: dict[str, asyncio.Future[np.ndarray]] = {}  # one future per distinct text
         self._wakeup: asyncio.Event | None = None
         self._worker: asyncio.Task[None] | None = None
-        self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="kg-api-embed")
+        # thread_init runs in the worker thread before its first call (e.g. torch's per-thread pool size).
+        self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="kg-api-embed",
+                                            initializer=thread_init)
 
     @property
     def queued(self) -> int:
@@ -135,12 +138,13 @@ class MicroBatcher:
 class Embedder:
     def __init__(self, encode: Encode, *, cache_size: int = 10_000, max_batch: int = 256,
                  window_s: float = 0.0, stored: StoredLookup | None = None,
-                 metrics: Metrics | None = None) -> None:
+                 metrics: Metrics | None = None, thread_init: Callable[[], None] | None = None) -> None:
         self.cache = LruCache(cache_size)
         self.stored = stored
         self._metrics = metrics
         on_batch = metrics.embedding_batch.observe if metrics is not None else None
-        self.batcher = MicroBatcher(encode, max_batch=max_batch, window_s=window_s, on_batch=on_batch)
+        self.batcher = MicroBatcher(encode, max_batch=max_batch, window_s=window_s, on_batch=on_batch,
+                                    thread_init=thread_init)
 
     def _count(self, source: str, n: int) -> None:
         if self._metrics is not None and n:

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
+from kg_schema.errors import StoreUnavailable
 from kg_schema.graph import event_index, task_index
+from services.kg_api.coalesce import Coalescer
 from services.kg_api.embedder import Embedder
 from services.kg_api.errors import InvalidField
 from services.kg_api.schemas import (
@@ -19,11 +22,20 @@ from services.kg_api.store import GraphStore
 
 class Retriever:
     def __init__(self, store: GraphStore, embedder: Embedder, max_text_length: int,
-                 vector_candidates: int = 100) -> None:
+                 vector_candidates: int = 100, batch_in_flight: int = 2, max_batch: int = 64) -> None:
         self.store = store
         self.embedder = embedder
         self.max_text_length = max_text_length
         self.vector_candidates = vector_candidates
+        # Concurrent retrievals share graph round trips (see coalesce.py); 0 in flight: one each.
+        self._events: Coalescer[dict[str, Any], list[dict[str, Any]]] | None = (
+            Coalescer(store.retrieve_events, max_batch=max_batch, max_in_flight=batch_in_flight,
+                      shared_errors=(StoreUnavailable,))
+            if batch_in_flight > 0 else None)
+
+    async def close(self) -> None:
+        if self._events is not None:
+            await self._events.close()
 
     def _check_length(self, text: str, loc: tuple[str | int, ...]) -> None:
         # A runtime setting, so it is checked here rather than in the (static) request schema.
@@ -41,7 +53,7 @@ class Retriever:
              "successors": r.successors}
             for r, vector in zip(requests, vectors, strict=True)
         ]
-        hits = await self.store.retrieve_events(batch)
+        hits = await (self._events.submit(batch) if self._events is not None else self.store.retrieve_events(batch))
         return [RetrieveResponse.model_validate({"hits": h}) for h in hits]
 
     async def start(self, request: StartRequest) -> StartResponse:

@@ -24,9 +24,20 @@ class KgApiSettings(Neo4jConfig, EmbeddingConfig):
     embedding_max_batch: int = Field(default=256, ge=1, description="most texts embedded in one model call")
     embedding_batch_window_ms: float = Field(
         default=0.0, ge=0, description="extra wait for more texts before a model call (0: only what is queued)")
+    embedding_forward_batch: int = Field(
+        default=8, ge=1, description="texts per forward pass within one model call (length-sorted; smaller "
+        "passes pad short queries less: 32 mixed queries embed ~1.5x faster in passes of 8 than in one)")
+    embedding_threads: int = Field(
+        default=1, ge=0, description="torch threads of the query-embedding worker (0: torch's default, one per "
+        "core). One: a short query gains little from more, and on a machine whose cores Neo4j and the event "
+        "loop share, more threads wait on each other (a single query took 10-20x longer under load)")
     vector_candidates: int = Field(
         default=100, ge=1, le=10_000, description="neighbours asked of the vector index before the best k are kept "
         "(its HNSW search explores only as many as asked: asking for k alone misses close matches)")
+    graph_batch_in_flight: int = Field(
+        default=2, ge=0, description="coalesced graph reads at once: concurrent retrievals (and stored-embedding "
+        "lookups) that arrive while these run share the next round trip; 0: every request its own")
+    graph_max_batch: int = Field(default=64, ge=1, description="most queries merged into one coalesced graph read")
     reuse_stored_embeddings: bool = Field(
         default=True, description="a query equal to an event's text reuses that event's stored embedding")
     # Short timeouts so a request fails fast with 503 while Neo4j is down, instead of hanging.

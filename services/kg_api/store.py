@@ -12,6 +12,7 @@ import neo4j.exceptions as nx
 from kg_schema.db import open_async_driver
 from kg_schema.errors import StoreUnavailable
 from services.kg_api import queries
+from services.kg_api.coalesce import Coalescer
 from services.kg_api.settings import KgApiSettings
 
 _RECONNECTABLE = (nx.SessionExpired, nx.ServiceUnavailable)
@@ -114,10 +115,19 @@ class StoredVectors:
     decided on the first successful call (Neo4j may be down at startup).
     """
 
-    def __init__(self, store: GraphStore, model_name: str) -> None:
+    def __init__(self, store: GraphStore, model_name: str, batch_in_flight: int = 2, max_batch: int = 64) -> None:
         self.store = store
         self.model_name = model_name
         self.usable: bool | None = None
+        # Concurrent requests' lookups share round trips (see coalesce.py); 0 in flight: one each.
+        self._lookups: Coalescer[str, list[float] | None] | None = (
+            Coalescer(self._lookup, max_batch=max_batch, max_in_flight=batch_in_flight,
+                      shared_errors=(StoreUnavailable,))
+            if batch_in_flight > 0 else None)
+
+    async def _lookup(self, texts: list[str]) -> list[list[float] | None]:
+        found = await self.store.stored_embeddings(list(dict.fromkeys(texts)))
+        return [found.get(t) for t in texts]
 
     async def __call__(self, texts: Sequence[str]) -> dict[str, list[float]]:
         if self.usable is None:
@@ -125,4 +135,11 @@ class StoredVectors:
             self.usable = not models or models == {self.model_name}
         if not self.usable:
             return {}
-        return await self.store.stored_embeddings(texts)
+        if self._lookups is None:
+            return await self.store.stored_embeddings(texts)
+        vectors = await self._lookups.submit(list(texts))
+        return {t: v for t, v in zip(texts, vectors, strict=True) if v is not None}
+
+    async def close(self) -> None:
+        if self._lookups is not None:
+            await self._lookups.close()
