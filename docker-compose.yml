@@ -64,5 +64,35 @@ services:
       start_period: 60s
     restart: unless-stopped
 
+  planner:
+    build: .
+    image: vln-eventkg:latest
+    command: ["serve", "planner", "--host", "0.0.0.0", "--port", "8300"]
+    environment:
+      EVENTKG_KG_API_URL: http://kg_api:8100
+      EVENTKG_KG_API_KEY: ${EVENTKG_API_KEY:-}
+      # The kg policy's ALFRED plan model is learnt from the train records; any OpenAI-compatible
+      # endpoint serves the llm policy (e.g. http://host.docker.internal:8200/v1).
+      EVENTKG_ALFRED_DATA_DIR: /data
+      EVENTKG_LLM_BASE_URL: ${EVENTKG_LLM_BASE_URL:-http://127.0.0.1:8200/v1}
+      EVENTKG_LLM_MODEL: ${EVENTKG_LLM_MODEL:-smollm2-135m-instruct}
+      EVENTKG_LLM_API_KEY: ${EVENTKG_LLM_API_KEY:-}
+    volumes:
+      - ${EVENTKG_DATA_DIR:-../shared/data}:/data:ro
+    ports:
+      - "127.0.0.1:8300:8300"
+    depends_on:
+      migrate:
+        condition: service_completed_successfully
+      kg_api:
+        condition: service_healthy
+    healthcheck:
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8300/readyz', timeout=3)"]
+      interval: 10s
+      timeout: 5s
+      retries: 12
+      start_period: 60s
+    restart: unless-stopped
+
 volumes:
   neo4j-data:
