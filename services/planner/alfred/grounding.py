@@ -11,7 +11,7 @@ same scene) when given, else by the vocabulary's default.
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 
 from services.planner.alfred.vocabulary import (
@@ -70,6 +70,7 @@ class TaskFrame:
     mrecep: str | None = None
     toggle: str | None = None
     sliced: bool = False
+    source: str | None = None  # where the goal says the object is ("the pillow from the sofa")
 
     def slots(self) -> dict[str, str]:
         """Role name -> object, for the roles the frame fills (used to abstract plans into roles)."""
@@ -176,7 +177,8 @@ def ground(text: str, vocabulary: Vocabulary, priors: GroundingPriors | None = N
         toggle = pick(lamp, "T", obj_name) if lamp is not None else None
         if toggle not in LAMPS:
             toggle = "desklamp"
-        return TaskFrame(task_type, obj=obj_name, toggle=toggle, sliced=sliced)
+        return TaskFrame(task_type, obj=obj_name, toggle=toggle, sliced=sliced,
+                         source=_source(mentions, words, pick, obj_name))
 
     carried = [m for m in mentions if m.name not in RECEPTACLES]
     obj_m = carried[0] if carried else None
@@ -198,4 +200,14 @@ def ground(text: str, vocabulary: Vocabulary, priors: GroundingPriors | None = N
     recep = pick(recep_m, "R", frame.obj)
     if recep is None and _THROW_AWAY.search(" ".join(words)):
         recep = "garbagecan"
-    return replace(frame, recep=recep)
+    return replace(frame, recep=recep, source=_source(mentions, words, pick, frame.obj))
+
+
+def _source(mentions: list[Mention], words: list[str], pick: Callable[[Mention | None, str, str | None], str | None],
+            obj: str | None) -> str | None:
+    """The receptacle after "from"/"off"/"out of", if the goal names one."""
+    for m in mentions:
+        after_source = any(m.start > j and words[m.start - 1 - j] in _SOURCE for j in range(3))
+        if after_source and any(c in RECEPTACLES for c in m.candidates):
+            return pick(m, "S", obj)
+    return None

@@ -69,6 +69,7 @@ class AlfredPlanModel:
         self.location: dict[tuple, Counter] = defaultdict(Counter)
         self.fillers: dict[tuple, Counter] = defaultdict(Counter)
         self.grounding = GroundingPriors(defaultdict(Counter), defaultdict(Counter))
+        self.source_hits: Counter[bool] = Counter()
         self.examples = 0
 
     # --- building ---
@@ -117,7 +118,15 @@ class AlfredPlanModel:
             self.fillers[("obj", task_type, None)][roles.obj] += 1
         if roles.toggle:
             self.fillers[("toggle", ex.scene)][roles.toggle] += 1
+        self._add_source(ex, roles)
         self._add_grounding(ex, roles)
+
+    def _add_source(self, ex: PlanExample, roles: Roles) -> None:
+        """How often the place a goal says the object comes from is where the agent went to fetch it."""
+        source = ground(ex.text, self.vocabulary).source
+        fetch = _fetch_location(ex.plan, roles.obj)
+        if source is not None and fetch is not None:
+            self.source_hits[fetch == source] += 1
 
     def _add_grounding(self, ex: PlanExample, roles: Roles) -> None:
         args = {a for _, sub_args in ex.plan for a in sub_args}
@@ -210,7 +219,10 @@ class AlfredPlanModel:
                 out.append(Proposal(None, p, END))
             elif token == f"{GOTO} {ANYWHERE}":
                 following, following_token = self._following(frame, (*tokens, token), roles)
-                for loc, q in self.location_distribution(following, following_token, frame, roles, scene)[:n]:
+                locations = self.location_distribution(following, following_token, frame, roles, scene)
+                if frame.source and following == ("PickupObject", (roles.obj,)) and (following not in history):
+                    locations = self._with_source(locations, frame.source)
+                for loc, q in locations[:n]:
                     out.append(Proposal((GOTO, (loc,)), p * q, token))
             else:
                 subgoal = instantiate(token, roles)
@@ -218,6 +230,14 @@ class AlfredPlanModel:
                     out.append(Proposal(subgoal, p, token))
         out.sort(key=lambda pr: -pr.probability)
         return out[:n]
+
+    def _with_source(self, locations: list[tuple[str, float]], source: str) -> list[tuple[str, float]]:
+        """Mix the named source in with its train hit rate: P = r [loc = source] + (1 - r) P_prior."""
+        hits, misses = self.source_hits[True], self.source_hits[False]
+        rate = hits / (hits + misses) if hits + misses else 0.0
+        mixed = {loc: (1 - rate) * q for loc, q in locations}
+        mixed[source] = mixed.get(source, 0.0) + rate
+        return sorted(mixed.items(), key=lambda kv: (-kv[1], kv[0]))
 
     def _following(self, frame: TaskFrame, tokens: tuple[str, ...], roles: Roles) -> tuple[Subgoal | None, str]:
         """The interaction the navigation is for: the likeliest non-navigation token that follows."""
@@ -229,3 +249,11 @@ class AlfredPlanModel:
                 return instantiate(token, roles), token
             tokens = (*tokens, token)
         return None, END
+
+
+def _fetch_location(plan: Sequence[Subgoal], obj: str | None) -> str | None:
+    """The target of the navigation right before the object is first picked up."""
+    for i, (action, args) in enumerate(plan):
+        if action == "PickupObject" and args and args[0] == obj:
+            return next((plan[j][1][0] for j in range(i - 1, -1, -1) if plan[j][0] == GOTO and plan[j][1]), None)
+    return None
