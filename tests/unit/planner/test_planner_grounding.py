@@ -41,7 +41,7 @@ def test_from_names_keeps_only_known_classes() -> None:
     ("Put a pen in a mug on the dresser.", TaskFrame(g.MOVABLE, obj="pen", recep="dresser", mrecep="mug")),
     ("Put a box with keys in it on a couch.", TaskFrame(g.MOVABLE, obj="keychain", recep="sofa", mrecep="box")),
     ("Put a slice of apple in the microwave.", TaskFrame(g.PICK_PLACE, obj="apple", recep="microwave", sliced=True)),
-    ("Move the pillow from the sofa to the bed.", TaskFrame(g.PICK_PLACE, obj="pillow", recep="bed")),
+    ("Move the pillow from the sofa to the bed.", TaskFrame(g.PICK_PLACE, obj="pillow", recep="bed", source="sofa")),
     ("Throw away two pens.", TaskFrame(g.PICK_TWO, obj="pen", recep="garbagecan")),
 ])
 def test_ground_reads_type_and_slots(text: str, frame: TaskFrame) -> None:

@@ -69,3 +69,16 @@ def test_history_overrides_a_misread_object(plan_model: AlfredPlanModel) -> None
     history = list(HEAT_APPLE[:2])                               # but the agent picked up the apple
     assert plan_model.propose(frame, history)[0].subgoal == ("GotoLocation", ("microwave",))
     assert plan_model.propose(frame, [*history, HEAT_APPLE[2]])[0].subgoal == ("HeatObject", ("apple",))
+
+
+def test_a_named_source_is_where_the_object_is_fetched(plan_model: AlfredPlanModel) -> None:
+    plan_model.source_hits.update({True: 7, False: 3})  # the train hit rate of named sources: 0.7
+    try:
+        frame = TaskFrame(g.HEAT, obj="apple", recep="fridge", source="diningtable")
+        first = plan_model.propose(frame, [])
+        assert first[0].subgoal == ("GotoLocation", ("diningtable",)) and abs(first[0].probability - 0.7) < 1e-9
+        # Only the first fetch: after the pickup, navigation follows the prior again.
+        later = plan_model.propose(frame, list(HEAT_APPLE[:2]))[0]
+        assert later.subgoal == ("GotoLocation", ("microwave",))
+    finally:
+        plan_model.source_hits.clear()
