@@ -230,10 +230,11 @@ def _recall(events: EventMatrix, uid_index: dict[str, int], returned: Sequence[S
     return out
 
 
-def _subset_latency(latencies: Sequence[float], flags: Sequence[bool]) -> dict[str, Any]:
-    exact = [ms for ms, f in zip(latencies, flags, strict=True) if f]
-    novel = [ms for ms, f in zip(latencies, flags, strict=True) if not f]
-    return {**bm.summary_ms(latencies), "exact_text": bm.summary_ms(exact), "novel_text": bm.summary_ms(novel)}
+def _subset_latency(latencies: Sequence[float | None], flags: Sequence[bool]) -> dict[str, Any]:
+    """Latency of the successful requests (None: failed), overall and per subset."""
+    pairs = [(ms, f) for ms, f in zip(latencies, flags, strict=True) if ms is not None]
+    return {**bm.summary_ms([ms for ms, _ in pairs]), "exact_text": bm.summary_ms([ms for ms, f in pairs if f]),
+            "novel_text": bm.summary_ms([ms for ms, f in pairs if not f])}
 
 
 def _mean(values: Sequence[float]) -> float | None:
@@ -252,16 +253,16 @@ async def _service_run(url: str, qs: QuerySet, opts: RetrievalBenchOptions,
         for text in qs.warmup:
             (await client.post("/v1/retrieve", json=body(text))).raise_for_status()
 
-        latencies: list[float] = []
+        latencies: list[float | None] = []
         returned: list[list[str]] = []
         errors = 0
         for text in qs.texts:
             t0 = time.perf_counter()
             r = await client.post("/v1/retrieve", json=body(text))
             elapsed = (time.perf_counter() - t0) * 1000
-            if r.status_code != 200:
+            if r.status_code != 200:  # counted, and a miss for recall; not in the latency figures
                 errors += 1
-                latencies.append(elapsed)
+                latencies.append(None)
                 returned.append([])
                 continue
             latencies.append(elapsed)
@@ -294,8 +295,8 @@ def graphrag_embedder(settings: KgApiSettings) -> Any:
     """kg_schema.embedding (the service's model) as a neo4j_graphrag Embedder."""
     from neo4j_graphrag.embeddings.base import Embedder  # a dev dependency: imported only here
 
-    # One model call at a time: a Hugging Face fast tokenizer shared by threads fails ("Already
-    # borrowed"), and each call already uses every core.
+    # One model call at a time, as in the service: a Hugging Face fast tokenizer shared by threads
+    # fails ("Already borrowed").
     lock = threading.Lock()
 
     class ModelEmbedder(Embedder):
@@ -391,7 +392,7 @@ def _service_command(port: int, workers: int) -> list[str]:
             "--workers", str(workers), "--log-level", "warning"]
 
 
-def _figures(latencies: Sequence[float], flags: Sequence[bool], levels: dict[str, Any] | None,
+def _figures(latencies: Sequence[float | None], flags: Sequence[bool], levels: dict[str, Any] | None,
              recall: Sequence[float] | None) -> dict[str, Any]:
     out: dict[str, Any] = {"latency_ms": _subset_latency(latencies, flags)}
     if levels is not None:

@@ -30,14 +30,17 @@ class Runtime:
     dimension: int
 
 
-def get_runtime(request: Request) -> Runtime:
+# Dependencies are `async def` although they never await: FastAPI runs a plain `def` dependency in
+# its thread pool, a thread hop per request (and GIL handoffs) that cost a tenth of the service's
+# time under concurrent load.
+async def get_runtime(request: Request) -> Runtime:
     runtime: Runtime | None = getattr(request.app.state, "runtime", None)
     if runtime is None:  # only outside a lifespan (e.g. a test client that skipped startup)
         raise StoreUnavailable("the service is starting")
     return runtime
 
 
-def get_settings_of_app(request: Request) -> KgApiSettings:
+async def get_settings_of_app(request: Request) -> KgApiSettings:
     settings: KgApiSettings = request.app.state.settings
     return settings
 
