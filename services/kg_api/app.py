@@ -4,15 +4,17 @@ from __future__ import annotations
 
 import asyncio
 import logging
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 from functools import partial
+from typing import Any
 
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 
 from kg_schema.embedding import embed, model_dimension
 from kg_schema.errors import StoreUnavailable
+from kg_schema.paths import CACHE_DIR
 from services.kg_api import ops, routes
 from services.kg_api.deps import Runtime
 from services.kg_api.embedder import Embedder
@@ -43,7 +45,17 @@ def _embedding_thread_init(threads: int) -> None:
         torch.set_num_threads(threads)
 
 
-def _encoder(settings: KgApiSettings) -> partial:
+def _encoder(settings: KgApiSettings) -> Callable[[list[str]], Any]:
+    if settings.embedding_backend in ("auto", "onnx"):
+        from services.kg_api.onnx_encoder import OnnxEncoder
+
+        try:
+            return OnnxEncoder(settings.embedding_model, CACHE_DIR / "onnx", threads=settings.embedding_threads,
+                               batch_size=settings.embedding_forward_batch, device=settings.embedding_device)
+        except Exception as exc:  # auto: any failure of the faster path leaves the plain one
+            if settings.embedding_backend == "onnx":
+                raise
+            log.warning("query embedding on torch: the onnx backend is not available (%s)", exc)
     return partial(embed, name=settings.embedding_model, device=settings.embedding_device,
                    batch_size=settings.embedding_forward_batch)
 
@@ -68,7 +80,8 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
                                             settings.embedding_device)
         stored = (StoredVectors(store, settings.embedding_model, settings.graph_batch_in_flight,
                                 settings.graph_max_batch) if settings.reuse_stored_embeddings else None)
-        embedder = Embedder(_encoder(settings), cache_size=settings.embedding_cache_size,
+        encoder = await asyncio.to_thread(_encoder, settings)  # the onnx backend may export first
+        embedder = Embedder(encoder, cache_size=settings.embedding_cache_size,
                             max_batch=settings.embedding_max_batch,
                             window_s=settings.embedding_batch_window_ms / 1000, stored=stored,
                             metrics=metrics,

@@ -28,7 +28,7 @@ def fake_model(monkeypatch: pytest.MonkeyPatch) -> None:
 
 def settings(**overrides: Any) -> KgApiSettings:
     base: dict[str, Any] = {"neo4j_uri": f"bolt://127.0.0.1:{free_port()}", "neo4j_password": "unused", "api_key": None,
-            "cors_origins": [], "retry_after_s": 3}
+            "cors_origins": [], "retry_after_s": 3, "embedding_backend": "torch"}  # torch's embed is faked
     return KgApiSettings(_env_file=None, **{**base, **overrides})  # type: ignore[call-arg]
 
 
