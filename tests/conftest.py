@@ -110,18 +110,23 @@ def empty_db(session_driver: neo4j.Driver, neo4j_server: Neo4jServer) -> neo4j.D
     return session_driver
 
 
+def reset_graph(driver: neo4j.Driver, database: str = "neo4j") -> None:
+    """No data, the schema applied. The schema and its migration records are kept, so they are not
+    rebuilt for every test; a doctored history left by a migration test is wiped and rebuilt."""
+    run_autocommit(driver, database,
+                   "MATCH (n) WHERE NOT n:SchemaMigration CALL (n) { DETACH DELETE n } IN TRANSACTIONS OF 10000 ROWS")
+    migrator = Migrator(driver, database, MIGRATIONS_DIR, EMBEDDING_DIM)
+    try:
+        migrator.migrate(timeout=120)
+    except MigrationError:
+        wipe(driver, database, schema=True)
+        migrator.migrate(timeout=120)
+
+
 @pytest.fixture
 def graph_db(session_driver: neo4j.Driver, neo4j_server: Neo4jServer) -> neo4j.Driver:
     """A clean graph with the schema applied (data deleted; constraints and indexes kept)."""
-    migrator = Migrator(session_driver, neo4j_server.database, MIGRATIONS_DIR, EMBEDDING_DIM)
-    # Keep the schema and its migration records, so it is not rebuilt for every test.
-    run_autocommit(session_driver, neo4j_server.database,
-                   "MATCH (n) WHERE NOT n:SchemaMigration CALL (n) { DETACH DELETE n } IN TRANSACTIONS OF 10000 ROWS")
-    try:
-        migrator.migrate(timeout=120)
-    except MigrationError:  # a migration test left a doctored history behind
-        wipe(session_driver, neo4j_server.database, schema=True)
-        migrator.migrate(timeout=120)
+    reset_graph(session_driver, neo4j_server.database)
     return session_driver
 
 

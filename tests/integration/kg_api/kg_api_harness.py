@@ -15,13 +15,11 @@ import neo4j
 import uvicorn
 
 from kg_schema.graph import Dataset
-from kg_schema.migrations import Migrator
-from kg_schema.paths import MIGRATIONS_DIR
 from kg_schema.settings import EmbeddingConfig
 from services.ingest.pipeline import ingest
 from services.kg_api.app import create_app
 from services.kg_api.settings import KgApiSettings
-from tests.conftest import DATA_DIR, EMBEDDING_DIM, Neo4jServer
+from tests.conftest import DATA_DIR, Neo4jServer, reset_graph
 
 LIMIT = 50  # tasks per dataset: enough for shared events, repeated NEXT pairs and cross-dataset texts
 
@@ -91,9 +89,7 @@ class GraphTruth:
 def build_graph(driver: neo4j.Driver, database: str, limit: int = LIMIT,
                 datasets: tuple[Dataset, ...] = tuple(Dataset)) -> None:
     """A clean graph (schema kept) loaded by the project's ingest from the real data."""
-    driver.execute_query("MATCH (n) WHERE NOT n:SchemaMigration CALL (n) { DETACH DELETE n } "
-                         "IN TRANSACTIONS OF 10000 ROWS", database_=database)
-    Migrator(driver, database, MIGRATIONS_DIR, EMBEDDING_DIM).migrate(timeout=120)
+    reset_graph(driver, database)
     emb = EmbeddingConfig(_env_file=None)  # type: ignore[call-arg]
     ingest(driver, database, DATA_DIR, list(datasets), "train", emb, limit=limit, progress=False)
 
