@@ -1,11 +1,26 @@
 #!/usr/bin/env bash
 # The main job end to end on the bundled data with local defaults: set up, start the local Neo4j,
-# build the fused graph from the train splits of ALFRED, R2R and REVERIE, print its statistics.
-# DATA=<dir> SPLIT=<split> override the dataset folder and split.
+# build the fused graph from the train splits of ALFRED, R2R and REVERIE, print its statistics,
+# serve the knowledge service and evaluate the kg planner on an ALFRED split from the goal alone.
+# DATA=<dir> SPLIT=<train split> EVAL_SPLIT=<split> override the dataset folder and splits.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DATA=${DATA:-../shared/data}
 SPLIT=${SPLIT:-train}
+EVAL_SPLIT=${EVAL_SPLIT:-valid_seen}
+PORT=${EVENTKG_KG_API_PORT:-8100}
 bash scripts/setup.sh
 .venv/bin/eventkg ingest --data "$DATA" --datasets alfred,r2r,reverie --split "$SPLIT"
 .venv/bin/eventkg kg stats
+
+.venv/bin/eventkg serve kg-api --port "$PORT" > .neo4j/kg-api.log 2>&1 &
+kg_pid=$!
+trap 'kill $kg_pid 2>/dev/null || true' EXIT
+for _ in $(seq 120); do
+  .venv/bin/python -c "import httpx, sys; sys.exit(httpx.get('http://127.0.0.1:$PORT/readyz').status_code != 200)" \
+    2>/dev/null && break
+  kill -0 $kg_pid 2>/dev/null || { echo "demo: kg-api exited, see .neo4j/kg-api.log" >&2; exit 1; }
+  sleep 1
+done
+.venv/bin/eventkg eval plan --alfred "$DATA" --split "$EVAL_SPLIT" --train-split "$SPLIT" \
+  --policy kg --mode planS --backtrack --kg-url "http://127.0.0.1:$PORT"
