@@ -85,7 +85,8 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
                             max_batch=settings.embedding_max_batch,
                             window_s=settings.embedding_batch_window_ms / 1000, stored=stored,
                             metrics=metrics,
-                            thread_init=partial(_embedding_thread_init, settings.embedding_threads))
+                            thread_init=partial(_embedding_thread_init, settings.embedding_threads),
+                            speculate=settings.embedding_speculate)
         retriever = Retriever(store, embedder, settings.max_text_length, settings.vector_candidates,
                               settings.graph_batch_in_flight, settings.graph_max_batch)
         app.state.runtime = Runtime(settings, store, embedder, retriever, metrics, dimension)

@@ -358,7 +358,8 @@ def _exact_run(events: EventMatrix, settings: KgApiSettings, qs: QuerySet, k: in
 def _profile(driver: neo4j.Driver, settings: KgApiSettings, qs: QuerySet, vectors: np.ndarray,
              opts: RetrievalBenchOptions, n: int = 100) -> dict[str, Any]:
     """Where a request's time goes, each part timed alone in this process at concurrency 1: the model
-    call for one text, the stored-embedding lookup, and the retrieval Cypher (vector search + NEXT)."""
+    call for one text (with the service's encoder), the stored-embedding lookup, and the retrieval
+    Cypher (vector search + NEXT)."""
     texts, idx = qs.texts[:n], list(range(min(n, len(qs.texts))))
     candidates = max(opts.k, settings.vector_candidates)
 
@@ -377,8 +378,12 @@ def _profile(driver: neo4j.Driver, settings: KgApiSettings, qs: QuerySet, vector
         read(queries.RETRIEVE_EVENTS, queries=[{"i": 0, "index": EVENT_INDEX, "k": opts.k, "candidates": candidates,
                                                  "vector": vectors[i].tolist(), "successors": opts.successors}])
 
+    from services.kg_api.app import _encoder
+
     _torch_threads(settings.embedding_threads)
-    model = timed(lambda i: embed([texts[i]], settings.embedding_model, settings.embedding_device))
+    encode = _encoder(settings)  # what the service embeds with (its backend, threads, passes)
+    encode(texts[:1])
+    model = timed(lambda i: encode([texts[i]]))
     stored = timed(lambda i: read(queries.STORED_EMBEDDINGS, texts=[texts[i]]))
     retrieval = timed(cypher)
     return {"model_embed": bm.summary_ms(model), "stored_lookup_cypher": bm.summary_ms(stored),
@@ -482,6 +487,7 @@ def run_retrieval_bench(opts: RetrievalBenchOptions, settings: KgApiSettings | N
             peer = _peer_run(driver, settings, qs, opts)
             result["peer"] = {
                 "name": f"neo4j-graphrag {peer['version']} VectorCypherRetriever (in-process, threads)",
+                "embedder": "kg_schema.embedding (sentence-transformers on torch) as a neo4j_graphrag Embedder",
                 "effective_search_ratio": peer["effective_search_ratio"],
                 **_figures(peer["latencies"], qs.exact, peer["levels"],
                            _recall(events, uid_index, peer["returned"], query_vectors, opts.k))}
@@ -499,6 +505,8 @@ def run_retrieval_bench(opts: RetrievalBenchOptions, settings: KgApiSettings | N
     result["service"] = {"url": opts.url, "started": started, "workers": opts.workers if started else None,
                          "query_cache": ("kept" if opts.keep_cache else "off") if started else "as configured",
                          "vector_candidates": settings.vector_candidates if started or not opts.url else None,
+                         "embedding_backend": settings.embedding_backend if started else None,
+                         "embedding_threads": settings.embedding_threads if started else None,
                          "env": dict(opts.service_env) if started else {}}
     result["bounds"] = {"requests_per_level": opts.requests, "seconds_per_level": opts.duration_s,
                         "concurrency": list(opts.concurrency)}

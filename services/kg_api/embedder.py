@@ -62,6 +62,7 @@ class MicroBatcher:
         self._waiting: dict[str, asyncio.Future[np.ndarray]] = {}  # one future per distinct text
         self._wakeup: asyncio.Event | None = None
         self._worker: asyncio.Task[None] | None = None
+        self._busy = False
         # thread_init runs in the worker thread before its first call (e.g. torch's per-thread pool size).
         self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="kg-api-embed",
                                             initializer=thread_init)
@@ -69,6 +70,11 @@ class MicroBatcher:
     @property
     def queued(self) -> int:
         return len(self._queue)
+
+    @property
+    def idle(self) -> bool:
+        """Nothing queued and no model call running."""
+        return not self._queue and not self._busy
 
     async def encode(self, texts: Sequence[str]) -> list[np.ndarray]:
         loop = asyncio.get_running_loop()
@@ -101,6 +107,7 @@ class MicroBatcher:
             await asyncio.sleep(self._window_s)
             while self._queue:
                 batch, self._queue = self._queue[: self._max_batch], self._queue[self._max_batch:]
+                self._busy = True
                 try:
                     vectors = await loop.run_in_executor(self._executor, self._encode, batch)
                     rows = np.asarray(vectors, dtype=np.float32)
@@ -110,6 +117,8 @@ class MicroBatcher:
                     for text in batch:
                         self._settle(text, exc)
                     continue
+                finally:
+                    self._busy = False
                 if self._on_batch is not None:
                     self._on_batch(len(batch))
                 for text, row in zip(batch, rows, strict=True):
@@ -135,12 +144,19 @@ class MicroBatcher:
         self._executor.shutdown(wait=False, cancel_futures=True)
 
 
+def _discard(future: asyncio.Future[Any]) -> None:
+    if not future.cancelled():
+        future.exception()  # retrieved, so an unneeded guess that failed is not logged as unhandled
+
+
 class Embedder:
     def __init__(self, encode: Encode, *, cache_size: int = 10_000, max_batch: int = 256,
                  window_s: float = 0.0, stored: StoredLookup | None = None,
-                 metrics: Metrics | None = None, thread_init: Callable[[], None] | None = None) -> None:
+                 metrics: Metrics | None = None, thread_init: Callable[[], None] | None = None,
+                 speculate: bool = False) -> None:
         self.cache = LruCache(cache_size)
         self.stored = stored
+        self.speculate = speculate
         self._metrics = metrics
         on_batch = metrics.embedding_batch.observe if metrics is not None else None
         self.batcher = MicroBatcher(encode, max_batch=max_batch, window_s=window_s, on_batch=on_batch,
@@ -162,11 +178,32 @@ class Embedder:
                 found[text] = vector
         self._count("cache", len(found))
         if missing and self.stored is not None:
-            stored = await self.stored(missing)
+            # An idle model would sit unused during the graph lookup: start it on the same texts at
+            # once, so a text that is no event's costs max(lookup, model) rather than both. Never
+            # while the model is busy: under load a wasted guess would take its time from others.
+            guess = asyncio.ensure_future(self.batcher.encode(missing)) \
+                if self.speculate and self.batcher.idle else None
+            try:
+                stored = await self.stored(missing)
+            except BaseException:
+                if guess is not None:
+                    guess.add_done_callback(_discard)
+                raise
             for text, values in stored.items():
                 found[text] = np.asarray(values, dtype=np.float32)
                 self.cache.put(text, found[text])
             self._count("stored", len(stored))
+            if guess is not None:
+                rest = [t for t in missing if t not in stored]
+                if rest:
+                    guessed = dict(zip(missing, await guess, strict=True))
+                    for text in rest:
+                        found[text] = guessed[text]
+                        self.cache.put(text, guessed[text])
+                    self._count("model", len(rest))
+                else:
+                    guess.add_done_callback(_discard)  # the graph had every one
+                return [found[t] for t in texts]
             missing = [t for t in missing if t not in stored]
         if missing:
             for text, vector in zip(missing, await self.batcher.encode(missing), strict=True):

@@ -35,6 +35,10 @@ class KgApiSettings(Neo4jConfig, EmbeddingConfig):
         default=1, ge=0, description="torch threads of the query-embedding worker (0: torch's default, one per "
         "core). One: a short query gains little from more, and on a machine whose cores Neo4j and the event "
         "loop share, more threads wait on each other (a single query took 10-20x longer under load)")
+    embedding_speculate: bool = Field(
+        default=False, description="while the model is idle, start embedding a query during its stored-embedding "
+        "lookup (a text that is no event's then waits for the slower of the two, not both; off by default: "
+        "on 2 cores shared with Neo4j the wasted guesses cost what the overlap saves)")
     vector_candidates: int = Field(
         default=100, ge=1, le=10_000, description="neighbours asked of the vector index before the best k are kept "
         "(its HNSW search explores only as many as asked: asking for k alone misses close matches)")

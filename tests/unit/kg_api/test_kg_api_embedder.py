@@ -141,7 +141,7 @@ async def test_stored_embeddings_are_reused_and_cached() -> None:
         lookups.append(list(texts))
         return {t: stored_vector for t in texts if t == "pick up the apple"}
 
-    embedder = Embedder(model, cache_size=10, stored=stored)
+    embedder = Embedder(model, cache_size=10, stored=stored, speculate=False)
     vectors = await embedder.embed(["pick up the apple", "go left"])
     np.testing.assert_allclose(vectors[0], stored_vector)
     np.testing.assert_allclose(vectors[1], vector_of("go left"))
@@ -163,3 +163,48 @@ def test_lru_cache_evicts_the_least_recently_used() -> None:
     off = LruCache(0)
     off.put("a", vector_of("a"))
     assert off.get("a") is None
+
+
+async def test_an_idle_model_starts_during_the_lookup_and_a_busy_one_does_not() -> None:
+    model = FakeModel()
+    stored_vector = [0.0, 1.0, 0.0, 0.0]
+    lookup_done = asyncio.Event()
+    model_started_first: list[bool] = []
+
+    async def stored(texts: Sequence[str]) -> dict[str, list[float]]:
+        await asyncio.to_thread(model.entered.wait, 30)  # the guess is already running
+        model_started_first.append(model.entered.is_set())
+        lookup_done.set()
+        return {t: stored_vector for t in texts if t == "pick up the apple"}
+
+    embedder = Embedder(model, cache_size=0, stored=stored, speculate=True)
+    vectors = await embedder.embed(["pick up the apple", "go left"])
+    assert model_started_first == [True]
+    np.testing.assert_allclose(vectors[0], stored_vector)  # the graph's vector wins over the guess
+    np.testing.assert_allclose(vectors[1], vector_of("go left"))
+    assert model.calls == [["pick up the apple", "go left"]]
+
+    # Found in the graph: the guess is dropped, and not awaited.
+    vectors = await embedder.embed(["pick up the apple"])
+    np.testing.assert_allclose(vectors[0], stored_vector)
+    await embedder.close()
+
+    busy_model = FakeModel(hold_first=True)
+    lookups: list[tuple[list[str], int]] = []
+
+    async def plain(texts: Sequence[str]) -> dict[str, list[float]]:
+        lookups.append((list(texts), busy.batcher.queued))  # what waits for the model meanwhile
+        return {}
+
+    busy = Embedder(busy_model, cache_size=0, stored=plain, speculate=True)
+    first = asyncio.create_task(busy.batcher.encode(["x"]))
+    await asyncio.to_thread(busy_model.entered.wait, 30)
+    assert not busy.batcher.idle
+    second = asyncio.create_task(busy.embed(["y"]))
+    await _until(lambda: len(lookups) == 1)
+    assert lookups == [(["y"], 0)], "no guess while the model is busy"
+    busy_model.release.set()
+    await first
+    np.testing.assert_allclose((await second)[0], vector_of("y"))
+    assert busy_model.calls == [["x"], ["y"]]
+    await busy.close()
