@@ -78,7 +78,7 @@ class RetrievalBenchOptions:
     queries: int = 400                      # measured query texts (half exact event texts)
     k: int = 5
     successors: int = 5
-    warmup: int = 50                        # untimed requests first (other texts than the measured ones)
+    warmup: int = 200                       # untimed requests first (other texts than the measured ones)
     concurrency: tuple[int, ...] = (1, 8, 32)
     requests: int = 3000                    # most requests per throughput level
     duration_s: float = 10.0                # most seconds per throughput level

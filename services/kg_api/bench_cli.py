@@ -69,7 +69,8 @@ def register_retrieval_bench(bench_sub: argparse._SubParsersAction) -> None:
     p.add_argument("--queries", type=int, default=400, help="measured query texts (half exact event texts)")
     p.add_argument("--k", type=int, default=5, help="similar events per query")
     p.add_argument("--successors", type=int, default=5, help="NEXT successors per hit")
-    p.add_argument("--warmup", type=int, default=50, help="untimed requests first (texts not measured)")
+    p.add_argument("--warmup", type=int, default=200,
+                   help="untimed requests first (texts not measured; they warm Neo4j's page cache and JIT)")
     p.add_argument("--concurrency", type=_levels, default=(1, 8, 32), help="throughput levels, comma list")
     p.add_argument("--requests", type=int, default=3000, help="most requests per throughput level")
     p.add_argument("--duration", type=float, default=10.0, help="most seconds per throughput level")
