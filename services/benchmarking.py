@@ -21,6 +21,8 @@ from typing import Any, TypeVar
 
 import httpx
 
+from services.neo4j_local.server import free_port  # noqa: F401  (re-exported for the benches)
+
 T = TypeVar("T")
 
 
@@ -37,12 +39,6 @@ def summary_ms(values: Sequence[float]) -> dict[str, float | int]:
     return {"n": len(values), "p50": round(percentile(values, 50), 2), "p90": round(percentile(values, 90), 2),
             "p99": round(percentile(values, 99), 2), "mean": round(statistics.fmean(values), 2),
             "max": round(max(values), 2)}
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @contextlib.contextmanager

@@ -4,18 +4,14 @@ or the service's queries), and the real app served by uvicorn on a free port."""
 
 from __future__ import annotations
 
-import socket
-import threading
-import time
-from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import AbstractContextManager
 from typing import Any
 
 import neo4j
-import uvicorn
 
 from kg_schema.graph import Dataset
 from kg_schema.settings import EmbeddingConfig
+from services.benchmarking import serve_app_in_thread
 from services.ingest.pipeline import ingest
 from services.kg_api.app import create_app
 from services.kg_api.settings import KgApiSettings
@@ -100,23 +96,7 @@ def app_settings(server: Neo4jServer, **overrides: Any) -> KgApiSettings:
     return KgApiSettings(_env_file=None, **values)  # type: ignore[call-arg]
 
 
-@contextmanager
-def serve(settings: KgApiSettings) -> Iterator[str]:
-    """The real app under uvicorn in a thread, on a socket bound to a free port; yields its base URL."""
-    sock = socket.socket()
-    sock.bind(("127.0.0.1", 0))
-    port = sock.getsockname()[1]
-    server = uvicorn.Server(uvicorn.Config(create_app(settings), log_level="warning", lifespan="on"))
-    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 180  # the first start loads the embedding model
-    while not server.started:
-        if not thread.is_alive() or time.monotonic() > deadline:
-            raise RuntimeError("kg_api did not start (see the log above)")
-        time.sleep(0.05)
-    try:
-        yield f"http://127.0.0.1:{port}"
-    finally:
-        server.should_exit = True
-        thread.join(timeout=30)
-        sock.close()
+def serve(settings: KgApiSettings) -> AbstractContextManager[str]:
+    """The real app under uvicorn in a thread on a free port; yields its base URL."""
+    # 180 s: the first start loads the embedding model.
+    return serve_app_in_thread(create_app(settings), timeout_s=180, what="kg_api")

@@ -5,19 +5,15 @@ on free ports, all talking real HTTP."""
 from __future__ import annotations
 
 import re
-import socket
-import threading
-import time
-from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import AbstractContextManager
 from typing import Any
 
 import neo4j
-import uvicorn
 from fastapi import FastAPI, Request
 
 from kg_schema.graph import Dataset
 from kg_schema.settings import EmbeddingConfig
+from services.benchmarking import serve_app_in_thread
 from services.ingest.pipeline import ingest
 from services.kg_api.app import create_app as create_kg_api
 from services.kg_api.settings import KgApiSettings
@@ -47,26 +43,10 @@ def planner_settings(kg_url: str, **overrides: Any) -> PlannerSettings:
                            **overrides)
 
 
-@contextmanager
-def serve(app: FastAPI, name: str) -> Iterator[str]:
-    """`app` under uvicorn in a thread, on a socket bound to a free port; yields its base URL."""
-    sock = socket.socket()
-    sock.bind(("127.0.0.1", 0))
-    port = sock.getsockname()[1]
-    server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="on"))
-    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 180  # kg_api's first start loads the embedding model
-    while not server.started:
-        if not thread.is_alive() or time.monotonic() > deadline:
-            raise RuntimeError(f"{name} did not start (see the log above)")
-        time.sleep(0.05)
-    try:
-        yield f"http://127.0.0.1:{port}"
-    finally:
-        server.should_exit = True
-        thread.join(timeout=30)
-        sock.close()
+def serve(app: FastAPI, name: str) -> AbstractContextManager[str]:
+    """`app` under uvicorn in a thread on a free port; yields its base URL."""
+    # 180 s: kg_api's first start loads the embedding model.
+    return serve_app_in_thread(app, timeout_s=180, what=name)
 
 
 def serve_kg_api(server: Neo4jServer) -> Any:
