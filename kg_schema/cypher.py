@@ -18,6 +18,8 @@ def _per_dataset(template: str) -> dict[Dataset, str]:
 EXISTING_EVENTS = (
     "MATCH (e:Event {dataset: $dataset}) WHERE e.embedding IS NOT NULL RETURN e.uid AS uid, e.text AS text"
 )
+# Whether the graph holds any data (label counts come from the count store: instant).
+GRAPH_NODES = "RETURN COUNT { (:Event) } + COUNT { (:Task) } AS n"
 EXISTING_TASKS = (
     "MATCH (t:Task {dataset: $dataset, split: $split}) WHERE t.embedding IS NOT NULL RETURN t.uid AS uid"
 )
@@ -80,7 +82,7 @@ DELETE_ORPHAN_CONCEPTS = (
 )
 
 START_LOAD = """
-CREATE (l:Load {uid: $uid, dataset: $dataset, split: $split, files: $files, model: $model,
+CREATE (l:Load {uid: $uid, dataset: $dataset, split: $split, files: $files, model: $model, method: $method,
                 started_at: datetime(), status: 'running'})
 """
 FINISH_LOAD = """

@@ -45,3 +45,17 @@ def run_autocommit(driver: neo4j.Driver, database: str, query: str, **params: ob
     """Run in an implicit transaction: needed by `CALL { ... } IN TRANSACTIONS` batches."""
     with driver.session(database=database) as session:
         return session.run(query, params).consume()
+
+
+def forget_bookmarks(driver: neo4j.Driver, database: str) -> None:
+    """Replace the causal-consistency bookmarks `execute_query` collected with the database's current one.
+
+    Needed after the database was replaced underneath the driver (neo4j-admin import): its
+    transaction ids restart, and an older bookmark would make every later query wait for a
+    transaction that never comes.
+    """
+    with driver.session(database=database) as session:  # a session of its own: no bookmarks sent
+        session.run("RETURN 1").consume()
+        current = session.last_bookmarks().raw_values
+    manager = driver.execute_query_bookmark_manager
+    manager.update_bookmarks(manager.get_bookmarks(), current)

@@ -6,10 +6,15 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
+from urllib.parse import urlsplit
 
 from kg_schema.errors import BadInput
 from kg_schema.graph import Dataset
 from kg_schema.paths import DEFAULT_DATA_DIR
+
+if TYPE_CHECKING:
+    from services.neo4j_local.server import LocalNeo4j
 
 
 def _datasets(value: str) -> list[Dataset]:
@@ -17,6 +22,18 @@ def _datasets(value: str) -> list[Dataset]:
         return [Dataset(v.strip().lower()) for v in value.split(",") if v.strip()]
     except ValueError as exc:
         raise argparse.ArgumentTypeError(f"datasets are a comma list of {', '.join(d.value for d in Dataset)}") from exc
+
+
+def _local_server(uri: str) -> LocalNeo4j | None:
+    """The locally managed server when the configured URI is it (so neo4j-admin can write its files)."""
+    from services.ingest.bulk_import import interrupted
+    from services.neo4j_local.cli import local_server
+
+    server = local_server()
+    same = urlsplit(uri).port == server.bolt_port and urlsplit(uri).hostname in ("127.0.0.1", "localhost")
+    if same and (server.running_pid() is not None or interrupted(server)):
+        return server
+    return None
 
 
 def _ingest(args: argparse.Namespace) -> int:
@@ -28,31 +45,40 @@ def _ingest(args: argparse.Namespace) -> int:
     if not args.data.is_dir():
         raise BadInput(f"data directory not found: {args.data}")
     neo4j_cfg, emb = Neo4jConfig(), EmbeddingConfig()
+    server = _local_server(neo4j_cfg.neo4j_uri) if args.method != "cypher" else None
+    if server is not None:
+        from services.ingest.bulk_import import interrupted
+
+        if interrupted(server):
+            print("an earlier neo4j-admin import was cut short: importing again", file=sys.stderr)
+            server.stop()  # it may be down, or still stopping for that import: start it cleanly
+            server.start()
     with open_driver(neo4j_cfg) as driver:
-        summaries = ingest(driver, neo4j_cfg.neo4j_database, args.data, args.datasets, args.split, emb,
-                           limit=args.limit, progress=not args.quiet, batch_size=args.batch_size,
-                           extractor=make_extractor(args.extractor))
-    for s in summaries:
+        report = ingest(driver, neo4j_cfg.neo4j_database, args.data, args.datasets, args.split, emb,
+                        limit=args.limit, progress=not args.quiet, batch_size=args.batch_size,
+                        extractor=make_extractor(args.extractor), method=args.method, server=server)
+    for s in report.datasets:
         print(f"{s.dataset}/{s.split}: {s.tasks_read:,} tasks read ({s.tasks_written:,} written), "
               f"{s.subtasks:,} subtasks, {s.events:,} events ({s.events_embedded:,} embedded), "
               f"{s.concepts:,} concepts, NEXT {s.event_next:,} event / {s.concept_next:,} concept; "
-              f"{len(s.skipped)} skipped; seconds {s.seconds}")
+              f"{len(s.skipped)} skipped")
         for rule, n in s.adjusted.items():
             print(f"  adjusted ({rule}): {n}")
         for line in s.skipped[:20]:
             print(f"  skipped: {line}", file=sys.stderr)
         if len(s.skipped) > 20:
             print(f"  ... and {len(s.skipped) - 20} more skipped records", file=sys.stderr)
-    if summaries:
-        phases = {k: round(sum(s.seconds.get(k, 0.0) for s in summaries), 1)
-                  for k in ("read_extract", "embed", "load", "total")}
-        written = sum(s.written for s in summaries)
-        rate = written / phases["load"] if phases["load"] else 0.0
-        print(f"total: {phases['total']} s (read+extract {phases['read_extract']} s, embed {phases['embed']} s, "
-              f"load {phases['load']} s); {written:,} nodes+relationships written, {rate:,.0f}/s during load")
+    sec = report.seconds
+    load = f"load {sec['load']:.1f} s"
+    if report.method == "import":
+        load += (f" = import files {sec['import_files']:.1f} + neo4j-admin import and restart {sec['import']:.1f}"
+                 f" + constraints and vector indexes {sec['index']:.1f}")
+    print(f"total: {sec['total']:.1f} s (read+extract {sec['read_extract']:.1f} s, embed {sec['embed']:.1f} s, {load}) "
+          f"by {report.method}; {report.written:,} nodes+relationships written, {report.load_rate:,.0f}/s of load")
     if args.json:
-        rows = [s.__dict__ | {"written": s.written, "load_rate": round(s.load_rate)} for s in summaries]
-        print(json.dumps(rows, indent=2))
+        rows = [s.__dict__ | {"written": s.written} for s in report.datasets]
+        print(json.dumps({"method": report.method, "seconds": sec, "written": report.written,
+                          "load_rate": round(report.load_rate), "datasets": rows}, indent=2))
     return 0
 
 
@@ -90,6 +116,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--extractor", choices=["rule", "llm"], default="rule",
                    help="R2R/REVERIE subtask extraction: offline rules (default) or an OpenAI-compatible LLM "
                    "(EVENTKG_EXTRACT_LLM_* settings; answers cached in .cache/extract)")
+    p.add_argument("--method", choices=["auto", "cypher", "import"], default="auto",
+                   help="how to write: cypher (UNWIND transactions; adds to any graph), import (neo4j-admin "
+                   "import into the locally managed Neo4j; replaces its empty database), auto (default: import "
+                   "when the database is the local one and holds no events or tasks, else cypher)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--json", action="store_true", help="also print the summaries as JSON")
     p.set_defaults(handler=_ingest)

@@ -9,16 +9,16 @@ graph a clean load gives.
 from __future__ import annotations
 
 import time
-from collections import Counter, defaultdict
+from collections import defaultdict
 from collections.abc import Callable, Iterator, Sequence
-from itertools import pairwise
 from typing import Any
 
 import neo4j
 
 from kg_schema import cypher
 from kg_schema.db import run_autocommit
-from kg_schema.graph import Dataset, concept_uid
+from kg_schema.graph import Dataset
+from services.ingest.transitions import Step, count_transitions
 
 Embedder = Callable[[list[str]], Any]  # texts -> array (n, dim)
 
@@ -81,44 +81,24 @@ class Loader:
     def derive_next(self, dataset: Dataset) -> dict[str, int]:
         """Recompute NEXT (event and concept level) and frequencies from all STEP of the dataset."""
         t0 = time.perf_counter()
-        sequences: dict[str, list[tuple[int, str, str]]] = defaultdict(list)
+        sequences: dict[str, list[Step]] = defaultdict(list)
         for r in self._read(cypher.STEP_SEQUENCES[dataset]):
             sequences[r["task"]].append((r["i"], r["event"], r["concept"]))
-        event_next: Counter[tuple[str, str]] = Counter()
-        concept_next: Counter[tuple[str, str]] = Counter()
-        event_freq: Counter[str] = Counter()
-        concept_freq: Counter[str] = Counter()
-        concept_events: dict[str, set[str]] = defaultdict(set)
-        for steps in sequences.values():
-            steps.sort()
-            for _, event, concept in steps:
-                cuid = concept_uid(dataset, concept)
-                event_freq[event] += 1
-                concept_freq[cuid] += 1
-                concept_events[cuid].add(event)
-            for (_, a, ca), (_, b, cb) in pairwise(steps):
-                event_next[(a, b)] += 1
-                concept_next[(concept_uid(dataset, ca), concept_uid(dataset, cb))] += 1
+        counts = count_transitions(dataset, sequences.values())
 
         run_autocommit(self.driver, self.database, cypher.DELETE_EVENT_NEXT[dataset])
         run_autocommit(self.driver, self.database, cypher.DELETE_CONCEPT_NEXT, dataset=dataset.value)
-        self._write_next(cypher.CREATE_EVENT_NEXT, event_next, f"{dataset.value}: event NEXT")
-        self._write_next(cypher.CREATE_CONCEPT_NEXT, concept_next, f"{dataset.value}: concept NEXT")
-        for batch in batches(sorted(event_freq.items()), self.batch_size * 5):
+        self._write_rows(cypher.CREATE_EVENT_NEXT, counts.event_next_rows(), f"{dataset.value}: event NEXT")
+        self._write_rows(cypher.CREATE_CONCEPT_NEXT, counts.concept_next_rows(), f"{dataset.value}: concept NEXT")
+        for batch in batches(sorted(counts.event_freq.items()), self.batch_size * 5):
             self._write(cypher.SET_EVENT_FREQUENCY, [{"uid": u, "n": n} for u, n in batch])
-        concept_rows = [{"uid": u, "n": n, "events": len(concept_events[u])} for u, n in sorted(concept_freq.items())]
-        for batch in batches(concept_rows, self.batch_size * 5):
+        for batch in batches(counts.concept_rows(), self.batch_size * 5):
             self._write(cypher.SET_CONCEPT_COUNTS, list(batch))
         self.run(cypher.DELETE_ORPHAN_CONCEPTS, dataset=dataset.value)
         self.timings["load"] += time.perf_counter() - t0
-        return {"event_next": len(event_next), "concept_next": len(concept_next)}
+        return {"event_next": len(counts.event_next), "concept_next": len(counts.concept_next)}
 
-    def _write_next(self, query: str, counts: Counter[tuple[str, str]], desc: str) -> None:
-        out_totals: Counter[str] = Counter()
-        for (a, _), n in counts.items():
-            out_totals[a] += n
-        rows = [{"a": a, "b": b, "count": n, "probability": n / out_totals[a]}
-                for (a, b), n in sorted(counts.items())]
+    def _write_rows(self, query: str, rows: list[dict], desc: str) -> None:
         with self._bar(len(rows), desc) as bar:
             for batch in batches(rows, self.batch_size * 5):
                 self._write(query, list(batch))

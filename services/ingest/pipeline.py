@@ -7,20 +7,27 @@ import time
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import neo4j
+import numpy as np
 
 from kg_schema import cypher
+from kg_schema.db import forget_bookmarks
 from kg_schema.embedding import embed, model_dimension
+from kg_schema.errors import BadInput
 from kg_schema.graph import Dataset
 from kg_schema.migrations import Migrator
 from kg_schema.paths import MIGRATIONS_DIR
 from kg_schema.settings import EmbeddingConfig
+from services.ingest import bulk_import
 from services.ingest.extract import Extractor
-from services.ingest.graph_build import build_rows
+from services.ingest.graph_build import GraphRows, build_rows
 from services.ingest.load import Loader
 from services.ingest.readers import read_dataset
+from services.neo4j_local.server import LocalNeo4j
+
+Method = Literal["auto", "cypher", "import"]
 
 
 @dataclass
@@ -58,6 +65,23 @@ class DatasetSummary:
         return out
 
 
+@dataclass
+class BuildReport:
+    """What one `ingest` call did: per-dataset summaries, how it loaded, the phase times of the whole."""
+
+    method: str  # cypher | import
+    datasets: list[DatasetSummary]
+    seconds: dict[str, float] = field(default_factory=dict)  # read_extract, embed, load, (import phases), total
+
+    @property
+    def written(self) -> int:
+        return sum(s.written for s in self.datasets)
+
+    @property
+    def load_rate(self) -> float:
+        return self.written / self.seconds["load"] if self.seconds.get("load") else 0.0
+
+
 def _progress(enabled: bool) -> Any:
     if not enabled:
         return None
@@ -68,23 +92,60 @@ def _progress(enabled: bool) -> Any:
 
 def ingest(driver: neo4j.Driver, database: str, data_dir: Path, datasets: list[Dataset], split: str,
            emb: EmbeddingConfig, limit: int | None = None, progress: bool = True,
-           batch_size: int = 2000, extractor: Extractor | None = None) -> list[DatasetSummary]:
-    """Load each dataset's split; `extractor` splits R2R/REVERIE paragraphs (default rule-based)."""
+           batch_size: int = 2000, extractor: Extractor | None = None, method: Method = "cypher",
+           server: LocalNeo4j | None = None) -> BuildReport:
+    """Load each dataset's split; `extractor` splits R2R/REVERIE paragraphs (default rule-based).
+
+    method: 'cypher' writes in UNWIND transactions (adds to any graph); 'import' replaces the
+    database of the locally managed `server` with neo4j-admin import (from-scratch builds only);
+    'auto' imports when it can (a local server and no events or tasks yet), else cypher.
+    """
+    started = time.perf_counter()
     dimension = model_dimension(emb.embedding_model, emb.embedding_device)
-    Migrator(driver, database, MIGRATIONS_DIR, dimension).migrate()
-    loader = Loader(driver, database, batch_size=batch_size, progress=_progress(progress))
-    return [_ingest_one(loader, data_dir, d, split, emb, limit, progress, extractor) for d in datasets]
+    if _use_import(method, driver, database, server):
+        assert server is not None
+        report = _build_by_import(driver, database, server, data_dir, datasets, split, emb, limit, progress,
+                                  extractor, dimension)
+    else:
+        Migrator(driver, database, MIGRATIONS_DIR, dimension).migrate()
+        loader = Loader(driver, database, batch_size=batch_size, progress=_progress(progress))
+        summaries = [_ingest_one(loader, data_dir, d, split, emb, limit, progress, extractor) for d in datasets]
+        report = BuildReport("cypher", summaries, {
+            k: round(sum(s.seconds.get(k, 0.0) for s in summaries), 2) for k in ("read_extract", "embed", "load")})
+    report.seconds["total"] = round(time.perf_counter() - started, 2)
+    return report
 
 
-def _embed(texts: list[str], emb: EmbeddingConfig, progress: bool) -> list[list[float]]:
-    if not texts:
-        return []
-    vectors = embed(texts, emb.embedding_model, emb.embedding_device, emb.embedding_batch_size, progress=progress)
-    return vectors.tolist()
+def _use_import(method: Method, driver: neo4j.Driver, database: str, server: LocalNeo4j | None) -> bool:
+    if method == "cypher":
+        return False
+    if server is None:
+        if method == "import":
+            raise BadInput("--method import needs the locally managed Neo4j (`eventkg neo4j start`, the "
+                           "configured EVENTKG_NEO4J_URI pointing at it): neo4j-admin writes its files directly")
+        return False
+    if bulk_import.interrupted(server):
+        return True  # an earlier import was cut short: redo it, whatever the database holds now
+    if database != "neo4j":
+        if method == "import":
+            raise BadInput(f"--method import builds the default database 'neo4j', not {database!r}")
+        return False
+    held = driver.execute_query(cypher.GRAPH_NODES, database_=database, routing_=neo4j.RoutingControl.READ)
+    n = held.records[0]["n"]
+    if n and method == "import":
+        raise BadInput(f"the database already holds {n:,} events and tasks, and an import replaces the "
+                       "database: use --method cypher to add to it, or start from an empty database")
+    return n == 0
 
 
-def _ingest_one(loader: Loader, data_dir: Path, dataset: Dataset, split: str, emb: EmbeddingConfig,
-                limit: int | None, progress: bool, extractor: Extractor | None) -> DatasetSummary:
+def _embed(texts: list[str], emb: EmbeddingConfig, progress: bool) -> np.ndarray:
+    return embed(texts, emb.embedding_model, emb.embedding_device, emb.embedding_batch_size, progress=progress,
+                 precision=emb.embedding_precision)
+
+
+def _prepare(data_dir: Path, dataset: Dataset, split: str, limit: int | None,
+             extractor: Extractor | None) -> tuple[DatasetSummary, GraphRows, list[str]]:
+    """Read + extract + conceptualise one dataset: its summary so far, its rows, its files."""
     started = time.perf_counter()
     summary = DatasetSummary(dataset.value, split)
     stream, report = read_dataset(dataset, data_dir, split, limit=limit, extractor=extractor)
@@ -95,10 +156,20 @@ def _ingest_one(loader: Loader, data_dir: Path, dataset: Dataset, split: str, em
     summary.skipped, summary.adjusted = list(report.skipped), dict(report.adjusted)
     summary.events, summary.concepts = len(rows.events), len(rows.concepts)
     summary.subtasks = sum(len(t.steps) for t in rows.tasks)
+    return summary, rows, sorted(report.files)
 
-    load_uid = f"{dataset.value}:{split}:{datetime.now(UTC).isoformat()}"
-    loader.run(cypher.START_LOAD, uid=load_uid, dataset=dataset.value, split=split,
-                  files=sorted(report.files)[:1000], model=emb.embedding_model)
+
+def _load_uid(dataset: Dataset, split: str) -> str:
+    return f"{dataset.value}:{split}:{datetime.now(UTC).isoformat()}"
+
+
+def _ingest_one(loader: Loader, data_dir: Path, dataset: Dataset, split: str, emb: EmbeddingConfig,
+                limit: int | None, progress: bool, extractor: Extractor | None) -> DatasetSummary:
+    started = time.perf_counter()
+    summary, rows, files = _prepare(data_dir, dataset, split, limit, extractor)
+    load_uid = _load_uid(dataset, split)
+    loader.run(cypher.START_LOAD, uid=load_uid, dataset=dataset.value, split=split, files=files[:1000],
+               model=emb.embedding_model, method="cypher")
     status = "failed"
     try:
         t_embed = 0.0
@@ -106,7 +177,8 @@ def _ingest_one(loader: Loader, data_dir: Path, dataset: Dataset, split: str, em
         event_rows = [e.props() | {"concept_uid": e.concept_uid, "embedding": None} for e in rows.events.values()]
         to_embed = [r for r in event_rows if existing.get(r["uid"]) != r["text"]]
         t0 = time.perf_counter()
-        for row, vector in zip(to_embed, _embed([r["text"] for r in to_embed], emb, progress), strict=True):
+        for row, vector in zip(to_embed, _embed([r["text"] for r in to_embed], emb, progress).tolist(),
+                               strict=True):
             row["embedding"] = vector
         t_embed += time.perf_counter() - t0
         summary.events_embedded = len(to_embed)
@@ -115,7 +187,7 @@ def _ingest_one(loader: Loader, data_dir: Path, dataset: Dataset, split: str, em
         done = loader.existing_tasks(dataset, split)
         new_tasks = [t for t in rows.tasks if t.uid not in done]
         t0 = time.perf_counter()
-        task_vectors = _embed([t.text for t in new_tasks], emb, progress)
+        task_vectors = _embed([t.text for t in new_tasks], emb, progress).tolist()
         t_embed += time.perf_counter() - t0
         loader.write_tasks(dataset, [{"uid": t.uid, "props": t.props(), "steps": t.steps, "embedding": v}
                                      for t, v in zip(new_tasks, task_vectors, strict=True)])
@@ -127,5 +199,51 @@ def _ingest_one(loader: Loader, data_dir: Path, dataset: Dataset, split: str, em
         summary.seconds["load"] = round(loader.timings.pop("load", 0.0), 2)
         summary.seconds["total"] = round(time.perf_counter() - started, 2)
         loader.run(cypher.FINISH_LOAD, uid=load_uid, status=status,
-                      counts=json.dumps(summary.counts()), duration_s=summary.seconds["total"])
+                   counts=json.dumps(summary.counts()), duration_s=summary.seconds["total"])
     return summary
+
+
+def _build_by_import(driver: neo4j.Driver, database: str, server: LocalNeo4j, data_dir: Path,
+                     datasets: list[Dataset], split: str, emb: EmbeddingConfig, limit: int | None,
+                     progress: bool, extractor: Extractor | None, dimension: int) -> BuildReport:
+    """Everything read and embedded first; then one offline import of all datasets, then the schema."""
+    parts, summaries, files_read = [], [], {}
+    seconds: dict[str, float] = {"read_extract": 0.0, "embed": 0.0}
+    for dataset in datasets:
+        summary, rows, files = _prepare(data_dir, dataset, split, limit, extractor)
+        t0 = time.perf_counter()
+        event_vectors = _embed([e.text for e in rows.events.values()], emb, progress)
+        task_vectors = _embed([t.text for t in rows.tasks], emb, progress)
+        summary.seconds["embed"] = round(time.perf_counter() - t0, 2)
+        summary.events_embedded, summary.tasks_written = len(rows.events), len(rows.tasks)
+        seconds["read_extract"] += summary.seconds["read_extract"]
+        seconds["embed"] += summary.seconds["embed"]
+        parts.append(bulk_import.DatasetImport(dataset, rows, event_vectors, task_vectors))
+        summaries.append(summary)
+        files_read[dataset] = files
+
+    folder = server.home / "import" / "eventkg-build"
+    t0 = time.perf_counter()
+    written = bulk_import.write_import_files(folder, parts, progress=_progress(progress))
+    seconds["import_files"] = time.perf_counter() - t0
+    for summary in summaries:
+        summary.__dict__.update(written.counts[summary.dataset])
+    info = {"datasets": [d.value for d in datasets], "split": split, "started_at": datetime.now(UTC).isoformat()}
+    if progress:
+        print(f"neo4j-admin import into {server.home} (server restarted; log {folder / 'import.log'})", flush=True)
+    seconds["import"] = bulk_import.run_import(server, database, written, info, folder / "import.log")
+    forget_bookmarks(driver, database)
+    t0 = time.perf_counter()
+    Migrator(driver, database, MIGRATIONS_DIR, dimension).migrate()  # constraints + vector index population
+    seconds["index"] = time.perf_counter() - t0
+    seconds["load"] = seconds["import_files"] + seconds["import"] + seconds["index"]
+    for dataset, summary in zip(datasets, summaries, strict=True):
+        summary.seconds["load"] = round(seconds["load"], 2)  # one import for all datasets
+        uid = _load_uid(dataset, split)
+        driver.execute_query(cypher.START_LOAD, uid=uid, dataset=dataset.value, split=split,
+                             files=files_read[dataset][:1000], model=emb.embedding_model, method="import",
+                             database_=database)
+        driver.execute_query(cypher.FINISH_LOAD, uid=uid, status="complete", counts=json.dumps(summary.counts()),
+                             duration_s=round(sum(seconds.values()), 2), database_=database)
+    bulk_import.finish(server, folder)
+    return BuildReport("import", summaries, {k: round(v, 2) for k, v in seconds.items()})

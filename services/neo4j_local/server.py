@@ -210,15 +210,25 @@ server.directories.import={self.home / "import"}
         """Sets the password before the first start; False when the database already has users."""
         if (self.home / "data" / "dbms" / "auth.ini").exists() or (self.home / "data" / "databases").exists():
             return False
+        self.admin("dbms", "set-initial-password", password, heap="256m", what="setting the initial password")
+        return True
+
+    def admin(self, *args: str, heap: str = "256m", what: str = "neo4j-admin",
+              stdout: int | None = None) -> subprocess.CompletedProcess:
+        """Runs neo4j-admin (`org.neo4j.cli.AdminTool`) against this home; raises with its output on failure.
+
+        Output is captured unless `stdout` is given (e.g. to stream the import tool's progress).
+        """
         self._check_installed()
         self.write_config()
-        proc = subprocess.run(
-            self._java_cmd(ADMIN_CLASS, "dbms", "set-initial-password", password, heap="256m"),
-            capture_output=True, text=True, env=self._env(), check=False,
-        )
+        capture = stdout is None
+        proc = subprocess.run(self._java_cmd(ADMIN_CLASS, *args, heap=heap), capture_output=capture,
+                              stdout=stdout, stderr=None if capture else subprocess.STDOUT, text=True,
+                              env=self._env(), check=False)
         if proc.returncode != 0:
-            raise LocalServerError(f"setting the initial password failed: {(proc.stdout + proc.stderr)[-800:]}")
-        return True
+            output = (proc.stdout or "") + (proc.stderr or "")
+            raise LocalServerError(f"{what} failed (exit {proc.returncode}){': ' + output[-1500:] if output else ''}")
+        return proc
 
     def running_pid(self) -> int | None:
         try:

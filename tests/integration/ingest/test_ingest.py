@@ -19,29 +19,14 @@ from services.ingest.pipeline import ingest
 from services.ingest.readers import read_dataset
 from services.ingest.stats import graph_stats
 from tests.conftest import DATA_DIR
+from tests.integration.ingest.graph_fingerprint import fingerprint
 
 pytestmark = pytest.mark.integration
 EMB = EmbeddingConfig(_env_file=None)  # type: ignore[call-arg]
 
 
 def _ingest(driver, datasets, limit, data_dir: Path = DATA_DIR, split: str = "train"):
-    return ingest(driver, "neo4j", data_dir, datasets, split, EMB, limit=limit, progress=False)
-
-
-def fingerprint(driver) -> dict:
-    """Everything that defines the graph, in a comparable form."""
-    q = driver.execute_query
-    return {
-        "labels": {r["l"]: r["n"] for r in q(
-            "MATCH (n) WHERE NOT n:Load UNWIND labels(n) AS l RETURN l, count(*) AS n")[0]},
-        "rels": {r["t"]: r["n"] for r in q("MATCH ()-[r]->() RETURN type(r) AS t, count(*) AS n")[0]},
-        "sequences": sorted((r["t"], r["seq"]) for r in q(
-            "MATCH (t:Task)-[s:STEP]->(e) WITH t, s, e ORDER BY s.i "
-            "RETURN t.uid AS t, collect(e.uid + '|' + s.text) AS seq")[0]),
-        "next": sorted((r["a"], r["b"], r["c"]) for r in q(
-            "MATCH (a)-[r:NEXT]->(b) RETURN a.uid AS a, b.uid AS b, r.count AS c")[0]),
-        "embedded": q("MATCH (n) WHERE (n:Event OR n:Task) AND n.embedding IS NULL RETURN count(n) AS n")[0][0]["n"],
-    }
+    return ingest(driver, "neo4j", data_dir, datasets, split, EMB, limit=limit, progress=False).datasets
 
 
 def test_alfred_tasks_match_the_trajectory_files(graph_db):

@@ -1,0 +1,206 @@
+"""From-scratch builds with `neo4j-admin database import full`, for the locally managed server.
+
+Why: on this kind of machine transactional Cypher writes stay at a few thousand nodes and
+relationships per second (each event carries a 384-float embedding, and every write updates two
+HNSW vector indexes); the offline importer writes the same graph an order of magnitude faster and
+the vector indexes are then populated in one pass. It replaces the database, so the pipeline uses it
+only when the database holds no events or tasks.
+
+Crash safety: a marker file in the server's run folder is written before the server is stopped and
+removed only once the imported graph is migrated and its provenance written. A re-run that finds
+the marker imports again from the same input, so a killed build converges to the same graph.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from kg_schema.errors import BadInput
+from kg_schema.graph import Dataset, event_label, task_label
+from services.ingest.graph_build import GraphRows
+from services.ingest.transitions import Transitions, count_transitions
+from services.neo4j_local.server import LocalNeo4j, LocalServerError
+
+ARRAY_DELIMITER = "\x1f"  # never in the datasets' text; checked for every array value
+MARKER = "eventkg-import.json"
+
+
+@dataclass
+class DatasetImport:
+    """One dataset's rows with their embeddings (rows of `event_vectors` follow `rows.events`)."""
+
+    dataset: Dataset
+    rows: GraphRows
+    event_vectors: np.ndarray
+    task_vectors: np.ndarray
+
+    def transitions(self) -> Transitions:
+        sequences = ([(s["i"], s["event_uid"], self.rows.events[s["event_uid"]].concept) for s in t.steps]
+                     for t in self.rows.tasks)
+        return count_transitions(self.dataset, sequences)
+
+
+def marker_path(server: LocalNeo4j) -> Path:
+    return server.home / "run" / MARKER
+
+
+def interrupted(server: LocalNeo4j) -> bool:
+    """True when an earlier import did not finish (its marker is still there)."""
+    return marker_path(server).exists()
+
+
+# --- CSV ---
+
+def _text(value: str | None) -> str:
+    return "" if value is None else '"' + value.replace('"', '""') + '"'
+
+
+def _number(value: int | float | None) -> str:
+    return "" if value is None else repr(value)
+
+
+def _strings(values: Sequence[str] | None, where: str) -> str:
+    if values is None:
+        return ""
+    for v in values:
+        if ARRAY_DELIMITER in v:
+            raise BadInput(f"{where}: array value {v!r} contains the import's array delimiter U+001F")
+    return _text(ARRAY_DELIMITER.join(values))
+
+
+def _vector_writer(dimension: int) -> Callable[[np.ndarray], str]:
+    # 9 significant digits round-trip a float32 exactly.
+    template = ARRAY_DELIMITER.join(["%.9g"] * dimension)
+    return lambda v: template % tuple(v.tolist())
+
+
+class _CsvFile:
+    def __init__(self, path: Path, header: list[str]) -> None:
+        self.path = path
+        self._f = path.open("w", encoding="utf-8", newline="")
+        self._f.write(",".join(header) + "\n")
+        self.rows = 0
+
+    def write(self, fields: Iterable[str]) -> None:
+        self._f.write(",".join(fields) + "\n")
+        self.rows += 1
+
+    def close(self) -> None:
+        self._f.close()
+
+
+EVENT_HEADER = ["uid:ID(Event)", ":LABEL", "dataset", "norm", "text", "concept", "action", "args:string[]",
+                "embedding:float[]", "frequency:long"]
+CONCEPT_HEADER = ["uid:ID(Concept)", ":LABEL", "dataset", "key", "action", "n_events:long", "frequency:long"]
+TASK_HEADER = ["uid:ID(Task)", ":LABEL", "dataset", "split", "source_id", "text", "scan", "task_type",
+               "n_steps:long", "embedding:float[]"]
+IS_A_HEADER = [":START_ID(Event)", ":END_ID(Concept)", ":TYPE"]
+STEP_HEADER = [":START_ID(Task)", ":END_ID(Event)", ":TYPE", "i:long", "text", "n_actions:long"]
+EVENT_NEXT_HEADER = [":START_ID(Event)", ":END_ID(Event)", ":TYPE", "count:long", "probability:double"]
+CONCEPT_NEXT_HEADER = [":START_ID(Concept)", ":END_ID(Concept)", ":TYPE", "count:long", "probability:double"]
+
+
+@dataclass
+class ImportFiles:
+    nodes: list[Path]
+    relationships: list[Path]
+    counts: dict[str, dict[str, int]]  # dataset -> {event_next, concept_next}
+
+
+def write_import_files(folder: Path, parts: list[DatasetImport], progress: Any = None) -> ImportFiles:
+    """The CSV files of the whole graph (all datasets), headers included."""
+    folder.mkdir(parents=True, exist_ok=True)
+    files = {name: _CsvFile(folder / f"{name}.csv", header) for name, header in [
+        ("events", EVENT_HEADER), ("concepts", CONCEPT_HEADER), ("tasks", TASK_HEADER), ("is_a", IS_A_HEADER),
+        ("step", STEP_HEADER), ("event_next", EVENT_NEXT_HEADER), ("concept_next", CONCEPT_NEXT_HEADER)]}
+    counts: dict[str, dict[str, int]] = {}
+    try:
+        for part in parts:
+            counts[part.dataset.value] = _write_dataset(files, part, progress)
+    finally:
+        for f in files.values():
+            f.close()
+    node_files = [files[n].path for n in ("events", "concepts", "tasks")]
+    rel_files = [files[n].path for n in ("is_a", "step", "event_next", "concept_next")]
+    return ImportFiles(node_files, rel_files, counts)
+
+
+def _write_dataset(files: dict[str, _CsvFile], part: DatasetImport, progress: Any) -> dict[str, int]:
+    rows, d = part.rows, part.dataset.value
+    transitions = part.transitions()
+    vector = _vector_writer(part.event_vectors.shape[1] if len(part.event_vectors) else 0)
+    labels = {"event": _text(f"Event{ARRAY_DELIMITER}{event_label(d)}"),
+              "task": _text(f"Task{ARRAY_DELIMITER}{task_label(d)}")}
+    bar = progress(total=len(rows.events) + len(rows.tasks), desc=f"{d}: import files", unit="row",
+                   leave=False) if progress else None
+    for event, v in zip(rows.events.values(), part.event_vectors, strict=True):
+        files["events"].write([
+            _text(event.uid), labels["event"], _text(d), _text(event.norm), _text(event.text), _text(event.concept),
+            _text(event.action), _strings(event.args, f"event {event.uid}"), vector(v),
+            _number(transitions.event_freq.get(event.uid)),
+        ])
+        files["is_a"].write([_text(event.uid), _text(event.concept_uid), "IS_A"])
+        if bar:
+            bar.update(1)
+    concept_counts = {r["uid"]: r for r in transitions.concept_rows()}
+    for concept in rows.concepts.values():
+        c = concept_counts.get(concept.uid, {})
+        files["concepts"].write([_text(concept.uid), _text("Concept"), _text(d), _text(concept.key),
+                                 _text(concept.action), _number(c.get("events")), _number(c.get("n"))])
+    task_vector = _vector_writer(part.task_vectors.shape[1] if len(part.task_vectors) else 0)
+    for task, v in zip(rows.tasks, part.task_vectors, strict=True):
+        p = task.props()
+        files["tasks"].write([_text(task.uid), labels["task"], _text(d), _text(p["split"]), _text(p["source_id"]),
+                              _text(p["text"]), _text(p["scan"]), _text(p["task_type"]), _number(p["n_steps"]),
+                              task_vector(v)])
+        for s in task.steps:
+            files["step"].write([_text(task.uid), _text(s["event_uid"]), "STEP", _number(s["i"]), _text(s["text"]),
+                                 _number(s["n_actions"])])
+        if bar:
+            bar.update(1)
+    if bar:
+        bar.close()
+    event_next, concept_next = transitions.event_next_rows(), transitions.concept_next_rows()
+    for name, next_rows in (("event_next", event_next), ("concept_next", concept_next)):
+        for r in next_rows:
+            files[name].write([_text(r["a"]), _text(r["b"]), "NEXT", _number(r["count"]), _number(r["probability"])])
+    return {"event_next": len(event_next), "concept_next": len(concept_next)}
+
+
+# --- running the importer ---
+
+def run_import(server: LocalNeo4j, database: str, files: ImportFiles, info: dict[str, Any],
+               log: Path, start_timeout: float = 180.0) -> float:
+    """Stops the server, replaces `database` with the files' graph, starts it again; returns seconds.
+
+    Leaves the marker in place: the caller removes it (`finish`) once the graph is migrated.
+    """
+    marker_path(server).parent.mkdir(parents=True, exist_ok=True)
+    marker_path(server).write_text(json.dumps(info), encoding="utf-8")
+    t0 = time.perf_counter()
+    server.stop()
+    args = ["database", "import", "full", database, "--overwrite-destination=true",
+            f"--array-delimiter=U+{ord(ARRAY_DELIMITER):04X}", "--multiline-fields=true",
+            f"--report-file={log.with_suffix('.report')}"]
+    args += [f"--nodes={p}" for p in files.nodes] + [f"--relationships={p}" for p in files.relationships]
+    with log.open("w", encoding="utf-8") as out:
+        try:
+            server.admin(*args, heap="1g", what="neo4j-admin import", stdout=out.fileno())
+        except LocalServerError as exc:
+            tail = "\n".join(log.read_text(errors="replace").splitlines()[-15:])
+            raise LocalServerError(f"{exc}; the import log {log} ends:\n{tail}") from exc
+    server.start(timeout=start_timeout)
+    return time.perf_counter() - t0
+
+
+def finish(server: LocalNeo4j, folder: Path) -> None:
+    marker_path(server).unlink(missing_ok=True)
+    shutil.rmtree(folder, ignore_errors=True)
