@@ -178,27 +178,34 @@ def _write_dataset(files: dict[str, _CsvFile], part: DatasetImport, progress: An
 # --- running the importer ---
 
 def run_import(server: LocalNeo4j, database: str, files: ImportFiles, info: dict[str, Any],
-               log: Path, start_timeout: float = 180.0) -> float:
-    """Stops the server, replaces `database` with the files' graph, starts it again; returns seconds.
+               log: Path, start_timeout: float = 180.0) -> dict[str, float]:
+    """Stops the server, replaces `database` with the files' graph, starts it again.
 
-    Leaves the marker in place: the caller removes it (`finish`) once the graph is migrated.
+    Returns the seconds of each step (server_stop, import_tool, server_start). Leaves the marker in
+    place: the caller removes it (`finish`) once the graph is migrated.
     """
     marker_path(server).parent.mkdir(parents=True, exist_ok=True)
     marker_path(server).write_text(json.dumps(info), encoding="utf-8")
+    seconds: dict[str, float] = {}
     t0 = time.perf_counter()
     server.stop()
+    seconds["server_stop"] = time.perf_counter() - t0
     args = ["database", "import", "full", database, "--overwrite-destination=true",
             f"--array-delimiter=U+{ord(ARRAY_DELIMITER):04X}", "--multiline-fields=true",
             f"--report-file={log.with_suffix('.report')}"]
     args += [f"--nodes={p}" for p in files.nodes] + [f"--relationships={p}" for p in files.relationships]
+    t0 = time.perf_counter()
     with log.open("w", encoding="utf-8") as out:
         try:
             server.admin(*args, heap="1g", what="neo4j-admin import", stdout=out.fileno())
         except LocalServerError as exc:
             tail = "\n".join(log.read_text(errors="replace").splitlines()[-15:])
             raise LocalServerError(f"{exc}; the import log {log} ends:\n{tail}") from exc
+    seconds["import_tool"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
     server.start(timeout=start_timeout)
-    return time.perf_counter() - t0
+    seconds["server_start"] = time.perf_counter() - t0
+    return seconds
 
 
 def finish(server: LocalNeo4j, folder: Path) -> None:

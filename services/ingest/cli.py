@@ -40,7 +40,7 @@ def _ingest(args: argparse.Namespace) -> int:
     from kg_schema.db import open_driver
     from kg_schema.settings import EmbeddingConfig, Neo4jConfig
     from services.ingest.extract import make_extractor
-    from services.ingest.pipeline import ingest
+    from services.ingest.pipeline import IMPORT_PHASES, ingest
 
     if not args.data.is_dir():
         raise BadInput(f"data directory not found: {args.data}")
@@ -71,8 +71,7 @@ def _ingest(args: argparse.Namespace) -> int:
     sec = report.seconds
     load = f"load {sec['load']:.1f} s"
     if report.method == "import":
-        load += (f" = import files {sec['import_files']:.1f} + neo4j-admin import and restart {sec['import']:.1f}"
-                 f" + constraints and vector indexes {sec['index']:.1f}")
+        load += " = " + " + ".join(f"{name.replace('_', ' ')} {sec[name]:.1f}" for name in IMPORT_PHASES)
     print(f"total: {sec['total']:.1f} s (read+extract {sec['read_extract']:.1f} s, embed {sec['embed']:.1f} s, {load}) "
           f"by {report.method}; {report.written:,} nodes+relationships written, {report.load_rate:,.0f}/s of load")
     if args.json:

@@ -28,6 +28,8 @@ from services.ingest.readers import read_dataset
 from services.neo4j_local.server import LocalNeo4j
 
 Method = Literal["auto", "cypher", "import"]
+# The load phase of an import build, in order.
+IMPORT_PHASES = ("import_files", "server_stop", "import_tool", "server_start", "index")
 
 
 @dataclass
@@ -231,12 +233,12 @@ def _build_by_import(driver: neo4j.Driver, database: str, server: LocalNeo4j, da
     info = {"datasets": [d.value for d in datasets], "split": split, "started_at": datetime.now(UTC).isoformat()}
     if progress:
         print(f"neo4j-admin import into {server.home} (server restarted; log {folder / 'import.log'})", flush=True)
-    seconds["import"] = bulk_import.run_import(server, database, written, info, folder / "import.log")
+    seconds.update(bulk_import.run_import(server, database, written, info, folder / "import.log"))
     forget_bookmarks(driver, database)
     t0 = time.perf_counter()
     Migrator(driver, database, MIGRATIONS_DIR, dimension).migrate()  # constraints + vector index population
     seconds["index"] = time.perf_counter() - t0
-    seconds["load"] = seconds["import_files"] + seconds["import"] + seconds["index"]
+    seconds["load"] = sum(seconds[k] for k in IMPORT_PHASES)
     for dataset, summary in zip(datasets, summaries, strict=True):
         summary.seconds["load"] = round(seconds["load"], 2)  # one import for all datasets
         uid = _load_uid(dataset, split)

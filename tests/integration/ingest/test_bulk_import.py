@@ -23,7 +23,7 @@ from kg_schema.graph import Dataset, vector_index_names
 from kg_schema.paths import PROJECT_ROOT
 from kg_schema.settings import EmbeddingConfig
 from services.ingest import bulk_import
-from services.ingest.pipeline import ingest
+from services.ingest.pipeline import IMPORT_PHASES, ingest
 from services.neo4j_local.server import LocalNeo4j, free_port
 from tests.conftest import DATA_DIR, TEST_PASSWORD
 from tests.integration.ingest.graph_fingerprint import fingerprint
@@ -89,7 +89,7 @@ def test_import_builds_the_graph_the_cypher_load_builds(graph_db, own_server, ow
     by_import = ingest(own_driver, "neo4j", DATA_DIR, list(Dataset), "train", EMB, limit=LIMIT, progress=False,
                        method="auto", server=own_server)
     assert by_import.method == "import"
-    assert {k for k in by_import.seconds} >= {"read_extract", "embed", "import_files", "import", "index", "load"}
+    assert set(by_import.seconds) >= {"read_extract", "embed", "load", "total", *IMPORT_PHASES}
     assert fingerprint(own_driver) == fingerprint(graph_db)
     assert [(s.dataset, s.written) for s in by_import.datasets] == [(s.dataset, s.written) for s in by_cypher.datasets]
     assert _vector_indexes(own_driver) == dict.fromkeys(vector_index_names(), "ONLINE")
