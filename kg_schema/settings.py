@@ -41,8 +41,9 @@ class EmbeddingConfig(BaseSettings):
     embedding_batch_size: int = Field(128, ge=1, le=4096, description="texts per model call when ingesting")
     embedding_device: str = Field("cpu")
     embedding_precision: Literal["auto", "float32", "bfloat16"] = Field(
-        "auto", description="ingest embedding arithmetic: auto = bfloat16 autocast on CPUs with AMX "
-        "(about 2x faster, cosine to float32 >= 0.9999), else float32",
+        "float32", description="ingest embedding arithmetic: float32 (the model's exact vectors), bfloat16 "
+        "autocast (about 2x faster on CPUs with AMX; cosine to float32 >= 0.9999, but near-tied neighbours "
+        "can swap places), or auto (bfloat16 where the CPU has AMX, else float32)",
     )
 
 

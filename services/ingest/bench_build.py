@@ -54,7 +54,7 @@ def _one_build(method: Method, opts: BuildBenchOptions, emb: EmbeddingConfig) ->
     try:
         server.set_initial_password(password)
         server.start(timeout=cfg.neo4j_start_timeout)
-        neo4j_cfg = Neo4jConfig(neo4j_uri=server.bolt_uri, neo4j_user="neo4j",  # type: ignore[arg-type]
+        neo4j_cfg = Neo4jConfig(neo4j_uri=server.bolt_uri, neo4j_user="neo4j",
                                 neo4j_password=password, neo4j_database="neo4j")
         with open_driver(neo4j_cfg) as driver:
             report = ingest(driver, "neo4j", opts.data_dir, opts.datasets, opts.split, emb, limit=opts.limit,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 import time
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -232,7 +233,8 @@ def _build_by_import(driver: neo4j.Driver, database: str, server: LocalNeo4j, da
         summary.__dict__.update(written.counts[summary.dataset])
     info = {"datasets": [d.value for d in datasets], "split": split, "started_at": datetime.now(UTC).isoformat()}
     if progress:
-        print(f"neo4j-admin import into {server.home} (server restarted; log {folder / 'import.log'})", flush=True)
+        print(f"neo4j-admin import into {server.home} (server restarted; log {folder / 'import.log'})",
+              file=sys.stderr, flush=True)
     seconds.update(bulk_import.run_import(server, database, written, info, folder / "import.log"))
     forget_bookmarks(driver, database)
     t0 = time.perf_counter()

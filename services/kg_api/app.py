@@ -60,6 +60,18 @@ def _encoder(settings: KgApiSettings) -> Callable[[list[str]], Any]:
                    batch_size=settings.embedding_forward_batch)
 
 
+async def _refresh_event_texts(stored: StoredVectors, every_s: float) -> None:
+    """Keeps the in-memory set of event texts current; while Neo4j is down, tries again soon."""
+    while True:
+        try:
+            await stored.refresh()
+            log.info("event texts: %d known", len(stored.texts or ()))
+            await asyncio.sleep(every_s)
+        except StoreUnavailable as exc:
+            log.warning("reading the event texts failed (%s); trying again in 5 s", exc)
+            await asyncio.sleep(5.0)
+
+
 @asynccontextmanager
 async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     settings: KgApiSettings = app.state.settings
@@ -69,6 +81,7 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     embedder: Embedder | None = None
     stored: StoredVectors | None = None
     retriever: Retriever | None = None
+    refresher: asyncio.Task[None] | None = None
     try:
         try:
             await store.verify()
@@ -88,11 +101,17 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
                             thread_init=partial(_embedding_thread_init, settings.embedding_threads),
                             speculate=settings.embedding_speculate)
         retriever = Retriever(store, embedder, settings.max_text_length, settings.vector_candidates,
-                              settings.graph_batch_in_flight, settings.graph_max_batch)
+                              settings.graph_batch_in_flight, settings.graph_max_batch, stored=stored)
+        if stored is not None and settings.event_texts_refresh_s > 0:
+            refresher = asyncio.create_task(_refresh_event_texts(stored, settings.event_texts_refresh_s),
+                                            name="kg-api-event-texts")
         app.state.runtime = Runtime(settings, store, embedder, retriever, metrics, dimension)
         yield
     finally:
         app.state.runtime = None
+        if refresher is not None:
+            refresher.cancel()
+            await asyncio.gather(refresher, return_exceptions=True)
         if retriever is not None:
             await retriever.close()
         if stored is not None:

@@ -162,7 +162,8 @@ class Embedder:
         self.batcher = MicroBatcher(encode, max_batch=max_batch, window_s=window_s, on_batch=on_batch,
                                     thread_init=thread_init)
 
-    def _count(self, source: str, n: int) -> None:
+    def count_source(self, source: str, n: int) -> None:
+        """Counts where query vectors came from (cache | stored | model), for /metrics."""
         if self._metrics is not None and n:
             self._metrics.embedding_source.labels(source=source).inc(n)
 
@@ -176,7 +177,7 @@ class Embedder:
                 missing.append(text)
             else:
                 found[text] = vector
-        self._count("cache", len(found))
+        self.count_source("cache", len(found))
         if missing and self.stored is not None:
             # An idle model would sit unused during the graph lookup: start it on the same texts at
             # once, so a text that is no event's costs max(lookup, model) rather than both. Never
@@ -192,7 +193,7 @@ class Embedder:
             for text, values in stored.items():
                 found[text] = np.asarray(values, dtype=np.float32)
                 self.cache.put(text, found[text])
-            self._count("stored", len(stored))
+            self.count_source("stored", len(stored))
             if guess is not None:
                 rest = [t for t in missing if t not in stored]
                 if rest:
@@ -200,7 +201,7 @@ class Embedder:
                     for text in rest:
                         found[text] = guessed[text]
                         self.cache.put(text, guessed[text])
-                    self._count("model", len(rest))
+                    self.count_source("model", len(rest))
                 else:
                     guess.add_done_callback(_discard)  # the graph had every one
                 return [found[t] for t in texts]
@@ -209,7 +210,7 @@ class Embedder:
             for text, vector in zip(missing, await self.batcher.encode(missing), strict=True):
                 found[text] = vector
                 self.cache.put(text, vector)
-            self._count("model", len(missing))
+            self.count_source("model", len(missing))
         return [found[t] for t in texts]
 
     async def close(self) -> None:

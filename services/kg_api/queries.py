@@ -20,7 +20,10 @@ VECTOR_INDEXES = (
     "RETURN name, state, options.indexConfig.`vector.dimensions` AS dimension"
 )
 
-# $queries: [{i, index, candidates, k, vector, successors}]. One round trip for a whole batch.
+# $queries: [{i, index, candidates, k, vector, text, successors}]. One round trip for a whole batch.
+# A query without a vector is an event's text: the stored embedding of that event is searched with,
+# so neither the model nor a separate lookup trip is needed (`searched` is false when no event has
+# that text any more; the caller then embeds it).
 # The index is asked for `candidates` >= k neighbours and the best k kept: Neo4j's HNSW search explores
 # only as many candidates as asked, so asking for k alone misses close matches (even exact ones) at
 # small k. Per hit, NEXT successors by count (uid breaks ties, so answers are stable), cut to
@@ -28,7 +31,13 @@ VECTOR_INDEXES = (
 RETRIEVE_EVENTS = f"""
 UNWIND $queries AS q
 CALL (q) {{
-  CALL db.index.vector.queryNodes(q.index, q.candidates, q.vector) YIELD node, score
+  OPTIONAL MATCH (e:Event) WHERE q.vector IS NULL AND e.text = q.text AND e.embedding IS NOT NULL
+  WITH head(collect(e.embedding)) AS stored
+  RETURN coalesce(q.vector, stored) AS vector
+}}
+CALL (q, vector) {{
+  WITH q, vector WHERE vector IS NOT NULL
+  CALL db.index.vector.queryNodes(q.index, q.candidates, vector) YIELD node, score
   WITH q, node, score ORDER BY score DESC, node.uid
   WITH q, collect({{node: node, score: score}})[..q.k] AS top
   UNWIND top AS hit
@@ -41,7 +50,7 @@ CALL (q) {{
   WITH node, score, successors ORDER BY score DESC, node.uid
   RETURN collect({{event: node {_EVENT}, score: score, successors: successors[..q.successors]}}) AS hits
 }}
-RETURN q.i AS i, hits
+RETURN q.i AS i, vector IS NOT NULL AS searched, hits
 """
 
 # Tasks similar to a coarse instruction, each with its first subtask (STEP i = 0); candidates as above.
@@ -66,6 +75,10 @@ CALL (t) {
 }
 RETURN t AS text, embedding
 """
+
+# The texts of all events that carry an embedding: the service keeps them in memory, so it knows
+# without a round trip whether a query can reuse a stored embedding.
+EVENT_TEXTS = "MATCH (e:Event) WHERE e.embedding IS NOT NULL RETURN DISTINCT e.text AS text"
 
 EVENT_DETAIL = f"""
 MATCH (e:Event {{uid: $uid}})

@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
+
 from kg_schema.errors import StoreUnavailable
 from kg_schema.graph import event_index, task_index
 from services.kg_api.coalesce import Coalescer
@@ -17,18 +19,20 @@ from services.kg_api.schemas import (
     StartRequest,
     StartResponse,
 )
-from services.kg_api.store import GraphStore
+from services.kg_api.store import GraphStore, StoredVectors
 
 
 class Retriever:
     def __init__(self, store: GraphStore, embedder: Embedder, max_text_length: int,
-                 vector_candidates: int = 100, batch_in_flight: int = 2, max_batch: int = 64) -> None:
+                 vector_candidates: int = 100, batch_in_flight: int = 2, max_batch: int = 64,
+                 stored: StoredVectors | None = None) -> None:
         self.store = store
         self.embedder = embedder
+        self.stored = stored
         self.max_text_length = max_text_length
         self.vector_candidates = vector_candidates
         # Concurrent retrievals share graph round trips (see coalesce.py); 0 in flight: one each.
-        self._events: Coalescer[dict[str, Any], list[dict[str, Any]]] | None = (
+        self._events: Coalescer[dict[str, Any], list[dict[str, Any]] | None] | None = (
             Coalescer(store.retrieve_events, max_batch=max_batch, max_in_flight=batch_in_flight,
                       shared_errors=(StoreUnavailable,))
             if batch_in_flight > 0 else None)
@@ -46,15 +50,32 @@ class Retriever:
                        batched: bool = False) -> list[RetrieveResponse]:
         for n, request in enumerate(requests):
             self._check_length(request.text, ("queries", n, "text") if batched else ("text",))
-        vectors = await self.embedder.embed([r.text for r in requests])
-        batch = [
-            {"index": event_index(r.dataset if r.mode == Mode.SEPARATE else None), "k": r.k,
-             "candidates": max(r.k, self.vector_candidates), "vector": vector.tolist(),
-             "successors": r.successors}
-            for r, vector in zip(requests, vectors, strict=True)
-        ]
-        hits = await (self._events.submit(batch) if self._events is not None else self.store.retrieve_events(batch))
-        return [RetrieveResponse.model_validate({"hits": h}) for h in hits]
+        # An event's text goes to the graph as text (its stored embedding is searched with, in the
+        # same round trip); every other text is embedded first (cache, then model).
+        by_text = [self.stored is not None and self.embedder.cache.get(r.text) is None
+                   and self.stored.is_event_text(r.text) for r in requests]
+        vectors = dict(zip([r.text for r, t in zip(requests, by_text, strict=True) if not t],
+                           await self.embedder.embed([r.text for r, t in zip(requests, by_text, strict=True)
+                                                      if not t]), strict=True))
+        hits = await self._search([self._query(r, None if t else vectors[r.text])
+                                   for r, t in zip(requests, by_text, strict=True)])
+        missed = [n for n, h in enumerate(hits) if h is None]
+        if missed:  # event texts no longer in the graph: embed them after all
+            again = await self.embedder.embed([requests[n].text for n in missed])
+            for n, h in zip(missed, await self._search([self._query(requests[n], v) for n, v in
+                                                         zip(missed, again, strict=True)]), strict=True):
+                hits[n] = h
+        self.embedder.count_source("stored", sum(by_text) - len(missed))
+        return [RetrieveResponse.model_validate({"hits": h or []}) for h in hits]
+
+    def _query(self, request: RetrieveRequest, vector: np.ndarray | None) -> dict[str, Any]:
+        return {"index": event_index(request.dataset if request.mode == Mode.SEPARATE else None), "k": request.k,
+                "candidates": max(request.k, self.vector_candidates),
+                "vector": None if vector is None else vector.tolist(), "text": request.text,
+                "successors": request.successors}
+
+    async def _search(self, batch: list[dict[str, Any]]) -> list[list[dict[str, Any]] | None]:
+        return await (self._events.submit(batch) if self._events is not None else self.store.retrieve_events(batch))
 
     async def start(self, request: StartRequest) -> StartResponse:
         self._check_length(request.task, ("task",))

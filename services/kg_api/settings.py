@@ -48,6 +48,10 @@ class KgApiSettings(Neo4jConfig, EmbeddingConfig):
     graph_max_batch: int = Field(default=64, ge=1, description="most queries merged into one coalesced graph read")
     reuse_stored_embeddings: bool = Field(
         default=True, description="a query equal to an event's text reuses that event's stored embedding")
+    event_texts_refresh_s: float = Field(
+        default=300.0, ge=0, description="seconds between re-reads of the graph's event texts, kept in memory so "
+        "that an event's text is retrieved in one round trip and any other text costs no lookup (0: never read "
+        "them; every query then asks the graph first)")
     # Short timeouts so a request fails fast with 503 while Neo4j is down, instead of hanging.
     neo4j_connection_timeout: float = Field(default=2.0, gt=0, description="seconds to open a Bolt connection")
     neo4j_acquisition_timeout: float = Field(default=3.0, gt=0, description="seconds to get a pooled connection")

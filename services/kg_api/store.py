@@ -77,12 +77,19 @@ class GraphStore:
     async def vector_indexes(self) -> list[dict[str, Any]]:
         return await self.read(queries.VECTOR_INDEXES)
 
-    async def retrieve_events(self, batch: list[dict[str, Any]]) -> list[list[dict[str, Any]]]:
-        """batch: [{index, candidates, k, vector, successors}] -> hits per query, in order."""
-        params = [{**q, "i": i} for i, q in enumerate(batch)]
+    async def retrieve_events(self, batch: list[dict[str, Any]]) -> list[list[dict[str, Any]] | None]:
+        """batch: [{index, candidates, k, vector | text, successors}] -> hits per query, in order.
+
+        A query given by `text` (vector None) searches with the stored embedding of the event with
+        that text; None in its place when no event has it (any more).
+        """
+        params = [{"text": None, **q, "i": i} for i, q in enumerate(batch)]
         rows = await self.read(queries.RETRIEVE_EVENTS, queries=params)
-        by_i = {row["i"]: row["hits"] for row in rows}
+        by_i = {row["i"]: row["hits"] if row["searched"] else None for row in rows}
         return [by_i.get(i, []) for i in range(len(batch))]
+
+    async def event_texts(self) -> set[str]:
+        return {row["text"] for row in await self.read(queries.EVENT_TEXTS)}
 
     async def retrieve_start(self, index: str, k: int, candidates: int,
                              vector: list[float]) -> list[dict[str, Any]]:
@@ -112,29 +119,48 @@ class StoredVectors:
     """The embedder's graph lookup: stored event embeddings for query texts equal to an event's text.
 
     Only valid when the graph was embedded with the service's model, which the Load records say;
-    decided on the first successful call (Neo4j may be down at startup).
+    decided on the first successful call (Neo4j may be down at startup). Once `refresh` has read
+    the graph's event texts (at startup, then every few minutes), a text that is no event's costs no
+    lookup at all, and the retriever sends an event's text to the graph in its retrieval query.
     """
 
     def __init__(self, store: GraphStore, model_name: str, batch_in_flight: int = 2, max_batch: int = 64) -> None:
         self.store = store
         self.model_name = model_name
         self.usable: bool | None = None
+        self.texts: frozenset[str] | None = None  # None until the first refresh
         # Concurrent requests' lookups share round trips (see coalesce.py); 0 in flight: one each.
         self._lookups: Coalescer[str, list[float] | None] | None = (
             Coalescer(self._lookup, max_batch=max_batch, max_in_flight=batch_in_flight,
                       shared_errors=(StoreUnavailable,))
             if batch_in_flight > 0 else None)
 
+    async def _check_model(self) -> bool:
+        if self.usable is None:
+            models = {row["model"] for row in await self.store.read(queries.STATS_LOADS) if row.get("model")}
+            self.usable = not models or models == {self.model_name}
+        return self.usable
+
+    async def refresh(self) -> None:
+        """Re-read the event texts (a changed graph: a new ingest, another model)."""
+        self.usable = None
+        self.texts = frozenset(await self.store.event_texts()) if await self._check_model() else frozenset()
+
+    def is_event_text(self, text: str) -> bool:
+        """True only when the text is known to be an event's and its embedding is reusable."""
+        return bool(self.usable) and self.texts is not None and text in self.texts
+
     async def _lookup(self, texts: list[str]) -> list[list[float] | None]:
         found = await self.store.stored_embeddings(list(dict.fromkeys(texts)))
         return [found.get(t) for t in texts]
 
     async def __call__(self, texts: Sequence[str]) -> dict[str, list[float]]:
-        if self.usable is None:
-            models = {row["model"] for row in await self.store.read(queries.STATS_LOADS) if row.get("model")}
-            self.usable = not models or models == {self.model_name}
-        if not self.usable:
+        if not await self._check_model():
             return {}
+        if self.texts is not None:
+            texts = [t for t in texts if t in self.texts]
+            if not texts:
+                return {}  # none is an event's text: no round trip
         if self._lookups is None:
             return await self.store.stored_embeddings(texts)
         vectors = await self._lookups.submit(list(texts))
