@@ -18,6 +18,9 @@ services:
       NEO4J_server_memory_heap_initial__size: ${NEO4J_HEAP:-4g}
       NEO4J_server_memory_heap_max__size: ${NEO4J_HEAP:-4g}
       NEO4J_server_memory_pagecache_size: ${NEO4J_PAGECACHE:-4g}
+      # Few Lucene segments per new vector index (each segment is searched apart): 1/32 of the heap,
+      # as the local server sets it (services/neo4j_local/server.py).
+      NEO4J_internal_dbms_index_vector_population__ram__buffer__size: ${NEO4J_VECTOR_POPULATION_BUFFER_MB:-128}
     ports:
       - "127.0.0.1:7474:7474"
       - "127.0.0.1:7687:7687"

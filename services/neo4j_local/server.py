@@ -114,6 +114,18 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
+def size_mb(size: str) -> float:
+    """'4g', '512m', '1024k' (JVM and Neo4j memory sizes) -> megabytes."""
+    match = re.fullmatch(r"\s*(\d+(?:\.\d+)?)\s*([kmgt]?)b?\s*", size.lower())
+    if not match:
+        raise ConfigError(f"not a memory size: {size!r} (expected e.g. 512m or 4g)")
+    return float(match.group(1)) * {"": 1 / 2**20, "k": 1 / 1024, "m": 1, "g": 1024, "t": 2**20}[match.group(2)]
+
+
+def vector_population_buffer_mb(heap: str) -> float:
+    return max(16.0, size_mb(heap) / 32)
+
+
 def _port_open(port: int) -> bool:
     with socket.socket() as s:
         s.settimeout(0.5)
@@ -193,6 +205,11 @@ server.directories.data={self.home / "data"}
 server.directories.run={self.home / "run"}
 server.directories.plugins={self.home / "plugins"}
 server.directories.import={self.home / "import"}
+# Vector index population buffers (MB) big enough that a new index is written as few Lucene segments:
+# HNSW search runs once per segment, and with the default buffer the fused event index of the full
+# graph came out as 45 segments (bare search 10.6 ms p50) instead of 2 (2.9 ms). A Neo4j 5.26
+# internal setting; all 8 indexes populate at once, so it is kept to 1/32 of the heap each.
+internal.dbms.index.vector.population_ram_buffer_size={vector_population_buffer_mb(self.heap)}
 """
         (self.home / "conf" / "neo4j.conf").write_text(conf, encoding="utf-8")
 
