@@ -142,8 +142,14 @@ def _use_import(method: Method, driver: neo4j.Driver, database: str, server: Loc
 
 
 def _embed(texts: list[str], emb: EmbeddingConfig, progress: bool) -> np.ndarray:
-    return embed(texts, emb.embedding_model, emb.embedding_device, emb.embedding_batch_size, progress=progress,
-                 precision=emb.embedding_precision)
+    """One row per text; a text that repeats (many tasks share a coarse instruction) is embedded once."""
+    unique = list(dict.fromkeys(texts))
+    vectors = embed(unique, emb.embedding_model, emb.embedding_device, emb.embedding_batch_size,
+                    progress=progress, precision=emb.embedding_precision)
+    if len(unique) == len(texts):
+        return vectors
+    row = {text: i for i, text in enumerate(unique)}
+    return vectors[[row[t] for t in texts]] if texts else vectors
 
 
 def _prepare(data_dir: Path, dataset: Dataset, split: str, limit: int | None,
