@@ -20,6 +20,7 @@ from kg_schema.errors import MigrationError
 
 _FILE_RE = re.compile(r"^V(\d{3,})__([A-Za-z0-9_]+)\.cypher$")
 _PLACEHOLDER = "{{embedding_dimension}}"
+_VECTOR_INDEX_RE = re.compile(r"^CREATE\s+VECTOR\s+INDEX\s+`?(\w+)`?", re.IGNORECASE)
 
 _BOOTSTRAP = (
     "CREATE CONSTRAINT schema_migration_version IF NOT EXISTS "
@@ -143,6 +144,30 @@ class Migrator:
             done.append(f)
         self.wait_online(timeout)
         return done
+
+    def rebuild_vector_indexes(self, timeout: float = 600.0) -> list[str]:
+        """Drop and recreate every vector index the applied migrations define; returns their names.
+
+        Indexes grown by many write transactions end up in many Lucene segments, each searched apart;
+        recreated, each is populated into few segments (see the local server's population buffer).
+        """
+        files = discover(self.directory)
+        applied = self._applied()
+        self._check_history(files, applied)
+        names = []
+        for f in files:
+            if f.version not in applied:
+                continue
+            for statement in f.statements(self.dimension):
+                match = _VECTOR_INDEX_RE.match(statement)
+                if match is None:
+                    continue
+                # Index names come from our own migration files (checked against their checksums).
+                self._run(f"DROP INDEX `{match.group(1)}` IF EXISTS")
+                self._run(statement)
+                names.append(match.group(1))
+        self.wait_online(timeout)
+        return names
 
     def index_states(self) -> list[dict]:
         rows = self._run(_INDEX_STATES)

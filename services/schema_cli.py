@@ -29,6 +29,10 @@ def _run(args: argparse.Namespace) -> int:
             for idx in m.index_states():
                 print(f"index {idx['name']}: {idx['state']}, dimension {idx['dimension']}")
             return 0
+        if args.rebuild_vector_indexes:
+            names = m.rebuild_vector_indexes(timeout=args.timeout)
+            print(f"recreated {len(names)} vector indexes, ONLINE: {', '.join(names)}")
+            return 0
         done = m.migrate(timeout=args.timeout)
         for f in done:
             print(f"applied {f.path.name}")
@@ -39,5 +43,8 @@ def _run(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("migrate", help="apply pending schema migrations (constraints, vector indexes)")
     p.add_argument("--status", action="store_true", help="list applied and pending migrations")
+    p.add_argument("--rebuild-vector-indexes", action="store_true",
+                   help="drop and recreate the vector indexes of the applied migrations (after large Cypher loads: "
+                   "an index grown by many writes is split into many segments, each searched apart)")
     p.add_argument("--timeout", type=float, default=300.0, help="seconds to wait for indexes to be ONLINE")
     p.set_defaults(handler=_run)

@@ -103,3 +103,24 @@ def test_cli_reports_unreachable_server_in_one_line(neo4j_server):
     assert proc.returncode == 2
     assert proc.stderr.startswith("eventkg: error: Neo4j at bolt://127.0.0.1:1 is not reachable")
     assert "Traceback" not in proc.stderr
+
+
+def test_rebuild_vector_indexes_recreates_them_with_their_data(graph_db, neo4j_server):
+    vector = [1.0] + [0.0] * (EMBEDDING_DIM - 1)
+    graph_db.execute_query("UNWIND range(1, 3) AS i CREATE (:Event:AlfredEvent {uid: 'e' + i, embedding: $v})",
+                           v=vector)
+    ids_before = {r["name"]: r["id"] for r in graph_db.execute_query(
+        "SHOW INDEXES YIELD name, id, type WHERE type = 'VECTOR' RETURN name, id")[0]}
+    names = _migrator(graph_db).rebuild_vector_indexes(timeout=120)
+    assert sorted(names) == sorted(vector_index_names())
+    after = {r["name"]: r for r in graph_db.execute_query(
+        "SHOW INDEXES YIELD name, id, type, state WHERE type = 'VECTOR' RETURN name, id, state")[0]}
+    assert set(after) == set(ids_before) and {r["state"] for r in after.values()} == {"ONLINE"}
+    assert all(after[n]["id"] != ids_before[n] for n in after), "every index is a new one"
+    hits = graph_db.execute_query("CALL db.index.vector.queryNodes('alfred_event_embedding', 3, $v) "
+                                  "YIELD node RETURN count(node) AS n", v=vector)[0][0]["n"]
+    assert hits == 3
+    cli = subprocess.run([sys.executable, "-m", "services.cli", "migrate", "--rebuild-vector-indexes"],
+                         capture_output=True, text=True, env=neo4j_server.env(), timeout=300)
+    assert cli.returncode == 0, cli.stderr
+    assert f"recreated {len(vector_index_names())} vector indexes, ONLINE" in cli.stdout
