@@ -47,7 +47,7 @@ def run_autocommit(driver: neo4j.Driver, database: str, query: str, **params: ob
         return session.run(query, params).consume()
 
 
-def forget_bookmarks(driver: neo4j.Driver, database: str) -> None:
+def reset_bookmarks(driver: neo4j.Driver, database: str) -> None:
     """Replace the causal-consistency bookmarks `execute_query` collected with the database's current one.
 
     Needed after the database was replaced underneath the driver (neo4j-admin import): its

@@ -20,8 +20,6 @@ from kg_schema.db import run_autocommit
 from kg_schema.graph import Dataset
 from services.ingest.transitions import Step, count_transitions
 
-Embedder = Callable[[list[str]], Any]  # texts -> array (n, dim)
-
 
 def batches(items: Sequence, size: int) -> Iterator[Sequence]:
     for start in range(0, len(items), size):

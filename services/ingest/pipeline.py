@@ -14,7 +14,7 @@ import neo4j
 import numpy as np
 
 from kg_schema import cypher
-from kg_schema.db import forget_bookmarks
+from kg_schema.db import reset_bookmarks
 from kg_schema.embedding import embed, model_dimension
 from kg_schema.errors import BadInput
 from kg_schema.graph import Dataset
@@ -242,7 +242,7 @@ def _build_by_import(driver: neo4j.Driver, database: str, server: LocalNeo4j, da
         print(f"neo4j-admin import into {server.home} (server restarted; log {folder / 'import.log'})",
               file=sys.stderr, flush=True)
     seconds.update(bulk_import.run_import(server, database, written, info, folder / "import.log"))
-    forget_bookmarks(driver, database)
+    reset_bookmarks(driver, database)
     t0 = time.perf_counter()
     Migrator(driver, database, MIGRATIONS_DIR, dimension).migrate()  # constraints + vector index population
     seconds["index"] = time.perf_counter() - t0

@@ -54,16 +54,15 @@ class Retriever:
         # same round trip); every other text is embedded first (cache, then model).
         by_text = [self.stored is not None and self.embedder.cache.get(r.text) is None
                    and self.stored.is_event_text(r.text) for r in requests]
-        vectors = dict(zip([r.text for r, t in zip(requests, by_text, strict=True) if not t],
-                           await self.embedder.embed([r.text for r, t in zip(requests, by_text, strict=True)
-                                                      if not t]), strict=True))
+        to_embed = [r.text for r, t in zip(requests, by_text, strict=True) if not t]
+        vectors = dict(zip(to_embed, await self.embedder.embed(to_embed), strict=True))
         hits = await self._search([self._query(r, None if t else vectors[r.text])
                                    for r, t in zip(requests, by_text, strict=True)])
         missed = [n for n, h in enumerate(hits) if h is None]
         if missed:  # event texts no longer in the graph: embed them after all
             again = await self.embedder.embed([requests[n].text for n in missed])
-            for n, h in zip(missed, await self._search([self._query(requests[n], v) for n, v in
-                                                         zip(missed, again, strict=True)]), strict=True):
+            retried = await self._search([self._query(requests[n], v) for n, v in zip(missed, again, strict=True)])
+            for n, h in zip(missed, retried, strict=True):
                 hits[n] = h
         self.embedder.count_source("stored", sum(by_text) - len(missed))
         return [RetrieveResponse.model_validate({"hits": h or []}) for h in hits]

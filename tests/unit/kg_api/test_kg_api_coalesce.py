@@ -7,6 +7,7 @@ import asyncio
 import pytest
 
 from services.kg_api.coalesce import Coalescer
+from tests.unit.kg_api.async_helpers import until
 
 pytestmark = pytest.mark.anyio
 
@@ -26,21 +27,13 @@ class FakeRead:
         return [item * 2 for item in items]  # type: ignore[operator]
 
 
-async def _until(condition, turns: int = 1000) -> None:  # type: ignore[no-untyped-def]
-    for _ in range(turns):
-        if condition():
-            return
-        await asyncio.sleep(0)
-    raise AssertionError("condition never held")
-
-
 async def test_a_lone_call_runs_at_once_and_later_callers_join_the_next_batch() -> None:
     read = FakeRead()
     c = Coalescer(read, max_batch=64, max_in_flight=1)
     first = asyncio.create_task(c.submit([1]))
-    await _until(lambda: len(read.calls) == 1)
+    await until(lambda: len(read.calls) == 1)
     later = [asyncio.create_task(c.submit([n, n + 10])) for n in (2, 3, 4)]
-    await _until(lambda: c.queued == 3)
+    await until(lambda: c.queued == 3)
     read.release.set()
     assert await first == [2]
     assert [await t for t in later] == [[4, 24], [6, 26], [8, 28]]
@@ -52,7 +45,7 @@ async def test_in_flight_and_batch_size_are_bounded() -> None:
     read = FakeRead()
     c = Coalescer(read, max_batch=3, max_in_flight=2)
     tasks = [asyncio.create_task(c.submit([n])) for n in range(8)]
-    await _until(lambda: len(read.calls) == 2)
+    await until(lambda: len(read.calls) == 2)
     assert c.in_flight == 2
     read.release.set()
     assert [await t for t in tasks] == [[2 * n] for n in range(8)]
@@ -65,10 +58,10 @@ async def test_one_callers_error_does_not_fail_the_others_in_its_batch() -> None
     read = FakeRead()
     c = Coalescer(read, max_in_flight=1)
     blocker = asyncio.create_task(c.submit([0]))
-    await _until(lambda: len(read.calls) == 1)
+    await until(lambda: len(read.calls) == 1)
     good = asyncio.create_task(c.submit([1]))
     bad = asyncio.create_task(c.submit(["bad"]))
-    await _until(lambda: c.queued == 2)
+    await until(lambda: c.queued == 2)
     read.release.set()
     assert await blocker == [0] and await good == [2]
     with pytest.raises(ValueError, match="bad input"):
@@ -80,10 +73,10 @@ async def test_a_cancelled_waiter_is_dropped_and_close_fails_the_rest() -> None:
     read = FakeRead()
     c = Coalescer(read, max_in_flight=1)
     running = asyncio.create_task(c.submit([1]))
-    await _until(lambda: len(read.calls) == 1)
+    await until(lambda: len(read.calls) == 1)
     gone = asyncio.create_task(c.submit([2]))
     kept = asyncio.create_task(c.submit([3]))
-    await _until(lambda: c.queued == 2)
+    await until(lambda: c.queued == 2)
     gone.cancel()
     await asyncio.gather(gone, return_exceptions=True)
     read.release.set()
@@ -93,7 +86,7 @@ async def test_a_cancelled_waiter_is_dropped_and_close_fails_the_rest() -> None:
     read.release.clear()
     stuck = asyncio.create_task(c.submit([4]))
     waiting = asyncio.create_task(c.submit([5]))
-    await _until(lambda: c.queued == 1)
+    await until(lambda: c.queued == 1)
     await c.close()
     for task in (stuck, waiting):
         with pytest.raises(RuntimeError):
@@ -115,9 +108,9 @@ async def test_a_shared_error_reaches_every_caller_without_a_retry_each() -> Non
 
     c = Coalescer(read, max_in_flight=1, shared_errors=(Down,))
     first = asyncio.create_task(c.submit([1]))
-    await _until(lambda: len(calls) == 1)
+    await until(lambda: len(calls) == 1)
     rest = [asyncio.create_task(c.submit([n])) for n in (2, 3)]
-    await _until(lambda: c.queued == 2)
+    await until(lambda: c.queued == 2)
     gate.set()
     for task in (first, *rest):
         with pytest.raises(Down):

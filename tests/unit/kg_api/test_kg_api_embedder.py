@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import asyncio
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import pytest
 
 from services.kg_api.embedder import Embedder, LruCache, MicroBatcher
 from services.kg_api.metrics import Metrics
+from tests.unit.kg_api.async_helpers import until
 
 pytestmark = pytest.mark.anyio
 
@@ -42,22 +43,13 @@ class FakeModel:
         return np.stack([vector_of(t) for t in texts])
 
 
-async def _until(condition: Callable[[], bool], turns: int = 1000) -> None:
-    """Yield to the loop until condition() holds (bounded by turns, not by time)."""
-    for _ in range(turns):
-        if condition():
-            return
-        await asyncio.sleep(0)
-    raise AssertionError("condition never held")
-
-
 async def test_concurrent_requests_queued_behind_a_call_go_together_into_the_next() -> None:
     model = FakeModel(hold_first=True)
     batcher = MicroBatcher(model, max_batch=64)
     first = asyncio.create_task(batcher.encode(["a"]))
     await asyncio.to_thread(model.entered.wait, 30)  # the model is busy with ["a"]
     others = [asyncio.create_task(batcher.encode([t])) for t in ("bb", "ccc", "dddd")]
-    await _until(lambda: batcher.queued == 3)
+    await until(lambda: batcher.queued == 3)
     model.release.set()
     results = await asyncio.gather(first, *others)
     assert model.calls == [["a"], ["bb", "ccc", "dddd"]]
@@ -84,7 +76,7 @@ async def test_the_same_text_from_concurrent_requests_is_embedded_once() -> None
     first = asyncio.create_task(batcher.encode(["x"]))
     await asyncio.to_thread(model.entered.wait, 30)
     second = asyncio.create_task(batcher.encode(["x", "y"]))
-    await _until(lambda: batcher.queued == 1)
+    await until(lambda: batcher.queued == 1)
     model.release.set()
     (a,), (b, _) = await asyncio.gather(first, second)
     assert model.calls == [["x"], ["y"]]
@@ -201,7 +193,7 @@ async def test_an_idle_model_starts_during_the_lookup_and_a_busy_one_does_not() 
     await asyncio.to_thread(busy_model.entered.wait, 30)
     assert not busy.batcher.idle
     second = asyncio.create_task(busy.embed(["y"]))
-    await _until(lambda: len(lookups) == 1)
+    await until(lambda: len(lookups) == 1)
     assert lookups == [(["y"], 0)], "no guess while the model is busy"
     busy_model.release.set()
     await first
