@@ -20,10 +20,10 @@ from dataclasses import asdict, dataclass, field
 from enum import StrEnum
 from typing import Any
 
+from kg_schema.records import TaskRecord
 from services.agent.backtracking import BacktrackingController, Decision, Verdict
 from services.agent.environments.base import Environment, SubtaskOutcome
 from services.agent.plan import Planner, PlanStep
-from services.ingest.records import TaskRecord
 
 __all__ = ["EpisodeResult", "PlanStep", "Planner", "StopReason", "SubtaskAttempt", "run_episode"]
 

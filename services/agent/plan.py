@@ -10,18 +10,15 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
+from kg_schema.records import Subtask
+
 
 @dataclass(frozen=True)
-class PlanStep:
-    """One proposed subtask, or the end of the plan (`done=True`, other fields ignored).
+class PlanStep(Subtask):
+    """The planner's answer as the agent sees it: a subtask, or the end of the plan (`done=True`,
+    other fields ignored). `action`/`args` are the structured subgoal where the dataset has one
+    (ALFRED high_pddl); environments that judge structured subgoals need them."""
 
-    `action`/`args` are the structured subgoal where the dataset has one (ALFRED high_pddl, e.g.
-    ("PickupObject", ("apple",))); environments that judge structured subgoals need them.
-    """
-
-    text: str
-    action: str | None = None
-    args: tuple[str, ...] | None = None
     done: bool = False
 
 

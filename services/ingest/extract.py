@@ -39,6 +39,7 @@ from pydantic_settings import BaseSettings
 from kg_schema.errors import BadInput
 from kg_schema.paths import CACHE_DIR
 from kg_schema.settings import _config
+from services.local_llm import LOCAL_LLM_URL, MODEL_ALIAS
 
 # Verbs that start a navigation step; "and"/"then"/"," before one of these may open a new step.
 MOTION_VERBS = frozenset({
@@ -199,9 +200,9 @@ class LLMExtractConfig(BaseSettings):
 
     model_config = _config()
 
-    extract_llm_base_url: str = Field(default="http://127.0.0.1:8080/v1",
+    extract_llm_base_url: str = Field(default=LOCAL_LLM_URL,
                                       description="OpenAI-compatible base URL")
-    extract_llm_model: str = Field(default="smollm2-135m-instruct", description="chat model name")
+    extract_llm_model: str = Field(default=MODEL_ALIAS, description="chat model name")
     extract_llm_api_key: SecretStr | None = Field(default=None,
                                                   description="bearer token, if the endpoint needs one")
     extract_llm_timeout: float = Field(default=60.0, gt=0, description="seconds per request")

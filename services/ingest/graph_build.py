@@ -12,8 +12,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from kg_schema.graph import Dataset, concept_uid, event_uid, task_uid
+from kg_schema.records import Subtask, TaskRecord
 from services.ingest.normalize import concept_key, normalise_text
-from services.ingest.records import Subtask, TaskRecord
 
 
 @dataclass

@@ -18,7 +18,7 @@ import neo4j
 from kg_schema import cypher
 from kg_schema.db import run_autocommit
 from kg_schema.graph import Dataset
-from services.ingest.transitions import Step, count_transitions
+from services.ingest.transitions import StepRow, count_transitions
 
 
 def batches(items: Sequence, size: int) -> Iterator[Sequence]:
@@ -79,7 +79,7 @@ class Loader:
     def derive_next(self, dataset: Dataset) -> dict[str, int]:
         """Recompute NEXT (event and concept level) and frequencies from all STEP of the dataset."""
         t0 = time.perf_counter()
-        sequences: dict[str, list[Step]] = defaultdict(list)
+        sequences: dict[str, list[StepRow]] = defaultdict(list)
         for r in self._read(cypher.STEP_SEQUENCES[dataset]):
             sequences[r["task"]].append((r["i"], r["event"], r["concept"]))
         counts = count_transitions(dataset, sequences.values())

@@ -22,7 +22,7 @@ from __future__ import annotations
 import string
 
 from kg_schema.graph import Dataset
-from services.ingest.records import Subtask
+from kg_schema.records import Subtask
 
 _ARTICLES = frozenset({"a", "an", "the"})
 _APOSTROPHES = str.maketrans("", "", "'’`")

@@ -1,31 +1,10 @@
-"""What readers produce and the loader consumes: one coarse task and its ordered subtasks."""
+"""What one read of a dataset reports besides its records (kg_schema.records): counts, skips, adjustments."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 from kg_schema.graph import Dataset
-
-
-@dataclass(frozen=True)
-class Subtask:
-    text: str
-    action: str | None = None          # ALFRED: high_pddl discrete_action.action
-    args: tuple[str, ...] | None = None  # ALFRED: discrete_action.args (lower-cased)
-    n_actions: int | None = None       # primitive actions (ALFRED low_actions) or path edges (R2R/REVERIE)
-
-
-@dataclass(frozen=True)
-class TaskRecord:
-    dataset: Dataset
-    split: str
-    source_id: str                     # unique within dataset+split, stable across runs
-    text: str                          # the coarse task
-    subtasks: tuple[Subtask, ...]
-    file: str = ""                     # provenance: the file it came from
-    scan: str | None = None            # R2R/REVERIE Matterport3D scan
-    task_type: str | None = None       # ALFRED task type
-    path: tuple[str, ...] | None = None  # R2R/REVERIE viewpoint path
 
 
 @dataclass

@@ -13,7 +13,7 @@ from itertools import pairwise
 
 from kg_schema.graph import Dataset, concept_uid
 
-Step = tuple[int, str, str]  # (position, event uid, concept key)
+StepRow = tuple[int, str, str]  # (position, event uid, concept key)
 
 
 @dataclass
@@ -35,7 +35,7 @@ class Transitions:
         return [{"uid": u, "n": n, "events": len(self.concept_events[u])} for u, n in sorted(self.concept_freq.items())]
 
 
-def count_transitions(dataset: Dataset, sequences: Iterable[list[Step]]) -> Transitions:
+def count_transitions(dataset: Dataset, sequences: Iterable[list[StepRow]]) -> Transitions:
     """Each sequence is one task's steps in any order; consecutive steps (by position) give NEXT."""
     out = Transitions()
     for steps in sequences:

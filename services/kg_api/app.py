@@ -18,11 +18,11 @@ from kg_schema.paths import CACHE_DIR
 from services.kg_api import ops, routes
 from services.kg_api.deps import Runtime
 from services.kg_api.embedder import Embedder
-from services.kg_api.errors import install_error_handlers
 from services.kg_api.metrics import Metrics, MetricsMiddleware
 from services.kg_api.retrieval import Retriever
 from services.kg_api.settings import KgApiSettings, get_settings
 from services.kg_api.store import GraphStore, StoredVectors, open_driver
+from services.web.errors import install_error_handlers
 
 log = logging.getLogger("services.kg_api")
 
@@ -136,10 +136,3 @@ def create_app(settings: KgApiSettings | None = None) -> FastAPI:
     app.include_router(ops.router)
     app.include_router(routes.router)
     return app
-
-
-def openapi_json(app: FastAPI) -> str:
-    """The schema as committed in docs/openapi.json (`eventkg serve kg-api --print-openapi`)."""
-    import json
-
-    return json.dumps(app.openapi(), indent=2, ensure_ascii=False) + "\n"

@@ -29,14 +29,13 @@ from services.kg_api.schemas import (
     BatchRetrieveResponse,
     ConceptNextResponse,
     EventResponse,
-    Health,
-    Readiness,
     RetrieveRequest,
     RetrieveResponse,
     StartResponse,
     StatsResponse,
     TaskResponse,
 )
+from services.web.health import Health, Readiness
 
 DEFAULT_URL = "http://127.0.0.1:8100"
 M = TypeVar("M", bound=BaseModel)

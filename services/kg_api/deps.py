@@ -11,11 +11,11 @@ from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBea
 
 from kg_schema.errors import StoreUnavailable
 from services.kg_api.embedder import Embedder
-from services.kg_api.errors import Unauthorized
 from services.kg_api.metrics import Metrics
 from services.kg_api.retrieval import Retriever
 from services.kg_api.settings import KgApiSettings
 from services.kg_api.store import GraphStore
+from services.web.errors import Unauthorized
 
 
 @dataclass

@@ -6,8 +6,8 @@ from fastapi import APIRouter, Request, Response
 from fastapi.responses import JSONResponse
 
 from services.kg_api.deps import RuntimeDep
-from services.kg_api.schemas import Health, Readiness
 from services.kg_api.stats import readiness
+from services.web.health import Health, Readiness
 
 router = APIRouter(tags=["operations"])
 

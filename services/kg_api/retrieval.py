@@ -11,7 +11,6 @@ from kg_schema.errors import StoreUnavailable
 from kg_schema.graph import event_index, task_index
 from services.kg_api.coalesce import Coalescer
 from services.kg_api.embedder import Embedder
-from services.kg_api.errors import InvalidField
 from services.kg_api.schemas import (
     Mode,
     RetrieveRequest,
@@ -20,6 +19,7 @@ from services.kg_api.schemas import (
     StartResponse,
 )
 from services.kg_api.store import GraphStore, StoredVectors
+from services.web.errors import InvalidField
 
 
 class Retriever:

@@ -13,7 +13,6 @@ from services.kg_api.schemas import (
     BatchRetrieveRequest,
     BatchRetrieveResponse,
     ConceptNextResponse,
-    ErrorResponse,
     EventResponse,
     RetrieveRequest,
     RetrieveResponse,
@@ -23,6 +22,7 @@ from services.kg_api.schemas import (
     TaskResponse,
 )
 from services.kg_api.stats import graph_stats
+from services.web.errors import ErrorResponse
 
 _ERRORS: dict[int | str, dict[str, Any]] = {
     401: {"model": ErrorResponse, "description": "API key required (when EVENTKG_API_KEY is set)"},

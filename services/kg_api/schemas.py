@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from enum import StrEnum
-from typing import Annotated, Any
+from typing import Annotated
 
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints, ValidationInfo, field_validator
 
@@ -70,7 +70,9 @@ class TaskRef(BaseModel):
     n_steps: int = Field(description="number of subtasks")
 
 
-class Step(BaseModel):
+class TaskStep(BaseModel):
+    """One (:Task)-[:STEP {i}]->(:Event) relationship: the subtask at position i of a task."""
+
     i: int = Field(description="position in the task's sequence, from 0")
     text: str = Field(description="the subtask as written in this task")
     event: EventRef
@@ -148,7 +150,7 @@ class StartRequest(_Model):
 class StartHit(BaseModel):
     task: TaskRef
     score: float = Field(description=_SCORE)
-    first: Step | None = Field(description="the task's first subtask (STEP i = 0)")
+    first: TaskStep | None = Field(description="the task's first subtask (STEP i = 0)")
 
 
 class StartResponse(BaseModel):
@@ -170,7 +172,7 @@ class TaskDetail(TaskRef):
 
 class TaskResponse(BaseModel):
     task: TaskDetail
-    steps: list[Step] = Field(description="the ordered subtasks (STEP i = 0, 1, ...)")
+    steps: list[TaskStep] = Field(description="the ordered subtasks (STEP i = 0, 1, ...)")
 
 
 class ConceptNextResponse(BaseModel):
@@ -199,23 +201,3 @@ class StatsResponse(BaseModel):
     relationships: dict[str, int] = Field(description="relationship count per type (NEXT split by node kind)")
     model: ModelInfo
     datasets: dict[str, DatasetStats]
-
-
-class Health(BaseModel):
-    status: str = Field(examples=["ok"])
-
-
-class Readiness(BaseModel):
-    status: str = Field(description="'ready' or 'unavailable'")
-    checks: dict[str, str] = Field(description="each check and its outcome ('ok' or why not)")
-
-
-class ErrorDetail(BaseModel):
-    code: str = Field(description="bad_input | not_found | unauthorized | store_unavailable | ...")
-    message: str
-    fields: list[dict[str, Any]] | None = Field(
-        default=None, description="for bad input: each offending field's location (`loc`) and message (`msg`)")
-
-
-class ErrorResponse(BaseModel):
-    error: ErrorDetail

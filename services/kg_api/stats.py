@@ -9,8 +9,9 @@ from typing import Any
 from kg_schema.errors import StoreUnavailable
 from kg_schema.graph import EVENT_INDEX, Dataset, event_label, task_label, vector_index_names
 from services.kg_api import queries
-from services.kg_api.schemas import DatasetStats, ModelInfo, Readiness, StatsResponse
+from services.kg_api.schemas import DatasetStats, ModelInfo, StatsResponse
 from services.kg_api.store import GraphStore
+from services.web.health import Readiness
 
 
 def _load_counts(load: dict[str, Any]) -> dict[str, Any]:

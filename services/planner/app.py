@@ -14,7 +14,7 @@ from services.planner import routes
 from services.planner.alfred.plan_model import AlfredPlanModel
 from services.planner.alfred.source import load_plan_model
 from services.planner.core import PlannerCore
-from services.planner.errors import install_error_handlers
+from services.planner.errors import install_planner_error_handlers
 from services.planner.knowledge import Knowledge
 from services.planner.policies.base import Policy
 from services.planner.policies.kg import KgPolicy
@@ -91,7 +91,7 @@ def create_app(settings: PlannerSettings | None = None, plan_model: AlfredPlanMo
     app.state.plan_model_override = plan_model
     app.state.core = None
     app.state.plan_model_status = "not loaded"
-    install_error_handlers(app, settings.kg_api_url)
+    install_planner_error_handlers(app, settings.kg_api_url, settings.retry_after_s)
     app.include_router(routes.ops)
     app.include_router(routes.router)
     return app

@@ -8,26 +8,29 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from kg_schema.errors import BadInput
+from kg_schema.records import Subtask
+from services.planner import schemas
 from services.planner.knowledge import Knowledge, RetrievalQuery
-from services.planner.policies.base import Decision, PlanContext, Policy, Step
-from services.planner.schemas import Candidate, PlanRequest, PlanResponse, ReplanRequest, Subtask
+from services.planner.policies.base import Decision, PlanContext, Policy
+from services.planner.schemas import Candidate, PlanRequest, PlanResponse, ReplanRequest
 from services.planner.settings import PolicyName
 
 
-def to_step(s: Subtask) -> Step:
-    return Step(s.text, s.action, tuple(s.args) if s.args is not None else None)
+def from_wire(s: schemas.Subtask) -> Subtask:
+    """A subtask of a request as the policies see it."""
+    return Subtask(s.text, s.action, tuple(s.args) if s.args is not None else None)
 
 
-def to_subtask(s: Step) -> Subtask:
-    return Subtask(text=s.text, action=s.action, args=list(s.args) if s.args is not None else None)
+def to_wire(s: Subtask) -> schemas.Subtask:
+    return schemas.Subtask(text=s.text, action=s.action, args=list(s.args) if s.args is not None else None)
 
 
 def context_of(request: PlanRequest) -> PlanContext:
-    failed = to_step(request.failed_subtask) if isinstance(request, ReplanRequest) else None
+    failed = from_wire(request.failed_subtask) if isinstance(request, ReplanRequest) else None
     reason = request.reason if isinstance(request, ReplanRequest) else None
-    earlier = tuple(to_step(s) for s in request.earlier_failures) if isinstance(request, ReplanRequest) else ()
+    earlier = tuple(from_wire(s) for s in request.earlier_failures) if isinstance(request, ReplanRequest) else ()
     return PlanContext(task=request.task, caption=request.caption,
-                       history=tuple(to_step(s) for s in request.history), dataset=request.dataset,
+                       history=tuple(from_wire(s) for s in request.history), dataset=request.dataset,
                        mode=request.mode, scene=request.scene, failed=failed, reason=reason,
                        earlier_failures=earlier)
 
@@ -64,7 +67,7 @@ class PlannerCore:
 def respond(request: PlanRequest, policy: Policy, candidates: Sequence[Candidate], decision: Decision,
             started: float) -> PlanResponse:
     return PlanResponse(
-        subtask=to_subtask(decision.step) if decision.step is not None else None, done=decision.done,
+        subtask=to_wire(decision.step) if decision.step is not None else None, done=decision.done,
         candidates=list(candidates), policy=policy.name, mode=request.mode,
         fallback=decision.fallback, fallback_reason=decision.fallback_reason,
         latency_ms=round((time.perf_counter() - started) * 1000, 3), grounding=decision.grounding)

@@ -9,18 +9,22 @@ from fastapi.responses import JSONResponse
 
 from kg_schema.errors import StoreUnavailable
 from services.planner.core import PlannerCore
-from services.planner.schemas import Health, PlanRequest, PlanResponse, Readiness, ReplanRequest
+from services.planner.schemas import PlanRequest, PlanResponse, ReplanRequest
+from services.web.errors import ErrorResponse, ServiceStarting
+from services.web.health import Health, Readiness
 
 _ERRORS: dict[int | str, dict[str, Any]] = {
-    422: {"description": "invalid input; `error.fields` names each field"},
-    503: {"description": "the knowledge service is unavailable"},
+    422: {"model": ErrorResponse, "description": "invalid input; `error.fields` names each field"},
+    502: {"model": ErrorResponse, "description": "the knowledge service answered with an error"},
+    503: {"model": ErrorResponse, "description": "the knowledge service is unavailable, or the planner is still "
+          "starting; retry after the Retry-After seconds"},
 }
 
 
 def get_core(request: Request) -> PlannerCore:
     core: PlannerCore | None = getattr(request.app.state, "core", None)
     if core is None:
-        raise StoreUnavailable("the planner is starting")
+        raise ServiceStarting("the planner is starting: retry shortly")
     return core
 
 

@@ -91,11 +91,3 @@ class PlanResponse(BaseModel):
     grounding: dict[str, str | bool | None] | None = Field(
         None, description="ALFRED: the goal as the planner read it (task type, object, receptacle, ...)")
 
-
-class Health(BaseModel):
-    status: str = Field(examples=["ok"])
-
-
-class Readiness(BaseModel):
-    status: str = Field(description="'ready' or 'unavailable'")
-    checks: dict[str, str]

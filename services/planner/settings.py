@@ -10,6 +10,7 @@ from pydantic import Field, SecretStr
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from kg_schema.paths import DEFAULT_DATA_DIR, LOCAL_ENV_FILE
+from services.local_llm import LOCAL_LLM_URL, MODEL_ALIAS
 
 
 class PolicyName(StrEnum):
@@ -27,9 +28,9 @@ class PlannerSettings(BaseSettings):
     kg_api_timeout: float = Field(default=5.0, gt=0, description="seconds per knowledge-service request")
     # Few retries: a planner request should fail fast with 503 rather than hang while kg_api is down.
     kg_api_retries: int = Field(default=1, ge=0, le=10, description="retries of a failed knowledge-service call")
-    llm_base_url: str = Field(default="http://127.0.0.1:8200/v1",
+    llm_base_url: str = Field(default=LOCAL_LLM_URL,
                               description="OpenAI-compatible API base (the part before /chat/completions)")
-    llm_model: str = Field(default="smollm2-135m-instruct", description="model name sent to the chat endpoint")
+    llm_model: str = Field(default=MODEL_ALIAS, description="model name sent to the chat endpoint")
     llm_api_key: SecretStr | None = Field(default=None, description="Bearer key of the chat endpoint (none locally)")
     llm_timeout: float = Field(default=30.0, gt=0, description="seconds per chat request")
     llm_retries: int = Field(default=2, ge=0, le=10, description="retries of a chat request on transport errors/5xx")
@@ -41,6 +42,7 @@ class PlannerSettings(BaseSettings):
                                   description="data root whose ALFRED train plans feed the kg policy's model")
     plan_model_split: str = Field(default="train", description="split the ALFRED plan model is built from")
     plan_model: bool = Field(default=True, description="build the ALFRED plan model at startup (kg policy)")
+    retry_after_s: int = Field(default=5, ge=1, description="Retry-After seconds of a 503 answer")
     max_plan_steps: int = Field(default=30, ge=1, description="a plan this long is done, whatever the policy says")
 
 

@@ -15,16 +15,15 @@ from dataclasses import dataclass
 from typing import Any
 
 from kg_schema.graph import Dataset
+from kg_schema.records import NOOP, Subtask, TaskRecord, normalise_subgoal
 from services.agent.backtracking import r_labels
 from services.agent.environments.base import ActionSignal, Environment, Observation, SubtaskOutcome
 from services.agent.metrics import alfred_episode
 from services.agent.plan import PlanStep
-from services.ingest.records import Subtask, TaskRecord
 
 ENVIRONMENT_NAME = "alfred-subgoal-replay (expert subgoals, not the AI2-THOR simulator)"
 GC_DEFINITION = ("fraction of gold subgoals completed in order; ALFRED's GC counts PDDL goal "
                  "conditions checked in the simulator, which this replay cannot")
-NOOP = "noop"
 
 
 @dataclass(frozen=True)
@@ -38,13 +37,6 @@ class SignalNoise:
     def __post_init__(self) -> None:
         if not 0.0 <= self.s_flip <= 1.0 or self.r_std < 0.0:
             raise ValueError(f"need 0 <= s_flip <= 1 and r_std >= 0, got {self}")
-
-
-def normalise_subgoal(action: str | None, args: tuple[str, ...] | None) -> tuple[str, tuple[str, ...]] | None:
-    """(action, args) lower-cased and stripped, for comparison; None when there is no action."""
-    if not action:
-        return None
-    return action.strip().lower(), tuple(a.strip().lower() for a in (args or ()))
 
 
 def gold_subgoals(task: TaskRecord) -> list[Subtask]:

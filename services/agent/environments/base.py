@@ -14,8 +14,8 @@ from dataclasses import dataclass
 from enum import StrEnum
 from typing import Any
 
+from kg_schema.records import TaskRecord
 from services.agent.plan import PlanStep
-from services.ingest.records import TaskRecord
 
 
 @dataclass(frozen=True)

@@ -16,12 +16,13 @@ from pathlib import Path
 
 from kg_schema.errors import BadInput
 from kg_schema.graph import Dataset
+from kg_schema.records import TaskRecord
 from services.ingest.extract import Extractor
 from services.ingest.readers.alfred import read_alfred
 from services.ingest.readers.fgr2r import read_fgr2r
 from services.ingest.readers.r2r import read_r2r
 from services.ingest.readers.reverie import read_reverie
-from services.ingest.records import ReadReport, TaskRecord
+from services.ingest.records import ReadReport
 
 ReadResult = tuple[Iterator[TaskRecord], ReadReport]
 

@@ -31,6 +31,7 @@ from typing import Any
 
 from kg_schema.errors import BadInput
 from kg_schema.graph import Dataset
+from kg_schema.records import Subtask, TaskRecord
 from services.ingest.readers.common import (
     Malformed,
     alfred_split,
@@ -39,7 +40,7 @@ from services.ingest.readers.common import (
     locate,
     non_empty_str,
 )
-from services.ingest.records import ReadReport, Subtask, TaskRecord
+from services.ingest.records import ReadReport
 
 TRAJ_FILE = "traj_data.json"
 

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from kg_schema.errors import BadInput
-from services.ingest.records import TaskRecord
+from kg_schema.records import TaskRecord
 
 # ALFRED names its evaluation splits valid_*, R2R/REVERIE val_*; each reader accepts both spellings.
 _TO_VAL = {"valid_seen": "val_seen", "valid_unseen": "val_unseen"}

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from kg_schema.graph import Dataset
+from kg_schema.records import Subtask, TaskRecord
 from services.ingest.extract import word_spans, words
 from services.ingest.readers.common import (
     Malformed,
@@ -33,7 +34,7 @@ from services.ingest.readers.common import (
     vln_split,
 )
 from services.ingest.readers.r2r import distribute_edges, goal_task, list_field, load_items, path_fields
-from services.ingest.records import ReadReport, Subtask, TaskRecord
+from services.ingest.records import ReadReport
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,7 @@ from typing import Any
 
 from kg_schema.errors import BadInput
 from kg_schema.graph import Dataset
+from kg_schema.records import Subtask, TaskRecord
 from services.ingest.extract import Extractor, RuleExtractor
 from services.ingest.readers.common import (
     Malformed,
@@ -37,7 +38,7 @@ from services.ingest.readers.common import (
     str_list,
     vln_split,
 )
-from services.ingest.records import ReadReport, Subtask, TaskRecord
+from services.ingest.records import ReadReport
 
 # A sub-instruction that only says to stop: it covers no path edge.
 _BARE_STOP = re.compile(

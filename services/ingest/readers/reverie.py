@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from kg_schema.graph import Dataset
+from kg_schema.records import TaskRecord
 from services.ingest.extract import Extractor, RuleExtractor
 from services.ingest.readers.common import (
     Malformed,
@@ -31,7 +32,7 @@ from services.ingest.readers.common import (
     vln_split,
 )
 from services.ingest.readers.r2r import list_field, load_items, path_fields, route_subtasks
-from services.ingest.records import ReadReport, TaskRecord
+from services.ingest.records import ReadReport
 
 
 def _records(items: list[Any], file: str, split: str, extractor: Extractor,

@@ -17,13 +17,13 @@ from collections import Counter, defaultdict
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 
+from kg_schema.records import Subgoal
 from services.planner.alfred.grounding import GroundingPriors, TaskFrame, ground
 from services.planner.alfred.roles import (
     ANYWHERE,
     END,
     GOTO,
     Roles,
-    Subgoal,
     abstract,
     abstract_plan,
     instantiate,

@@ -8,8 +8,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from kg_schema.records import Subgoal
 from services.planner.alfred import grounding as g
-from services.planner.alfred.roles import Roles, Subgoal, instantiate
+from services.planner.alfred.roles import Roles, instantiate
 
 FIND = "GotoLocation countertop"
 _FETCH = (FIND, "PickupObject O")

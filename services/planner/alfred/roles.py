@@ -11,10 +11,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from kg_schema.records import Subgoal
 from services.planner.alfred.grounding import MOVABLE
 from services.planner.alfred.vocabulary import KNIVES
 
-Subgoal = tuple[str, tuple[str, ...]]
 GOTO = "GotoLocation"
 END = "<end>"
 ANYWHERE = "?"

@@ -11,8 +11,8 @@ import time
 from pathlib import Path
 
 from kg_schema.graph import Dataset
+from kg_schema.records import TaskRecord
 from services.ingest.readers import read_dataset
-from services.ingest.records import TaskRecord
 from services.planner.alfred.plan_model import AlfredPlanModel, PlanExample
 
 log = logging.getLogger(__name__)

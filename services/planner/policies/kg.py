@@ -16,12 +16,13 @@ from collections.abc import Sequence
 from dataclasses import asdict
 
 from kg_schema.graph import Dataset
+from kg_schema.records import Subgoal, Subtask
 from services.planner.alfred.grounding import TaskFrame, ground
 from services.planner.alfred.plan_model import AlfredPlanModel
 from services.planner.alfred.recipe import next_from_recipe
 from services.planner.alfred.templates import describe
 from services.planner.alfred.vocabulary import Vocabulary
-from services.planner.policies.base import Decision, PlanContext, Step, Subgoal, candidate_step
+from services.planner.policies.base import Decision, PlanContext, candidate_step
 from services.planner.schemas import Candidate, PlanMode
 
 GRAPH_WEIGHT = 0.2
@@ -61,7 +62,7 @@ class KgPolicy:
         subgoal = next_from_recipe(frame, ctx.subgoals)
         if subgoal is not None and any(_same(subgoal, f) for f in ctx.failures):
             subgoal = None  # the recipe has no second idea
-        step = Step(describe(*subgoal), subgoal[0], subgoal[1]) if subgoal else None
+        step = Subtask(describe(*subgoal), subgoal[0], subgoal[1]) if subgoal else None
         return Decision(step, grounding=asdict(frame))
 
     def _alfred(self, ctx: PlanContext, model: AlfredPlanModel, candidates: Sequence[Candidate]) -> Decision:
@@ -86,7 +87,7 @@ class KgPolicy:
             return Decision(None, grounding=grounding)
         known = graph.get(best)
         text = known.text if known is not None else describe(*best)
-        return Decision(Step(text, best[0], best[1]), grounding=grounding)
+        return Decision(Subtask(text, best[0], best[1]), grounding=grounding)
 
     def _by_counts(self, ctx: PlanContext, candidates: Sequence[Candidate]) -> Decision:
         last = ctx.history[-1] if ctx.history else None
@@ -99,5 +100,5 @@ class KgPolicy:
         return Decision(None)
 
 
-def _same(subgoal: Subgoal, step: Step) -> bool:
-    return step.subgoal is not None and Step("", subgoal[0], subgoal[1]).same_as(step)
+def _same(subgoal: Subgoal, step: Subtask) -> bool:
+    return step.subgoal is not None and Subtask("", subgoal[0], subgoal[1]).same_as(step)

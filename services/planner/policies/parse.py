@@ -7,8 +7,8 @@ import re
 from collections.abc import Collection
 from dataclasses import dataclass
 
+from kg_schema.records import Subtask
 from services.planner.alfred.templates import ARITY, describe
-from services.planner.policies.base import Step
 
 _SUBGOAL = re.compile(
     r"(?:subgoal\s*:\s*)?\b([A-Za-z]+Object|GotoLocation)\s*\(\s*([^)]*)\)\s*(?:\|\s*(.*))?", re.IGNORECASE)
@@ -23,7 +23,7 @@ class Unusable(ValueError):
 
 @dataclass(frozen=True)
 class Parsed:
-    step: Step | None  # None: DONE
+    step: Subtask | None  # None: DONE
 
 
 def _lines(answer: str) -> list[str]:
@@ -51,7 +51,7 @@ def parse_alfred(answer: str, vocabulary: Collection[str] | None = None) -> Pars
                 raise Unusable(f"unknown object name(s) {', '.join(unknown)}; use ALFRED names such as "
                                "countertop, fridge, apple")
         text = (m.group(3) or "").strip().strip("\"'") or describe(action, args)
-        return Parsed(Step(text, action, args))
+        return Parsed(Subtask(text, action, args))
     if any(_DONE.match(line) for line in lines):
         return Parsed(None)
     raise Unusable("no line in the form 'SUBGOAL: Action(arg) | words' or DONE")
@@ -62,7 +62,7 @@ def parse_vln(answer: str) -> Parsed:
     for line in lines:
         m = _SUBTASK.search(line)
         if m is not None and m.group(1).strip().strip("\"'"):
-            return Parsed(Step(m.group(1).strip().strip("\"'")))
+            return Parsed(Subtask(m.group(1).strip().strip("\"'")))
     if any(_DONE.match(line) for line in lines):
         return Parsed(None)
     raise Unusable("no line in the form 'SUBTASK: words' or DONE")

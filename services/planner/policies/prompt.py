@@ -10,8 +10,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from kg_schema.graph import Dataset
+from kg_schema.records import Subtask
 from services.planner.alfred.templates import ARITY
-from services.planner.policies.base import PlanContext, Step
+from services.planner.policies.base import PlanContext
 from services.planner.schemas import Candidate, PlanMode
 
 SYSTEM_ALFRED = (
@@ -29,7 +30,7 @@ SYSTEM_VLN = (
 )
 
 
-def _step_line(step: Step) -> str:
+def _step_line(step: Subtask) -> str:
     if step.action:
         return f"{step.action}({', '.join(step.args or ())}) | {step.text}"
     return step.text

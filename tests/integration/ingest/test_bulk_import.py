@@ -75,7 +75,7 @@ def _env(server: LocalNeo4j) -> dict[str, str]:
 
 
 def _cli(*args: str) -> list[str]:
-    return [sys.executable, "-m", "services.cli", "ingest", "--data", str(DATA_DIR), *args]
+    return [sys.executable, "-m", "cli", "ingest", "--data", str(DATA_DIR), *args]
 
 
 def _vector_indexes(driver: neo4j.Driver) -> dict[str, str]:

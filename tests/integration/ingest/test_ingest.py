@@ -100,7 +100,7 @@ def test_reingest_is_idempotent(graph_db):
 
 
 def _cli(server, *args: str) -> list[str]:
-    return [sys.executable, "-m", "services.cli", "ingest", "--data", str(DATA_DIR), *args]
+    return [sys.executable, "-m", "cli", "ingest", "--data", str(DATA_DIR), *args]
 
 
 def test_killed_ingest_resumes_to_the_clean_graph(graph_db, neo4j_server):
@@ -155,13 +155,13 @@ def test_malformed_records_are_reported_and_skipped(graph_db, tmp_path):
 
 
 def test_cli_errors_name_the_path(neo4j_server, tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "services.cli", "ingest", "--data", str(tmp_path / "nowhere")],
+    proc = subprocess.run([sys.executable, "-m", "cli", "ingest", "--data", str(tmp_path / "nowhere")],
                           capture_output=True, text=True, env=neo4j_server.env(), timeout=120)
     assert proc.returncode == 2
     assert "nowhere" in proc.stderr and "Traceback" not in proc.stderr
     empty = tmp_path / "empty"
     empty.mkdir()
-    proc = subprocess.run([sys.executable, "-m", "services.cli", "ingest", "--data", str(empty), "--datasets", "r2r"],
+    proc = subprocess.run([sys.executable, "-m", "cli", "ingest", "--data", str(empty), "--datasets", "r2r"],
                           capture_output=True, text=True, env=neo4j_server.env(), timeout=120)
     assert proc.returncode == 2
     assert "r2r" in proc.stderr.lower() and "Traceback" not in proc.stderr
@@ -169,7 +169,7 @@ def test_cli_errors_name_the_path(neo4j_server, tmp_path):
 
 def test_stats_cli_json(graph_db, neo4j_server):
     _ingest(graph_db, [Dataset.REVERIE], limit=30)
-    proc = subprocess.run([sys.executable, "-m", "services.cli", "kg", "stats", "--json"], capture_output=True,
+    proc = subprocess.run([sys.executable, "-m", "cli", "kg", "stats", "--json"], capture_output=True,
                           text=True, env=neo4j_server.env(), timeout=120)
     assert proc.returncode == 0, proc.stderr
     stats = json.loads(proc.stdout)

@@ -9,9 +9,9 @@ from typing import Any
 
 import neo4j
 
+from bench.harness import serve_app_in_thread
 from kg_schema.graph import Dataset
 from kg_schema.settings import EmbeddingConfig
-from services.benchmarking import serve_app_in_thread
 from services.ingest.pipeline import ingest
 from services.kg_api.app import create_app
 from services.kg_api.settings import KgApiSettings

@@ -13,9 +13,10 @@ import sys
 
 import pytest
 
+from bench.retrieval import RetrievalBenchOptions, run_retrieval_bench
+from bench.retrieval_report import TARGETS, format_table
 from kg_schema.graph import Dataset
 from kg_schema.paths import PROJECT_ROOT
-from services.kg_api.bench import TARGETS, RetrievalBenchOptions, format_table, run_retrieval_bench
 from tests.conftest import DATA_DIR, Neo4jServer
 from tests.integration.kg_api.kg_api_harness import GraphTruth, app_settings
 
@@ -64,7 +65,7 @@ def test_bench_reports_service_peer_and_exact_with_recall_against_the_brute_forc
 def test_bench_cli_against_a_running_service_prints_json(
         kg_graph: GraphTruth, neo4j_server: Neo4jServer, base_url: str) -> None:
     out = subprocess.run(
-        [sys.executable, "-m", "services.cli", "bench", "retrieval", "--url", base_url, "--data", str(DATA_DIR),
+        [sys.executable, "-m", "cli", "bench", "retrieval", "--url", base_url, "--data", str(DATA_DIR),
          "--queries", "6", "--warmup", "2", "--requests", "10", "--duration", "3", "--concurrency", "1,2",
          "--no-peer", "--json"],
         cwd=PROJECT_ROOT, env=neo4j_server.env(), capture_output=True, text=True, timeout=300)

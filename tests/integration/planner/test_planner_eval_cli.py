@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from services.cli import main
+from cli.main import main
 from tests.conftest import DATA_DIR
 
 pytestmark = pytest.mark.integration

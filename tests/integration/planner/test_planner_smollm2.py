@@ -12,9 +12,9 @@ from collections.abc import Iterator
 import httpx
 import pytest
 
+from services.local_llm import MODEL_ALIAS, LocalLLMServer
 from services.neo4j_local.server import free_port
 from services.planner.alfred.plan_model import AlfredPlanModel
-from services.planner.local_llm import MODEL_ALIAS, LocalLLMServer
 from tests.integration.planner.planner_harness import serve_planner
 
 pytestmark = pytest.mark.integration

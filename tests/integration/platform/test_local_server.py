@@ -63,7 +63,7 @@ def test_start_failure_reports_log_tail(server):
 
 def test_cli_status_exit_code_when_stopped(tmp_path):
     env_home = tmp_path / "cli-home"
-    proc = subprocess.run([sys.executable, "-m", "services.cli", "neo4j", "status"], capture_output=True,
+    proc = subprocess.run([sys.executable, "-m", "cli", "neo4j", "status"], capture_output=True,
                           text=True, env={**__import__("os").environ, "EVENTKG_NEO4J_HOME": str(env_home)})
     assert proc.returncode == 3
     assert "not running" in proc.stdout

@@ -83,7 +83,7 @@ def test_other_embedding_dimension_is_refused(empty_db):
 
 def test_cli_migrate_and_status(empty_db, neo4j_server):
     def run(*args: str) -> subprocess.CompletedProcess:
-        return subprocess.run([sys.executable, "-m", "services.cli", *args], capture_output=True, text=True,
+        return subprocess.run([sys.executable, "-m", "cli", *args], capture_output=True, text=True,
                               env=neo4j_server.env(), timeout=300)
 
     first = run("migrate")
@@ -98,7 +98,7 @@ def test_cli_migrate_and_status(empty_db, neo4j_server):
 
 def test_cli_reports_unreachable_server_in_one_line(neo4j_server):
     env = {**neo4j_server.env(), "EVENTKG_NEO4J_URI": "bolt://127.0.0.1:1"}
-    proc = subprocess.run([sys.executable, "-m", "services.cli", "migrate"], capture_output=True, text=True,
+    proc = subprocess.run([sys.executable, "-m", "cli", "migrate"], capture_output=True, text=True,
                           env=env, timeout=120)
     assert proc.returncode == 2
     assert proc.stderr.startswith("eventkg: error: Neo4j at bolt://127.0.0.1:1 is not reachable")
@@ -120,7 +120,7 @@ def test_rebuild_vector_indexes_recreates_them_with_their_data(graph_db, neo4j_s
     hits = graph_db.execute_query("CALL db.index.vector.queryNodes('alfred_event_embedding', 3, $v) "
                                   "YIELD node RETURN count(node) AS n", v=vector)[0][0]["n"]
     assert hits == 3
-    cli = subprocess.run([sys.executable, "-m", "services.cli", "migrate", "--rebuild-vector-indexes"],
+    cli = subprocess.run([sys.executable, "-m", "cli", "migrate", "--rebuild-vector-indexes"],
                          capture_output=True, text=True, env=neo4j_server.env(), timeout=300)
     assert cli.returncode == 0, cli.stderr
     assert f"recreated {len(vector_index_names())} vector indexes, ONLINE" in cli.stdout

@@ -12,7 +12,7 @@ import pytest
 
 from kg_schema.graph import Dataset
 from kg_schema.paths import DEFAULT_DATA_DIR
-from services.ingest.records import Subtask, TaskRecord
+from kg_schema.records import Subtask, TaskRecord
 
 DATA_DIR = Path(os.environ.get("EVENTKG_TEST_DATA", DEFAULT_DATA_DIR))
 ALFRED_DIR = DATA_DIR / "alfred" / "json_2.1.0"

@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from kg_schema.graph import Dataset
+from kg_schema.records import TaskRecord
 from services.agent.backtracking import BacktrackingController, Reason
 from services.agent.environments.alfred_replay import (
     ENVIRONMENT_NAME,
@@ -20,7 +21,6 @@ from services.agent.environments.alfred_replay import (
 from services.agent.environments.base import SubtaskOutcome
 from services.agent.episode import PlanStep, StopReason, run_episode
 from services.agent.metrics import alfred_summary
-from services.ingest.records import TaskRecord
 
 ALFRED_W = 9  # ceil(8.26), the paper's ALFRED window
 

@@ -9,9 +9,9 @@ import pytest
 
 from kg_schema.errors import BadInput
 from kg_schema.graph import Dataset, concept_uid
+from kg_schema.records import Subtask, TaskRecord
 from services.ingest.bulk_import import ARRAY_DELIMITER, DatasetImport, write_import_files
 from services.ingest.graph_build import build_rows
-from services.ingest.records import Subtask, TaskRecord
 from services.ingest.transitions import count_transitions
 
 

@@ -8,9 +8,9 @@ from collections import Counter
 import pytest
 
 from kg_schema.graph import Dataset
+from kg_schema.records import Subtask
 from services.ingest.normalize import CONCEPT_VERBS, concept_key, normalise_text
 from services.ingest.readers import read_alfred, read_all
-from services.ingest.records import Subtask
 from tests.conftest import DATA_DIR
 
 

@@ -5,8 +5,9 @@ from __future__ import annotations
 import json
 
 from kg_schema.paths import PROJECT_ROOT
-from services.kg_api.app import create_app, openapi_json
+from services.kg_api.app import create_app
 from services.kg_api.settings import KgApiSettings
+from services.web.openapi import openapi_json
 
 COMMITTED = PROJECT_ROOT / "docs" / "openapi.json"
 REGENERATE = "eventkg serve kg-api --print-openapi > docs/openapi.json"

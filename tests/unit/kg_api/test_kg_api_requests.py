@@ -6,9 +6,9 @@ import pytest
 from pydantic import ValidationError
 
 from kg_schema.errors import BadInput, ConfigError, MigrationError, NotFound, StoreUnavailable
-from services.kg_api.errors import InvalidField, Unauthorized, _status_of
 from services.kg_api.schemas import BatchRetrieveRequest, Mode, RetrieveRequest, StartRequest
 from services.kg_api.settings import KgApiSettings
+from services.web.errors import InvalidField, Unauthorized, status_of
 
 
 def locs(exc: pytest.ExceptionInfo[ValidationError]) -> list[tuple[object, ...]]:
@@ -42,13 +42,13 @@ def test_batch_size_limits() -> None:
 
 
 def test_domain_errors_map_to_http_statuses() -> None:
-    assert _status_of(InvalidField(("text",), "too long")) == (422, "bad_input")
-    assert _status_of(BadInput("x")) == (422, "bad_input")
-    assert _status_of(NotFound("x")) == (404, "not_found")
-    assert _status_of(Unauthorized("x")) == (401, "unauthorized")
-    assert _status_of(StoreUnavailable("x")) == (503, "store_unavailable")
-    assert _status_of(MigrationError("x")) == (503, "store_unavailable")
-    assert _status_of(ConfigError("x")) == (500, "config_error")
+    assert status_of(InvalidField(("text",), "too long")) == (422, "bad_input")
+    assert status_of(BadInput("x")) == (422, "bad_input")
+    assert status_of(NotFound("x")) == (404, "not_found")
+    assert status_of(Unauthorized("x")) == (401, "unauthorized")
+    assert status_of(StoreUnavailable("x")) == (503, "store_unavailable")
+    assert status_of(MigrationError("x")) == (503, "store_unavailable")
+    assert status_of(ConfigError("x")) == (500, "config_error")
 
 
 def test_settings_from_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:

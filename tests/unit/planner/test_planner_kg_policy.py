@@ -5,16 +5,17 @@ from __future__ import annotations
 import asyncio
 
 from kg_schema.graph import Dataset
+from kg_schema.records import Subtask
 from services.kg_api.schemas import RetrieveResponse, StartResponse
 from services.planner.alfred.plan_model import AlfredPlanModel
 from services.planner.knowledge import start_candidates, successor_candidates
-from services.planner.policies.base import PlanContext, Step
+from services.planner.policies.base import PlanContext
 from services.planner.policies.kg import KgPolicy
 from services.planner.schemas import Candidate, PlanMode
 
 
-def _ctx(task: str, history: list[Step] | None = None, mode: PlanMode = PlanMode.PLAN_S,
-         dataset: Dataset = Dataset.ALFRED, failed: Step | None = None) -> PlanContext:
+def _ctx(task: str, history: list[Subtask] | None = None, mode: PlanMode = PlanMode.PLAN_S,
+         dataset: Dataset = Dataset.ALFRED, failed: Subtask | None = None) -> PlanContext:
     return PlanContext(task=task, caption=None, history=tuple(history or ()), dataset=dataset, mode=mode,
                        failed=failed, reason="r_below_threshold" if failed else None)
 
@@ -60,14 +61,14 @@ def test_kg_policy_follows_the_plan_model_and_uses_the_graph_text(plan_model: Al
     graph = [_candidate("Walk over to the counter.", "GotoLocation", ["countertop"], 0.6),
              _candidate("Pick up the knife.", "PickupObject", ["knife"], 0.4)]
     decision = policy.choose(_ctx("Put a heated apple in the fridge."), graph)
-    assert decision.step == Step("Walk over to the counter.", "GotoLocation", ("countertop",))
+    assert decision.step == Subtask("Walk over to the counter.", "GotoLocation", ("countertop",))
     assert decision.grounding is not None and decision.grounding["obj"] == "apple"
 
 
 def test_kg_policy_says_done_when_the_plan_is_complete(plan_model: AlfredPlanModel) -> None:
     from tests.unit.planner.conftest import HEAT_APPLE
 
-    history = [Step("x", a, args) for a, args in HEAT_APPLE]
+    history = [Subtask("x", a, args) for a, args in HEAT_APPLE]
     assert KgPolicy(plan_model).choose(_ctx("Put a heated apple in the fridge.", history), []).done
 
 
@@ -82,7 +83,7 @@ def test_replan_never_returns_the_failed_subtask(plan_model: AlfredPlanModel) ->
 
 def test_plan_d_is_the_fixed_recipe_without_the_graph(plan_model: AlfredPlanModel) -> None:
     policy = KgPolicy(plan_model)
-    history: list[Step] = []
+    history: list[Subtask] = []
     while (d := policy.choose(_ctx("Put a heated apple in the fridge.", history, mode=PlanMode.PLAN_D), [])).step:
         history.append(d.step)
     assert [s.subgoal for s in history] == [
@@ -92,21 +93,21 @@ def test_plan_d_is_the_fixed_recipe_without_the_graph(plan_model: AlfredPlanMode
 
 def test_without_structure_the_best_counted_successor_that_is_not_a_repeat_wins() -> None:
     policy = KgPolicy(None)
-    last = Step("walk down the hall")
+    last = Subtask("walk down the hall")
     cands = [_candidate("walk down the hall", None, None, 0.5, Dataset.R2R),
              _candidate("turn left into the kitchen", None, None, 0.3, Dataset.R2R)]
     ctx = _ctx("go to the kitchen", [last], dataset=Dataset.R2R, mode=PlanMode.PLAN_F)
-    assert policy.choose(ctx, cands).step == Step("turn left into the kitchen")
+    assert policy.choose(ctx, cands).step == Subtask("turn left into the kitchen")
     assert policy.choose(ctx, []).done
 
 
 def test_max_steps_ends_any_plan() -> None:
-    ctx = _ctx("go", [Step("a"), Step("b")], dataset=Dataset.R2R)
+    ctx = _ctx("go", [Subtask("a"), Subtask("b")], dataset=Dataset.R2R)
     assert asyncio.run(KgPolicy(None, max_steps=2).decide(ctx, [_candidate("c", None, None, 1.0)])).done
 
 
 def test_a_subgoal_done_three_times_is_never_proposed_again(plan_model: AlfredPlanModel) -> None:
-    loop = [Step("go", "GotoLocation", ("microwave",)), Step("take", "PickupObject", ("apple",))] * 3
+    loop = [Subtask("go", "GotoLocation", ("microwave",)), Subtask("take", "PickupObject", ("apple",))] * 3
     graph = [_candidate("go to the microwave", "GotoLocation", ["microwave"], 1.0)]
     decision = KgPolicy(plan_model).choose(_ctx("Put a heated apple in the fridge.", loop), graph)
     assert decision.step is None or decision.step.subgoal not in {("GotoLocation", ("microwave",)),
@@ -116,7 +117,7 @@ def test_a_subgoal_done_three_times_is_never_proposed_again(plan_model: AlfredPl
 def test_replan_skips_every_earlier_failure_at_the_step(plan_model: AlfredPlanModel) -> None:
     policy = KgPolicy(plan_model)
     task = "Put a heated apple in the fridge."
-    tried: list[Step] = []
+    tried: list[Subtask] = []
     for _ in range(3):
         ctx = _ctx(task, failed=tried[-1] if tried else None)
         ctx = PlanContext(**{**ctx.__dict__, "earlier_failures": tuple(tried[:-1])})

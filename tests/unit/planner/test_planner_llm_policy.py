@@ -11,8 +11,9 @@ import httpx
 import pytest
 
 from kg_schema.graph import Dataset
+from kg_schema.records import Subtask
 from services.planner.alfred.plan_model import AlfredPlanModel
-from services.planner.policies.base import PlanContext, Step
+from services.planner.policies.base import PlanContext
 from services.planner.policies.kg import KgPolicy
 from services.planner.policies.llm import LlmPolicy
 from services.planner.policies.llm_client import ChatClient, LlmUnavailable
@@ -25,7 +26,7 @@ CANDIDATES = [Candidate(text="go to the counter", action="GotoLocation", args=["
                         via="walk to the table", similarity=0.93, dataset=Dataset.ALFRED)]
 
 
-def _ctx(mode: PlanMode = PlanMode.PLAN_S, history: tuple[Step, ...] = (), failed: Step | None = None,
+def _ctx(mode: PlanMode = PlanMode.PLAN_S, history: tuple[Subtask, ...] = (), failed: Subtask | None = None,
          dataset: Dataset = Dataset.ALFRED) -> PlanContext:
     return PlanContext(task="Put a heated apple in the fridge.", caption="a kitchen with a counter",
                        history=history, dataset=dataset, mode=mode, failed=failed,
@@ -78,12 +79,12 @@ def test_parse_refuses_unusable_answers_with_a_reason(answer: str, why: str) -> 
 
 def test_parse_done_and_vln_subtasks() -> None:
     assert parse_alfred("DONE", VOCAB).step is None
-    assert parse_vln("SUBTASK: walk past the sofa").step == Step("walk past the sofa")
+    assert parse_vln("SUBTASK: walk past the sofa").step == Subtask("walk past the sofa")
 
 
 def test_prompt_holds_d_v_h_l_and_the_failure() -> None:
-    failed = Step("go to the fridge", "GotoLocation", ("fridge",))
-    history = (Step("go to the counter", "GotoLocation", ("countertop",)),)
+    failed = Subtask("go to the fridge", "GotoLocation", ("fridge",))
+    history = (Subtask("go to the counter", "GotoLocation", ("countertop",)),)
     user = build_messages(_ctx(history=history, failed=failed), CANDIDATES)[1]["content"]
     for part in ("Put a heated apple in the fridge.", "a kitchen with a counter", "1. GotoLocation(countertop)",
                  "GotoLocation(countertop) | go to the counter (seen 4 times)", "GotoLocation(fridge)", "r_falling"):
@@ -95,7 +96,7 @@ def test_prompt_holds_d_v_h_l_and_the_failure() -> None:
 def test_a_good_answer_is_used_as_is(plan_model: AlfredPlanModel) -> None:
     chat = FakeChat("SUBGOAL: GotoLocation(countertop) | walk to the counter")
     decision = _decide(chat, plan_model, _ctx())
-    assert decision.step == Step("walk to the counter", "GotoLocation", ("countertop",)) and not decision.fallback
+    assert decision.step == Subtask("walk to the counter", "GotoLocation", ("countertop",)) and not decision.fallback
     assert chat.requests[0]["model"] == "fake-model" and chat.requests[0]["temperature"] == 0
 
 
@@ -114,7 +115,7 @@ def test_two_unusable_answers_fall_back_to_the_graph_candidate(plan_model: Alfre
 
 
 def test_repeating_the_failed_subtask_is_refused(plan_model: AlfredPlanModel) -> None:
-    failed = Step("go to the counter", "GotoLocation", ("countertop",))
+    failed = Subtask("go to the counter", "GotoLocation", ("countertop",))
     chat = FakeChat("SUBGOAL: GotoLocation(countertop)", "SUBGOAL: GotoLocation(microwave) | go to the microwave")
     decision = _decide(chat, plan_model, _ctx(failed=failed))
     assert decision.step is not None and decision.step.subgoal == ("GotoLocation", ("microwave",))

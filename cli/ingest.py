@@ -1,4 +1,4 @@
-"""`eventkg ingest ...` and `eventkg kg stats`."""
+"""`eventkg ingest`: build the event knowledge graph from the datasets."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 from urllib.parse import urlsplit
 
+from cli.args import datasets
 from kg_schema.errors import BadInput
 from kg_schema.graph import Dataset
 from kg_schema.paths import DEFAULT_DATA_DIR
@@ -17,17 +18,10 @@ if TYPE_CHECKING:
     from services.neo4j_local.server import LocalNeo4j
 
 
-def _datasets(value: str) -> list[Dataset]:
-    try:
-        return [Dataset(v.strip().lower()) for v in value.split(",") if v.strip()]
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"datasets are a comma list of {', '.join(d.value for d in Dataset)}") from exc
-
-
 def _local_server(uri: str) -> LocalNeo4j | None:
     """The locally managed server when the configured URI is it (so neo4j-admin can write its files)."""
     from services.ingest.bulk_import import interrupted
-    from services.neo4j_local.cli import local_server
+    from services.neo4j_local.project import local_server
 
     server = local_server()
     same = urlsplit(uri).port == server.bolt_port and urlsplit(uri).hostname in ("127.0.0.1", "localhost")
@@ -81,34 +75,10 @@ def _ingest(args: argparse.Namespace) -> int:
     return 0
 
 
-def _stats(args: argparse.Namespace) -> int:
-    from kg_schema.db import open_driver
-    from kg_schema.settings import Neo4jConfig
-    from services.ingest.stats import format_stats, graph_stats
-
-    cfg = Neo4jConfig()
-    with open_driver(cfg) as driver:
-        stats = graph_stats(driver, cfg.neo4j_database)
-    print(json.dumps(stats, indent=2, default=str) if args.json else format_stats(stats))
-    return 0
-
-
-def _report(args: argparse.Namespace) -> int:
-    from kg_schema.db import open_driver
-    from kg_schema.settings import Neo4jConfig
-    from services.ingest.report import write_plots
-
-    cfg = Neo4jConfig()
-    with open_driver(cfg) as driver:
-        for path in write_plots(driver, cfg.neo4j_database, args.out):
-            print(f"wrote {path}")
-    return 0
-
-
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("ingest", help="build the event knowledge graph from the datasets")
     p.add_argument("--data", type=Path, default=DEFAULT_DATA_DIR, help="folder holding alfred/, r2r/, reverie/")
-    p.add_argument("--datasets", type=_datasets, default=list(Dataset), help="comma list (default all)")
+    p.add_argument("--datasets", type=datasets, default=list(Dataset), help="comma list (default all)")
     p.add_argument("--split", default="train", help="split to load (default train)")
     p.add_argument("--limit", type=int, default=None, help="at most this many source records per dataset")
     p.add_argument("--batch-size", type=int, default=2000, help="rows per write transaction")
@@ -122,12 +92,3 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--json", action="store_true", help="also print the summaries as JSON")
     p.set_defaults(handler=_ingest)
-
-    kg = sub.add_parser("kg", help="inspect the graph")
-    kg_sub = kg.add_subparsers(dest="kg_command", required=True)
-    st = kg_sub.add_parser("stats", help="node, relationship, dataset and index statistics")
-    st.add_argument("--json", action="store_true")
-    st.set_defaults(handler=_stats)
-    rp = kg_sub.add_parser("report", help="plots of the graph statistics (PNG) for docs/kg.md")
-    rp.add_argument("--out", type=Path, default=Path("docs/img"))
-    rp.set_defaults(handler=_report)

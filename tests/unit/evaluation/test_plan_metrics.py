@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from services.planner.eval_plan import hlp_scores, interactions
+from evaluation.plan import hlp_scores, interactions
 
 GOLD = [("GotoLocation", ("countertop",)), ("PickupObject", ("apple",)), ("GotoLocation", ("fridge",)),
         ("PutObject", ("apple", "fridge"))]

@@ -16,17 +16,17 @@ from collections import Counter, defaultdict
 from collections.abc import Iterable, Sequence
 from typing import Any
 
+from kg_schema.records import Subgoal, Subtask
 from services.kg_api.client import AsyncKgApiClient
 from services.planner.alfred.grounding import TaskFrame
 from services.planner.alfred.plan_model import AlfredPlanModel
 from services.planner.alfred.templates import describe
-from services.planner.policies.base import Decision, PlanContext, Step
+from services.planner.policies.base import Decision, PlanContext
 from services.planner.policies.kg import GRAPH_WEIGHT, KgPolicy
 from services.planner.schemas import Candidate
 
 NEAREST_GOAL = "nearest-goal"
 ORACLE_MODE_PLAN = "oracle-mode-plan"
-Subgoal = tuple[str, tuple[str, ...]]
 
 
 def gold_frame(traj: dict[str, Any]) -> TaskFrame:
@@ -46,15 +46,15 @@ class NearestGoalCopy:
 
     def __init__(self, client: AsyncKgApiClient) -> None:
         self.client = client
-        self._plans: dict[str, list[Step]] = {}
+        self._plans: dict[str, list[Subtask]] = {}
 
-    async def plan_for(self, task: str) -> list[Step]:
+    async def plan_for(self, task: str) -> list[Subtask]:
         if task not in self._plans:
             hits = (await self.client.retrieve_start(task, k=1, mode="separate", dataset="alfred")).hits
-            steps: list[Step] = []
+            steps: list[Subtask] = []
             if hits:
                 detail = await self.client.task(hits[0].task.uid)
-                steps = [Step(s.text, s.event.action, tuple(s.event.args or ())) for s in detail.steps]
+                steps = [Subtask(s.text, s.event.action, tuple(s.event.args or ())) for s in detail.steps]
             self._plans[task] = steps
         return self._plans[task]
 
@@ -76,7 +76,7 @@ class OracleModePlan:
     async def decide(self, ctx: PlanContext, candidates: Sequence[Candidate]) -> Decision:
         frame = self.frames.get(ctx.task)
         plan = self.plans.get(frame) if frame is not None else None
-        return _next_of([Step(describe(a, args), a, args) for a, args in plan or ()], ctx)
+        return _next_of([Subtask(describe(a, args), a, args) for a, args in plan or ()], ctx)
 
 
 class OracleFrameKg(KgPolicy):
@@ -89,7 +89,7 @@ class OracleFrameKg(KgPolicy):
         return self.frames.get(ctx.task) or model.ground(ctx.task, ctx.scene)
 
 
-def _next_of(plan: Sequence[Step], ctx: PlanContext) -> Decision:
+def _next_of(plan: Sequence[Subtask], ctx: PlanContext) -> Decision:
     i = len(ctx.history)
     if i >= len(plan) or any(plan[i].same_as(f) for f in ctx.failures):
         return Decision(None)  # a copied plan has no second idea for a failed step

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import asyncio
 
+from evaluation.plan_baselines import OracleModePlan, gold_frame
 from kg_schema.graph import Dataset
+from kg_schema.records import Subtask
 from services.planner.alfred import grounding as g
-from services.planner.eval_baselines import OracleModePlan, gold_frame
-from services.planner.policies.base import PlanContext, Step
+from services.planner.policies.base import PlanContext
 from services.planner.schemas import PlanMode
 from tests.unit.planner.conftest import HEAT_APPLE, HEAT_POTATO
 
@@ -23,11 +24,11 @@ def test_oracle_mode_plan_copies_the_most_common_plan_of_the_params() -> None:
     frame = g.TaskFrame(g.HEAT, obj="apple", recep="fridge")
     baseline = OracleModePlan([(frame, HEAT_APPLE), (frame, HEAT_APPLE), (frame, HEAT_POTATO)], {"heat it": frame})
 
-    def step(history: tuple[Step, ...]) -> Step | None:
+    def step(history: tuple[Subtask, ...]) -> Subtask | None:
         ctx = PlanContext("heat it", None, history, Dataset.ALFRED, PlanMode.PLAN_S)
         return asyncio.run(baseline.decide(ctx, [])).step
 
-    history: tuple[Step, ...] = ()
+    history: tuple[Subtask, ...] = ()
     while (s := step(history)) is not None:
         history += (s,)
     assert [h.subgoal for h in history] == list(HEAT_APPLE)

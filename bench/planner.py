@@ -20,9 +20,9 @@ from typing import Any
 
 import httpx
 
+from bench.harness import percentile, serve_app_in_thread
 from kg_schema.graph import Dataset
 from services.agent.environments.alfred_replay import gold_subgoals
-from services.benchmarking import percentile, serve_app_in_thread
 from services.ingest.readers import read_dataset
 from services.kg_api.client import AsyncKgApiClient
 

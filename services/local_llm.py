@@ -2,12 +2,12 @@
 
 Tiny, so it tests the planner's LLM path for real rather than planning well. Installed by
 `scripts/setup.sh --llm` (llama-cpp-python compiled without the AMX path that crashes on these CPUs).
-`eventkg serve llm` runs it in the foreground; `LocalLLMServer` starts and stops it for tests.
+`eventkg serve llm` runs it in the foreground; `LocalLLMServer` starts and stops it for tests. Both the
+planner's LLM policy and the LLM subtask extractor default to its address, `LOCAL_LLM_URL`.
 """
 
 from __future__ import annotations
 
-import argparse
 import importlib.util
 import os
 import subprocess
@@ -20,6 +20,9 @@ import httpx
 from kg_schema.errors import ConfigError, EventKGError
 
 MODEL_ALIAS = "smollm2-135m-instruct"
+LOCAL_LLM_HOST = "127.0.0.1"
+LOCAL_LLM_PORT = 8200
+LOCAL_LLM_URL = f"http://{LOCAL_LLM_HOST}:{LOCAL_LLM_PORT}/v1"  # the OpenAI API base the clients default to
 _GGUF = "SmolLM2-135M-Instruct.Q4_1.gguf"
 
 
@@ -76,15 +79,3 @@ class LocalLLMServer:
                 self.proc.kill()
                 self.proc.wait()
         self.proc = None
-
-
-def _serve(args: argparse.Namespace) -> int:
-    print(f"local LLM {MODEL_ALIAS} at http://{args.host}:{args.port}/v1 (OpenAI-compatible)", flush=True)
-    return subprocess.call(server_command(args.host, args.port))
-
-
-def register(serve_sub: argparse._SubParsersAction) -> None:
-    p = serve_sub.add_parser("llm", help="the offline SmolLM2-135M chat server (OpenAI-compatible)")
-    p.add_argument("--host", default="127.0.0.1")
-    p.add_argument("--port", type=int, default=8200, help="default matches EVENTKG_LLM_BASE_URL")
-    p.set_defaults(handler=_serve)

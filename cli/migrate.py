@@ -1,4 +1,4 @@
-"""`eventkg migrate [--status]`: apply the versioned Cypher migrations."""
+"""`eventkg migrate [--status] [--rebuild-vector-indexes]`: the versioned Cypher migrations."""
 
 from __future__ import annotations
 

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
+from cli.main import main
+from evaluation.extraction import evaluate, predicted_boundaries, score
 from kg_schema.errors import BadInput
-from services.cli import main
-from services.ingest.eval_extraction import evaluate, predicted_boundaries, score
 from services.ingest.extract import split_rules
 from services.ingest.readers.fgr2r import HumanSplit, human_boundaries
 from tests.conftest import DATA_DIR

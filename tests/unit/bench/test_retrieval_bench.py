@@ -6,15 +6,11 @@ import random
 
 import numpy as np
 
+from bench.harness import closed_loop_threads, percentile
+from bench.retrieval_inputs import EventMatrix, build_queries
+from bench.retrieval_peers import recall_per_query
+from bench.retrieval_report import TARGETS, evaluate_targets
 from kg_schema.graph import Dataset
-from services.benchmarking import closed_loop_threads, percentile
-from services.kg_api.bench import (
-    TARGETS,
-    EventMatrix,
-    _recall,
-    build_queries,
-    evaluate_targets,
-)
 
 
 def _matrix(n: int = 50, d: int = 8, seed: int = 0) -> EventMatrix:
@@ -46,13 +42,13 @@ def test_recall_is_one_for_the_brute_force_answer_and_counts_misses() -> None:
     queries /= np.linalg.norm(queries, axis=1, keepdims=True)
     idx, _ = events.top_k(queries, 5)
     truth = [[events.uids[i] for i in row] for row in idx]
-    assert _recall(events, index, truth, queries, 5) == [1.0] * 4
+    assert recall_per_query(events, index, truth, queries, 5) == [1.0] * 4
     worst = [[events.uids[i] for i in np.argsort(events.vectors @ q)[:5]] for q in queries]
-    assert _recall(events, index, worst, queries, 5) == [0.0] * 4
+    assert recall_per_query(events, index, worst, queries, 5) == [0.0] * 4
     half = [row[:3] + worst_row[:2] for row, worst_row in zip(truth, worst, strict=True)]
-    assert _recall(events, index, half, queries, 5) == [0.6] * 4
-    assert _recall(events, index, [row[:2] for row in truth], queries, 5) == [0.4] * 4  # too few hits
-    assert _recall(events, index, [row[:1] * 5 for row in truth], queries, 5) == [0.2] * 4  # duplicates
+    assert recall_per_query(events, index, half, queries, 5) == [0.6] * 4
+    assert recall_per_query(events, index, [row[:2] for row in truth], queries, 5) == [0.4] * 4  # too few hits
+    assert recall_per_query(events, index, [row[:1] * 5 for row in truth], queries, 5) == [0.2] * 4  # duplicates
 
 
 def test_ties_count_as_found() -> None:
@@ -60,8 +56,8 @@ def test_ties_count_as_found() -> None:
     events.vectors[5] = events.vectors[0]  # the same text in two datasets: one embedding, two events
     index = {u: i for i, u in enumerate(events.uids)}
     q = events.vectors[:1].copy()
-    assert _recall(events, index, [["e5"]], q, 1) == [1.0]
-    assert _recall(events, index, [["e0"]], q, 1) == [1.0]
+    assert recall_per_query(events, index, [["e5"]], q, 1) == [1.0]
+    assert recall_per_query(events, index, [["e0"]], q, 1) == [1.0]
 
 
 def test_targets_and_peer_comparison() -> None:

@@ -20,7 +20,7 @@ from kg_schema.graph import Dataset
 from kg_schema.settings import EmbeddingConfig, LocalNeo4jConfig, Neo4jConfig
 from services.ingest.extract import make_extractor
 from services.ingest.pipeline import IMPORT_PHASES, BuildReport, Method, ingest
-from services.neo4j_local.cli import local_server
+from services.neo4j_local.project import local_server
 from services.neo4j_local.server import LocalNeo4j, free_port
 
 BUILD_LIMIT_S = 600.0  # the whole build under 10 minutes
@@ -116,44 +116,3 @@ def format_table(result: dict[str, Any]) -> str:
             parts = ", ".join(f"{p.replace('_', ' ')} {s[p]:.1f} s" for p in IMPORT_PHASES)
             lines.append(f"\nimport load phase: {parts}; the import tool alone wrote {b['import_tool_rate']:,}/s")
     return "\n".join(lines)
-
-
-def _methods(value: str) -> tuple[Method, ...]:
-    import argparse
-
-    methods = [m.strip() for m in value.split(",") if m.strip()]
-    if not methods or set(methods) - {"import", "cypher"}:
-        raise argparse.ArgumentTypeError(f"methods are a comma list of import, cypher: {value!r}")
-    return tuple("import" if m == "import" else "cypher" for m in methods)
-
-
-def register_build_bench(bench_sub: Any) -> None:
-    import argparse
-
-    from kg_schema.paths import DEFAULT_DATA_DIR
-    from services.ingest.cli import _datasets
-
-    p = bench_sub.add_parser("build", help="the full graph build by phase, into scratch local Neo4j servers")
-    p.add_argument("--data", type=Path, default=DEFAULT_DATA_DIR, help="folder holding alfred/, r2r/, reverie/")
-    p.add_argument("--datasets", type=_datasets, default=list(Dataset), help="comma list (default all)")
-    p.add_argument("--split", default="train")
-    p.add_argument("--limit", type=int, default=None, help="at most this many source records per dataset")
-    p.add_argument("--methods", type=_methods, default=("import",),
-                   help="load methods to build with, one scratch server each: import, cypher (default import)")
-    p.add_argument("--extractor", choices=["rule", "llm"], default="rule")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
-    p.add_argument("--json", action="store_true")
-
-    def run(args: argparse.Namespace) -> int:
-        import json
-
-        from kg_schema.errors import BadInput
-
-        if not args.data.is_dir():
-            raise BadInput(f"data directory not found: {args.data}")
-        result = run_build_bench(BuildBenchOptions(args.data, args.datasets, args.split, args.limit, args.methods,
-                                                   args.extractor, progress=not args.quiet))
-        print(json.dumps(result, indent=2) if args.json else format_table(result))
-        return 0
-
-    p.set_defaults(handler=run)

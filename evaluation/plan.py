@@ -26,20 +26,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-from kg_schema.graph import Dataset
-from services.agent.backtracking import BacktrackingController
-from services.agent.environments.alfred_replay import AlfredReplayEnvironment, gold_subgoals
-from services.agent.episode import run_episode
-from services.agent.metrics import alfred_summary
-from services.agent.plan import PlanStep
-from services.agent.settings import AgentSettings
-from services.ingest.readers import read_dataset
-from services.ingest.records import TaskRecord
-from services.kg_api.client import AsyncKgApiClient
-from services.planner.alfred.plan_model import AlfredPlanModel
-from services.planner.alfred.source import load_plan_model
-from services.planner.core import PlannerCore, query_of
-from services.planner.eval_baselines import (
+from evaluation.plan_baselines import (
     NEAREST_GOAL,
     ORACLE_MODE_PLAN,
     NearestGoalCopy,
@@ -47,15 +34,27 @@ from services.planner.eval_baselines import (
     OracleModePlan,
     gold_frame,
 )
+from kg_schema.graph import Dataset
+from kg_schema.records import Subgoal, Subtask, TaskRecord, normalise_subgoal
+from services.agent.backtracking import BacktrackingController
+from services.agent.environments.alfred_replay import AlfredReplayEnvironment, gold_subgoals
+from services.agent.episode import run_episode
+from services.agent.metrics import alfred_summary
+from services.agent.plan import PlanStep
+from services.agent.settings import AgentSettings
+from services.ingest.readers import read_dataset
+from services.kg_api.client import AsyncKgApiClient
+from services.planner.alfred.plan_model import AlfredPlanModel
+from services.planner.alfred.source import load_plan_model
+from services.planner.core import PlannerCore, from_wire, query_of, to_wire
 from services.planner.knowledge import Knowledge
-from services.planner.policies.base import Policy, Step
+from services.planner.policies.base import Policy
 from services.planner.policies.kg import GRAPH_WEIGHT, KgPolicy
 from services.planner.policies.llm import LlmPolicy
 from services.planner.policies.llm_client import ChatClient
-from services.planner.schemas import PlanMode, PlanRequest, PlanResponse, ReplanRequest, Subtask
+from services.planner.schemas import PlanMode, PlanRequest, PlanResponse, ReplanRequest
 from services.planner.settings import PlannerSettings, PolicyName
 
-Subgoal = tuple[str, tuple[str, ...]]
 EXTRA_STEPS = 10               # a rollout may run this many steps past the expert's length
 EVAL_CACHE_SIZE = 200_000      # retrieval answers kept during one evaluation (see Knowledge)
 
@@ -83,21 +82,21 @@ class EvalOptions:
 class Episode:
     record: TaskRecord
     scene: str | None
-    gold: list[Subgoal]
-    predicted: list[Subgoal] = field(default_factory=list)
+    gold: list[Subgoal | None]          # normalise_subgoal keys of the expert subgoals
+    predicted: list[Subgoal | None] = field(default_factory=list)
     next_right: int = 0
     fallbacks: int = 0
 
 
-def _norm(action: str | None, args: Sequence[str] | None) -> Subgoal:
-    return (action or "").strip(), tuple(a.strip().lower() for a in (args or ()))
+def _key(action: str | None, args: Sequence[str] | None) -> Subgoal | None:
+    return normalise_subgoal(action, tuple(args) if args is not None else None)
 
 
-def interactions(plan: Sequence[Subgoal]) -> list[Subgoal]:
-    return [s for s in plan if s[0] != "GotoLocation"]
+def interactions(plan: Sequence[Subgoal | None]) -> list[Subgoal | None]:
+    return [s for s in plan if s is None or s[0].lower() != "gotolocation"]
 
 
-def hlp_scores(pairs: Sequence[tuple[Sequence[Subgoal], Sequence[Subgoal]]]) -> dict[str, float]:
+def hlp_scores(pairs: Sequence[tuple[Sequence[Subgoal | None], Sequence[Subgoal | None]]]) -> dict[str, float]:
     """(predicted, gold) plans -> exact-match accuracy with and without navigation."""
     if not pairs:
         return {"hlp_accuracy": 0.0, "interaction_accuracy": 0.0}
@@ -127,7 +126,7 @@ def load_train_plans(opts: EvalOptions) -> list[tuple[Any, tuple[Subgoal, ...]]]
     records, _ = read_dataset(Dataset.ALFRED, opts.alfred_dir, opts.train_split, limit=opts.train_limit)
     out = []
     for r in records:
-        plan = tuple(_norm(s.action, s.args) for s in gold_subgoals(r))
+        plan = tuple(s.subgoal for s in gold_subgoals(r) if s.subgoal is not None)
         out.append((gold_frame(_traj(r, opts.alfred_dir)), plan))
     return out
 
@@ -148,7 +147,7 @@ def load_episodes(opts: EvalOptions) -> list[Episode]:
     scenes: dict[str, str | None] = {}
     episodes = []
     for r in records:
-        gold = [_norm(s.action, s.args) for s in gold_subgoals(r)]
+        gold = [_key(s.action, s.args) for s in gold_subgoals(r)]
         if gold:
             episodes.append(Episode(r, _scene_of(r, opts.alfred_dir, scenes) if opts.use_scene else None, gold))
     return episodes
@@ -163,31 +162,31 @@ class Evaluator:
     async def plan(self, request: PlanRequest) -> PlanResponse:
         return await self.core.plan(request, self.policy)
 
-    def request(self, ep: Episode, history: Sequence[Step], failed: Step | None = None,
-                reason: str | None = None, earlier: Sequence[Step] = ()) -> PlanRequest:
+    def request(self, ep: Episode, history: Sequence[Subtask], failed: Subtask | None = None,
+                reason: str | None = None, earlier: Sequence[Subtask] = ()) -> PlanRequest:
         body: dict[str, Any] = {
-            "task": ep.record.text, "history": [_subtask(s) for s in history], "mode": self.opts.mode,
+            "task": ep.record.text, "history": [to_wire(s) for s in history], "mode": self.opts.mode,
             "dataset": Dataset.ALFRED, "k": self.opts.k, "scene": ep.scene}
         if failed is not None:
-            return ReplanRequest(**body, failed_subtask=_subtask(failed), reason=reason or "failed",
-                                 earlier_failures=[_subtask(s) for s in earlier])
+            return ReplanRequest(**body, failed_subtask=to_wire(failed), reason=reason or "failed",
+                                 earlier_failures=[to_wire(s) for s in earlier])
         return PlanRequest(**body)
 
     async def rollout(self, ep: Episode) -> None:
-        history: list[Step] = []
+        history: list[Subtask] = []
         for _ in range(len(ep.gold) + EXTRA_STEPS):
             answer = await self.plan(self.request(ep, history))
             ep.fallbacks += answer.fallback
             if answer.done or answer.subtask is None:
                 break
-            history.append(_step(answer.subtask))
-        ep.predicted = [_norm(s.action, s.args) for s in history]
+            history.append(from_wire(answer.subtask))
+        ep.predicted = [_key(s.action, s.args) for s in history]
 
     async def next_steps(self, ep: Episode) -> None:
         gold = gold_steps(ep)
         for i, expected in enumerate(ep.gold):
             answer = await self.plan(self.request(ep, gold[:i]))
-            got = _norm(answer.subtask.action, answer.subtask.args) if answer.subtask else None
+            got = _key(answer.subtask.action, answer.subtask.args) if answer.subtask else None
             ep.next_right += got == expected
 
 
@@ -196,7 +195,7 @@ class SyncPlanner:
 
     def __init__(self, evaluator: Evaluator, ep: Episode, loop: asyncio.AbstractEventLoop) -> None:
         self.evaluator, self.ep, self.loop = evaluator, ep, loop
-        self._failures: list[Step] = []  # failed attempts at the current step, oldest first
+        self._failures: list[Subtask] = []  # failed attempts at the current step, oldest first
 
     def _ask(self, request: PlanRequest) -> PlanStep:
         answer: PlanResponse = asyncio.run_coroutine_threadsafe(self.evaluator.plan(request),
@@ -220,20 +219,12 @@ class SyncPlanner:
         return self._ask(request)
 
 
-def gold_steps(ep: Episode) -> list[Step]:
-    return [Step(s.text, s.action, s.args) for s in gold_subgoals(ep.record)]
+def gold_steps(ep: Episode) -> list[Subtask]:
+    return [Subtask(s.text, s.action, s.args) for s in gold_subgoals(ep.record)]
 
 
-def _subtask(s: Step) -> Subtask:
-    return Subtask(text=s.text, action=s.action, args=list(s.args) if s.args is not None else None)
-
-
-def _step(s: Subtask) -> Step:
-    return Step(s.text, s.action, tuple(s.args) if s.args is not None else None)
-
-
-def _from_plan_step(p: PlanStep) -> Step:
-    return Step(p.text or " ".join((p.action or "", *(p.args or ()))) or "subtask", p.action, p.args)
+def _from_plan_step(p: PlanStep) -> Subtask:
+    return Subtask(p.text or " ".join((p.action or "", *(p.args or ()))) or "subtask", p.action, p.args)
 
 
 async def _run_all(items: Sequence[Episode], fn: Callable[[Episode], Any], concurrency: int, desc: str,

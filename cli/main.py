@@ -1,4 +1,4 @@
-"""The `eventkg` command. Each area registers its own subcommands; heavy imports stay inside handlers."""
+"""`eventkg`: the parser of every command (one module each in this package) and the error exit codes."""
 
 from __future__ import annotations
 
@@ -8,22 +8,15 @@ import sys
 
 from kg_schema.errors import EventKGError
 
-# Modules exposing `register(subparsers)`; listed here so `eventkg --help` shows every area.
-_AREAS = [
-    "services.neo4j_local.cli",
-    "services.schema_cli",
-    "services.serve_cli",
-    "services.ingest.cli",
-    "services.eval_cli",
-    "services.bench_cli",
-]
+# One module per top-level command, each exposing `register(subparsers)`, in `eventkg --help` order.
+_COMMANDS = ["neo4j", "migrate", "ingest", "kg", "serve", "eval", "bench"]
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="eventkg", description="VLN-EventKG: build, serve and evaluate")
     sub = parser.add_subparsers(dest="command", required=True)
-    for name in _AREAS:
-        importlib.import_module(name).register(sub)
+    for name in _COMMANDS:
+        importlib.import_module(f"cli.{name}").register(sub)
     return parser
 
 

@@ -1,14 +1,21 @@
-"""Domain errors -> HTTP, in one place: 422 bad input (naming the field), 404 unknown, 401 no key,
-503 store unavailable (with Retry-After). Every error body is an `ErrorResponse`."""
+"""Domain errors -> HTTP for every service, in one place, with one body: `ErrorResponse`
+(`{"error": {"code", "message", "fields"?}}`).
+
+422 bad input (naming each field), 404 unknown (routes too), 405 wrong method, 401 no key, 503 a
+dependency unavailable or the service still starting (both with Retry-After). A service adds its own
+mapping (`classify`) for errors only it knows, e.g. the planner's kg_api failures.
+"""
 
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from kg_schema.errors import BadInput, ConfigError, EventKGError, MigrationError, NotFound, StoreUnavailable
@@ -29,20 +36,42 @@ class Unauthorized(EventKGError):
     """The API key is required and missing or wrong."""
 
 
-def _body(code: str, message: str, fields: list[dict[str, Any]] | None = None) -> dict[str, Any]:
+class ServiceStarting(EventKGError):
+    """The service's lifespan has not finished: try again shortly."""
+
+
+class ErrorDetail(BaseModel):
+    code: str = Field(description="bad_input | not_found | method_not_allowed | unauthorized | store_unavailable "
+                      "| starting | kg_api_unavailable | ...")
+    message: str
+    fields: list[dict[str, Any]] | None = Field(
+        default=None, description="for bad input: each offending field's location (`loc`) and message (`msg`)")
+
+
+class ErrorResponse(BaseModel):
+    error: ErrorDetail
+
+
+#: (status, code, message) for an error a service maps itself, or None to use the common mapping.
+Classifier = Callable[[EventKGError], tuple[int, str, str] | None]
+
+
+def error_body(code: str, message: str, fields: list[dict[str, Any]] | None = None) -> dict[str, Any]:
     error: dict[str, Any] = {"code": code, "message": message}
     if fields is not None:
         error["fields"] = fields
     return {"error": error}
 
 
-def _status_of(exc: EventKGError) -> tuple[int, str]:
+def status_of(exc: EventKGError) -> tuple[int, str]:
     if isinstance(exc, BadInput):
         return 422, "bad_input"
     if isinstance(exc, NotFound):
         return 404, "not_found"
     if isinstance(exc, Unauthorized):
         return 401, "unauthorized"
+    if isinstance(exc, ServiceStarting):
+        return 503, "starting"
     if isinstance(exc, StoreUnavailable | MigrationError):
         return 503, "store_unavailable"
     if isinstance(exc, ConfigError):
@@ -50,34 +79,35 @@ def _status_of(exc: EventKGError) -> tuple[int, str]:
     return 500, "internal_error"
 
 
-def install_error_handlers(app: FastAPI, retry_after_s: int) -> None:
+def install_error_handlers(app: FastAPI, retry_after_s: int, classify: Classifier | None = None) -> None:
     async def domain_error(request: Request, exc: Exception) -> JSONResponse:
         assert isinstance(exc, EventKGError)
-        status, code = _status_of(exc)
+        mapped = classify(exc) if classify is not None else None
+        status, code, message = mapped or (*status_of(exc), str(exc))
         fields = [{"loc": ["body", *exc.loc], "msg": exc.reason}] if isinstance(exc, InvalidField) else None
         headers = {}
         if status == 503:
             headers["Retry-After"] = str(retry_after_s)
-            metrics = getattr(request.app.state, "metrics", None)
+            metrics = getattr(request.app.state, "metrics", None)  # kg_api counts store errors
             if metrics is not None:
                 metrics.store_errors.labels(kind=type(exc).__name__).inc()
         elif status == 401:
             headers["WWW-Authenticate"] = "Bearer"
         if status >= 500:
-            log.warning("%s %s: %s", request.method, request.url.path, exc)
-        return JSONResponse(_body(code, str(exc), fields), status_code=status, headers=headers)
+            log.warning("%s %s: %s", request.method, request.url.path, message)
+        return JSONResponse(error_body(code, message, fields), status_code=status, headers=headers)
 
     async def validation_error(request: Request, exc: Exception) -> JSONResponse:
         assert isinstance(exc, RequestValidationError)
         fields = [{"loc": list(e.get("loc", ())), "msg": e.get("msg", ""), "type": e.get("type", "")}
                   for e in exc.errors()]
         names = ", ".join(".".join(str(p) for p in f["loc"]) for f in fields)
-        return JSONResponse(_body("bad_input", f"invalid request: {names}", fields), status_code=422)
+        return JSONResponse(error_body("bad_input", f"invalid request: {names}", fields), status_code=422)
 
     async def http_error(request: Request, exc: Exception) -> JSONResponse:
         assert isinstance(exc, StarletteHTTPException)
         code = {404: "not_found", 405: "method_not_allowed"}.get(exc.status_code, "http_error")
-        return JSONResponse(_body(code, str(exc.detail)), status_code=exc.status_code,
+        return JSONResponse(error_body(code, str(exc.detail)), status_code=exc.status_code,
                             headers=getattr(exc, "headers", None))
 
     app.add_exception_handler(EventKGError, domain_error)

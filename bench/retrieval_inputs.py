@@ -1,0 +1,164 @@
+"""The retrieval benchmark's inputs: its options, the event matrix read from the graph (the exact
+search's truth) and the deterministic query sample (held-out subtasks, half exact event texts)."""
+
+from __future__ import annotations
+
+import random
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import LiteralString
+
+import neo4j
+import numpy as np
+
+from kg_schema.graph import Dataset
+from kg_schema.paths import DEFAULT_DATA_DIR
+
+# Every event with an embedding, for the exact search and to tell exact event texts from others.
+ALL_EVENT_EMBEDDINGS: LiteralString = (
+    "MATCH (e:Event) WHERE e.embedding IS NOT NULL RETURN e.uid AS uid, e.text AS text, e.embedding AS embedding"
+)
+
+@dataclass(frozen=True)
+class RetrievalBenchOptions:
+    url: str | None = None                  # a running service; default: start one
+    data_dir: Path = DEFAULT_DATA_DIR
+    split: str = "valid_seen"               # held-out split the queries come from (each reader takes
+    datasets: tuple[Dataset, ...] = tuple(Dataset)  # either spelling, valid_* or val_*)
+    queries: int = 400                      # measured query texts (half exact event texts)
+    k: int = 5
+    successors: int = 5
+    warmup: int = 200                       # untimed requests first (other texts than the measured ones)
+    concurrency: tuple[int, ...] = (1, 8, 32)
+    requests: int = 3000                    # most requests per throughput level
+    duration_s: float = 10.0                # most seconds per throughput level
+    workers: int = 1                        # uvicorn workers of the started service
+    peer: bool = True
+    keep_cache: bool = False                # the started service keeps its query-embedding LRU cache
+    seed: int = 0
+    service_env: dict[str, str] = field(default_factory=dict)  # extra EVENTKG_* for the started service
+
+
+@dataclass
+class QuerySet:
+    texts: list[str]                        # measured, in order
+    exact: list[bool]                       # texts[i] is an event's text
+    warmup: list[str]
+    sources: dict[str, int]
+
+
+@dataclass
+class EventMatrix:
+    uids: list[str]
+    texts: set[str]
+    vectors: np.ndarray                     # (n, d) float32, rows normalised
+
+    def top_k(self, query_vectors: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """Indices (by descending cosine) and the k-th best cosine, per query row."""
+        scores = query_vectors @ self.vectors.T
+        k = min(k, scores.shape[1])
+        part = np.argpartition(-scores, k - 1, axis=1)[:, :k]
+        order = np.argsort(-np.take_along_axis(scores, part, axis=1), axis=1)
+        idx = np.take_along_axis(part, order, axis=1)
+        kth = np.take_along_axis(scores, idx[:, -1:], axis=1)[:, 0]
+        return idx, kth
+
+
+def read_event_matrix(driver: neo4j.Driver, database: str) -> EventMatrix:
+    uids: list[str] = []
+    texts: set[str] = set()
+    rows: list[np.ndarray] = []
+    with driver.session(database=database, default_access_mode=neo4j.READ_ACCESS, fetch_size=5000) as session:
+        for record in session.run(ALL_EVENT_EMBEDDINGS):
+            uids.append(record["uid"])
+            texts.add(record["text"])
+            rows.append(np.asarray(record["embedding"], dtype=np.float32))
+    if not rows:
+        raise RuntimeError("the graph has no event with an embedding: load one first (`eventkg ingest`)")
+    vectors = np.vstack(rows)
+    vectors /= np.maximum(np.linalg.norm(vectors, axis=1, keepdims=True), 1e-12)
+    return EventMatrix(uids, texts, vectors)
+
+
+def held_out_texts(data_dir: Path, split: str, datasets: Iterable[Dataset]) -> dict[Dataset, list[str]]:
+    """Distinct subtask texts per dataset, sorted (the sample below shuffles them with a seed)."""
+    from services.ingest.readers import read_dataset
+
+    out: dict[Dataset, list[str]] = {}
+    for dataset in datasets:
+        records, _ = read_dataset(dataset, data_dir, split)
+        texts = {s.text.strip() for r in records for s in r.subtasks if s.text.strip()}
+        out[dataset] = sorted(texts)
+    return out
+
+
+def _interleave(groups: Sequence[Sequence[str]]) -> list[str]:
+    out: list[str] = []
+    for i in range(max((len(g) for g in groups), default=0)):
+        out += [g[i] for g in groups if i < len(g)]
+    return out
+
+
+def build_queries(held_out: dict[Dataset, list[str]], events: EventMatrix, n: int, warmup: int,
+                  seed: int) -> QuerySet:
+    """n measured texts, alternating novel / exact-event, and `warmup` more of both kinds."""
+    rng = random.Random(seed)
+    novel_groups, exact_groups = [], []
+    for dataset in sorted(held_out):
+        shuffled = list(held_out[dataset])
+        rng.shuffle(shuffled)
+        novel_groups.append([t for t in shuffled if t not in events.texts])
+        exact_groups.append([t for t in shuffled if t in events.texts])
+    novel = _interleave(novel_groups)
+    novel_set = set(novel)
+    held_exact = _interleave(exact_groups)
+    n_exact, n_novel = n // 2, n - n // 2
+    w_exact, w_novel = warmup // 2, warmup - warmup // 2
+    need_exact = n_exact + w_exact
+    exact = held_exact[:need_exact]
+    if len(exact) < need_exact:  # fill with a sample of the graph's own event texts
+        taken = set(exact)
+        pool = sorted(events.texts - taken)
+        exact += rng.sample(pool, min(len(pool), need_exact - len(exact)))
+    if len(novel) < n_novel + w_novel:
+        # A small or unusual split: event texts behind a leading filler ("then ...") are still
+        # realistic subtasks but no event's text.
+        pool = sorted(events.texts)
+        rng.shuffle(pool)
+        for text in pool:
+            if len(novel) >= n_novel + w_novel:
+                break
+            candidate = _perturb(text, rng)
+            if candidate not in events.texts and candidate not in novel_set:
+                novel.append(candidate)
+                novel_set.add(candidate)
+    measured_exact, measured_novel = exact[:n_exact], novel[:n_novel]
+    texts: list[str] = []
+    flags: list[bool] = []
+    for i in range(max(len(measured_exact), len(measured_novel))):
+        if i < len(measured_novel):
+            texts.append(measured_novel[i])
+            flags.append(False)
+        if i < len(measured_exact):
+            texts.append(measured_exact[i])
+            flags.append(True)
+    warm = _interleave([novel[n_novel:n_novel + w_novel], exact[n_exact:n_exact + w_exact]])
+    held = set(held_exact)
+    from_held = sum(1 for t in measured_exact if t in held)
+    sources = {"novel_held_out": sum(1 for t in measured_novel if not _is_perturbed(t)),
+               "novel_perturbed_event": sum(1 for t in measured_novel if _is_perturbed(t)),
+               "exact_held_out": from_held, "exact_event_sample": len(measured_exact) - from_held}
+    return QuerySet(texts, flags, warm, sources)
+
+
+_FILLERS = ("then ", "now ", "next, ", "after that, ")
+
+
+def _perturb(text: str, rng: random.Random) -> str:
+    return rng.choice(_FILLERS) + text
+
+
+def _is_perturbed(text: str) -> bool:
+    # Only for the report's counts; a held-out text may start so too, which is harmless there.
+    return text.startswith(_FILLERS)

@@ -1,0 +1,125 @@
+"""`eventkg bench build|retrieval|planner`: the benchmarks (package `bench`), each printing its figures
+against its targets or a peer measured in the same run."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from cli.args import datasets, positive_ints, setting_assignment
+from kg_schema.graph import Dataset
+from kg_schema.paths import DEFAULT_DATA_DIR
+
+
+def _methods(value: str) -> tuple[str, ...]:
+    methods = [m.strip() for m in value.split(",") if m.strip()]
+    if not methods or set(methods) - {"import", "cypher"}:
+        raise argparse.ArgumentTypeError(f"methods are a comma list of import, cypher: {value!r}")
+    return tuple("import" if m == "import" else "cypher" for m in methods)
+
+
+def _build(args: argparse.Namespace) -> int:
+    from bench.build import BuildBenchOptions, format_table, run_build_bench
+    from kg_schema.errors import BadInput
+
+    if not args.data.is_dir():
+        raise BadInput(f"data directory not found: {args.data}")
+    result = run_build_bench(BuildBenchOptions(args.data, args.datasets, args.split, args.limit, args.methods,
+                                               args.extractor, progress=not args.quiet))
+    print(json.dumps(result, indent=2) if args.json else format_table(result))
+    return 0
+
+
+def _retrieval(args: argparse.Namespace) -> int:
+    from bench.retrieval import RetrievalBenchOptions, run_retrieval_bench
+    from bench.retrieval_report import format_table
+
+    opts = RetrievalBenchOptions(
+        url=args.url, data_dir=args.data, split=args.split, datasets=args.datasets or tuple(Dataset),
+        queries=args.queries, k=args.k, successors=args.successors, warmup=args.warmup,
+        concurrency=args.concurrency, requests=args.requests, duration_s=args.duration, workers=args.workers,
+        peer=not args.no_peer, keep_cache=args.keep_cache, seed=args.seed, service_env=dict(args.service_env))
+    result = run_retrieval_bench(opts)
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        g = result["graph"]
+        sizes = ", ".join(f"{name} {d['tasks']:,} tasks / {d['events']:,} events" for name, d in g["datasets"].items())
+        print(f"{result['endpoint']} ({result['mode']}, k={result['k']}, successors={result['successors']}) on "
+              f"{g['events_with_embedding']:,} events ({sizes}); {result['queries']['measured']} queries "
+              f"({result['queries']['novel_text']} novel, {result['queries']['exact_text']} exact event texts)\n")
+        print(format_table(result))
+    return 0
+
+
+def _planner(args: argparse.Namespace) -> int:
+    from bench.planner import BenchOptions, run_bench
+    from services.planner.settings import get_settings
+
+    opts = BenchOptions(kg_url=args.kg_url or get_settings().kg_api_url, alfred_dir=args.alfred, split=args.split,
+                        requests=args.requests, warmup=args.warmup, concurrency=args.concurrency, mode=args.mode,
+                        planner_url=args.planner_url, max_seconds=args.max_seconds)
+    result = run_bench(opts)
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print(f"{result['endpoint']} ({result['policy']}, {result['mode']}): {result['requests']} requests, "
+              f"p50 {result['p50_ms']} ms, p99 {result['p99_ms']} ms, {result['throughput_rps']} req/s")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="benchmarks (build, retrieval, planner)")
+    benches = p.add_subparsers(dest="bench_command", required=True)
+
+    bd = benches.add_parser("build", help="the full graph build by phase, into scratch local Neo4j servers")
+    bd.add_argument("--data", type=Path, default=DEFAULT_DATA_DIR, help="folder holding alfred/, r2r/, reverie/")
+    bd.add_argument("--datasets", type=datasets, default=list(Dataset), help="comma list (default all)")
+    bd.add_argument("--split", default="train")
+    bd.add_argument("--limit", type=int, default=None, help="at most this many source records per dataset")
+    bd.add_argument("--methods", type=_methods, default=("import",),
+                    help="load methods to build with, one scratch server each: import, cypher (default import)")
+    bd.add_argument("--extractor", choices=["rule", "llm"], default="rule")
+    bd.add_argument("--quiet", action="store_true", help="no progress bars")
+    bd.add_argument("--json", action="store_true")
+    bd.set_defaults(handler=_build)
+
+    rt = benches.add_parser(
+        "retrieval", help="kg_api /v1/retrieve latency, throughput and recall vs neo4j-graphrag and exact search")
+    rt.add_argument("--url", help="a running kg_api to measure (default: start one, on a free loopback port)")
+    rt.add_argument("--data", type=Path, default=DEFAULT_DATA_DIR,
+                    help="data root holding alfred/, r2r/, reverie/ (the queries' held-out split)")
+    rt.add_argument("--split", default="valid_seen",
+                    help="held-out split the query subtasks come from (valid_* and val_* both work)")
+    rt.add_argument("--datasets", type=datasets, help="comma list (default all)")
+    rt.add_argument("--queries", type=int, default=400, help="measured query texts (half exact event texts)")
+    rt.add_argument("--k", type=int, default=5, help="similar events per query")
+    rt.add_argument("--successors", type=int, default=5, help="NEXT successors per hit")
+    rt.add_argument("--warmup", type=int, default=200,
+                    help="untimed requests first (texts not measured; they warm Neo4j's page cache and JIT)")
+    rt.add_argument("--concurrency", type=positive_ints, default=(1, 8, 32), help="throughput levels, comma list")
+    rt.add_argument("--requests", type=int, default=3000, help="most requests per throughput level")
+    rt.add_argument("--duration", type=float, default=10.0, help="most seconds per throughput level")
+    rt.add_argument("--workers", type=int, default=1, help="uvicorn workers of the started service")
+    rt.add_argument("--no-peer", action="store_true", help="skip the neo4j-graphrag peer")
+    rt.add_argument("--keep-cache", action="store_true",
+                    help="keep the started service's query-embedding cache (default off: repeats cost the same)")
+    rt.add_argument("--service-env", type=setting_assignment, action="append", default=[], metavar="EVENTKG_NAME=VALUE",
+                    help="a setting of the started service (repeatable), e.g. EVENTKG_VECTOR_CANDIDATES=50")
+    rt.add_argument("--seed", type=int, default=0, help="query sample seed")
+    rt.add_argument("--json", action="store_true", help="print the whole report as JSON")
+    rt.set_defaults(handler=_retrieval)
+
+    pl = benches.add_parser("planner", help="latency of /v1/plan/next with the kg policy (kg_api call included)")
+    pl.add_argument("--kg-url", help="knowledge service URL (default EVENTKG_KG_API_URL)")
+    pl.add_argument("--planner-url", help="a running planner to measure (default: start one in-process)")
+    pl.add_argument("--alfred", type=Path, default=DEFAULT_DATA_DIR, help="data root the request goals come from")
+    pl.add_argument("--split", default="valid_seen", help="split whose goals are replayed")
+    pl.add_argument("--requests", type=int, default=500, help="timed requests")
+    pl.add_argument("--warmup", type=int, default=50, help="untimed requests first")
+    pl.add_argument("--concurrency", type=int, default=1, help="requests in flight")
+    pl.add_argument("--max-seconds", type=float, default=300.0, help="wall-clock budget of the timed requests")
+    pl.add_argument("--mode", default="planS", choices=["planD", "planS", "planF"])
+    pl.add_argument("--json", action="store_true")
+    pl.set_defaults(handler=_planner)

@@ -1,0 +1,2 @@
+"""Offline evaluations on real data (ALFRED plans, subtask extraction). Above the services (it drives
+them); nothing imports this package."""
