@@ -92,8 +92,25 @@ SET l.status = $status, l.counts = $counts, l.finished_at = datetime(), l.durati
 
 # --- statistics ---
 
-NODE_COUNTS = "MATCH (n) UNWIND labels(n) AS label RETURN label, count(*) AS n ORDER BY label"
-RELATIONSHIP_COUNTS = "MATCH ()-[r]->() RETURN type(r) AS type, count(*) AS n ORDER BY type"
+def _label_counts() -> str:
+    labels = ["Task", "Event", "Concept", "Load"]
+    for d in Dataset:
+        labels += [task_label(d), event_label(d)]
+    parts = [f"MATCH (n:{label}) RETURN '{label}' AS name, count(n) AS n" for label in labels]
+    return "\nUNION ALL\n".join(parts)
+
+
+# Count-store-backed: each part is a single-label (or single-type) count, answered without a scan.
+LABEL_COUNTS = _label_counts()
+
+# NEXT joins events and joins concepts: counted apart (one-sided label counts use the count store).
+RELATIONSHIP_COUNTS = """
+MATCH ()-[r:STEP]->() RETURN 'STEP' AS name, count(r) AS n
+UNION ALL MATCH (:Event)-[r:NEXT]->() RETURN 'NEXT_EVENT' AS name, count(r) AS n
+UNION ALL MATCH (:Concept)-[r:NEXT]->() RETURN 'NEXT_CONCEPT' AS name, count(r) AS n
+UNION ALL MATCH ()-[r:IS_A]->() RETURN 'IS_A' AS name, count(r) AS n
+"""
+
 DATASET_STATS = """
 MATCH (t:Task) WITH t.dataset AS dataset, count(t) AS tasks
 CALL (dataset) {

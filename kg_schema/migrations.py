@@ -16,6 +16,7 @@ from pathlib import Path
 
 import neo4j
 
+from kg_schema import cypher
 from kg_schema.errors import MigrationError
 
 _FILE_RE = re.compile(r"^V(\d{3,})__([A-Za-z0-9_]+)\.cypher$")
@@ -33,7 +34,6 @@ _RECORD = (
     "SET m.name = $name, m.checksum = $checksum, m.embedding_dimension = $dimension, "
     "m.applied_at = datetime()"
 )
-_INDEX_STATES = "SHOW INDEXES YIELD name, type, state, options WHERE type = 'VECTOR' RETURN name, state, options"
 
 
 @dataclass(frozen=True)
@@ -170,11 +170,8 @@ class Migrator:
         return names
 
     def index_states(self) -> list[dict]:
-        rows = self._run(_INDEX_STATES)
-        for r in rows:
-            cfg = (r.pop("options") or {}).get("indexConfig", {})
-            r["dimension"] = cfg.get("vector.dimensions")
-        return rows
+        return [{"name": r["name"], "state": r["state"], "dimension": r["dimension"]}
+                for r in self._run(cypher.VECTOR_INDEXES)]
 
     def wait_online(self, timeout: float) -> None:
         deadline = time.monotonic() + timeout

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from functools import lru_cache
 
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -62,7 +61,3 @@ class AgentSettings(BaseSettings):
             return self.backtrack_window
         return window_size(self.d_avg(dataset) if d_avg is None else d_avg, self.window_multiplier(dataset))
 
-
-@lru_cache(maxsize=1)
-def get_agent_settings() -> AgentSettings:
-    return AgentSettings()

@@ -26,7 +26,7 @@ import numpy as np
 from kg_schema.errors import BadInput
 from kg_schema.graph import Dataset, event_label, task_label
 from services.ingest.graph_build import GraphRows
-from services.ingest.transitions import Transitions, count_transitions
+from services.ingest.transitions import NextCounts, Transitions, count_transitions
 from services.neo4j_local.server import LocalNeo4j, LocalServerError
 
 ARRAY_DELIMITER = "\x1f"  # never in the datasets' text; checked for every array value
@@ -112,7 +112,7 @@ CONCEPT_NEXT_HEADER = [":START_ID(Concept)", ":END_ID(Concept)", ":TYPE", "count
 class ImportFiles:
     nodes: list[Path]
     relationships: list[Path]
-    counts: dict[str, dict[str, int]]  # dataset -> {event_next, concept_next}
+    counts: dict[str, NextCounts]  # by dataset
 
 
 def write_import_files(folder: Path, parts: list[DatasetImport], progress: Any = None) -> ImportFiles:
@@ -121,7 +121,7 @@ def write_import_files(folder: Path, parts: list[DatasetImport], progress: Any =
     files = {name: _CsvFile(folder / f"{name}.csv", header) for name, header in [
         ("events", EVENT_HEADER), ("concepts", CONCEPT_HEADER), ("tasks", TASK_HEADER), ("is_a", IS_A_HEADER),
         ("step", STEP_HEADER), ("event_next", EVENT_NEXT_HEADER), ("concept_next", CONCEPT_NEXT_HEADER)]}
-    counts: dict[str, dict[str, int]] = {}
+    counts: dict[str, NextCounts] = {}
     try:
         for part in parts:
             counts[part.dataset.value] = _write_dataset(files, part, progress)
@@ -133,7 +133,7 @@ def write_import_files(folder: Path, parts: list[DatasetImport], progress: Any =
     return ImportFiles(node_files, rel_files, counts)
 
 
-def _write_dataset(files: dict[str, _CsvFile], part: DatasetImport, progress: Any) -> dict[str, int]:
+def _write_dataset(files: dict[str, _CsvFile], part: DatasetImport, progress: Any) -> NextCounts:
     rows, d = part.rows, part.dataset.value
     transitions = part.transitions()
     vector = _vector_writer(part.event_vectors.shape[1] if len(part.event_vectors) else 0)
@@ -172,7 +172,7 @@ def _write_dataset(files: dict[str, _CsvFile], part: DatasetImport, progress: An
     for name, next_rows in (("event_next", event_next), ("concept_next", concept_next)):
         for r in next_rows:
             files[name].write([_text(r["a"]), _text(r["b"]), "NEXT", _number(r["count"]), _number(r["probability"])])
-    return {"event_next": len(event_next), "concept_next": len(concept_next)}
+    return NextCounts(len(event_next), len(concept_next))
 
 
 # --- running the importer ---

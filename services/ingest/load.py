@@ -18,7 +18,7 @@ import neo4j
 from kg_schema import cypher
 from kg_schema.db import run_autocommit
 from kg_schema.graph import Dataset
-from services.ingest.transitions import StepRow, count_transitions
+from services.ingest.transitions import NextCounts, StepRow, count_transitions
 
 
 def batches(items: Sequence, size: int) -> Iterator[Sequence]:
@@ -76,7 +76,7 @@ class Loader:
                 bar.update(len(batch))
         self.timings["load"] += time.perf_counter() - t0
 
-    def derive_next(self, dataset: Dataset) -> dict[str, int]:
+    def derive_next(self, dataset: Dataset) -> NextCounts:
         """Recompute NEXT (event and concept level) and frequencies from all STEP of the dataset."""
         t0 = time.perf_counter()
         sequences: dict[str, list[StepRow]] = defaultdict(list)
@@ -94,7 +94,7 @@ class Loader:
             self._write(cypher.SET_CONCEPT_COUNTS, list(batch))
         self.run(cypher.DELETE_ORPHAN_CONCEPTS, dataset=dataset.value)
         self.timings["load"] += time.perf_counter() - t0
-        return {"event_next": len(counts.event_next), "concept_next": len(counts.concept_next)}
+        return NextCounts(len(counts.event_next), len(counts.concept_next))
 
     def _write_rows(self, query: str, rows: list[dict], desc: str) -> None:
         with self._bar(len(rows), desc) as bar:

@@ -201,7 +201,7 @@ def _ingest_one(loader: Loader, data_dir: Path, dataset: Dataset, split: str, em
         loader.write_tasks(dataset, [{"uid": t.uid, "props": t.props(), "steps": t.steps, "embedding": v}
                                      for t, v in zip(new_tasks, task_vectors, strict=True)])
         summary.tasks_written = len(new_tasks)
-        summary.__dict__.update(loader.derive_next(dataset))
+        summary.event_next, summary.concept_next = loader.derive_next(dataset)
         summary.seconds["embed"] = round(t_embed, 2)
         status = "complete"
     finally:
@@ -236,7 +236,7 @@ def _build_by_import(driver: neo4j.Driver, database: str, server: LocalNeo4j, da
     written = bulk_import.write_import_files(folder, parts, progress=_progress(progress))
     seconds["import_files"] = time.perf_counter() - t0
     for summary in summaries:
-        summary.__dict__.update(written.counts[summary.dataset])
+        summary.event_next, summary.concept_next = written.counts[summary.dataset]
     info = {"datasets": [d.value for d in datasets], "split": split, "started_at": datetime.now(UTC).isoformat()}
     if progress:
         print(f"neo4j-admin import into {server.home} (server restarted; log {folder / 'import.log'})",

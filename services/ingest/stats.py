@@ -26,8 +26,8 @@ def graph_stats(driver: neo4j.Driver, database: str, loads: int = 10) -> dict[st
     for row in load_rows:
         row["counts"] = json.loads(row["counts"]) if row["counts"] else None
     return {
-        "nodes": {r["label"]: r["n"] for r in read(cypher.NODE_COUNTS)},
-        "relationships": {r["type"]: r["n"] for r in read(cypher.RELATIONSHIP_COUNTS)},
+        "nodes": {r["name"]: r["n"] for r in read(cypher.LABEL_COUNTS)},
+        "relationships": {r["name"]: r["n"] for r in read(cypher.RELATIONSHIP_COUNTS)},
         "datasets": datasets,
         "indexes": read(cypher.VECTOR_INDEXES),
         "loads": load_rows,

@@ -10,10 +10,18 @@ from collections import Counter, defaultdict
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from itertools import pairwise
+from typing import NamedTuple
 
 from kg_schema.graph import Dataset, concept_uid
 
 StepRow = tuple[int, str, str]  # (position, event uid, concept key)
+
+
+class NextCounts(NamedTuple):
+    """NEXT relationships one dataset's load wrote."""
+
+    event_next: int
+    concept_next: int
 
 
 @dataclass

@@ -21,7 +21,7 @@ from services.kg_api.embedder import Embedder
 from services.kg_api.metrics import Metrics, MetricsMiddleware
 from services.kg_api.retrieval import Retriever
 from services.kg_api.settings import KgApiSettings, get_settings
-from services.kg_api.store import GraphStore, StoredVectors, open_driver
+from services.kg_api.store import GraphStore, StoredVectors, open_service_driver
 from services.web.errors import install_error_handlers
 
 log = logging.getLogger("services.kg_api")
@@ -76,7 +76,7 @@ async def _refresh_event_texts(stored: StoredVectors, every_s: float) -> None:
 async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     settings: KgApiSettings = app.state.settings
     metrics: Metrics = app.state.metrics
-    driver = open_driver(settings)
+    driver = open_service_driver(settings)
     store = GraphStore(driver, settings.neo4j_database, settings.neo4j_query_timeout)
     embedder: Embedder | None = None
     stored: StoredVectors | None = None

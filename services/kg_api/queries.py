@@ -1,13 +1,13 @@
 """Every Cypher statement the knowledge service runs: named, parameterised, read-only.
 
 Index names are passed as parameters (chosen from kg_schema.graph by the dataset enum), never
-spliced into the text. The only generated text is STATS_LABEL_COUNTS, built once from the fixed
-label names of kg_schema.graph so that each count is a static-label count (served by the count store).
+spliced into the text. The statistics every reader shares (label and relationship counts, vector index
+states) are in kg_schema.cypher.
 """
 
 from __future__ import annotations
 
-from kg_schema.graph import Dataset, event_label, task_label
+from kg_schema import cypher
 
 _EVENT = "{.uid, .text, .dataset, .action, .args}"
 _TASK = "{.uid, .dataset, .split, .source_id, .text, .n_steps}"
@@ -15,10 +15,7 @@ _CONCEPT = "{.uid, .dataset, .key, .action, .n_events}"
 
 PING = "RETURN 1 AS ok"
 
-VECTOR_INDEXES = (
-    "SHOW INDEXES YIELD name, type, state, options WHERE type = 'VECTOR' "
-    "RETURN name, state, options.indexConfig.`vector.dimensions` AS dimension"
-)
+VECTOR_INDEXES = cypher.VECTOR_INDEXES
 
 # $queries: [{i, index, candidates, k, vector, text, successors}]. One round trip for a whole batch.
 # A query without a vector is an event's text: the stored embedding of that event is searched with,
@@ -120,26 +117,6 @@ CALL (c) {{
 RETURN c {_CONCEPT} AS concept, out_count, successors
 """
 
-
-def _label_counts() -> str:
-    labels = ["Task", "Event", "Concept", "Load"]
-    for d in Dataset:
-        labels += [task_label(d), event_label(d)]
-    parts = [f"MATCH (n:{label}) RETURN '{label}' AS name, count(n) AS n" for label in labels]
-    return "\nUNION ALL\n".join(parts)
-
-
-STATS_LABEL_COUNTS = _label_counts()
-
-# NEXT joins events and joins concepts: counted apart (one-sided label counts use the count store).
-STATS_RELATIONSHIP_COUNTS = """
-MATCH ()-[r:STEP]->() RETURN 'STEP' AS name, count(r) AS n
-UNION ALL MATCH (:Event)-[r:NEXT]->() RETURN 'NEXT_EVENT' AS name, count(r) AS n
-UNION ALL MATCH (:Concept)-[r:NEXT]->() RETURN 'NEXT_CONCEPT' AS name, count(r) AS n
-UNION ALL MATCH ()-[r:IS_A]->() RETURN 'IS_A' AS name, count(r) AS n
-"""
-
-STATS_CONCEPTS_PER_DATASET = "MATCH (c:Concept) RETURN c.dataset AS dataset, count(c) AS n"
 
 STATS_LOADS = """
 MATCH (l:Load)

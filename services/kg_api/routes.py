@@ -21,7 +21,7 @@ from services.kg_api.schemas import (
     StatsResponse,
     TaskResponse,
 )
-from services.kg_api.stats import graph_stats
+from services.kg_api.stats import stats_response
 from services.web.errors import ErrorResponse
 
 _ERRORS: dict[int | str, dict[str, Any]] = {
@@ -110,4 +110,4 @@ async def stats(rt: RuntimeDep) -> StatsResponse:
     """Node counts per label, relationship counts per type, the embedding model, and per dataset the
     mean subtasks per task and D_avg (mean primitive actions per subtask): from the latest Load record
     when it has them, else computed from the graph's STEP relationships."""
-    return await graph_stats(rt.store, rt.settings.embedding_model, rt.dimension)
+    return await stats_response(rt.store, rt.settings.embedding_model, rt.dimension)

@@ -6,6 +6,7 @@ import asyncio
 import json
 from typing import Any
 
+from kg_schema import cypher
 from kg_schema.errors import StoreUnavailable
 from kg_schema.graph import EVENT_INDEX, Dataset, event_label, task_label, vector_index_names
 from services.kg_api import queries
@@ -38,9 +39,9 @@ def _latest_loads(loads: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     return latest
 
 
-async def graph_stats(store: GraphStore, model_name: str, dimension: int) -> StatsResponse:
+async def stats_response(store: GraphStore, model_name: str, dimension: int) -> StatsResponse:
     labels, rels, loads, indexes = await asyncio.gather(
-        store.counts(queries.STATS_LABEL_COUNTS), store.counts(queries.STATS_RELATIONSHIP_COUNTS),
+        store.counts(cypher.LABEL_COUNTS), store.counts(cypher.RELATIONSHIP_COUNTS),
         store.read(queries.STATS_LOADS), store.vector_indexes())
     latest = _latest_loads(loads)
     computed: dict[str, dict[str, Any]] | None = None

@@ -21,7 +21,7 @@ _UNAVAILABLE = (nx.ServiceUnavailable, nx.SessionExpired, nx.TransientError, nx.
                 nx.ConnectionAcquisitionTimeoutError, nx.IncompleteCommit, OSError, TimeoutError)
 
 
-def open_driver(settings: KgApiSettings) -> neo4j.AsyncDriver:
+def open_service_driver(settings: KgApiSettings) -> neo4j.AsyncDriver:
     """The shared async driver, with the short timeouts that make an outage a fast 503."""
     return open_async_driver(
         settings,

@@ -13,6 +13,7 @@ from __future__ import annotations
 import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 from services.planner.alfred.vocabulary import (
     LAMPS,
@@ -72,17 +73,30 @@ class TaskFrame:
     sliced: bool = False
     source: str | None = None  # where the goal says the object is ("the pillow from the sofa")
 
-    def slots(self) -> dict[str, str]:
-        """Role name -> object, for the roles the frame fills (used to abstract plans into roles)."""
-        roles = {"O": self.obj, "R": self.recep, "M": self.mrecep, "T": self.toggle}
-        return {k: v for k, v in roles.items() if v}
+
+class PriorKey(NamedTuple):
+    """One condition of a grounding prior: the mention's role in the plan (O, R, M, T; "" any), its
+    words, its context (the task type for the object, else the object; None: any) and scene (None: any)."""
+
+    role: str
+    surface: str
+    context: str | None = None
+    scene: str | None = None
+
+
+def prior_keys(role: str, surface: str, context: str, scene: str | None = None) -> list[PriorKey]:
+    """The back-off chain, most specific first: role + context, role alone, the words alone; with a
+    scene, the same three in that scene before them."""
+    keys = [PriorKey(role, surface, context), PriorKey(role, surface), PriorKey("", surface)]
+    return [k._replace(scene=scene) for k in keys] + keys if scene is not None else keys
 
 
 class GroundingPriors:
-    """How often an ambiguous word meant each class in train goals: (surface[, scene]) -> class -> count."""
+    """How often an ambiguous word meant each class in train goals: PriorKey -> class -> count
+    (`scene_counts` holds the keys with a scene)."""
 
-    def __init__(self, counts: Mapping[str, Mapping[str, int]],
-                 scene_counts: Mapping[str, Mapping[str, int]] | None = None) -> None:
+    def __init__(self, counts: Mapping[PriorKey, Mapping[str, int]],
+                 scene_counts: Mapping[PriorKey, Mapping[str, int]] | None = None) -> None:
         self.counts = counts
         self.scene_counts = scene_counts if scene_counts is not None else {}
 
@@ -92,14 +106,8 @@ class GroundingPriors:
         if len(mention.candidates) <= 1:
             return mention.name
         surface = mention.surface
-        levels = [(self.counts, f"{role}|{surface}|{context}"), (self.counts, f"{role}|{surface}"),
-                  (self.counts, f"|{surface}")]
-        if scene is not None:
-            levels = [(self.scene_counts, f"{role}|{surface}|{context}|{scene}"),
-                      (self.scene_counts, f"{role}|{surface}|{scene}"),
-                      (self.scene_counts, f"|{surface}|{scene}"), *levels]
-        for table, key in levels:
-            counts = table.get(key)
+        for key in prior_keys(role, surface, context, scene):
+            counts = (self.counts if key.scene is None else self.scene_counts).get(key)
             if counts:
                 best = max(mention.candidates, key=lambda c: (counts.get(c, 0), -mention.candidates.index(c)))
                 if counts.get(best, 0) > 0:

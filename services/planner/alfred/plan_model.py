@@ -18,7 +18,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 
 from kg_schema.records import Subgoal
-from services.planner.alfred.grounding import GroundingPriors, TaskFrame, ground
+from services.planner.alfred.grounding import GroundingPriors, TaskFrame, ground, prior_keys
 from services.planner.alfred.roles import (
     ANYWHERE,
     END,
@@ -139,10 +139,10 @@ class AlfredPlanModel:
             role = by_value.get(meant[0], "")
             # The same context `ground` conditions on: the task type for the object, else the object.
             context = (ex.task_type or "") if role == "O" else (roles.obj or "")
-            for key in (f"{role}|{m.surface}|{context}", f"{role}|{m.surface}", f"|{m.surface}"):
+            for key in prior_keys(role, m.surface, context):
                 counts[key][meant[0]] += 1  # type: ignore[index]
                 if ex.scene:
-                    scene_counts[f"{key}|{ex.scene}"][meant[0]] += 1  # type: ignore[index]
+                    scene_counts[key._replace(scene=ex.scene)][meant[0]] += 1  # type: ignore[index]
 
     @staticmethod
     def _location_keys(following: Subgoal | None, token: str, task_type: str, roles: Roles,

@@ -12,7 +12,7 @@ from kg_schema.graph import Dataset, concept_uid
 from kg_schema.records import Subtask, TaskRecord
 from services.ingest.bulk_import import ARRAY_DELIMITER, DatasetImport, write_import_files
 from services.ingest.graph_build import build_rows
-from services.ingest.transitions import count_transitions
+from services.ingest.transitions import NextCounts, count_transitions
 
 
 def test_transitions_follow_positions_not_input_order():
@@ -52,7 +52,7 @@ def test_import_files_keep_quotes_commas_newlines_and_nulls(tmp_path):
         _record("t2", "Again", Subtask("Go to the fridge", "GotoLocation", ("fridge",), 3)),
     )
     files = write_import_files(tmp_path, [part])
-    assert files.counts == {"alfred": {"event_next": 1, "concept_next": 1}}
+    assert files.counts == {"alfred": NextCounts(event_next=1, concept_next=1)}
     events = {r["text"]: r for r in _read(tmp_path / "events.csv")}
     assert set(events) == {tricky, "Go to the fridge"}
     assert events[tricky]["args:string[]"] == f"knife{ARRAY_DELIMITER}countertop"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from services.planner.alfred import grounding as g
-from services.planner.alfred.grounding import GroundingPriors, TaskFrame, ground
+from services.planner.alfred.grounding import GroundingPriors, PriorKey, TaskFrame, ground
 from services.planner.alfred.vocabulary import Vocabulary
 
 VOCAB = Vocabulary.default()
@@ -54,8 +54,9 @@ def test_appliance_named_before_the_destination_is_the_transformation() -> None:
 
 
 def test_priors_resolve_an_ambiguous_word_by_role_context_and_scene() -> None:
-    priors = GroundingPriors({"T|lamp|book": {"floorlamp": 3, "desklamp": 1}, "|lamp": {"desklamp": 9}},
-                             {"T|lamp|FloorPlan5": {"desklamp": 2}})
+    priors = GroundingPriors({PriorKey("T", "lamp", "book"): {"floorlamp": 3, "desklamp": 1},
+                              PriorKey("", "lamp"): {"desklamp": 9}},
+                             {PriorKey("T", "lamp", scene="FloorPlan5"): {"desklamp": 2}})
     assert ground("Look at the book under the lamp", VOCAB, priors).toggle == "floorlamp"
     assert ground("Look at the book under the lamp", VOCAB, priors, scene="FloorPlan5").toggle == "desklamp"
     assert ground("Look at the vase under the lamp", VOCAB, priors).toggle == "desklamp"

@@ -1,0 +1,1 @@
+"""The ALFRED knowledge of the kg policy: goal grounding, the plan model, recipes, subgoal templates."""
