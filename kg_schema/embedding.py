@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import importlib.util
 import os
+from collections.abc import Callable
 from functools import lru_cache
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     import numpy as np
@@ -76,8 +77,10 @@ def resolve_precision(precision: str, device: str = "cpu") -> str:
 
 
 def embed(texts: list[str], name: str, device: str = "cpu", batch_size: int = 64,
-          progress: bool = False, precision: str = "float32") -> np.ndarray:
+          on_progress: Callable[[int], Any] | None = None, precision: str = "float32") -> np.ndarray:
     """Normalised float32 embeddings, one row per text (cosine similarity = dot product).
+
+    `on_progress(n)` is called after each chunk of texts is embedded (for a progress bar).
 
     precision 'bfloat16' runs the matrix products under autocast; weights, pooling and the
     returned vectors stay float32.
@@ -92,9 +95,16 @@ def embed(texts: list[str], name: str, device: str = "cpu", batch_size: int = 64
         return np.zeros((0, model_dimension(name, device)), dtype=np.float32)
     autocast = (torch.autocast(device_type=torch.device(device).type, dtype=torch.bfloat16)
                 if resolve_precision(precision, device) == "bfloat16" else contextlib.nullcontext())
+    chunk = batch_size * 16  # the same chunks with or without a bar: the same vectors
+    parts = []
     with autocast:
-        vectors = model.encode(texts, batch_size=batch_size, normalize_embeddings=True,
-                               convert_to_numpy=True, show_progress_bar=progress)
-    vectors = np.asarray(vectors, dtype=np.float32)
+        for start in range(0, len(texts), chunk):
+            part = texts[start:start + chunk]
+            parts.append(np.asarray(model.encode(part, batch_size=batch_size, normalize_embeddings=True,
+                                                 convert_to_numpy=True, show_progress_bar=False),
+                                    dtype=np.float32))
+            if on_progress is not None:
+                on_progress(len(part))
+    vectors = np.vstack(parts)
     # Re-normalise in float32: under autocast the library's normalisation ran on bfloat16 values.
     return vectors / np.maximum(np.linalg.norm(vectors, axis=1, keepdims=True), 1e-12)

@@ -16,6 +16,8 @@ for arg in "$@"; do
 done
 
 step() { printf '\n== %s\n' "$*"; }
+# pip quiet apart from real errors: no build-backend notices (setuptools' editable-install advice).
+pip_install() { PYTHONWARNINGS=ignore .venv/bin/pip install -q --disable-pip-version-check "$@"; }
 
 need_apt=()
 command -v java >/dev/null 2>&1 || need_apt+=(openjdk-17-jre-headless)
@@ -25,7 +27,7 @@ if [ ${#need_apt[@]} -gt 0 ]; then
   step "system packages: ${need_apt[*]}"
   if command -v apt-get >/dev/null 2>&1; then
     SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO="sudo"
-    $SUDO apt-get update -q && $SUDO apt-get install -y -q "${need_apt[@]}"
+    $SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq "${need_apt[@]}" >/dev/null
   else
     echo "setup.sh: please install: ${need_apt[*]}" >&2; exit 1
   fi
@@ -35,18 +37,18 @@ PY=${PYTHON:-python3}
 if [ ! -x .venv/bin/python ]; then
   step "virtual environment .venv ($($PY --version))"
   "$PY" -m venv .venv
-  .venv/bin/pip install -q --upgrade pip
+  pip_install --upgrade pip
 fi
 if ! .venv/bin/python -c "import torch" >/dev/null 2>&1; then
   step "torch (one large download, reused afterwards)"
-  .venv/bin/pip install -q torch
+  pip_install torch
 fi
 step "project and its Python dependencies"
-.venv/bin/pip install -q -e ".[dev]"
+pip_install -e ".[dev]"
 if [ "$llm" -eq 1 ] && ! .venv/bin/python -c "import llama_cpp" >/dev/null 2>&1; then
   step "local LLM: llama-cpp-python (compiled without the AMX path that crashes here) + SmolLM2-135M"
   CMAKE_ARGS="-DGGML_NATIVE=OFF -DGGML_AVX=ON -DGGML_AVX2=ON -DGGML_FMA=ON -DGGML_F16C=ON -DGGML_AMX_TILE=OFF -DGGML_AMX_INT8=OFF -DGGML_AMX_BF16=OFF" \
-    .venv/bin/pip install -q -e ".[llm]"
+    pip_install -e ".[llm]"
 fi
 
 step "local Neo4j"

@@ -26,6 +26,7 @@ import numpy as np
 from kg_schema.errors import BadInput
 from kg_schema.graph import Dataset, event_label, task_label
 from services.ingest.graph_build import GraphRows
+from services.ingest.progress import QUIET, BuildProgress
 from services.ingest.transitions import NextCounts, Transitions, count_transitions
 from services.neo4j_local.server import LocalNeo4j, LocalServerError
 
@@ -115,7 +116,7 @@ class ImportFiles:
     counts: dict[str, NextCounts]  # by dataset
 
 
-def write_import_files(folder: Path, parts: list[DatasetImport], progress: Any = None) -> ImportFiles:
+def write_import_files(folder: Path, parts: list[DatasetImport], progress: BuildProgress = QUIET) -> ImportFiles:
     """The CSV files of the whole graph (all datasets), headers included."""
     folder.mkdir(parents=True, exist_ok=True)
     files = {name: _CsvFile(folder / f"{name}.csv", header) for name, header in [
@@ -133,14 +134,13 @@ def write_import_files(folder: Path, parts: list[DatasetImport], progress: Any =
     return ImportFiles(node_files, rel_files, counts)
 
 
-def _write_dataset(files: dict[str, _CsvFile], part: DatasetImport, progress: Any) -> NextCounts:
+def _write_dataset(files: dict[str, _CsvFile], part: DatasetImport, progress: BuildProgress) -> NextCounts:
     rows, d = part.rows, part.dataset.value
     transitions = part.transitions()
     vector = _vector_writer(part.event_vectors.shape[1] if len(part.event_vectors) else 0)
     labels = {"event": _text(f"Event{ARRAY_DELIMITER}{event_label(d)}"),
               "task": _text(f"Task{ARRAY_DELIMITER}{task_label(d)}")}
-    bar = progress(total=len(rows.events) + len(rows.tasks), desc=f"{d}: import files", unit="row",
-                   leave=False) if progress else None
+    bar = progress.bar(len(rows.events) + len(rows.tasks), f"{d}: events and tasks into import files", unit="row")
     for event, v in zip(rows.events.values(), part.event_vectors, strict=True):
         files["events"].write([
             _text(event.uid), labels["event"], _text(d), _text(event.norm), _text(event.text), _text(event.concept),
@@ -148,8 +148,7 @@ def _write_dataset(files: dict[str, _CsvFile], part: DatasetImport, progress: An
             _number(transitions.event_freq.get(event.uid)),
         ])
         files["is_a"].write([_text(event.uid), _text(event.concept_uid), "IS_A"])
-        if bar:
-            bar.update(1)
+        bar.update(1)
     concept_counts = {r["uid"]: r for r in transitions.concept_rows()}
     for concept in rows.concepts.values():
         c = concept_counts.get(concept.uid, {})
@@ -164,10 +163,8 @@ def _write_dataset(files: dict[str, _CsvFile], part: DatasetImport, progress: An
         for s in task.steps:
             files["step"].write([_text(task.uid), _text(s["event_uid"]), "STEP", _number(s["i"]), _text(s["text"]),
                                  _number(s["n_actions"])])
-        if bar:
-            bar.update(1)
-    if bar:
-        bar.close()
+        bar.update(1)
+    bar.close()
     event_next, concept_next = transitions.event_next_rows(), transitions.concept_next_rows()
     for name, next_rows in (("event_next", event_next), ("concept_next", concept_next)):
         for r in next_rows:

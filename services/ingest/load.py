@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from collections import defaultdict
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import neo4j
@@ -18,6 +18,7 @@ import neo4j
 from kg_schema import cypher
 from kg_schema.db import run_autocommit
 from kg_schema.graph import Dataset
+from services.ingest.progress import QUIET, BuildProgress
 from services.ingest.transitions import NextCounts, StepRow, count_transitions
 
 
@@ -28,7 +29,7 @@ def batches(items: Sequence, size: int) -> Iterator[Sequence]:
 
 class Loader:
     def __init__(self, driver: neo4j.Driver, database: str, batch_size: int = 2000,
-                 progress: Callable[..., Any] | None = None):
+                 progress: BuildProgress = QUIET):
         self.driver = driver
         self.database = database
         self.batch_size = batch_size
@@ -47,9 +48,7 @@ class Loader:
         return records
 
     def _bar(self, total: int, desc: str) -> Any:
-        if self.progress is None:
-            return _NullBar()
-        return self.progress(total=total, desc=desc, unit="row", leave=False)
+        return self.progress.bar(total, f"{desc} written", unit="row")
 
     def existing_events(self, dataset: Dataset) -> dict[str, str]:
         """uid -> text of events that already carry an embedding."""
@@ -102,13 +101,3 @@ class Loader:
                 self._write(query, list(batch))
                 bar.update(len(batch))
 
-
-class _NullBar:
-    def __enter__(self) -> _NullBar:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        return None
-
-    def update(self, n: int) -> None:
-        return None

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
 import time
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -25,6 +24,7 @@ from services.ingest import bulk_import
 from services.ingest.extract import Extractor
 from services.ingest.graph_build import GraphRows, build_rows
 from services.ingest.load import Loader
+from services.ingest.progress import BuildProgress
 from services.ingest.readers import read_dataset
 from services.neo4j_local.server import LocalNeo4j
 
@@ -85,14 +85,6 @@ class BuildReport:
         return self.written / self.seconds["load"] if self.seconds.get("load") else 0.0
 
 
-def _progress(enabled: bool) -> Any:
-    if not enabled:
-        return None
-    from tqdm import tqdm
-
-    return tqdm
-
-
 def ingest(driver: neo4j.Driver, database: str, data_dir: Path, datasets: list[Dataset], split: str,
            emb: EmbeddingConfig, limit: int | None = None, progress: bool = True,
            batch_size: int = 2000, extractor: Extractor | None = None, method: Method = "cypher",
@@ -104,15 +96,18 @@ def ingest(driver: neo4j.Driver, database: str, data_dir: Path, datasets: list[D
     'auto' imports when it can (a local server and no events or tasks yet), else cypher.
     """
     started = time.perf_counter()
+    shown = BuildProgress(progress)
     dimension = model_dimension(emb.embedding_model, emb.embedding_device)
     if _use_import(method, driver, database, server):
         assert server is not None
-        report = _build_by_import(driver, database, server, data_dir, datasets, split, emb, limit, progress,
+        shown.phase(f"building {', '.join(d.value for d in datasets)}/{split} by neo4j-admin import")
+        report = _build_by_import(driver, database, server, data_dir, datasets, split, emb, limit, shown,
                                   extractor, dimension)
     else:
+        shown.phase(f"building {', '.join(d.value for d in datasets)}/{split} by Cypher transactions")
         Migrator(driver, database, MIGRATIONS_DIR, dimension).migrate()
-        loader = Loader(driver, database, batch_size=batch_size, progress=_progress(progress))
-        summaries = [_ingest_one(loader, data_dir, d, split, emb, limit, progress, extractor) for d in datasets]
+        loader = Loader(driver, database, batch_size=batch_size, progress=shown)
+        summaries = [_ingest_one(loader, data_dir, d, split, emb, limit, shown, extractor) for d in datasets]
         report = BuildReport("cypher", summaries, {
             k: round(sum(s.seconds.get(k, 0.0) for s in summaries), 2) for k in ("read_extract", "embed", "load")})
     report.seconds["total"] = round(time.perf_counter() - started, 2)
@@ -141,20 +136,23 @@ def _use_import(method: Method, driver: neo4j.Driver, database: str, server: Loc
     return n == 0
 
 
-def _embed(texts: list[str], emb: EmbeddingConfig, progress: bool) -> np.ndarray:
+def _embed(texts: list[str], emb: EmbeddingConfig, progress: BuildProgress, what: str) -> np.ndarray:
     """One row per text; a text that repeats (many tasks share a coarse instruction) is embedded once."""
     unique = list(dict.fromkeys(texts))
-    vectors = embed(unique, emb.embedding_model, emb.embedding_device, emb.embedding_batch_size,
-                    progress=progress, precision=emb.embedding_precision)
+    progress.phase(f"{what}: {len(unique):,} distinct texts")
+    with progress.bar(len(unique), what, unit="text") as bar:
+        vectors = embed(unique, emb.embedding_model, emb.embedding_device, emb.embedding_batch_size,
+                        on_progress=bar.update, precision=emb.embedding_precision)
     if len(unique) == len(texts):
         return vectors
     row = {text: i for i, text in enumerate(unique)}
     return vectors[[row[t] for t in texts]] if texts else vectors
 
 
-def _prepare(data_dir: Path, dataset: Dataset, split: str, limit: int | None,
-             extractor: Extractor | None) -> tuple[DatasetSummary, GraphRows, list[str]]:
+def _prepare(data_dir: Path, dataset: Dataset, split: str, limit: int | None, extractor: Extractor | None,
+             progress: BuildProgress) -> tuple[DatasetSummary, GraphRows, list[str]]:
     """Read + extract + conceptualise one dataset: its summary so far, its rows, its files."""
+    progress.phase(f"{dataset.value}/{split}: read and extract")
     started = time.perf_counter()
     summary = DatasetSummary(dataset.value, split)
     stream, report = read_dataset(dataset, data_dir, split, limit=limit, extractor=extractor)
@@ -165,6 +163,8 @@ def _prepare(data_dir: Path, dataset: Dataset, split: str, limit: int | None,
     summary.skipped, summary.adjusted = list(report.skipped), dict(report.adjusted)
     summary.events, summary.concepts = len(rows.events), len(rows.concepts)
     summary.subtasks = sum(len(t.steps) for t in rows.tasks)
+    progress.phase(f"{dataset.value}/{split}: {summary.tasks_read:,} tasks, {summary.subtasks:,} subtasks, "
+                   f"{summary.events:,} events, {summary.concepts:,} concepts ({summary.seconds['read_extract']} s)")
     return summary, rows, sorted(report.files)
 
 
@@ -173,9 +173,9 @@ def _load_uid(dataset: Dataset, split: str) -> str:
 
 
 def _ingest_one(loader: Loader, data_dir: Path, dataset: Dataset, split: str, emb: EmbeddingConfig,
-                limit: int | None, progress: bool, extractor: Extractor | None) -> DatasetSummary:
+                limit: int | None, progress: BuildProgress, extractor: Extractor | None) -> DatasetSummary:
     started = time.perf_counter()
-    summary, rows, files = _prepare(data_dir, dataset, split, limit, extractor)
+    summary, rows, files = _prepare(data_dir, dataset, split, limit, extractor, progress)
     load_uid = _load_uid(dataset, split)
     loader.run(cypher.START_LOAD, uid=load_uid, dataset=dataset.value, split=split, files=files[:1000],
                model=emb.embedding_model, method="cypher")
@@ -186,21 +186,25 @@ def _ingest_one(loader: Loader, data_dir: Path, dataset: Dataset, split: str, em
         event_rows = [e.props() | {"concept_uid": e.concept_uid, "embedding": None} for e in rows.events.values()]
         to_embed = [r for r in event_rows if existing.get(r["uid"]) != r["text"]]
         t0 = time.perf_counter()
-        for row, vector in zip(to_embed, _embed([r["text"] for r in to_embed], emb, progress).tolist(),
+        for row, vector in zip(to_embed, _embed([r["text"] for r in to_embed], emb, progress,
+                                                    f"{dataset.value}: embed events").tolist(),
                                strict=True):
             row["embedding"] = vector
         t_embed += time.perf_counter() - t0
         summary.events_embedded = len(to_embed)
+        progress.phase(f"{dataset.value}: write events and concepts")
         loader.write_events(dataset, event_rows)
 
         done = loader.existing_tasks(dataset, split)
         new_tasks = [t for t in rows.tasks if t.uid not in done]
         t0 = time.perf_counter()
-        task_vectors = _embed([t.text for t in new_tasks], emb, progress).tolist()
+        task_vectors = _embed([t.text for t in new_tasks], emb, progress, f"{dataset.value}: embed tasks").tolist()
         t_embed += time.perf_counter() - t0
+        progress.phase(f"{dataset.value}: write tasks and their STEP sequences")
         loader.write_tasks(dataset, [{"uid": t.uid, "props": t.props(), "steps": t.steps, "embedding": v}
                                      for t, v in zip(new_tasks, task_vectors, strict=True)])
         summary.tasks_written = len(new_tasks)
+        progress.phase(f"{dataset.value}: write NEXT (events and concepts)")
         summary.event_next, summary.concept_next = loader.derive_next(dataset)
         summary.seconds["embed"] = round(t_embed, 2)
         status = "complete"
@@ -214,15 +218,15 @@ def _ingest_one(loader: Loader, data_dir: Path, dataset: Dataset, split: str, em
 
 def _build_by_import(driver: neo4j.Driver, database: str, server: LocalNeo4j, data_dir: Path,
                      datasets: list[Dataset], split: str, emb: EmbeddingConfig, limit: int | None,
-                     progress: bool, extractor: Extractor | None, dimension: int) -> BuildReport:
+                     progress: BuildProgress, extractor: Extractor | None, dimension: int) -> BuildReport:
     """Everything read and embedded first; then one offline import of all datasets, then the schema."""
     parts, summaries, files_read = [], [], {}
     seconds: dict[str, float] = {"read_extract": 0.0, "embed": 0.0}
     for dataset in datasets:
-        summary, rows, files = _prepare(data_dir, dataset, split, limit, extractor)
+        summary, rows, files = _prepare(data_dir, dataset, split, limit, extractor, progress)
         t0 = time.perf_counter()
-        event_vectors = _embed([e.text for e in rows.events.values()], emb, progress)
-        task_vectors = _embed([t.text for t in rows.tasks], emb, progress)
+        event_vectors = _embed([e.text for e in rows.events.values()], emb, progress, f"{dataset.value}: embed events")
+        task_vectors = _embed([t.text for t in rows.tasks], emb, progress, f"{dataset.value}: embed tasks")
         summary.seconds["embed"] = round(time.perf_counter() - t0, 2)
         summary.events_embedded, summary.tasks_written = len(rows.events), len(rows.tasks)
         seconds["read_extract"] += summary.seconds["read_extract"]
@@ -233,16 +237,16 @@ def _build_by_import(driver: neo4j.Driver, database: str, server: LocalNeo4j, da
 
     folder = server.home / "import" / "eventkg-build"
     t0 = time.perf_counter()
-    written = bulk_import.write_import_files(folder, parts, progress=_progress(progress))
+    progress.phase(f"write: import files into {folder}")
+    written = bulk_import.write_import_files(folder, parts, progress=progress)
     seconds["import_files"] = time.perf_counter() - t0
     for summary in summaries:
         summary.event_next, summary.concept_next = written.counts[summary.dataset]
     info = {"datasets": [d.value for d in datasets], "split": split, "started_at": datetime.now(UTC).isoformat()}
-    if progress:
-        print(f"neo4j-admin import into {server.home} (server restarted; log {folder / 'import.log'})",
-              file=sys.stderr, flush=True)
+    progress.phase(f"import: neo4j-admin into {server.home} (the server restarts; log {folder / 'import.log'})")
     seconds.update(bulk_import.run_import(server, database, written, info, folder / "import.log"))
     reset_bookmarks(driver, database)
+    progress.phase("indexes: constraints and vector index population")
     t0 = time.perf_counter()
     Migrator(driver, database, MIGRATIONS_DIR, dimension).migrate()  # constraints + vector index population
     seconds["index"] = time.perf_counter() - t0
