@@ -1,4 +1,4 @@
-"""Offline plan evaluation on ALFRED (DESIGN.md "Evaluation"): plans from the goal alone, scored
+"""Offline plan evaluation on ALFRED (docs/evaluation.md): plans from the goal alone, scored
 against the expert subgoals, plus episodes in the ALFRED subgoal replay environment.
 
 Metrics (NoOp is never part of a plan):

@@ -1,4 +1,4 @@
-"""Names of the graph: datasets, labels, relationship types, indexes (DESIGN.md "The graph")."""
+"""Names of the graph: datasets, labels, relationship types, indexes (docs/kg.md, docs/architecture.md)."""
 
 from __future__ import annotations
 

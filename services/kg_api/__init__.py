@@ -1,1 +1,1 @@
-"""The knowledge service: top-k similar events and their NEXT successors over REST (DESIGN.md)."""
+"""The knowledge service: top-k similar events and their NEXT successors over REST (docs/architecture.md)."""

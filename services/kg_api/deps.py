@@ -9,13 +9,12 @@ from typing import Annotated
 from fastapi import Depends, Request, Security
 from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
 
-from kg_schema.errors import StoreUnavailable
 from services.kg_api.embedder import Embedder
 from services.kg_api.metrics import Metrics
 from services.kg_api.retrieval import Retriever
 from services.kg_api.settings import KgApiSettings
 from services.kg_api.store import GraphStore
-from services.web.errors import Unauthorized
+from services.web.errors import ServiceStarting, Unauthorized
 
 
 @dataclass
@@ -36,7 +35,7 @@ class Runtime:
 async def get_runtime(request: Request) -> Runtime:
     runtime: Runtime | None = getattr(request.app.state, "runtime", None)
     if runtime is None:  # only outside a lifespan (e.g. a test client that skipped startup)
-        raise StoreUnavailable("the service is starting")
+        raise ServiceStarting("the knowledge service is starting: retry shortly")
     return runtime
 
 

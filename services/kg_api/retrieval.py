@@ -1,4 +1,4 @@
-"""The retrieval contract (DESIGN.md, paper eq. 5-6): embed, vector search, NEXT successors."""
+"""The retrieval contract (paper eq. 5-6): embed, vector search, NEXT successors (docs/architecture.md)."""
 
 from __future__ import annotations
 
