@@ -34,28 +34,48 @@ def _plan(args: argparse.Namespace) -> int:
     import asyncio
 
     from evaluation.plan import EvalOptions, run_evaluation
+    from services.agent.environments.alfred_replay import SignalNoise
     from services.planner.schemas import PlanMode
     from services.planner.settings import get_settings
 
     settings = get_settings()
+    s_flip, r_std = args.signal_noise
     opts = EvalOptions(alfred_dir=args.alfred, split=args.split, policy=args.policy, mode=PlanMode(args.mode),
                        backtrack=args.backtrack, limit=args.limit, kg_url=args.kg_url or settings.kg_api_url,
                        k=args.k, use_scene=args.scene, train_split=args.train_split, train_limit=args.train_limit,
                        concurrency=args.concurrency, progress=not args.quiet,
-                       oracle_grounding=args.oracle_grounding, graph_weight=args.graph_weight)
+                       oracle_grounding=args.oracle_grounding, graph_weight=args.graph_weight,
+                       signal_noise=SignalNoise(s_flip, r_std), signal_seed=args.signal_seed)
     result = asyncio.run(run_evaluation(opts, settings))
     print(json.dumps(result, indent=2) if args.json else _plan_table(result))
     return 0
 
 
+def _signal_noise(text: str) -> tuple[float, float]:
+    """`S_FLIP,R_STD`, e.g. `0.02,0.1`."""
+    try:
+        s_flip, r_std = (float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected S_FLIP,R_STD (two numbers), got {text!r}") from None
+    if not 0.0 <= s_flip <= 1.0 or r_std < 0.0:
+        raise argparse.ArgumentTypeError(f"need 0 <= S_FLIP <= 1 and R_STD >= 0, got {text!r}")
+    return s_flip, r_std
+
+
 def _plan_table(r: dict[str, Any]) -> str:
     rp = r["replay"]
     return (f"{r['split']} {r['policy']} {r['mode']}{' +backtrack' if r['backtrack'] else ''}"
-            f"{' +scene' if r['scene_priors'] else ''}: {r['episodes']} episodes\n"
+            f"{' +scene' if r['scene_priors'] else ''}: {r['episodes']} episodes "
+            f"(plan model from {r['train_split']})\n"
             f"  hlp_accuracy {r['hlp_accuracy']:.4f}  interaction_accuracy {r['interaction_accuracy']:.4f}  "
-            f"next_subtask_accuracy {r['next_subtask_accuracy']:.4f}\n"
-            f"  replay ({rp['environment'][0]}): SR {rp['sr']:.4f} GC {rp['gc']:.4f} "
+            f"next_subtask_accuracy {r['next_subtask_accuracy']:.4f}  (gold: {r['hlp_gold']})\n"
+            f"  vs the aligned subtask list ({r['hlp_gold_differs']} episodes differ): "
+            f"hlp {r['hlp_accuracy_aligned']:.4f}  interaction {r['interaction_accuracy_aligned']:.4f}\n"
+            f"  replay ({rp['environment'][0]}), signal {rp['signal']}: SR {rp['sr']:.4f} "
+            f"strict SR {rp['strict_sr']:.4f} GC {rp['gc']:.4f} "
             f"PLWSR {rp['plwsr']:.4f} PLWGC {rp['plwgc']:.4f} replans {rp['replans']}\n"
+            f"    SR: {rp['sr_definition']}\n"
+            f"    strict SR: {rp['strict_sr_definition']}\n"
             f"  {r['seconds']} s")
 
 
@@ -75,8 +95,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     pl = evals.add_parser("plan", help="ALFRED plan accuracy from the goal alone (HLP) and replay episodes")
     pl.add_argument("--alfred", type=Path, default=DEFAULT_DATA_DIR,
                     help="data root (or ALFRED folder) holding json_2.1.0/<split>")
-    pl.add_argument("--split", required=True, help="split to evaluate, e.g. valid_seen")
-    pl.add_argument("--train-split", default="train", help="split the kg policy's plan model learns from")
+    pl.add_argument("--split", required=True,
+                    help="split to evaluate, e.g. valid_seen, or train-holdout (a fixed 1/20 of train, for tuning)")
+    pl.add_argument("--train-split", default="train",
+                    help="split the kg policy's plan model learns from (must not overlap --split: "
+                    "train-fit for --split train-holdout)")
     pl.add_argument("--train-limit", type=int, help="at most this many train annotations for the plan model")
     pl.add_argument("--policy", default="kg", choices=["kg", "llm", NEAREST_GOAL, ORACLE_MODE_PLAN],
                     help=f"planner policy; baselines: {NEAREST_GOAL} (copy the most similar train goal's plan), "
@@ -87,6 +110,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                     help="ORACLE ablation: the kg policy gets the gold pddl_params instead of reading the goal")
     pl.add_argument("--mode", default="planS", choices=["planD", "planS", "planF"])
     pl.add_argument("--backtrack", action="store_true", help="replay episodes with the backtracking controller")
+    pl.add_argument("--signal-noise", type=_signal_noise, default=(0.0, 0.0), metavar="S_FLIP,R_STD",
+                    help="noise on the replay's simulated S/R: each S flips with probability S_FLIP, each R gets "
+                    "Gaussian noise of std R_STD (default 0,0: the oracle signal)")
+    pl.add_argument("--signal-seed", type=int, default=0, help="seed of the signal noise")
     pl.add_argument("--scene", action="store_true",
                     help="give the planner the scene id (scene.floor_plan) for scene-conditioned priors")
     pl.add_argument("--limit", type=int, help="at most this many annotations")

@@ -3,16 +3,22 @@ against the expert subgoals, plus episodes in the ALFRED subgoal replay environm
 
 Metrics (NoOp is never part of a plan):
 - `hlp_accuracy`: the predicted (action, args) sequence, planned step by step from the goal alone
-  (each step sees its own earlier predictions as history), equals the expert's exactly, navigation
-  targets included (LLM-Planner's high-level-planning accuracy);
-- `interaction_accuracy`: the same with GotoLocation removed from both sequences;
-- `next_subtask_accuracy`: given the expert history, the next predicted (action, args) is right
-  (averaged over steps);
-- `replay`: SR, GC, PLWSR, PLWGC of episodes in the ALFRED subgoal replay environment
+  (each step sees its own earlier predictions as history), equals the expert's raw `plan.high_pddl`
+  exactly (NoOp excluded), navigation targets included (LLM-Planner's high-level-planning accuracy);
+  `hlp_accuracy_aligned` scores the same plans against the reader's aligned subtask list instead,
+  which merges two identical consecutive subgoals for the annotations that describe them in one
+  sentence (`hlp_gold_differs` counts those episodes);
+- `interaction_accuracy` (and `_aligned`): the same with GotoLocation removed from both sequences;
+- `next_subtask_accuracy`: given the expert history (the aligned list), the next predicted
+  (action, args) is right (averaged over steps);
+- `replay`: SR, strict SR, GC, PLWSR, PLWGC of episodes in the ALFRED subgoal replay environment
   (services.agent; expert subgoals, not the AI2-THOR simulator), with the backtracking controller
-  on or off.
+  on or off, and `signal`: `oracle` (S and R are the noise-free training labels of the subgoal being
+  executed) or the `SignalNoise` used.
 The planner runs in-process; its knowledge comes from a live kg_api over HTTP (a graph built from
 the train split), and the kg policy's plan model from the train split of the same data folder.
+Before anything runs, `check_splits` refuses a plan-model split that overlaps the evaluated one and
+`check_provenance` refuses a graph whose Load provenance holds the evaluated split's tasks.
 """
 
 from __future__ import annotations
@@ -34,16 +40,24 @@ from evaluation.plan_baselines import (
     OracleModePlan,
     gold_frame,
 )
-from kg_schema.graph import Dataset
+from kg_schema.errors import BadInput
+from kg_schema.graph import Dataset, task_uid
 from kg_schema.records import Subgoal, Subtask, TaskRecord, normalise_subgoal
 from services.agent.backtracking import BacktrackingController
-from services.agent.environments.alfred_replay import AlfredReplayEnvironment, gold_subgoals
+from services.agent.environments.alfred_replay import (
+    STRICT_DEFINITION,
+    AlfredReplayEnvironment,
+    SignalNoise,
+    gold_subgoals,
+)
 from services.agent.episode import run_episode
 from services.agent.metrics import alfred_summary
 from services.agent.plan import PlanStep
 from services.agent.settings import AgentSettings
 from services.ingest.readers import read_dataset
-from services.kg_api.client import AsyncKgApiClient
+from services.ingest.readers.alfred import splits_overlap, subgoals
+from services.kg_api.client import AsyncKgApiClient, KgApiNotFound
+from services.kg_api.schemas import LoadInfo
 from services.planner.alfred.plan_model import AlfredPlanModel
 from services.planner.alfred.source import load_plan_model
 from services.planner.core import PlannerCore, from_wire, query_of, to_wire
@@ -57,6 +71,15 @@ from services.planner.settings import PlannerSettings, PolicyName
 
 EXTRA_STEPS = 10               # a rollout may run this many steps past the expert's length
 EVAL_CACHE_SIZE = 200_000      # retrieval answers kept during one evaluation (see Knowledge)
+PROVENANCE_PROBES = 20         # evaluated tasks looked up by uid in the graph (besides the Load check)
+HLP_GOLD = "plan.high_pddl without NoOp (raw)"
+SR_DEFINITION = ("all gold subgoals done in order; a wrong subtask that is not backtracked joins the "
+                 "history and the gold pointer stays, so without backtracking this is 'the gold sequence "
+                 "is an ordered subsequence of the executed plan'")
+
+
+class SplitLeak(BadInput):
+    """The evaluated split's tasks are in what the planner learns from (plan model or graph)."""
 
 
 @dataclass(frozen=True)
@@ -76,13 +99,16 @@ class EvalOptions:
     graph_weight: float = GRAPH_WEIGHT  # ablation: the kg policy's weight of the retrieved L
     concurrency: int = 16
     progress: bool = True
+    signal_noise: SignalNoise = field(default_factory=SignalNoise)  # the replay's S/R noise (none: oracle)
+    signal_seed: int = 0
 
 
 @dataclass
 class Episode:
     record: TaskRecord
     scene: str | None
-    gold: list[Subgoal | None]          # normalise_subgoal keys of the expert subgoals
+    gold: list[Subgoal | None]          # normalise_subgoal keys of the expert subgoals (reader-aligned)
+    gold_raw: list[Subgoal | None] = field(default_factory=list)  # the same from the raw high_pddl
     predicted: list[Subgoal | None] = field(default_factory=list)
     next_right: int = 0
     fallbacks: int = 0
@@ -142,6 +168,11 @@ def _traj(record: TaskRecord, data_dir: Path) -> dict[str, Any]:
     return _read_traj(Path(record.file) if Path(record.file).is_absolute() else data_dir / record.file)
 
 
+def raw_gold(record: TaskRecord, data_dir: Path) -> list[Subgoal | None]:
+    """The expert's `plan.high_pddl` (action, args) without NoOp, as the trajectory file has it."""
+    return [_key(g.action, g.args) for g in subgoals(_traj(record, data_dir))]
+
+
 def load_episodes(opts: EvalOptions) -> list[Episode]:
     records, _ = read_dataset(Dataset.ALFRED, opts.alfred_dir, opts.split, limit=opts.limit)
     scenes: dict[str, str | None] = {}
@@ -149,8 +180,43 @@ def load_episodes(opts: EvalOptions) -> list[Episode]:
     for r in records:
         gold = [_key(s.action, s.args) for s in gold_subgoals(r)]
         if gold:
-            episodes.append(Episode(r, _scene_of(r, opts.alfred_dir, scenes) if opts.use_scene else None, gold))
+            episodes.append(Episode(r, _scene_of(r, opts.alfred_dir, scenes) if opts.use_scene else None, gold,
+                                    raw_gold(r, opts.alfred_dir)))
     return episodes
+
+
+def check_splits(opts: EvalOptions) -> None:
+    """Refuse a plan model learnt from the evaluated tasks (`--train-split` overlapping `--split`)."""
+    if splits_overlap(opts.train_split, opts.split):
+        hint = " (use --train-split train-fit for train-holdout)" if opts.split == "train-holdout" else ""
+        raise SplitLeak(f"--train-split {opts.train_split} holds the tasks of the evaluated split "
+                        f"{opts.split}{hint}")
+
+
+def leaking_loads(loads: Sequence[LoadInfo], split: str) -> list[LoadInfo]:
+    """The ALFRED loads whose split shares tasks with `split`."""
+    return [ld for ld in loads if (ld.dataset or "").lower() == Dataset.ALFRED.value
+            and ld.split is not None and splits_overlap(ld.split, split)]
+
+
+async def check_provenance(client: AsyncKgApiClient, opts: EvalOptions, episodes: Sequence[Episode]) -> None:
+    """Refuse a graph that holds tasks of the evaluated split: by its Load provenance (`/v1/stats`),
+    then by looking a few evaluated tasks up by uid under every split name that would hold them."""
+    stats = await client.stats()
+    bad = leaking_loads(stats.loads, opts.split)
+    if bad:
+        names = ", ".join(f"{ld.uid or '?'} (dataset {ld.dataset}, split {ld.split}, {ld.status})" for ld in bad)
+        raise SplitLeak(f"the graph at {opts.kg_url} holds tasks of the evaluated split {opts.split}: load {names}")
+    splits = {opts.split, *(ld.split for ld in stats.loads if ld.split)}
+    for ep in episodes[:PROVENANCE_PROBES]:
+        for split in sorted(s for s in splits if splits_overlap(s, opts.split)):
+            uid = task_uid(Dataset.ALFRED, split, ep.record.source_id)
+            try:
+                await client.task(uid)
+            except KgApiNotFound:
+                continue
+            raise SplitLeak(f"the graph at {opts.kg_url} holds task {uid} of the evaluated split {opts.split} "
+                            "(no Load records it)")
 
 
 class Evaluator:
@@ -246,9 +312,10 @@ async def _run_all(items: Sequence[Episode], fn: Callable[[Episode], Any], concu
         bar.close()
 
 
-async def evaluate_async(opts: EvalOptions, core: PlannerCore, policy: Policy) -> dict[str, Any]:
+async def evaluate_async(opts: EvalOptions, core: PlannerCore, policy: Policy,
+                         episodes: list[Episode] | None = None) -> dict[str, Any]:
     started = time.perf_counter()
-    episodes = load_episodes(opts)
+    episodes = load_episodes(opts) if episodes is None else episodes
     if not episodes:
         raise ValueError(f"no ALFRED episodes in {opts.alfred_dir} split {opts.split}")
     ev = Evaluator(core, policy, opts)
@@ -259,7 +326,9 @@ async def evaluate_async(opts: EvalOptions, core: PlannerCore, policy: Policy) -
 
     loop = asyncio.get_running_loop()
     agent = AgentSettings(backtracking=opts.backtrack)
-    env_factory = AlfredReplayEnvironment
+
+    def env_factory() -> AlfredReplayEnvironment:
+        return AlfredReplayEnvironment(noise=opts.signal_noise, seed=opts.signal_seed)
 
     def episode(ep: Episode) -> dict[str, Any]:
         controller = BacktrackingController.from_settings(agent, Dataset.ALFRED)
@@ -271,19 +340,42 @@ async def evaluate_async(opts: EvalOptions, core: PlannerCore, policy: Policy) -
         return await asyncio.to_thread(episode, ep)
 
     measured = await _run_all(episodes, replay, opts.concurrency, "replay episodes", opts.progress)
+    return summarise(opts, episodes, measured, time.perf_counter() - started)
+
+
+def signal_of(opts: EvalOptions) -> tuple[str, dict[str, Any] | None]:
+    """The replay's signal label and, when noisy, its parameters."""
+    noise = opts.signal_noise
+    if noise.oracle:
+        return "oracle", None
+    return noise.label(opts.signal_seed), {"s_flip": noise.s_flip, "r_std": noise.r_std, "seed": opts.signal_seed}
+
+
+def summarise(opts: EvalOptions, episodes: Sequence[Episode], measured: Sequence[dict[str, Any]],
+              seconds: float) -> dict[str, Any]:
+    """The result JSON of one evaluation (keys in docs/evaluation.md)."""
     summary = alfred_summary(measured)
     steps = sum(len(ep.gold) for ep in episodes)
+    raw = hlp_scores([(ep.predicted, ep.gold_raw) for ep in episodes])
+    aligned = hlp_scores([(ep.predicted, ep.gold) for ep in episodes])
+    signal, noise = signal_of(opts)
     return {
-        "split": opts.split, "policy": opts.policy, "mode": opts.mode.value, "backtrack": opts.backtrack,
-        "oracle_grounding": opts.oracle_grounding, "graph_weight": opts.graph_weight,
+        "split": opts.split, "train_split": opts.train_split, "policy": opts.policy, "mode": opts.mode.value,
+        "backtrack": opts.backtrack, "oracle_grounding": opts.oracle_grounding, "graph_weight": opts.graph_weight,
         "scene_priors": opts.use_scene, "k": opts.k, "episodes": len(episodes),
-        **hlp_scores([(ep.predicted, ep.gold) for ep in episodes]),
+        **raw, "hlp_gold": HLP_GOLD,
+        "hlp_accuracy_aligned": aligned["hlp_accuracy"],
+        "interaction_accuracy_aligned": aligned["interaction_accuracy"],
+        "hlp_gold_differs": sum(ep.gold != ep.gold_raw for ep in episodes),
         "next_subtask_accuracy": sum(ep.next_right for ep in episodes) / steps, "next_subtask_steps": steps,
         "llm_fallbacks": sum(ep.fallbacks for ep in episodes),
-        "replay": {"environment": summary["environment"], "sr": summary["SR"], "gc": summary["GC"],
-                   "plwsr": summary["PLWSR"], "plwgc": summary["PLWGC"],
-                   "replans": sum(m["replans"] for m in measured)},
-        "seconds": round(time.perf_counter() - started, 1),
+        "replay": {"environment": summary["environment"], "signal": signal, "signal_noise": noise,
+                   "sr": summary["SR"],
+                   "strict_sr": sum(bool(m["strict_success"]) for m in measured) / len(measured),
+                   "gc": summary["GC"], "plwsr": summary["PLWSR"], "plwgc": summary["PLWGC"],
+                   "replans": sum(m["replans"] for m in measured),
+                   "sr_definition": SR_DEFINITION, "strict_sr_definition": STRICT_DEFINITION},
+        "seconds": round(seconds, 1),
     }
 
 
@@ -310,6 +402,7 @@ def build_core(opts: EvalOptions, settings: PlannerSettings, client: AsyncKgApiC
 async def run_evaluation(opts: EvalOptions, settings: PlannerSettings) -> dict[str, Any]:
     from services.planner.app import chat_client
 
+    check_splits(opts)
     plan_model = None
     if opts.policy not in (NEAREST_GOAL, ORACLE_MODE_PLAN):
         plan_model = await asyncio.to_thread(load_plan_model, opts.alfred_dir, opts.train_split, opts.train_limit)
@@ -317,9 +410,11 @@ async def run_evaluation(opts: EvalOptions, settings: PlannerSettings) -> dict[s
     chat = chat_client(settings) if opts.policy == PolicyName.LLM.value else None
     try:
         await client.ready()  # fail early and clearly when kg_api is not there
+        episodes = load_episodes(opts)
+        await check_provenance(client, opts, episodes)
         frames = gold_frames(opts) if opts.oracle_grounding or opts.policy == ORACLE_MODE_PLAN else {}
         core, policy = build_core(opts, settings, client, plan_model, chat, frames)
-        return await evaluate_async(opts, core, policy)
+        return await evaluate_async(opts, core, policy, episodes)
     finally:
         await client.aclose()
         if chat is not None:

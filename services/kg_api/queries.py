@@ -120,8 +120,8 @@ RETURN c {_CONCEPT} AS concept, out_count, successors
 
 STATS_LOADS = """
 MATCH (l:Load)
-RETURN l.dataset AS dataset, l.split AS split, l.status AS status, l.model AS model, l.counts AS counts,
-       toString(l.finished_at) AS finished_at
+RETURN l.uid AS uid, l.dataset AS dataset, l.split AS split, l.status AS status, l.model AS model,
+       l.counts AS counts, toString(l.finished_at) AS finished_at
 ORDER BY finished_at DESC
 """
 

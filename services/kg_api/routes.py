@@ -109,5 +109,6 @@ async def concept_next(
 async def stats(rt: RuntimeDep) -> StatsResponse:
     """Node counts per label, relationship counts per type, the embedding model, and per dataset the
     mean subtasks per task and D_avg (mean primitive actions per subtask): from the latest Load record
-    when it has them, else computed from the graph's STEP relationships."""
+    when it has them, else computed from the graph's STEP relationships; and the graph's provenance,
+    every Load (dataset, split, status), which `eventkg eval plan` checks against the split it evaluates."""
     return await stats_response(rt.store, rt.settings.embedding_model, rt.dimension)

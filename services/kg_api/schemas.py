@@ -196,8 +196,18 @@ class DatasetStats(BaseModel):
     source: str = Field(description="'load' (from the latest Load record) or 'graph' (computed)")
 
 
+class LoadInfo(BaseModel):
+    uid: str | None = Field(default=None, description="the Load node's uid (`<dataset>:<split>:<started at>`)")
+    dataset: str | None = Field(default=None, description="the dataset the load read")
+    split: str | None = Field(default=None, description="the split the load read (e.g. train, train-fit)")
+    status: str | None = Field(default=None, description="running, done or failed")
+    finished_at: str | None = Field(default=None, description="when the load finished (ISO 8601)")
+
+
 class StatsResponse(BaseModel):
     labels: dict[str, int] = Field(description="node count per label")
     relationships: dict[str, int] = Field(description="relationship count per type (NEXT split by node kind)")
     model: ModelInfo
     datasets: dict[str, DatasetStats]
+    loads: list[LoadInfo] = Field(default_factory=list,
+                                  description="the graph's provenance: every (:Load), newest first")

@@ -10,7 +10,7 @@ from kg_schema import cypher
 from kg_schema.errors import StoreUnavailable
 from kg_schema.graph import EVENT_INDEX, Dataset, event_label, task_label, vector_index_names
 from services.kg_api import queries
-from services.kg_api.schemas import DatasetStats, ModelInfo, StatsResponse
+from services.kg_api.schemas import DatasetStats, LoadInfo, ModelInfo, StatsResponse
 from services.kg_api.store import GraphStore
 from services.web.health import Readiness
 
@@ -63,7 +63,9 @@ async def stats_response(store: GraphStore, model_name: str, dimension: int) -> 
     graph_models = {str(load["model"]) for load in loads if load.get("model")}
     model = ModelInfo(name=model_name, dimension=dimension, index_dimension=index_dim,
                       graph_model=", ".join(sorted(graph_models)) or None)
-    return StatsResponse(labels=labels, relationships=rels, model=model, datasets=datasets)
+    provenance = [LoadInfo(**{k: None if load.get(k) is None else str(load[k]) for k in LoadInfo.model_fields})
+                  for load in loads]
+    return StatsResponse(labels=labels, relationships=rels, model=model, datasets=datasets, loads=provenance)
 
 
 async def readiness(store: GraphStore, dimension: int | None) -> Readiness:

@@ -26,6 +26,10 @@ GC_DEFINITION = ("fraction of gold subgoals completed in order; ALFRED's GC coun
                  "conditions checked in the simulator, which this replay cannot")
 
 
+STRICT_DEFINITION = ("every gold subgoal done and every executed subtask (backtracked ones included) "
+                     "was the next gold subgoal when it ran")
+
+
 @dataclass(frozen=True)
 class SignalNoise:
     """Noise on the simulated small model: each S reading flips with probability `s_flip`; each R
@@ -37,6 +41,15 @@ class SignalNoise:
     def __post_init__(self) -> None:
         if not 0.0 <= self.s_flip <= 1.0 or self.r_std < 0.0:
             raise ValueError(f"need 0 <= s_flip <= 1 and r_std >= 0, got {self}")
+
+    @property
+    def oracle(self) -> bool:
+        """No noise: S and R are exactly the training labels of the subgoal being executed."""
+        return self.s_flip == 0.0 and self.r_std == 0.0
+
+    def label(self, seed: int = 0) -> str:
+        """`oracle`, or the noise and its seed, for reports."""
+        return "oracle" if self.oracle else f"noisy s_flip={self.s_flip:g} r_std={self.r_std:g} seed={seed}"
 
 
 def gold_subgoals(task: TaskRecord) -> list[Subtask]:
@@ -63,6 +76,10 @@ class AlfredReplayEnvironment(Environment):
 
     Metrics (`measure()`): SR = all gold subgoals done; GC = fraction of gold subgoals done (see
     `GC_DEFINITION`); PLWSR, PLWGC = metric x L*/max(L, L*), L* the expert's primitive actions.
+    `success` is loose: a wrong subtask that is not backtracked joins the history while the gold
+    pointer stays, so without backtracking it means "the gold sequence is an ordered subsequence of
+    the plan". `strict_success` (see `STRICT_DEFINITION`) also needs every executed subtask to have
+    been the next gold one (`wrong_attempts` = 0).
     """
 
     name = ENVIRONMENT_NAME
@@ -90,6 +107,7 @@ class AlfredReplayEnvironment(Environment):
         self._task = task
         self._gold = gold
         self._done = 0               # gold subgoals completed, in order
+        self._wrong = 0              # executed subtasks that were not the next gold subgoal
         self._actions = 0
         self._active: _Attempt | None = None
         self._rng = random.Random(f"{self.seed}:{task.dataset}:{task.split}:{task.source_id}")
@@ -114,6 +132,7 @@ class AlfredReplayEnvironment(Environment):
             raise RuntimeError("execute() before the previous subtask was settled")
         matched = self._matches_next(subtask)
         length = int(self._gold[self._done].n_actions or 1) if matched else self._failure_budget()
+        self._wrong += not matched
         attempt = _Attempt(matched=matched, length=length)
         self._active = attempt
         return self._stream(attempt)
@@ -139,10 +158,13 @@ class AlfredReplayEnvironment(Environment):
             "completed": self._done,
             "total": total,
             "success": self._done == total,
+            "wrong_attempts": self._wrong,
+            "strict_success": self._done == total and self._wrong == 0,
             "path_length": used,
             "expert_path_length": expert,
             **alfred_episode(self._done, total, expert, used),
             "gc_definition": GC_DEFINITION,
+            "signal": self.noise.label(self.seed),
         }
 
     # --- internals ---
