@@ -1,5 +1,6 @@
 """The retrieval benchmark's inputs: its options, the event matrix read from the graph (the exact
-search's truth) and the deterministic query sample (held-out subtasks, half exact event texts)."""
+search's truth) and the deterministic query sample (held-out subtasks; novel texts, plus a share of
+exact event texts, `--exact-share`, half by default)."""
 
 from __future__ import annotations
 
@@ -26,7 +27,9 @@ class RetrievalBenchOptions:
     data_dir: Path = DEFAULT_DATA_DIR
     split: str = "valid_seen"               # held-out split the queries come from (each reader takes
     datasets: tuple[Dataset, ...] = tuple(Dataset)  # either spelling, valid_* or val_*)
-    queries: int = 400                      # measured query texts (half exact event texts)
+    queries: int = 400                      # measured query texts (`exact_share` of them exact event texts)
+    exact_share: float = 0.5                # share of exact event texts in the measured mix (0: novel only)
+    peer_embedder: str = "service"          # service (the service's encoder), torch, or both (two peer runs)
     k: int = 5
     successors: int = 5
     warmup: int = 200                       # untimed requests first (other texts than the measured ones)
@@ -46,6 +49,15 @@ class QuerySet:
     exact: list[bool]                       # texts[i] is an event's text
     warmup: list[str]
     sources: dict[str, int]
+
+    def novel_texts(self) -> list[str]:
+        """The measured texts that are no event's text (the model runs for each)."""
+        return [t for t, e in zip(self.texts, self.exact, strict=True) if not e]
+
+    @property
+    def mixed(self) -> bool:
+        """Both kinds are measured (so the mix is a row of its own)."""
+        return any(self.exact) and not all(self.exact)
 
 
 @dataclass
@@ -101,8 +113,11 @@ def _interleave(groups: Sequence[Sequence[str]]) -> list[str]:
 
 
 def build_queries(held_out: dict[Dataset, list[str]], events: EventMatrix, n: int, warmup: int,
-                  seed: int) -> QuerySet:
-    """n measured texts, alternating novel / exact-event, and `warmup` more of both kinds."""
+                  seed: int, exact_share: float = 0.5) -> QuerySet:
+    """n measured texts, `exact_share` of them exact event texts (interleaved with the novel ones),
+    and `warmup` more in the same proportion."""
+    if not 0.0 <= exact_share <= 1.0:
+        raise ValueError(f"exact_share must be in [0, 1], got {exact_share}")
     rng = random.Random(seed)
     novel_groups, exact_groups = [], []
     for dataset in sorted(held_out):
@@ -113,8 +128,8 @@ def build_queries(held_out: dict[Dataset, list[str]], events: EventMatrix, n: in
     novel = _interleave(novel_groups)
     novel_set = set(novel)
     held_exact = _interleave(exact_groups)
-    n_exact, n_novel = n // 2, n - n // 2
-    w_exact, w_novel = warmup // 2, warmup - warmup // 2
+    n_exact, w_exact = round(n * exact_share), round(warmup * exact_share)
+    n_novel, w_novel = n - n_exact, warmup - w_exact
     need_exact = n_exact + w_exact
     exact = held_exact[:need_exact]
     if len(exact) < need_exact:  # fill with a sample of the graph's own event texts
@@ -136,13 +151,16 @@ def build_queries(held_out: dict[Dataset, list[str]], events: EventMatrix, n: in
     measured_exact, measured_novel = exact[:n_exact], novel[:n_novel]
     texts: list[str] = []
     flags: list[bool] = []
-    for i in range(max(len(measured_exact), len(measured_novel))):
-        if i < len(measured_novel):
-            texts.append(measured_novel[i])
-            flags.append(False)
-        if i < len(measured_exact):
-            texts.append(measured_exact[i])
+    taken_exact = 0
+    for i, text in enumerate(measured_novel):  # spread the exact texts evenly among the novel ones
+        texts.append(text)
+        flags.append(False)
+        while taken_exact < len(measured_exact) and taken_exact * len(measured_novel) < (i + 1) * len(measured_exact):
+            texts.append(measured_exact[taken_exact])
             flags.append(True)
+            taken_exact += 1
+    texts += measured_exact[taken_exact:]
+    flags += [True] * (len(measured_exact) - taken_exact)
     warm = _interleave([novel[n_novel:n_novel + w_novel], exact[n_exact:n_exact + w_exact]])
     held = set(held_exact)
     from_held = sum(1 for t in measured_exact if t in held)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import threading
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, LiteralString
 
 import neo4j
@@ -60,33 +60,59 @@ def torch_threads(threads: int) -> None:
         _thread_state.threads = threads
 
 
-def graphrag_embedder(settings: KgApiSettings) -> Any:
-    """kg_schema.embedding (the service's model) as a neo4j_graphrag Embedder."""
+PEER_EMBEDDERS = ("service", "torch")  # `--peer-embedder` choices besides `both`
+
+
+def service_encoder(settings: KgApiSettings) -> tuple[Callable[[list[str]], Any], str]:
+    """The encoder the service embeds queries with (`services.kg_api.app._encoder`: ONNX Runtime when
+    available, else torch) and the backend it resolved to."""
+    from services.kg_api.app import _encoder
+    from services.kg_api.onnx_encoder import OnnxEncoder
+
+    torch_threads(settings.embedding_threads)
+    encode = _encoder(settings)
+    return encode, "onnx" if isinstance(encode, OnnxEncoder) else "torch"
+
+
+def graphrag_embedder(settings: KgApiSettings, which: str = "service") -> tuple[Any, str]:
+    """The service's model as a neo4j_graphrag Embedder, and a description of it: `service` embeds with
+    the service's own encoder (its backend and threads), `torch` with kg_schema.embedding
+    (sentence-transformers on torch). One text per call, under a lock (no micro-batching)."""
     from neo4j_graphrag.embeddings.base import Embedder  # a dev dependency: imported only here
 
+    if which not in PEER_EMBEDDERS:
+        raise ValueError(f"peer embedder is one of {PEER_EMBEDDERS}, got {which!r}")
     # One model call at a time, as in the service: a Hugging Face fast tokenizer shared by threads
     # fails ("Already borrowed").
     lock = threading.Lock()
+    if which == "service":
+        encode, backend = service_encoder(settings)
+        described = (f"the service's encoder ({backend}, {settings.embedding_threads} thread(s)), one text per "
+                     "call under a lock, no micro-batching")
+    else:
+        def encode(texts: list[str]) -> Any:
+            return embed(texts, settings.embedding_model, settings.embedding_device, settings.embedding_batch_size)
+        described = "kg_schema.embedding (sentence-transformers on torch), one text per call under a lock"
 
     class ModelEmbedder(Embedder):
         def embed_query(self, text: str) -> list[float]:
             torch_threads(settings.embedding_threads)
             with lock:
-                vector = embed([text], settings.embedding_model, settings.embedding_device,
-                               settings.embedding_batch_size)[0]
+                vector = encode([text])[0]
             return [float(x) for x in vector]
 
-    return ModelEmbedder()
+    return ModelEmbedder(), described
 
 
 def peer_run(driver: neo4j.Driver, settings: KgApiSettings, qs: QuerySet,
-              opts: RetrievalBenchOptions) -> dict[str, Any]:
+              opts: RetrievalBenchOptions, embedder: str = "service") -> dict[str, Any]:
     import neo4j_graphrag
     from neo4j_graphrag.retrievers import VectorCypherRetriever
 
     # Its generic notice about the default `id` column; this retrieval_query returns its own columns.
     warnings.filterwarnings("ignore", message="The default returned 'id' field", category=DeprecationWarning)
-    retriever = VectorCypherRetriever(driver, EVENT_INDEX, PEER_RETRIEVAL_QUERY, graphrag_embedder(settings),
+    model, described = graphrag_embedder(settings, embedder)
+    retriever = VectorCypherRetriever(driver, EVENT_INDEX, PEER_RETRIEVAL_QUERY, model,
                                       neo4j_database=settings.neo4j_database)
     # The service asks the index for max(k, EVENTKG_VECTOR_CANDIDATES) neighbours; so does the peer.
     ratio = max(1, -(-max(opts.k, settings.vector_candidates) // opts.k))
@@ -103,10 +129,14 @@ def peer_run(driver: neo4j.Driver, settings: KgApiSettings, qs: QuerySet,
         t0 = time.perf_counter()
         returned.append(search(text))
         latencies.append((time.perf_counter() - t0) * 1000)
-    levels = {str(c): bm.closed_loop_threads(lambda t: bool(search(t)) or True, qs.texts, c, opts.requests,
-                                             opts.duration_s).report()
-              for c in opts.concurrency}
-    return {"latencies": latencies, "returned": returned, "levels": levels,
+    def levels_over(texts: list[str]) -> dict[str, Any]:
+        return {str(c): bm.closed_loop_threads(lambda t: bool(search(t)) or True, texts, c, opts.requests,
+                                               opts.duration_s).report()
+                for c in opts.concurrency}
+
+    novel = qs.novel_texts()
+    return {"latencies": latencies, "returned": returned, "levels": levels_over(qs.texts) if qs.mixed else None,
+            "levels_novel": levels_over(novel) if novel else None, "embedder": described,
             "version": neo4j_graphrag.__version__, "effective_search_ratio": ratio}
 
 

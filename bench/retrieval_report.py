@@ -29,29 +29,51 @@ def mean_or_none(values: Sequence[float]) -> float | None:
 
 
 def figures(latencies: Sequence[float | None], flags: Sequence[bool], levels: dict[str, Any] | None,
-             recall: Sequence[float] | None) -> dict[str, Any]:
-    out: dict[str, Any] = {"latency_ms": subset_latency(latencies, flags)}
-    if levels is not None:
-        out["throughput_qps"] = {c: level["qps"] for c, level in levels.items()}
-        out["load"] = levels
+            levels_novel: dict[str, Any] | None, recall: Sequence[float] | None) -> dict[str, Any]:
+    """`novel_text` leads: latency, throughput and recall over the texts that are no event's text; the
+    top-level `latency_ms`, `throughput_qps` and `recall_at_k` are the measured mix (see `exact_share`)."""
+    lat = subset_latency(latencies, flags)
+    out: dict[str, Any] = {"novel_text": {"latency_ms": lat["novel_text"]}, "latency_ms": lat}
+    if levels_novel is not None:
+        out["novel_text"]["throughput_qps"] = {c: level["qps"] for c, level in levels_novel.items()}
+        out["novel_text"]["load"] = levels_novel
+    mix = levels if levels is not None else levels_novel  # one kind only: the mix is that kind
+    if mix is not None:
+        out["throughput_qps"] = {c: level["qps"] for c, level in mix.items()}
+        out["load"] = mix
     if recall is not None:
         out["recall_at_k"] = mean_or_none(recall)
         out["recall_at_k_by_subset"] = {
             "exact_text": mean_or_none([r for r, f in zip(recall, flags, strict=True) if f]),
             "novel_text": mean_or_none([r for r, f in zip(recall, flags, strict=True) if not f])}
+        out["novel_text"]["recall_at_k"] = out["recall_at_k_by_subset"]["novel_text"]
     return out
 
 
-def evaluate_targets(result: dict[str, Any]) -> dict[str, bool | None]:
-    lat, qps, peer = result["latency_ms"], result["throughput_qps"], result.get("peer")
+def measured_for_targets(col: dict[str, Any], novel: bool) -> dict[str, Any]:
+    """latency (p50, p99), throughput and recall of one column, over the novel texts or the mix."""
+    part = col.get("novel_text", {}) if novel else col
+    return {"latency": part.get("latency_ms") or {}, "qps": part.get("throughput_qps") or {},
+            "recall": part.get("recall_at_k")}
+
+
+def evaluate_targets(result: dict[str, Any], novel: bool = True) -> dict[str, bool | None]:
+    """Each target on the novel-text figures (`novel`, the lead) or on the measured mix."""
+    m = measured_for_targets(result, novel)
+    lat, qps = m["latency"], m["qps"]
+    peer = measured_for_targets(result["peer"], novel) if result.get("peer") else None
+
+    def at_most(value: Any, bound: float) -> bool | None:
+        return None if value is None else value <= bound
+
     passed: dict[str, bool | None] = {
-        "latency_p50_ms": lat["p50"] <= TARGETS["latency_p50_ms"]["max"],
-        "latency_p99_ms": lat["p99"] <= TARGETS["latency_p99_ms"]["max"],
+        "latency_p50_ms": at_most(lat.get("p50"), TARGETS["latency_p50_ms"]["max"]),
+        "latency_p99_ms": at_most(lat.get("p99"), TARGETS["latency_p99_ms"]["max"]),
         "throughput_qps_32": qps["32"] >= TARGETS["throughput_qps_32"]["min"] if "32" in qps else None,
-        "recall_at_k": (result["recall_at_k"] or 0.0) >= TARGETS["recall_at_k"]["min"],
-        "throughput_vs_peer": (all(qps[c] >= TARGETS["throughput_vs_peer"]["min_ratio"] * peer["throughput_qps"][c]
-                                   for c in qps if c in peer["throughput_qps"])
-                               if peer is not None else None),
+        "recall_at_k": None if m["recall"] is None else m["recall"] >= TARGETS["recall_at_k"]["min"],
+        "throughput_vs_peer": (all(qps[c] >= TARGETS["throughput_vs_peer"]["min_ratio"] * peer["qps"][c]
+                                   for c in qps if c in peer["qps"])
+                               if peer is not None and qps and peer["qps"] else None),
     }
     return passed
 
@@ -65,8 +87,11 @@ def _fmt(value: Any) -> str:
 
 
 def format_table(result: dict[str, Any]) -> str:
-    """Markdown table: service vs peer vs exact, then the targets."""
-    cols = [("service (HTTP)", result), ("neo4j-graphrag (in-process)", result.get("peer")),
+    """Markdown table: service vs peer(s) vs exact, novel texts first, then the mix; then the targets
+    on the novel texts and on the mix."""
+    cols = [("service (HTTP)", result),
+            *((f"neo4j-graphrag, {col['embedder_pairing']} encoder (in-process)", col)
+              for key in ("peer", "peer_service", "peer_torch") if (col := result.get(key)) is not None),
             ("exact (numpy)", result.get("exact"))]
     cols = [(name, col) for name, col in cols if col is not None]
 
@@ -80,30 +105,42 @@ def format_table(result: dict[str, Any]) -> str:
         return f"| {label} | " + " | ".join(cells) + " |"
 
     k = result["k"]
+    share = result.get("queries", {}).get("exact_share", 0.5)
+    mix = f"mix ({share:.0%} exact event texts)"
     lines = ["| | " + " | ".join(name for name, _ in cols) + " |", "|---" * (len(cols) + 1) + "|",
-             row("latency p50 ms (c=1)", lambda c: c["latency_ms"]["p50"]),
-             row("latency p99 ms (c=1)", lambda c: c["latency_ms"]["p99"]),
-             row("  exact event texts p50 / p99", lambda c: f"{c['latency_ms']['exact_text']['p50']} / "
-                                                       f"{c['latency_ms']['exact_text']['p99']}"),
-             row("  novel texts p50 / p99", lambda c: f"{c['latency_ms']['novel_text']['p50']} / "
-                                                 f"{c['latency_ms']['novel_text']['p99']}")]
-    for level in result["throughput_qps"]:
-        lines.append(row(f"throughput q/s, {level} clients", lambda c, lv=level: c["throughput_qps"][lv]))
-    lines.append(row(f"recall@{k} vs exact", lambda c: c["recall_at_k"]))
-    lines.append(row("  exact / novel texts", lambda c: f"{_fmt(c['recall_at_k_by_subset']['exact_text'])} / "
-                                                      f"{_fmt(c['recall_at_k_by_subset']['novel_text'])}"))
-    out = ["\n".join(lines), "", "| target | goal | measured | pass |", "|---|---|---|---|"]
-    measured = {"latency_p50_ms": result["latency_ms"]["p50"], "latency_p99_ms": result["latency_ms"]["p99"],
-                "throughput_qps_32": result["throughput_qps"].get("32"), "recall_at_k": result["recall_at_k"],
-                "throughput_vs_peer": (" / ".join(f"{result['throughput_qps'][c]:.0f} vs {q:.0f}"
-                                                  for c, q in result["peer"]["throughput_qps"].items()
-                                                  if c in result["throughput_qps"])
-                                       if result.get("peer") else None)}
+             row("**novel texts** latency p50 / p99 ms (c=1)",
+                 lambda c: f"{c['latency_ms']['novel_text']['p50']} / {c['latency_ms']['novel_text']['p99']}")]
+    for level in result.get("novel_text", {}).get("throughput_qps", {}):
+        lines.append(row(f"&nbsp;&nbsp;throughput q/s, {level} clients",
+                         lambda c, lv=level: c["novel_text"]["throughput_qps"][lv]))
+    lines += [row(f"&nbsp;&nbsp;recall@{k} vs exact", lambda c: c["recall_at_k_by_subset"]["novel_text"]),
+              row(f"**{mix}** latency p50 / p99 ms (c=1)",
+                  lambda c: f"{c['latency_ms']['p50']} / {c['latency_ms']['p99']}"),
+              row("&nbsp;&nbsp;exact event texts alone p50 / p99",
+                  lambda c: f"{c['latency_ms']['exact_text']['p50']} / {c['latency_ms']['exact_text']['p99']}")]
+    for level in result.get("throughput_qps", {}):
+        lines.append(row(f"&nbsp;&nbsp;throughput q/s, {level} clients", lambda c, lv=level: c["throughput_qps"][lv]))
+    lines.append(row(f"&nbsp;&nbsp;recall@{k} vs exact (exact texts alone)",
+                     lambda c: f"{_fmt(c['recall_at_k'])} ({_fmt(c['recall_at_k_by_subset']['exact_text'])})"))
+    out = ["\n".join(lines), "", "| target | goal | novel texts | pass | mix | pass |",
+           "|---|---|---|---|---|---|"]
+
+    def measured(novel: bool) -> dict[str, Any]:
+        m = measured_for_targets(result, novel)
+        peer = measured_for_targets(result["peer"], novel) if result.get("peer") else None
+        return {"latency_p50_ms": m["latency"].get("p50"), "latency_p99_ms": m["latency"].get("p99"),
+                "throughput_qps_32": m["qps"].get("32"), "recall_at_k": m["recall"],
+                "throughput_vs_peer": (" / ".join(f"{m['qps'][c]:.0f} vs {q:.0f}" for c, q in peer["qps"].items()
+                                                  if c in m["qps"]) if peer else None)}
+
+    def verdict(passed: bool | None) -> str:
+        return "-" if passed is None else "yes" if passed else "NO"
+
+    novel_m, mix_m = measured(True), measured(False)
     for name, goal in result["targets"].items():
         text = ", ".join(f"{key} {value:g}" for key, value in goal.items())
-        passed = result["pass"][name]
-        out.append(f"| {name} | {text} | {_fmt(measured[name])} | "
-                   f"{'-' if passed is None else 'yes' if passed else 'NO'} |")
+        out.append(f"| {name} | {text} | {_fmt(novel_m[name])} | {verdict(result['pass'][name])} | "
+                   f"{_fmt(mix_m[name])} | {verdict(result['pass_mix'][name])} |")
     p = result["profile_ms"]
     out += ["", f"profile (in-process, c=1, p50 ms): model embed {p['model_embed']['p50']}, stored-embedding "
                 f"lookup {p['stored_lookup_cypher']['p50']}, retrieval Cypher {p['retrieval_cypher']['p50']} "

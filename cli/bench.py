@@ -19,6 +19,16 @@ def _methods(value: str) -> tuple[str, ...]:
     return tuple("import" if m == "import" else "cypher" for m in methods)
 
 
+def _share(value: str) -> float:
+    try:
+        share = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a number in [0, 1], got {value!r}") from None
+    if not 0.0 <= share <= 1.0:
+        raise argparse.ArgumentTypeError(f"a number in [0, 1], got {value!r}")
+    return share
+
+
 def _build(args: argparse.Namespace) -> int:
     from bench.build import BuildBenchOptions, format_table, run_build_bench
     from kg_schema.errors import BadInput
@@ -39,7 +49,8 @@ def _retrieval(args: argparse.Namespace) -> int:
         url=args.url, data_dir=args.data, split=args.split, datasets=args.datasets or tuple(Dataset),
         queries=args.queries, k=args.k, successors=args.successors, warmup=args.warmup,
         concurrency=args.concurrency, requests=args.requests, duration_s=args.duration, workers=args.workers,
-        peer=not args.no_peer, keep_cache=args.keep_cache, seed=args.seed, service_env=dict(args.service_env))
+        peer=not args.no_peer, keep_cache=args.keep_cache, seed=args.seed, service_env=dict(args.service_env),
+        exact_share=args.exact_share, peer_embedder=args.peer_embedder)
     result = run_retrieval_bench(opts)
     if args.json:
         print(json.dumps(result, indent=2))
@@ -48,7 +59,9 @@ def _retrieval(args: argparse.Namespace) -> int:
         sizes = ", ".join(f"{name} {d['tasks']:,} tasks / {d['events']:,} events" for name, d in g["datasets"].items())
         print(f"{result['endpoint']} ({result['mode']}, k={result['k']}, successors={result['successors']}) on "
               f"{g['events_with_embedding']:,} events ({sizes}); {result['queries']['measured']} queries "
-              f"({result['queries']['novel_text']} novel, {result['queries']['exact_text']} exact event texts)\n")
+              f"({result['queries']['novel_text']} novel, {result['queries']['exact_text']} exact event texts); "
+              f"service encoder {result['service']['embedding_backend'] or 'as configured'}, peer encoder "
+              f"{result['peer']['embedder'] if result.get('peer') else '-'}\n")
         print(format_table(result))
     return 0
 
@@ -93,7 +106,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     rt.add_argument("--split", default="valid_seen",
                     help="held-out split the query subtasks come from (valid_* and val_* both work)")
     rt.add_argument("--datasets", type=datasets, help="comma list (default all)")
-    rt.add_argument("--queries", type=int, default=400, help="measured query texts (half exact event texts)")
+    rt.add_argument("--queries", type=int, default=400,
+                    help="measured query texts (--exact-share of them exact event texts)")
+    rt.add_argument("--exact-share", type=_share, default=0.5,
+                    help="share of exact event texts in the measured mix (default 0.5; 0: novel texts only); "
+                    "the novel-text figures lead either way")
+    rt.add_argument("--peer-embedder", choices=["service", "torch", "both"], default="service",
+                    help="the peer's query encoder: the service's own (default: the ratio compares retrieval, "
+                    "not embedding stacks), sentence-transformers on torch, or both pairings")
     rt.add_argument("--k", type=int, default=5, help="similar events per query")
     rt.add_argument("--successors", type=int, default=5, help="NEXT successors per hit")
     rt.add_argument("--warmup", type=int, default=200,

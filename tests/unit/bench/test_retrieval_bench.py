@@ -60,13 +60,33 @@ def test_ties_count_as_found() -> None:
     assert recall_per_query(events, index, [["e0"]], q, 1) == [1.0]
 
 
-def test_targets_and_peer_comparison() -> None:
+def test_targets_and_peer_comparison_on_the_novel_texts_and_on_the_mix() -> None:
+    novel = {"latency_ms": {"p50": 14.0, "p99": 30.0}, "throughput_qps": {"1": 60.0, "32": 150.0},
+             "recall_at_k": 0.943}
     result = {"latency_ms": {"p50": 9.0, "p99": 41.0}, "throughput_qps": {"1": 90.0, "32": 250.0},
-              "recall_at_k": 0.96, "peer": {"throughput_qps": {"1": 80.0, "32": 260.0}}}
-    assert evaluate_targets(result) == {"latency_p50_ms": True, "latency_p99_ms": False, "throughput_qps_32": True,
-                                        "recall_at_k": True, "throughput_vs_peer": False}
+              "recall_at_k": 0.96, "novel_text": novel,
+              "peer": {"throughput_qps": {"1": 80.0, "32": 260.0},
+                       "novel_text": {"throughput_qps": {"1": 50.0, "32": 140.0}}}}
+    assert evaluate_targets(result, novel=False) == {
+        "latency_p50_ms": True, "latency_p99_ms": False, "throughput_qps_32": True, "recall_at_k": True,
+        "throughput_vs_peer": False}
+    # the lead: the same run judged on the novel texts alone fails recall and the 200 q/s target
+    assert evaluate_targets(result) == {
+        "latency_p50_ms": True, "latency_p99_ms": True, "throughput_qps_32": False, "recall_at_k": False,
+        "throughput_vs_peer": True}
     assert set(TARGETS) == set(evaluate_targets({**result, "peer": None}))
     assert evaluate_targets({**result, "peer": None})["throughput_vs_peer"] is None
+
+
+def test_exact_share_sets_the_mix_and_zero_measures_novel_texts_only() -> None:
+    events = _matrix()
+    held = {Dataset.ALFRED: [f"novel {i}" for i in range(20)] + [f"event text {i}" for i in range(20)]}
+    quarter = build_queries(held, events, n=12, warmup=4, seed=1, exact_share=0.25)
+    assert len(quarter.texts) == 12 and sum(quarter.exact) == 3 and quarter.mixed
+    assert quarter.novel_texts() == [t for t in quarter.texts if t not in events.texts]
+    novel_only = build_queries(held, events, n=12, warmup=4, seed=1, exact_share=0.0)
+    assert not any(novel_only.exact) and not novel_only.mixed and len(novel_only.novel_texts()) == 12
+    assert not any(t in events.texts for t in novel_only.warmup)
 
 
 def test_closed_loop_is_bounded_by_count_and_time() -> None:
@@ -78,3 +98,26 @@ def test_closed_loop_is_bounded_by_count_and_time() -> None:
     failing = closed_loop_threads(lambda i: 1 / 0 > 0, [1], 2, 5, 5.0)
     assert failing.errors == 5 and failing.completed == 0
     assert percentile([3.0, 1.0, 2.0], 50) == 2.0
+
+
+def _level(qps: float) -> dict[str, float]:
+    return {"qps": qps, "errors": 0}
+
+
+def test_report_leads_with_the_novel_texts_and_names_the_pairing() -> None:
+    from bench.retrieval_report import figures, format_table
+
+    flags = [False, True, False, True]
+    service = figures([10.0, 5.0, 12.0, 6.0], flags, {"1": _level(100.0)}, {"1": _level(70.0)}, [0.8, 1.0, 0.9, 1.0])
+    peer = figures([11.0, 11.0, 13.0, 12.0], flags, {"1": _level(60.0)}, {"1": _level(55.0)}, [0.8, 1.0, 0.9, 1.0])
+    assert service["novel_text"]["throughput_qps"] == {"1": 70.0} and service["throughput_qps"] == {"1": 100.0}
+    assert service["novel_text"]["recall_at_k"] == 0.85 and service["recall_at_k"] == 0.925
+    result = {**service, "k": 5, "queries": {"exact_share": 0.5}, "targets": TARGETS,
+              "peer": {**peer, "embedder_pairing": "service"},
+              "profile_ms": {"model_embed": {"p50": 1}, "stored_lookup_cypher": {"p50": 1},
+                             "retrieval_cypher": {"p50": 1}, "vector_candidates": 100}}
+    result["pass"], result["pass_mix"] = evaluate_targets(result), evaluate_targets(result, novel=False)
+    table = format_table(result)
+    assert table.index("**novel texts**") < table.index("**mix (50% exact event texts)**")
+    assert "neo4j-graphrag, service encoder" in table
+    assert "| recall_at_k | min 0.95 | 0.850 | NO | 0.925 | NO |" in table
