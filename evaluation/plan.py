@@ -403,15 +403,16 @@ async def run_evaluation(opts: EvalOptions, settings: PlannerSettings) -> dict[s
     from services.planner.app import chat_client
 
     check_splits(opts)
-    plan_model = None
-    if opts.policy not in (NEAREST_GOAL, ORACLE_MODE_PLAN):
-        plan_model = await asyncio.to_thread(load_plan_model, opts.alfred_dir, opts.train_split, opts.train_limit)
     client = AsyncKgApiClient(opts.kg_url, timeout=settings.kg_api_timeout)
     chat = chat_client(settings) if opts.policy == PolicyName.LLM.value else None
     try:
         await client.ready()  # fail early and clearly when kg_api is not there
         episodes = load_episodes(opts)
-        await check_provenance(client, opts, episodes)
+        await check_provenance(client, opts, episodes)  # before the plan model: a leak fails fast
+        plan_model = None
+        if opts.policy not in (NEAREST_GOAL, ORACLE_MODE_PLAN):
+            plan_model = await asyncio.to_thread(load_plan_model, opts.alfred_dir, opts.train_split,
+                                                 opts.train_limit)
         frames = gold_frames(opts) if opts.oracle_grounding or opts.policy == ORACLE_MODE_PLAN else {}
         core, policy = build_core(opts, settings, client, plan_model, chat, frames)
         return await evaluate_async(opts, core, policy, episodes)

@@ -28,6 +28,34 @@ def test_eval_plan_kg_reports_every_metric(capsys: pytest.CaptureFixture[str], k
     replay = result["replay"]
     assert set(replay) >= {"sr", "gc", "plwsr", "plwgc"} and "not the AI2-THOR simulator" in replay["environment"][0]
     assert replay["plwsr"] <= replay["sr"] and replay["plwgc"] <= replay["gc"]
+    # what the figures measure: the oracle signal, strict SR beside the loose one, HLP's gold
+    assert replay["signal"] == "oracle" and replay["signal_noise"] is None
+    assert 0.0 <= replay["strict_sr"] <= replay["sr"] and "next gold subgoal" in replay["strict_sr_definition"]
+    assert result["hlp_gold"].startswith("plan.high_pddl") and result["train_split"] == "train"
+    assert 0 <= result["hlp_gold_differs"] <= result["episodes"]
+
+
+def test_eval_plan_with_signal_noise_labels_it(capsys: pytest.CaptureFixture[str], kg_url: str) -> None:
+    result = _eval(capsys, kg_url, "--policy", "kg", "--mode", "planS", "--backtrack",
+                   "--signal-noise", "0.05,0.1", "--signal-seed", "2")
+    assert result["replay"]["signal"] == "noisy s_flip=0.05 r_std=0.1 seed=2"
+    assert result["replay"]["signal_noise"] == {"s_flip": 0.05, "r_std": 0.1, "seed": 2}
+
+
+@pytest.mark.parametrize(("split", "train_split", "message"), [
+    # the graph of this package holds an ALFRED train load, which contains train-holdout
+    ("train-holdout", "train-fit", "holds tasks of the evaluated split train-holdout: load alfred:train:"),
+    ("train", "valid_seen", "holds tasks of the evaluated split train: load alfred:train:"),
+    # refused before kg_api is asked
+    ("valid_seen", "valid_seen", "--train-split valid_seen holds the tasks of the evaluated split valid_seen"),
+    ("train-holdout", "train", "--train-split train holds the tasks of the evaluated split train-holdout"),
+])
+def test_eval_plan_refuses_a_leak(capsys: pytest.CaptureFixture[str], kg_url: str, split: str, train_split: str,
+                                  message: str) -> None:
+    code = main(["eval", "plan", "--alfred", str(DATA_DIR), "--split", split, "--train-split", train_split,
+                 "--limit", "3", "--kg-url", kg_url, "--json", "--quiet"])
+    assert code == 2
+    assert message in capsys.readouterr().err
 
 
 def test_eval_plan_nearest_goal_baseline(capsys: pytest.CaptureFixture[str], kg_url: str) -> None:

@@ -281,3 +281,32 @@ def test_invalid_use_is_rejected(alfred_task_one: TaskRecord) -> None:
         SignalNoise(s_flip=1.5)
     with pytest.raises(ValueError):
         AlfredReplayEnvironment(failure_budget=0)
+
+
+def test_strict_success_needs_every_executed_subtask_to_be_the_next_gold_one(alfred_task_one: TaskRecord) -> None:
+    task = alfred_task_one
+    gold = run_episode(ScriptedPlanner(gold_plan(task)), AlfredReplayEnvironment(), task, controller())
+    assert gold.metrics["strict_success"] and gold.metrics["wrong_attempts"] == 0
+    # corrected after a backtrack: loose success, not strict (the wrong subtask ran before the correction)
+    plan, correct = wrong_at(task, 2)
+    corrected = run_episode(ScriptedPlanner(plan, {2: correct}), AlfredReplayEnvironment(), task, controller())
+    assert corrected.success and not corrected.metrics["strict_success"] and corrected.metrics["wrong_attempts"] == 1
+    # without backtracking, an extra wrong step inserted before the gold one: the gold sequence is an
+    # ordered subsequence of the plan, so the loose SR counts it, the strict one does not
+    extra = [*gold_plan(task)[:2], PlanStep(text="go to the garbage can", action="GotoLocation",
+                                            args=("garbagecan",)), *gold_plan(task)[2:]]
+
+    class Inserting(ScriptedPlanner):
+        def next(self, task_text: str, caption: str | None, history: Sequence[PlanStep],
+                 last_subtask: PlanStep | None) -> PlanStep:
+            return self.script[len(history)] if len(history) < len(self.script) else PlanStep(text="", done=True)
+
+    loose = run_episode(Inserting(extra), AlfredReplayEnvironment(), task, controller(backtracking=False))
+    assert loose.success and loose.metrics["SR"] == 1.0
+    assert not loose.metrics["strict_success"] and loose.metrics["wrong_attempts"] == 1
+
+
+def test_the_signal_is_labelled_oracle_or_by_its_noise() -> None:
+    assert AlfredReplayEnvironment().noise.label() == "oracle"
+    assert SignalNoise(0.02, 0.1).label(seed=3) == "noisy s_flip=0.02 r_std=0.1 seed=3"
+    assert SignalNoise().oracle and not SignalNoise(0.0, 0.05).oracle
