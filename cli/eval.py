@@ -30,6 +30,23 @@ def _extraction(args: argparse.Namespace) -> int:
     return 0
 
 
+def _grounding(args: argparse.Namespace) -> int:
+    from evaluation.grounding import evaluate_grounding
+
+    r = evaluate_grounding(args.alfred, args.split, args.train_split, args.scene, args.limit)
+    if args.json:
+        print(json.dumps(r, indent=2))
+        return 0
+    fields = "  ".join(f"{name} {share:.4f}" for name, share in r["fields"].items())
+    rate = r["named_source_train_hit_rate"]
+    print(f"{r['split']} grounding ({r['goals']} goals, priors from {r['train_split']}"
+          f"{', scene' if r['scene_priors'] else ''}) vs {r['gold']}\n"
+          f"  all five right {r['all_right']:.4f}  {fields}\n"
+          f"  named source: {r['named_source_share']:.4f} of goals; train hit rate "
+          f"{'-' if rate is None else f'{rate:.4f}'} ({r['named_source_train_goals']} train goals)")
+    return 0
+
+
 def _plan(args: argparse.Namespace) -> int:
     import asyncio
 
@@ -45,7 +62,8 @@ def _plan(args: argparse.Namespace) -> int:
                        k=args.k, use_scene=args.scene, train_split=args.train_split, train_limit=args.train_limit,
                        concurrency=args.concurrency, progress=not args.quiet,
                        oracle_grounding=args.oracle_grounding, graph_weight=args.graph_weight,
-                       signal_noise=SignalNoise(s_flip, r_std), signal_seed=args.signal_seed)
+                       signal_noise=SignalNoise(s_flip, r_std), signal_seed=args.signal_seed,
+                       named_source=not args.no_named_source)
     result = asyncio.run(run_evaluation(opts, settings))
     print(json.dumps(result, indent=2) if args.json else _plan_table(result))
     return 0
@@ -82,7 +100,7 @@ def _plan_table(r: dict[str, Any]) -> str:
 def register(sub: argparse._SubParsersAction) -> None:
     from evaluation.plan_baselines import NEAREST_GOAL, ORACLE_MODE_PLAN
 
-    p = sub.add_parser("eval", help="offline evaluations (subtask extraction, ALFRED plans)")
+    p = sub.add_parser("eval", help="offline evaluations (subtask extraction, ALFRED plans and goal grounding)")
     evals = p.add_subparsers(dest="eval_command", required=True)
 
     ex = evals.add_parser("extraction", help="boundary precision/recall/F1 of subtask extraction vs FGR2R")
@@ -108,6 +126,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                     help="ablation: weight w of the retrieved L in the kg policy's score (1-w) P_model + w P_graph")
     pl.add_argument("--oracle-grounding", action="store_true",
                     help="ORACLE ablation: the kg policy gets the gold pddl_params instead of reading the goal")
+    pl.add_argument("--no-named-source", action="store_true",
+                    help="ablation: the kg policy ignores a source the goal names (\"the pillow from the sofa\")")
     pl.add_argument("--mode", default="planS", choices=["planD", "planS", "planF"])
     pl.add_argument("--backtrack", action="store_true", help="replay episodes with the backtracking controller")
     pl.add_argument("--signal-noise", type=_signal_noise, default=(0.0, 0.0), metavar="S_FLIP,R_STD",
@@ -123,3 +143,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     pl.add_argument("--quiet", action="store_true", help="no progress bars")
     pl.add_argument("--json", action="store_true", help="print the result as JSON")
     pl.set_defaults(handler=_plan)
+
+    gr = evals.add_parser("grounding", help="the kg policy's reading of ALFRED goals vs their pddl_params")
+    gr.add_argument("--alfred", type=Path, default=DEFAULT_DATA_DIR,
+                    help="data root (or ALFRED folder) holding json_2.1.0/<split>")
+    gr.add_argument("--split", required=True, help="split to evaluate, e.g. valid_seen or train-holdout")
+    gr.add_argument("--train-split", default="train", help="split the word priors are learnt from")
+    gr.add_argument("--scene", action="store_true", help="condition the word priors on the scene id")
+    gr.add_argument("--limit", type=int, help="at most this many annotations")
+    gr.add_argument("--json", action="store_true", help="print the result as JSON")
+    gr.set_defaults(handler=_grounding)

@@ -36,6 +36,7 @@ from evaluation.plan_baselines import (
     NEAREST_GOAL,
     ORACLE_MODE_PLAN,
     NearestGoalCopy,
+    NoNamedSourceKg,
     OracleFrameKg,
     OracleModePlan,
     gold_frame,
@@ -99,6 +100,7 @@ class EvalOptions:
     graph_weight: float = GRAPH_WEIGHT  # ablation: the kg policy's weight of the retrieved L
     concurrency: int = 16
     progress: bool = True
+    named_source: bool = True       # ablation: False, the kg policy ignores a source the goal names
     signal_noise: SignalNoise = field(default_factory=SignalNoise)  # the replay's S/R noise (none: oracle)
     signal_seed: int = 0
 
@@ -362,6 +364,7 @@ def summarise(opts: EvalOptions, episodes: Sequence[Episode], measured: Sequence
     return {
         "split": opts.split, "train_split": opts.train_split, "policy": opts.policy, "mode": opts.mode.value,
         "backtrack": opts.backtrack, "oracle_grounding": opts.oracle_grounding, "graph_weight": opts.graph_weight,
+        "named_source": opts.named_source,
         "scene_priors": opts.use_scene, "k": opts.k, "episodes": len(episodes),
         **raw, "hlp_gold": HLP_GOLD,
         "hlp_accuracy_aligned": aligned["hlp_accuracy"],
@@ -396,6 +399,8 @@ def build_core(opts: EvalOptions, settings: PlannerSettings, client: AsyncKgApiC
     if opts.oracle_grounding:
         return core, OracleFrameKg(plan_model, frames, max_steps=settings.max_plan_steps,
                                    graph_weight=opts.graph_weight)
+    if not opts.named_source and opts.policy == PolicyName.KG.value:
+        return core, NoNamedSourceKg(plan_model, max_steps=settings.max_plan_steps, graph_weight=opts.graph_weight)
     return core, core.policy(PolicyName(opts.policy))
 
 

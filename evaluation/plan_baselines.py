@@ -8,12 +8,15 @@
   goal, then copy", not a method.
 - `OracleFrameKg` (ORACLE ablation): the kg policy with the gold params as its frame, to show what the
   goal reading costs.
+- `NoNamedSourceKg` (ablation, `--no-named-source`): the kg policy with the named source dropped from
+  its frame, to measure what "the pillow from the sofa" adds.
 """
 
 from __future__ import annotations
 
 from collections import Counter, defaultdict
 from collections.abc import Iterable, Sequence
+from dataclasses import replace
 from typing import Any
 
 from kg_schema.records import Subgoal, Subtask
@@ -87,6 +90,11 @@ class OracleFrameKg(KgPolicy):
 
     def frame(self, ctx: PlanContext, model: AlfredPlanModel) -> TaskFrame:
         return self.frames.get(ctx.task) or model.ground(ctx.task, ctx.scene)
+
+
+class NoNamedSourceKg(KgPolicy):
+    def frame(self, ctx: PlanContext, model: AlfredPlanModel) -> TaskFrame:
+        return replace(model.ground(ctx.task, ctx.scene), source=None)
 
 
 def _next_of(plan: Sequence[Subtask], ctx: PlanContext) -> Decision:

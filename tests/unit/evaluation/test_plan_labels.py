@@ -164,3 +164,25 @@ def test_the_holdout_is_a_fixed_slice_of_train_disjoint_from_train_fit(tmp_path:
     assert held and fit and not held & fit and held | fit == train
     assert held == {f"{a}/{b}/ann0" for a, b in ids if in_holdout(f"{a}/{b}")}
     assert {r.split for r in read_alfred(tmp_path, HOLDOUT_SPLIT)[0]} == {HOLDOUT_SPLIT}
+
+
+def test_grounding_refuses_priors_learnt_from_the_evaluated_split() -> None:
+    from evaluation.grounding import evaluate_grounding
+
+    with pytest.raises(SplitLeak):
+        evaluate_grounding(Path("."), HOLDOUT_SPLIT, train_split="train")
+
+
+def test_the_named_source_ablation_drops_only_the_source() -> None:
+    from evaluation.plan_baselines import NoNamedSourceKg
+    from services.planner.alfred.grounding import TaskFrame
+
+    class Model:
+        def ground(self, text: str, scene: str | None = None) -> TaskFrame:
+            return TaskFrame("pick_and_place_simple", obj="pillow", recep="armchair", source="sofa")
+
+    class Ctx:
+        task, scene = "put the pillow from the sofa on the armchair", None
+
+    frame = NoNamedSourceKg(None).frame(Ctx(), Model())  # type: ignore[arg-type]
+    assert frame == TaskFrame("pick_and_place_simple", obj="pillow", recep="armchair", source=None)
