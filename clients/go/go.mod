@@ -1,0 +1,3 @@
+module github.com/vln-eventkg/vln-eventkg/clients/go
+
+go 1.22
