@@ -10,6 +10,7 @@ _SERVICES = [
     "services.kg_api.cli",
     "services.planner.cli",
     "services.planner.local_llm",
+    "services.mcp_server.cli",
 ]
 
 
