@@ -49,6 +49,20 @@ if [ "$llm" -eq 1 ] && ! .venv/bin/python -c "import llama_cpp" >/dev/null 2>&1;
     .venv/bin/pip install -q -e ".[llm]"
 fi
 
+# --- clients (clients/typescript, clients/go): their packages, from the committed lockfiles ---
+step "clients: npm ci, go mod download"
+if command -v npm >/dev/null 2>&1; then
+  (cd clients/typescript && npm ci --no-audit --no-fund --loglevel=error)
+else
+  echo "setup.sh: npm not found: the TypeScript client's tests will fail (install Node 20+)" >&2
+fi
+if command -v go >/dev/null 2>&1; then
+  (cd clients/go && go mod download)
+else
+  echo "setup.sh: go not found: the Go client's tests will fail (install Go 1.22+)" >&2
+fi
+# --- end clients ---
+
 step "local Neo4j"
 .venv/bin/eventkg neo4j install
 if [ "$start" -eq 1 ]; then

@@ -49,7 +49,8 @@ class Services:
 
 
 def _services(ctx: Context) -> Services:
-    services: Services = ctx.request_context.lifespan_context
+    services = ctx.request_context.lifespan_context
+    assert isinstance(services, Services)  # what the lifespan below yields
     return services
 
 

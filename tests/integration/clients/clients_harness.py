@@ -81,7 +81,8 @@ class ChildRun:
     output: str
 
 
-def run_child(argv: list[str], cwd: Path, env: dict[str, str], timeout_s: float = 480) -> subprocess.CompletedProcess[str]:
+def run_child(argv: list[str], cwd: Path, env: dict[str, str],
+              timeout_s: float = 480) -> subprocess.CompletedProcess[str]:
     return subprocess.run(argv, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout_s)
 
 
