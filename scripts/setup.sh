@@ -56,6 +56,7 @@ if command -v npm >/dev/null 2>&1; then
 else
   echo "setup.sh: npm not found: the TypeScript client's tests will fail (install Node 20+)" >&2
 fi
+[ -x /usr/local/go/bin/go ] && ! command -v go >/dev/null 2>&1 && export PATH="$PATH:/usr/local/go/bin"
 if command -v go >/dev/null 2>&1; then
   (cd clients/go && go mod download)
 else

@@ -15,7 +15,8 @@ pytestmark = pytest.mark.integration
 
 
 def _go() -> str:
-    go = shutil.which("go")
+    # The official tarball's place, for a PATH that lacks it.
+    go = shutil.which("go") or shutil.which("go", path="/usr/local/go/bin")
     if go is None:
         pytest.fail("go is needed (1.22+): install it, then run scripts/setup.sh")
     return go
