@@ -361,6 +361,37 @@ func TestLivePlanner(t *testing.T) {
 	})
 }
 
+func TestLivePlannerWithoutKgAPI(t *testing.T) {
+	l := setup(t)
+	ctx := context.Background()
+	down := os.Getenv("EVENTKG_DOWN_PLANNER_URL")
+	t.Run("ready answers unavailable", func(t *testing.T) {
+		r, err := NewPlanner(down).Ready(ctx)
+		if err != nil || r.Status != "unavailable" || !strings.Contains(r.Checks["kg_api"], "unreachable") {
+			t.Fatalf("%v %+v", err, r)
+		}
+	})
+	t.Run("503 with the planner's code and Retry-After", func(t *testing.T) {
+		_, err := NewPlanner(down, WithRetries(1), WithBackoff(time.Millisecond, 50*time.Millisecond)).
+			PlanNext(ctx, PlanRequest{Task: "Put a heated apple in the fridge.", Mode: PlanS})
+		var e *Error
+		if !errors.Is(err, ErrUnavailable) || !errors.As(err, &e) || e.Code != "kg_api_unavailable" || e.RetryAfter != 5 {
+			t.Fatalf("%v", err)
+		}
+	})
+	t.Run("unknown routes: 404 in either envelope", func(t *testing.T) {
+		_, err := NewKgAPI(l.kgURL+"/nope", WithAPIKey(l.key)).Stats(ctx)
+		var e *Error
+		if !errors.Is(err, ErrNotFound) || !errors.As(err, &e) || e.Code != "not_found" {
+			t.Fatalf("%v", err)
+		}
+		_, err = NewPlanner(os.Getenv("EVENTKG_PLANNER_URL")+"/nope").PlanNext(ctx, PlanRequest{Task: "Put a heated apple in the fridge."})
+		if !errors.Is(err, ErrNotFound) || !errors.As(err, &e) || !strings.Contains(e.Message, "Not Found") {
+			t.Fatalf("%v", err)
+		}
+	})
+}
+
 func TestParseErrorBothEnvelopes(t *testing.T) {
 	e := parseError(404, []byte(`{"error":{"code":"not_found","message":"no event"}}`), "GET /v1/events/x")
 	if e.Code != "not_found" || e.Message != "no event" || !errors.Is(e, ErrNotFound) {

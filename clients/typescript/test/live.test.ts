@@ -207,6 +207,37 @@ describe("planner", () => {
   });
 });
 
+describe("planner without its knowledge service", () => {
+  const downUrl = env("EVENTKG_DOWN_PLANNER_URL");
+
+  it("ready: unavailable, as an answer", async () => {
+    const r = await new PlannerClient({ baseUrl: downUrl }).ready();
+    assert.equal(r.status, "unavailable");
+    assert.match(r.checks.kg_api ?? "", /unreachable/);
+  });
+
+  it("503: UnavailableError with the planner's code and Retry-After", async () => {
+    const client = new PlannerClient({ baseUrl: downUrl, retries: 1, maxBackoffMs: 50 });
+    await assert.rejects(client.planNext({ task: "Put a heated apple in the fridge.", mode: "planS" }),
+      (e: unknown) => {
+        assert.ok(e instanceof UnavailableError);
+        assert.equal(e.code, "kg_api_unavailable");
+        assert.equal(e.retryAfterS, 5);
+        return true;
+      });
+  });
+});
+
+describe("unknown routes", () => {
+  it("404 in kg_api's envelope and in FastAPI's plain detail", async () => {
+    const kgWrong = new KgApiClient({ baseUrl: `${env("EVENTKG_KG_API_URL")}/nope`, apiKey });
+    await assert.rejects(kgWrong.stats(), (e: unknown) => e instanceof NotFoundError && e.code === "not_found");
+    const plannerWrong = new PlannerClient({ baseUrl: `${env("EVENTKG_PLANNER_URL")}/nope` });
+    await assert.rejects(plannerWrong.planNext({ task: "Put a heated apple in the fridge." }), (e: unknown) =>
+      e instanceof NotFoundError && e.status === 404 && /Not Found/.test(e.message));
+  });
+});
+
 describe("error envelopes", () => {
   it("reads kg_api's envelope and FastAPI's plain detail alike", () => {
     assert.deepEqual(parseErrorBody({ error: { code: "not_found", message: "no event" } }),

@@ -1,5 +1,5 @@
 """Helpers of the client tests: the live services (a kg_api with an API key over the package's
-graph, a kg_api whose Neo4j is gone, the planner), the graph's truth as a JSON file the TypeScript
+graph, a kg_api whose Neo4j is gone, the planner, a planner whose kg_api is gone), the graph's truth as a JSON file the TypeScript
 and Go tests read, and running a child test runner whose summary must show tests that ran."""
 
 from __future__ import annotations
@@ -24,11 +24,13 @@ class Live:
     kg_url: str
     planner_url: str
     down_kg_url: str
+    down_planner_url: str
     facts_file: Path
 
     def env(self) -> dict[str, str]:
         return {**os.environ, "EVENTKG_KG_API_URL": self.kg_url, "EVENTKG_PLANNER_URL": self.planner_url,
-                "EVENTKG_DOWN_KG_API_URL": self.down_kg_url, "EVENTKG_API_KEY": API_KEY,
+                "EVENTKG_DOWN_KG_API_URL": self.down_kg_url, "EVENTKG_DOWN_PLANNER_URL": self.down_planner_url,
+                "EVENTKG_API_KEY": API_KEY,
                 "EVENTKG_TEST_FACTS": str(self.facts_file)}
 
 

@@ -35,4 +35,6 @@ def live(clients_graph: GraphTruth, neo4j_server: Neo4jServer,
         down_url = stack.enter_context(serve(app_settings(gone, retry_after_s=1, reuse_stored_embeddings=False)))
         planner_url = stack.enter_context(serve_planner(kg_url, load_plan_model(DATA_DIR, "train"),
                                                         kg_api_key=API_KEY))
-        yield Live(kg_url, planner_url, down_url, facts)
+        # A planner whose knowledge service is gone: plans that need the graph are 503s.
+        down_planner_url = stack.enter_context(serve_planner(f"http://127.0.0.1:{free_port()}", None))
+        yield Live(kg_url, planner_url, down_url, down_planner_url, facts)

@@ -41,7 +41,7 @@ def test_npm_test_against_live_services(live: Live) -> None:
     summary = node_summary(proc.stdout)
     assert proc.returncode == 0 and summary.failed == 0, proc.stdout[-6000:] + proc.stderr[-3000:]
     assert summary.skipped == 0, proc.stdout[-3000:]
-    assert summary.passed >= 20, f"only {summary.passed} TypeScript tests passed"
+    assert summary.passed >= 23, f"only {summary.passed} TypeScript tests passed"
 
 
 def test_example_agent_loop_replans_and_finishes(live: Live) -> None:
