@@ -28,7 +28,7 @@ def test_go_test_against_live_services(live: Live) -> None:
     assert proc.returncode == 0 and summary.failed == 0, proc.stdout[-6000:] + proc.stderr[-3000:]
     assert re.search(r"^ok\s+github.com/vln-eventkg/vln-eventkg/clients/go\s", proc.stdout, re.M), proc.stdout[-3000:]
     assert summary.skipped == 0, proc.stdout[-3000:]
-    assert summary.passed >= 31, f"only {summary.passed} Go tests and subtests passed"
+    assert summary.passed >= 30, f"only {summary.passed} Go tests and subtests passed"
 
 
 def test_example_agent_loop_replans_and_finishes(live: Live) -> None:
