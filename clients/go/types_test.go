@@ -64,15 +64,31 @@ var enumValues = map[string][]string{
 	"PlanMode": {string(PlanD), string(PlanS), string(PlanF)}, "PolicyName": {string(PolicyKG), string(PolicyLLM)},
 }
 
+// FastAPI's own validation-error schemas: the clients read them as FieldError.
+var unmapped = []string{"HTTPValidationError", "ValidationError"}
+
+// The error envelope, in the planner's document once it declares it (kg_api's does).
+var optional = map[string]any{"ErrorResponse": ErrorResponse{}, "ErrorDetail": ErrorDetail{}}
+
 func TestTypesMatchKgAPIOpenAPI(t *testing.T) {
-	checkAll(t, loadSchemas(t, "../../docs/openapi.json"), kgTypes, []string{"HTTPValidationError", "ValidationError"})
+	checkAll(t, loadSchemas(t, "../../docs/openapi.json"), kgTypes)
 }
 
 func TestTypesMatchPlannerOpenAPI(t *testing.T) {
-	checkAll(t, loadSchemas(t, "../../docs/openapi-planner.json"), plannerTypes, []string{"HTTPValidationError", "ValidationError"})
+	schemas := loadSchemas(t, "../../docs/openapi-planner.json")
+	types := map[string]any{}
+	for name, v := range plannerTypes {
+		types[name] = v
+	}
+	for name, v := range optional {
+		if _, ok := schemas[name]; ok {
+			types[name] = v
+		}
+	}
+	checkAll(t, schemas, types)
 }
 
-func checkAll(t *testing.T, schemas map[string]*schema, types map[string]any, unmapped []string) {
+func checkAll(t *testing.T, schemas map[string]*schema, types map[string]any) {
 	for name := range schemas {
 		if _, ok := types[name]; !ok && !contains2(unmapped, name) {
 			t.Errorf("schema %s has no Go type", name)
