@@ -257,15 +257,6 @@ func TestLiveKgAPI(t *testing.T) {
 			t.Fatalf("%v", err)
 		}
 	})
-	t.Run("context cancellation stops the retries", func(t *testing.T) {
-		ctx, cancel := context.WithTimeout(ctx, 200*time.Millisecond)
-		defer cancel()
-		t0 := time.Now()
-		_, err := NewKgAPI(l.downURL, WithRetries(10)).Stats(ctx)
-		if !errors.Is(err, context.DeadlineExceeded) || time.Since(t0) > 2*time.Second {
-			t.Fatalf("%v after %s", err, time.Since(t0))
-		}
-	})
 }
 
 var storeErrorsRe = regexp.MustCompile(`(?m)^kg_api_store_errors_total\{[^}]*\} (\S+)$`)
@@ -322,6 +313,15 @@ func TestLiveKgAPIWithoutNeo4j(t *testing.T) {
 		var e *Error
 		if !errors.Is(err, ErrUnavailable) || !errors.As(err, &e) || e.Status != 0 {
 			t.Fatalf("%v", err)
+		}
+	})
+	t.Run("context cancellation stops the retries", func(t *testing.T) {
+		ctx, cancel := context.WithTimeout(ctx, 200*time.Millisecond)
+		defer cancel()
+		t0 := time.Now()
+		_, err := NewKgAPI(l.downURL, WithRetries(10)).Stats(ctx)
+		if !errors.Is(err, context.DeadlineExceeded) || time.Since(t0) > 2*time.Second {
+			t.Fatalf("%v after %s", err, time.Since(t0))
 		}
 	})
 }
