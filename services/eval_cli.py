@@ -13,3 +13,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     eval_sub = p.add_subparsers(dest="eval_command", required=True)
     register_extraction(eval_sub)
     register_plan(eval_sub)
+    from evaluation.nav_cli import register_nav  # the lead moves this line into cli/ when merging
+    register_nav(eval_sub)

@@ -75,7 +75,15 @@ def alfred_summary(episodes: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     }
 
 
-# --- R2R / REVERIE (for navigation-graph environments) ---
+# --- R2R / REVERIE (services/agent/environments/mp3d_graph.py) ---
+# R2R: Matterport3DSimulator tasks/R2R/eval.py. NE is the shortest-path distance from the final
+# viewpoint to the goal (path[-1]); SR counts NE < 3 m (strict: `i < self.error_margin`); OSR counts
+# the trajectory viewpoint nearest to the goal being < 3 m; TL sums the walked edges. SPL (Anderson
+# et al. 2018, "On Evaluation of Embodied Navigation Agents") is S x l / max(p, l), l the
+# shortest-path length from start to goal, p = TL.
+# REVERIE: YuankaiQi/REVERIE tasks/REVERIE/eval_release.py. SR: the target objId is among the
+# objects with a non-empty visible_pos in the final viewpoint's BBox file; OSR: the same at any
+# trajectory viewpoint; SPL = SR x l / max(TL, l), l the shortest path from path[0] to path[-1].
 
 def trajectory_length(edge_lengths: Iterable[float]) -> float:
     """TL: the length in metres of the path the agent walked (sum of its traversed edges)."""
@@ -91,8 +99,8 @@ def navigation_error(final_distance: float) -> float:
 
 
 def nav_success(final_distance: float, threshold: float = SUCCESS_DISTANCE_M) -> float:
-    """SR of one episode: 1 when the agent stops within `threshold` metres (3 m) of the goal."""
-    return 1.0 if navigation_error(final_distance) <= threshold else 0.0
+    """SR of one R2R episode: 1 when the agent stops strictly closer than `threshold` (3 m) to the goal."""
+    return 1.0 if navigation_error(final_distance) < threshold else 0.0
 
 
 def spl(success: float, shortest_length: float, path_length: float) -> float:
@@ -102,21 +110,21 @@ def spl(success: float, shortest_length: float, path_length: float) -> float:
 
 
 def oracle_success(distances_along_path: Sequence[float], threshold: float = SUCCESS_DISTANCE_M) -> float:
-    """OSR of one episode, R2R style: 1 when some position along the trajectory came within
-    `threshold` of the goal. REVERIE's variant (a viewpoint on the trajectory from which the target
-    object is visible) is a boolean the caller computes from the BBox files and passes as
-    `oracle` to `vln_episode`."""
+    """OSR of one R2R episode: 1 when the trajectory viewpoint nearest to the goal is strictly within
+    `threshold`. REVERIE's variant (a trajectory viewpoint from which the target object is visible)
+    is a boolean the caller computes from the BBox files (`reverie_episode`)."""
     if not distances_along_path:
         raise ValueError("need at least one position along the path")
-    return 1.0 if min(distances_along_path) <= threshold else 0.0
+    return 1.0 if min(distances_along_path) < threshold else 0.0
 
 
 def vln_episode(path_length: float, shortest_length: float, final_distance: float,
                 distances_along_path: Sequence[float] | None = None, oracle: bool | None = None,
-                threshold: float = SUCCESS_DISTANCE_M) -> dict[str, float]:
-    """TL, NE, SR, SPL and OSR of one R2R/REVERIE episode. OSR comes from `oracle` when given,
-    else from `distances_along_path`, else from the final distance alone."""
-    sr = nav_success(final_distance, threshold)
+                threshold: float = SUCCESS_DISTANCE_M, success: bool | None = None) -> dict[str, float]:
+    """TL, NE, SR, SPL and OSR of one R2R/REVERIE episode. SR comes from `success` when given (REVERIE),
+    else from the final distance; OSR from `oracle` when given, else from `distances_along_path`,
+    else from the final distance alone."""
+    sr = (1.0 if success else 0.0) if success is not None else nav_success(final_distance, threshold)
     if oracle is not None:
         osr = 1.0 if oracle else 0.0
     else:
@@ -125,10 +133,27 @@ def vln_episode(path_length: float, shortest_length: float, final_distance: floa
             "SPL": spl(sr, shortest_length, path_length), "OSR": osr}
 
 
+def r2r_episode(path_length: float, shortest_length: float,
+                distances_along_path: Sequence[float]) -> dict[str, float]:
+    """One R2R episode from the goal distance of every trajectory viewpoint (start first, final last)."""
+    if not distances_along_path:
+        raise ValueError("need at least the start position")
+    return vln_episode(path_length, shortest_length, distances_along_path[-1], distances_along_path)
+
+
+def reverie_episode(path_length: float, shortest_length: float, final_distance: float,
+                    target_visible_at_end: bool, target_visible_on_path: bool) -> dict[str, float]:
+    """One REVERIE episode: SR/OSR from the target object's visibility (BBox files), NE as R2R's."""
+    return vln_episode(path_length, shortest_length, final_distance, oracle=target_visible_on_path,
+                       success=target_visible_at_end)
+
+
+VLN_KEYS = ("TL", "NE", "SR", "SPL", "OSR")
+
+
 def vln_summary(episodes: Iterable[Mapping[str, float]]) -> dict[str, float]:
-    """Means of TL, NE, SR, SPL, OSR over episodes (R2R/REVERIE report plain means)."""
+    """Means of TL, NE, SR, SPL, OSR over episodes (both benchmarks report plain means)."""
     rows = list(episodes)
     if not rows:
         raise ValueError("no episodes to aggregate")
-    keys = ("TL", "NE", "SR", "SPL", "OSR")
-    return {"episodes": len(rows), **{k: sum(float(r[k]) for r in rows) / len(rows) for k in keys}}
+    return {"episodes": len(rows), **{k: sum(float(r[k]) for r in rows) / len(rows) for k in VLN_KEYS}}

@@ -1,0 +1,1 @@
+"""Evaluations that drive the services from above (nothing in services/ imports this package)."""

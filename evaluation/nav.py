@@ -1,0 +1,296 @@
+"""`eventkg eval nav`: R2R / REVERIE episodes on the Matterport3D navigation graphs (docs/navigation.md).
+
+For each instruction of the split: the EventNav agent (an action model, optionally the planner
+service over HTTP, optionally the backtracking controller) and the three sanity baselines (shortest
+path, stop at start, the simulator's random agent) run in `Mp3dGraphEnvironment`; every episode is
+scored by the benchmark's own rules (services.agent.metrics). Modes: base (no planner: the whole
+instruction is the one subtask), planD / planS / planF (the planner service at `planner_url`).
+
+Records that cannot be run (malformed, unknown scan, a viewpoint missing from the graph, a goal that
+cannot be reached) are reported with their file and id, counted in `errors`, and skipped.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+from kg_schema.errors import BadInput, EventKGError
+from services.agent.backtracking import BacktrackingController
+from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWorld, NavEpisode
+from services.agent.heuristic_model import HeuristicActionModel
+from services.agent.http_planner import HttpPlanner, WholeInstructionPlanner
+from services.agent.metrics import VLN_KEYS, vln_summary
+from services.agent.nav_episode import run_nav_episode
+from services.agent.plan import Planner
+from services.agent.settings import AgentSettings
+from services.ingest.extract import RuleExtractor
+from services.ingest.readers.common import vln_split
+
+DATASETS = ("r2r", "reverie")
+MODES = ("base", "planD", "planS", "planF")
+BASELINES = ("shortest", "random", "stop")
+MAX_ERRORS_SHOWN = 20
+
+
+@dataclass
+class NavEvalOptions:
+    data_dir: Path
+    dataset: str
+    split: str
+    mode: str = "base"
+    policy: str = "kg"
+    model: str = "heuristic"
+    backtrack: bool = False
+    limit: int | None = None
+    kg_url: str | None = None         # D_avg from the graph's /v1/stats when given
+    planner_url: str | None = None    # plan modes; default EVENTKG_PLANNER_URL
+    max_moves: int | None = None      # default EVENTKG_MAX_MOVES (15)
+    k: int = 5
+    seed: int = 0
+    train_split: str = "train"        # where D_avg and the heuristic's moves-per-clause prior come from
+    progress: bool = True
+    baselines: bool = True
+
+    def __post_init__(self) -> None:
+        if self.dataset not in DATASETS:
+            raise BadInput(f"dataset must be one of {', '.join(DATASETS)}, got {self.dataset!r}")
+        if self.mode not in MODES:
+            raise BadInput(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
+        if self.limit is not None and self.limit < 0:
+            raise BadInput(f"limit must be >= 0, got {self.limit}")
+
+
+# --- reading the split ---
+
+def split_file(data_dir: Path, dataset: str, split: str) -> Path:
+    split = vln_split(split)
+    name = "r2r/R2R" if dataset == "r2r" else "reverie/REVERIE"
+    path = Path(data_dir) / f"{name}_{split}.json"
+    if not path.is_file():
+        raise BadInput(f"no {dataset} split {split!r}: {path} does not exist")
+    return path
+
+
+def read_episodes(data_dir: Path, dataset: str, split: str) -> tuple[list[NavEpisode], list[str]]:
+    """Every instruction of the split as a NavEpisode, and one error line per record that cannot be read."""
+    path = split_file(data_dir, dataset, split)
+    try:
+        items = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise BadInput(f"{path} is not valid JSON: {exc}") from exc
+    if not isinstance(items, list):
+        raise BadInput(f"{path} does not hold a JSON list of path records")
+    file = str(path)
+    id_key = "path_id" if dataset == "r2r" else "id"
+    episodes: list[NavEpisode] = []
+    errors: list[str] = []
+    for n, item in enumerate(items):
+        label = str(item.get(id_key, f"#{n}")) if isinstance(item, dict) else f"#{n}"
+        try:
+            episodes.extend(_episodes_of(item, dataset, id_key, file))
+        except (KeyError, TypeError, ValueError) as exc:
+            errors.append(f"{file}: record {label}: malformed ({exc})")
+    return episodes, errors
+
+
+def _episodes_of(item: Any, dataset: str, id_key: str, file: str) -> list[NavEpisode]:
+    if not isinstance(item, dict):
+        raise TypeError("not a JSON object")
+    record_id = item[id_key]
+    scan, path, heading = item["scan"], item["path"], float(item["heading"])
+    if not isinstance(scan, str) or not scan:
+        raise ValueError("scan is not a non-empty string")
+    if not isinstance(path, list) or not path or not all(isinstance(v, str) for v in path):
+        raise ValueError("path is not a non-empty list of viewpoint ids")
+    if not math.isfinite(heading):
+        raise ValueError("heading is not finite")
+    instructions = item["instructions"]
+    if not isinstance(instructions, list) or not instructions:
+        raise ValueError("instructions is not a non-empty list")
+    obj_id = str(item["objId"]) if dataset == "reverie" else None
+    out = []
+    for i, text in enumerate(instructions):
+        if not isinstance(text, str) or not text.strip():
+            raise ValueError(f"instruction {i} is not a non-empty string")
+        out.append(NavEpisode(dataset=dataset, instr_id=f"{record_id}_{i}", scan=scan, path=tuple(path),
+                              heading=heading, instruction=" ".join(text.split()), obj_id=obj_id, file=file))
+    return out
+
+
+# --- priors from the train split: D_avg (for W) and the heuristic's moves per clause ---
+
+@lru_cache(maxsize=8)
+def train_priors(data_dir: Path, dataset: str, split: str = "train") -> dict[str, float]:
+    """D_avg = mean path edges per extracted subtask, as the graph's STEP n_actions hold it (the
+    project's reader); moves_per_clause = mean path edges per extracted clause of the instruction
+    the agent follows (R2R: the route paragraph, the same as D_avg; REVERIE: the coarse goal)."""
+    from services.ingest.readers.r2r import read_r2r
+    from services.ingest.readers.reverie import read_reverie
+
+    reader = read_r2r if dataset == "r2r" else read_reverie
+    tasks, _ = reader(Path(data_dir), split)
+    subtasks = edges = 0
+    for task in tasks:
+        subtasks += len(task.subtasks)
+        edges += sum(int(s.n_actions or 0) for s in task.subtasks)
+    if subtasks == 0:
+        raise BadInput(f"no {dataset} {split} subtasks under {data_dir} to measure D_avg")
+    d_avg = edges / subtasks
+    if dataset == "r2r":
+        return {"d_avg": d_avg, "moves_per_clause": d_avg}
+    extractor = RuleExtractor()
+    items = json.loads(split_file(data_dir, dataset, split).read_text())
+    clauses = goal_edges = 0
+    for item in items:
+        for goal in item.get("instructions") or []:
+            if isinstance(goal, str) and goal.strip():
+                clauses += max(1, len(extractor.split(goal)))
+                goal_edges += len(item["path"]) - 1
+    return {"d_avg": d_avg, "moves_per_clause": goal_edges / max(1, clauses)}
+
+
+def graph_d_avg(kg_url: str, dataset: str) -> float | None:
+    """The graph's D_avg from kg_api GET /v1/stats (None when it has none for the dataset)."""
+    import httpx
+
+    try:
+        response = httpx.get(kg_url.rstrip("/") + "/v1/stats", timeout=60)
+        response.raise_for_status()
+    except httpx.HTTPError as exc:
+        raise EventKGError(f"kg_api at {kg_url}: /v1/stats failed: {exc}") from exc
+    value = (response.json().get("datasets") or {}).get(dataset, {}).get("d_avg")
+    return float(value) if isinstance(value, int | float) and value > 0 else None
+
+
+# --- the run ---
+
+def _summary(rows: list[dict[str, Any]], backtracks: int = 0, replans: int = 0) -> dict[str, Any]:
+    if not rows:
+        return {"episodes": 0, **{k.lower(): None for k in VLN_KEYS}, "backtracks": backtracks, "replans": replans}
+    s = vln_summary(rows)
+    return {"episodes": s["episodes"], "sr": s["SR"], "spl": s["SPL"], "ne": s["NE"], "tl": s["TL"],
+            "osr": s["OSR"], "backtracks": backtracks, "replans": replans}
+
+
+def make_model(name: str, moves_per_clause: float) -> HeuristicActionModel:
+    if name != "heuristic":
+        raise BadInput(f"action model {name!r} is not available; this build has: heuristic")
+    return HeuristicActionModel(moves_per_clause=moves_per_clause)
+
+
+def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = None) -> dict[str, Any]:
+    from services.agent.settings import get_agent_settings
+    from evaluation.nav_baselines import run_random, run_shortest, run_stop
+
+    settings = settings or get_agent_settings()
+    started = time.perf_counter()
+    episodes, errors = read_episodes(opts.data_dir, opts.dataset, opts.split)
+    world = Mp3dWorld(opts.data_dir)
+    env = Mp3dGraphEnvironment(world, max_moves=opts.max_moves or settings.max_moves)
+    priors = train_priors(Path(opts.data_dir), opts.dataset, opts.train_split)
+    d_avg, d_avg_source = priors["d_avg"], f"{opts.train_split} split (project reader)"
+    if opts.kg_url:
+        from_graph = graph_d_avg(opts.kg_url, opts.dataset)
+        if from_graph is not None:
+            d_avg, d_avg_source = from_graph, f"kg_api {opts.kg_url} /v1/stats"
+    controller = BacktrackingController(window=settings.window(opts.dataset, d_avg),
+                                        threshold=settings.backtrack_threshold, backtracking=opts.backtrack)
+    model = make_model(opts.model, priors["moves_per_clause"])
+    planner: Planner
+    http: HttpPlanner | None = None
+    if opts.mode == "base":
+        planner = WholeInstructionPlanner()
+    else:
+        http = HttpPlanner(opts.planner_url or settings.planner_url, opts.dataset, opts.mode, opts.policy, k=opts.k)
+        http.ready()
+        planner = http
+
+    # Check every record first so that a bad one is reported once, whatever runs it.
+    runnable: list[NavEpisode] = []
+    for ep in episodes:
+        if opts.limit is not None and len(runnable) >= opts.limit:
+            break
+        try:
+            env.check(ep)
+        except BadInput as exc:
+            errors.append(str(exc))
+            continue
+        runnable.append(ep)
+
+    agent_rows: list[dict[str, Any]] = []
+    base_rows: dict[str, list[dict[str, Any]]] = {b: [] for b in BASELINES}
+    backtracks = replans = 0
+    stops: dict[str, int] = {}
+    iterator: Any = runnable
+    if opts.progress:
+        from tqdm import tqdm
+        iterator = tqdm(runnable, desc=f"nav {opts.dataset} {opts.split} {opts.mode}", unit="ep")
+    try:
+        for ep in iterator:
+            try:
+                result = run_nav_episode(ep, env, model, planner, controller)
+            except BadInput as exc:
+                errors.append(f"{ep.file}: {ep.instr_id}: {exc}")
+                continue
+            agent_rows.append(result.metrics)
+            backtracks += result.backtracks
+            replans += result.replans
+            stops[result.stopped_by.value] = stops.get(result.stopped_by.value, 0) + 1
+            if opts.baselines:
+                base_rows["shortest"].append(run_shortest(env, ep))
+                base_rows["random"].append(run_random(env, ep, opts.seed))
+                base_rows["stop"].append(run_stop(env, ep))
+    finally:
+        if http is not None:
+            http.close()
+
+    out: dict[str, Any] = {
+        **_summary(agent_rows, backtracks, replans),
+        "baselines": {b: _summary(rows) for b, rows in base_rows.items()} if opts.baselines else {},
+        "dataset": opts.dataset, "split": vln_split(opts.split), "mode": opts.mode,
+        "policy": opts.policy if opts.mode != "base" else None, "model": opts.model,
+        "backtrack": opts.backtrack, "window": controller.window, "threshold": controller.threshold,
+        "d_avg": round(d_avg, 4), "d_avg_source": d_avg_source,
+        "moves_per_clause": round(priors["moves_per_clause"], 4), "max_moves": env.max_moves,
+        "environment": env.name, "stopped_by": stops,
+        "errors": len(errors), "error_samples": errors[:MAX_ERRORS_SHOWN],
+        "seconds": round(time.perf_counter() - started, 1),
+    }
+    if http is not None:
+        out["planner_calls"] = http.calls
+        out["planner_fallbacks"] = http.fallbacks
+    return out
+
+
+def format_table(result: dict[str, Any]) -> str:
+    """The result as a small table: the agent's row, then the baselines'."""
+    agent = f"eventnav {result['model']} {result['mode']}" + (" +backtrack" if result["backtrack"] else "")
+    rows = [(agent, result)] + [(f"baseline {b}", result["baselines"][b]) for b in BASELINES
+                                if b in result.get("baselines", {})]
+
+    def pct(v: float | None) -> str:
+        return "-" if v is None else f"{100 * v:.1f}"
+
+    def num(v: float | None) -> str:
+        return "-" if v is None else f"{v:.2f}"
+
+    lines = [f"{result['dataset']} {result['split']}: {result['episodes']} episodes on {result['environment']}",
+             f"{'agent':<34}{'TL':>7}{'NE':>7}{'SR':>7}{'SPL':>7}{'OSR':>7}{'backtr':>8}{'replan':>8}"]
+    for name, r in rows:
+        lines.append(f"{name:<34}{num(r['tl']):>7}{num(r['ne']):>7}{pct(r['sr']):>7}{pct(r['spl']):>7}"
+                     f"{pct(r['osr']):>7}{r['backtracks']:>8}{r['replans']:>8}")
+    lines.append(f"W {result['window']} (D_avg {result['d_avg']} from {result['d_avg_source']}), "
+                 f"max moves {result['max_moves']}, stopped by {result['stopped_by']}")
+    if result["dataset"] == "reverie":
+        lines.append("REVERIE: object names come from the oracle BBox annotations, and SR tests the same boxes")
+    if result["errors"]:
+        lines.append(f"{result['errors']} records skipped:")
+        lines += [f"  {e}" for e in result["error_samples"]]
+    lines.append(f"{result['seconds']} s")
+    return "\n".join(lines)

@@ -1,0 +1,139 @@
+"""The EventNav loop on the Matterport3D graph: plan a subtask, let the action model move step by
+step reporting (S, R), let the backtracking controller decide, and plan the next subtask or re-plan.
+
+Per subtask (planned by the planner, or the whole instruction in base mode):
+- each step the action model chooses a move (executed at once) or STOP, with S and R; (S, R) go to
+  the `BacktrackingController` (services/agent/backtracking.py);
+- STOP: the episode ends where the agent stands;
+- DONE (S = 1): the subtask joins the history H and the planner is asked for the next one;
+- BACKTRACK (R < x or R fell W times in a row): the agent walks back along its own trajectory to
+  the viewpoint where the subtask started (those moves count in TL and in the move budget) and
+  asks the planner to re-plan; the first move of the failed attempt is avoided from there on;
+- EXHAUSTED: `max_steps_per_subtask` steps without a decision; treated as done (the agent cannot
+  tell it failed), as in the no-backtracking ablation.
+The episode ends at STOP, when the planner says done, when the move budget is spent, or after
+`max_subtasks` executed subtasks (re-plans included).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from enum import StrEnum
+from typing import Any
+
+from services.agent.action_model import ActionModel, StepRecord
+from services.agent.backtracking import BacktrackingController, Verdict
+from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, NavEpisode
+from services.agent.plan import Planner, PlanStep
+
+
+class NavStop(StrEnum):
+    STOP = "stop"                    # the action model stopped
+    PLANNER_DONE = "planner_done"
+    MOVE_BUDGET = "move_budget"
+    MAX_SUBTASKS = "max_subtasks"
+
+
+@dataclass(frozen=True)
+class NavAttempt:
+    subtask: str
+    outcome: str                     # done | backtracked | stopped | exhausted | budget
+    moves: int                       # moves made in it (walking back not included)
+    steps: int
+    reason: str | None = None
+    replan: bool = False
+    walked_back: int = 0             # moves spent returning to its start after a backtrack
+
+
+@dataclass
+class NavResult:
+    instr_id: str
+    environment: str
+    attempts: list[NavAttempt] = field(default_factory=list)
+    backtracks: int = 0
+    replans: int = 0
+    stopped_by: NavStop = NavStop.PLANNER_DONE
+    metrics: dict[str, Any] = field(default_factory=dict)
+    trajectory: list[str] = field(default_factory=list)
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: ActionModel, planner: Planner,
+                    controller: BacktrackingController, *, max_subtasks: int = 30,
+                    max_steps_per_subtask: int = 15) -> NavResult:
+    """Run one instruction to the end; see the module docstring for the rules."""
+    obs = env.reset(episode)
+    result = NavResult(instr_id=episode.instr_id, environment=env.name)
+    task = episode.instruction
+    history: list[PlanStep] = []
+    step = planner.next(task, None, (), None)
+    is_replan = False
+    avoid: frozenset[int] = frozenset()
+
+    while True:
+        if step.done:
+            result.stopped_by = NavStop.PLANNER_DONE
+            break
+        if env.moves_left == 0:
+            result.stopped_by = NavStop.MOVE_BUDGET
+            break
+        if len(result.attempts) >= max_subtasks:
+            result.stopped_by = NavStop.MAX_SUBTASKS
+            break
+        controller.reset()
+        start, moves_before = env.position, env.moves
+        steps: list[StepRecord] = []
+        outcome, reason = "exhausted", None
+        while len(steps) < max_steps_per_subtask:
+            if env.moves_left == 0:
+                outcome = "budget"
+                break
+            choice = model.act(obs, step.text, task, steps, avoid)
+            before = obs
+            if choice.move is not None:
+                obs = env.move(choice.move)
+            steps.append(StepRecord(before, choice))
+            if choice.stop:
+                outcome = "stopped"
+                break
+            decision = controller.observe(choice.s, choice.r)
+            if decision.verdict is Verdict.DONE:
+                outcome = "done"
+                break
+            if decision.verdict is Verdict.BACKTRACK:
+                outcome, reason = "backtracked", decision.reason.value if decision.reason else None
+                break
+        moved = env.moves - moves_before
+        walked = 0
+        if outcome == "backtracked":
+            first = next((s.choice.move for s in steps if s.choice.move is not None), None)
+            if first is not None:
+                avoid = avoid | {first}
+            walked = env.walk_back(start)
+            obs = env.observation()
+        result.attempts.append(NavAttempt(step.text, outcome, moved, len(steps), reason, is_replan, walked))
+
+        if outcome == "stopped":
+            result.stopped_by = NavStop.STOP
+            break
+        if outcome == "budget":
+            result.stopped_by = NavStop.MOVE_BUDGET
+            break
+        last = history[-1] if history else None
+        if outcome == "backtracked":
+            result.backtracks += 1
+            result.replans += 1
+            step = planner.replan(task, None, tuple(history), last, step, reason or "")
+            is_replan = True
+        else:
+            history.append(step)
+            avoid = frozenset()
+            step = planner.next(task, None, tuple(history), step)
+            is_replan = False
+
+    env.stop()
+    result.metrics = env.measure()
+    result.trajectory = env.trajectory
+    return result
