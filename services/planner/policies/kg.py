@@ -3,19 +3,23 @@
 ALFRED: the goal is grounded (task type and objects), the plan model proposes the next subgoals by
 composing concept transitions and the location prior, and the retrieved successors (L) are mixed in by
 their similarity-weighted counts: score = (1 - w) P_model + w P_graph. The plan model's end token
-says when the task is done. Without a plan model (or for R2R/REVERIE) the choice is the retrieved
-successor with the highest similarity-weighted count that does not repeat the last subtask, and the
-task is done when nothing followed. planD (no graph) is the stated trivial baseline: a fixed recipe
+says when the task is done. Without a plan model the choice is the retrieved successor with the
+highest similarity-weighted count that does not repeat the last subtask, and the task is done when
+nothing followed. R2R/REVERIE (navigation): the plan is the instruction decomposed by the project's
+rule extractor; the graph's successors replace a failed piece on re-plan (`_decompose`). planD (no graph) is the stated trivial baseline: a fixed recipe
 per grounded task type.
 """
 
 from __future__ import annotations
 
+import re
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import asdict
+from functools import lru_cache
 
 from kg_schema.graph import Dataset
+from services.ingest.extract import RuleExtractor
 from services.planner.alfred.grounding import TaskFrame, ground
 from services.planner.alfred.plan_model import AlfredPlanModel
 from services.planner.alfred.recipe import next_from_recipe
@@ -50,6 +54,8 @@ class KgPolicy:
                 return self._recipe(ctx)
             if self.plan_model is not None:
                 return self._alfred(ctx, self.plan_model, candidates)
+        if ctx.dataset in (Dataset.R2R, Dataset.REVERIE):
+            return self._decompose(ctx, candidates)
         return self._by_counts(ctx, candidates)
 
     def frame(self, ctx: PlanContext, model: AlfredPlanModel) -> TaskFrame:
@@ -97,6 +103,52 @@ class KgPolicy:
                 continue
             return Decision(step)
         return Decision(None)
+
+
+    def _decompose(self, ctx: PlanContext, candidates: Sequence[Candidate]) -> Decision:
+        """R2R/REVERIE: the instruction's own sub-instructions (the project's rule extractor), in order;
+        subtask i+1 is piece i+1 whatever the history's wording (a re-planned step stands for its piece).
+        On re-plan the failed piece is replaced: in planS/planF by the retrieved successor (L) sharing
+        the most words with it (ties by score), else (planD, or no candidate shares a word) by the failed
+        piece joined with the next one, so the agent retries with more of the route in view; with
+        nothing left, done."""
+        pieces = _pieces(ctx.task)
+        i = len(ctx.history)
+        if i >= len(pieces):
+            return Decision(None)
+        step = Step(pieces[i])
+        if not ctx.failures:
+            return Decision(step)
+        failed = list(ctx.failures)
+        target = _content_words(pieces[i])
+        best, best_key = None, (0.0, 0.0)
+        for c in candidates:
+            cand = candidate_step(c)
+            if any(cand.same_as(f) for f in failed) or cand.same_as(step):
+                continue
+            overlap = len(target & _content_words(c.text)) / max(1, len(target))
+            if overlap > 0 and (overlap, c.score) > best_key:
+                best, best_key = cand, (overlap, c.score)
+        if best is not None:
+            return Decision(best)
+        for j in range(i + 1, len(pieces)):
+            merged = Step(", ".join(pieces[i:j + 1]))
+            if not any(merged.same_as(f) for f in failed):
+                return Decision(merged)
+        return Decision(None)
+
+
+_WORDS_IGNORED = frozenset("""a an the and then to of in on at into onto through past by near with from your you
+until up down turn walk go left right straight stop wait""".split())
+
+
+def _content_words(text: str) -> set[str]:
+    return {w for w in re.findall(r"[a-z]+", text.lower()) if w not in _WORDS_IGNORED and len(w) > 2}
+
+
+@lru_cache(maxsize=4096)
+def _pieces(task: str) -> tuple[str, ...]:
+    return tuple(p for p in (s.strip() for s in RuleExtractor().split(task)) if p) or (task.strip(),)
 
 
 def _same(subgoal: Subgoal, step: Step) -> bool:

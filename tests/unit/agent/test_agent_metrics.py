@@ -55,12 +55,13 @@ def test_alfred_summary_is_the_official_aggregation() -> None:
 
 def test_vln_helpers() -> None:
     assert trajectory_length([2.0, 3.5, 1.5]) == 7.0
-    assert nav_success(3.0) == 1.0      # within 3 m, boundary included
-    assert nav_success(3.01) == 0.0
+    assert nav_success(2.99) == 1.0
+    assert nav_success(3.0) == 0.0      # R2R eval.py: nav_error < error_margin, strict
     assert spl(1.0, 10.0, 12.0) == pytest.approx(10 / 12)
     assert spl(0.0, 10.0, 12.0) == 0.0
     assert oracle_success([5.0, 2.0, 4.0]) == 1.0
     assert oracle_success([5.0, 4.0]) == 0.0
+    assert oracle_success([5.0, 3.0]) == 0.0  # strict, as eval.py's oracle_errors < error_margin
 
 
 def test_vln_episode_and_summary() -> None:

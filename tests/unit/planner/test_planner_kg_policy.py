@@ -91,13 +91,45 @@ def test_plan_d_is_the_fixed_recipe_without_the_graph(plan_model: AlfredPlanMode
 
 
 def test_without_structure_the_best_counted_successor_that_is_not_a_repeat_wins() -> None:
-    policy = KgPolicy(None)
-    last = Step("walk down the hall")
-    cands = [_candidate("walk down the hall", None, None, 0.5, Dataset.R2R),
-             _candidate("turn left into the kitchen", None, None, 0.3, Dataset.R2R)]
-    ctx = _ctx("go to the kitchen", [last], dataset=Dataset.R2R, mode=PlanMode.PLAN_F)
-    assert policy.choose(ctx, cands).step == Step("turn left into the kitchen")
+    policy = KgPolicy(None)  # no ALFRED plan model: the graph's successors decide
+    last = Step("walk to the counter")
+    cands = [_candidate("walk to the counter", None, None, 0.5),
+             _candidate("pick up the apple", None, None, 0.3)]
+    ctx = _ctx("put an apple in the fridge", [last], dataset=Dataset.ALFRED, mode=PlanMode.PLAN_F)
+    assert policy.choose(ctx, cands).step == Step("pick up the apple")
     assert policy.choose(ctx, []).done
+
+
+ROUTE = "Walk out of the bedroom. Walk down the hall past the kitchen and stop at the bathroom door."
+
+
+def test_r2r_plans_are_the_instruction_decomposed_in_order() -> None:
+    policy = KgPolicy(None)
+    cands = [_candidate("turn right into the garage", None, None, 0.9, Dataset.R2R)]
+    history: list[Step] = []
+    while (d := policy.choose(_ctx(ROUTE, history, dataset=Dataset.R2R, mode=PlanMode.PLAN_S), cands)).step:
+        history.append(d.step)
+    assert [s.text for s in history] == ["Walk out of the bedroom", "Walk down the hall past the kitchen",
+                                         "and stop at the bathroom door"]
+    # The graph adds nothing to a plan the instruction spells out: planD plans the same.
+    assert policy.choose(_ctx(ROUTE, history[:1], dataset=Dataset.REVERIE, mode=PlanMode.PLAN_D), []).step \
+        == history[1]
+
+
+def test_r2r_replan_takes_the_successor_sharing_words_with_the_failed_piece_else_merges() -> None:
+    policy = KgPolicy(None)
+    failed = Step("Walk down the hall past the kitchen")
+    done = [Step("Walk out of the bedroom")]
+    cands = [_candidate("turn right into the garage", None, None, 0.9, Dataset.R2R),
+             _candidate("walk past the kitchen island", None, None, 0.2, Dataset.R2R),
+             _candidate("Walk down the hall past the kitchen", None, None, 0.8, Dataset.R2R)]
+    ctx = _ctx(ROUTE, done, dataset=Dataset.R2R, mode=PlanMode.PLAN_S, failed=failed)
+    assert policy.choose(ctx, cands).step == Step("walk past the kitchen island")
+    merged = policy.choose(_ctx(ROUTE, done, dataset=Dataset.R2R, mode=PlanMode.PLAN_D, failed=failed), [])
+    assert merged.step == Step("Walk down the hall past the kitchen, and stop at the bathroom door")
+    last = _ctx(ROUTE, [*done, failed], dataset=Dataset.R2R, mode=PlanMode.PLAN_D,
+                failed=Step("and stop at the bathroom door"))
+    assert policy.choose(last, []).done  # nothing left to merge with, no graph: no other idea
 
 
 def test_max_steps_ends_any_plan() -> None:
