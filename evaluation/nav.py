@@ -185,8 +185,8 @@ def make_model(name: str, moves_per_clause: float) -> HeuristicActionModel:
 
 
 def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = None) -> dict[str, Any]:
-    from services.agent.settings import get_agent_settings
     from evaluation.nav_baselines import run_random, run_shortest, run_stop
+    from services.agent.settings import get_agent_settings
 
     settings = settings or get_agent_settings()
     started = time.perf_counter()

@@ -74,14 +74,16 @@ ROOM_OBJECTS: dict[str, tuple[str, ...]] = {
     "library": ("book", "bookshelf", "shelf"),
 }
 
-_STOP_WORDS = frozenset("""
-a an the and then to of in on at into onto through past by near next with from until till up down your you
-walk go turn head continue keep move proceed take make stop wait stand enter exit leave pass follow step
-climb descend cross approach veer bear reach get straight forward ahead left right slight slightly around
-back behind there here it its that this which where when once after before toward towards room area side
-end front way all first second third other another again just little bit few feet steps long short
-towards past across between along inside outside out over under is are be will should see find yourself
-level floor""".split())
+_STOP_WORDS_TEXT = (
+    "a an the and then to of in on at into onto through past by near next with from until till up down "
+    "your you walk go turn head continue keep move proceed take make stop wait stand enter exit leave "
+    "pass follow step climb descend cross approach veer bear reach get straight forward ahead left right "
+    "slight slightly around back behind there here it its that this which where when once after before "
+    "toward towards room area side end front way all first second third other another again just little "
+    "bit few feet steps long short towards past across between along inside outside out over under is are "
+    "be will should see find yourself level floor"
+)
+_STOP_WORDS = frozenset(_STOP_WORDS_TEXT.split())
 _WORD = re.compile(r"[a-z]+")
 _STOP_CUE = re.compile(r"\b(?:stop|wait|halt|stand|remain|you are done|you have arrived)\b")
 _ONLY_STOP = re.compile(r"^(?:(?:and|then)\s+)*(?:stop|wait|halt|stay|remain|stand still)\b"
@@ -190,10 +192,7 @@ class HeuristicActionModel:
 
     def _direction(self, c: NavCandidate, cue: Cue | None, first: bool) -> tuple[float, float]:
         """(direction agreement, elevation agreement) of a candidate."""
-        if cue is None or cue.kind != "turn":
-            target = 0.0
-        else:
-            target = cue.heading if first else 0.0
+        target = cue.heading if cue is not None and cue.kind == "turn" and first else 0.0
         d = _agreement(c.heading - target)
         if cue is not None and cue.kind == "up":
             e = 1.0 if c.elevation > 0.1 else 0.0

@@ -23,6 +23,7 @@ The loaders are lazy and cached per scan (graphs, shortest-path distances) and p
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from collections.abc import Sequence
@@ -394,8 +395,7 @@ def score_trajectory(world: Mp3dWorld, episode: NavEpisode, graph: ScanGraph,
                      trajectory: Sequence[str]) -> dict[str, Any]:
     """TL, NE, SR, SPL, OSR of one trajectory by the benchmark's rules (services.agent.metrics)."""
     goal = episode.path[-1]
-    tl = metrics.trajectory_length(graph.edge_length(a, b) for a, b in zip(trajectory, trajectory[1:],
-                                                                           strict=False))
+    tl = metrics.trajectory_length(graph.edge_length(a, b) for a, b in itertools.pairwise(trajectory))
     shortest = graph.distance(episode.path[0], goal)
     to_goal = graph.distances_to(goal)
     distances = [to_goal.get(vp, math.inf) for vp in trajectory]

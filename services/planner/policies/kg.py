@@ -6,8 +6,8 @@ their similarity-weighted counts: score = (1 - w) P_model + w P_graph. The plan 
 says when the task is done. Without a plan model the choice is the retrieved successor with the
 highest similarity-weighted count that does not repeat the last subtask, and the task is done when
 nothing followed. R2R/REVERIE (navigation): the plan is the instruction decomposed by the project's
-rule extractor; the graph's successors replace a failed piece on re-plan (`_decompose`). planD (no graph) is the stated trivial baseline: a fixed recipe
-per grounded task type.
+rule extractor; the graph's successors replace a failed piece on re-plan (`_decompose`).
+planD (no graph) is the stated trivial baseline for ALFRED: a fixed recipe per grounded task type.
 """
 
 from __future__ import annotations
@@ -138,8 +138,11 @@ class KgPolicy:
         return Decision(None)
 
 
-_WORDS_IGNORED = frozenset("""a an the and then to of in on at into onto through past by near with from your you
-until up down turn walk go left right straight stop wait""".split())
+_WORDS_IGNORED_TEXT = (
+    "a an the and then to of in on at into onto through past by near with from your you until up down "
+    "turn walk go left right straight stop wait"
+)
+_WORDS_IGNORED = frozenset(_WORDS_IGNORED_TEXT.split())
 
 
 def _content_words(text: str) -> set[str]:

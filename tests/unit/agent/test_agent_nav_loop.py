@@ -1,0 +1,240 @@
+"""The navigation loop with a scripted action model, the heuristic model, the baselines, the HTTP
+planner client's requests, and `eval nav` on bad records; all on the hand-made graph (nav_world.py)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import httpx
+import pytest
+
+from evaluation.nav import NavEvalOptions, read_episodes, run_nav_evaluation
+from evaluation.nav_baselines import forward_candidate, run_random, run_shortest, run_stop
+from kg_schema.errors import BadInput
+from services.agent.action_model import ActionChoice, ScriptedActionModel
+from services.agent.backtracking import BacktrackingController
+from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWorld, NavEpisode, NavObservation
+from services.agent.heuristic_model import HeuristicActionModel, landmark_match, read_subtask
+from services.agent.http_planner import HttpPlanner, WholeInstructionPlanner
+from services.agent.nav_episode import NavStop, run_nav_episode
+from services.agent.plan import PlanStep
+from services.agent.settings import AgentSettings
+from tests.unit.agent.nav_world import R2R_INSTRUCTION, SCAN, VP, write_world
+
+
+@pytest.fixture
+def data(tmp_path: Path) -> Path:
+    return write_world(tmp_path)
+
+
+@pytest.fixture
+def env(data: Path) -> Mp3dGraphEnvironment:
+    return Mp3dGraphEnvironment(Mp3dWorld(data))
+
+
+def episode(instruction: str = R2R_INSTRUCTION, dataset: str = "r2r") -> NavEpisode:
+    return NavEpisode(dataset, "1_0", SCAN, tuple(VP[k] for k in "sabc"), 0.0, instruction,
+                      obj_id="7" if dataset == "reverie" else None)
+
+
+def index_towards(obs: NavObservation, degrees: float) -> int:
+    return min(obs.candidates, key=lambda c: abs(math.degrees(c.heading) - degrees)).index
+
+
+class ListPlanner:
+    """Plans the given subtasks in order; a re-plan answers the next of `replans`."""
+
+    def __init__(self, subtasks: list[str], replans: list[str] | None = None) -> None:
+        self.subtasks, self.replans = subtasks, list(replans or [])
+        self.calls: list[tuple[str, int, str | None]] = []
+
+    def next(self, task, caption, history, last_subtask):  # type: ignore[no-untyped-def]
+        self.calls.append(("next", len(history), None))
+        i = len(history)
+        return PlanStep(self.subtasks[i]) if i < len(self.subtasks) else PlanStep("", done=True)
+
+    def replan(self, task, caption, history, last_subtask, failed_subtask, reason):  # type: ignore[no-untyped-def]
+        self.calls.append(("replan", len(history), reason))
+        return PlanStep(self.replans.pop(0)) if self.replans else PlanStep("", done=True)
+
+
+# --- the loop ---
+
+def test_done_plans_the_next_subtask_and_planner_done_ends(env: Mp3dGraphEnvironment) -> None:
+    obs = env.reset(episode())
+    ahead = index_towards(obs, 0)
+    # After s -> a the straight-ahead neighbour is again index_towards 0; compute from the graph.
+    script = [ActionChoice(ahead, 1, 0.9)]
+    planner = ListPlanner(["walk ahead"])
+    result = run_nav_episode(episode(), env, ScriptedActionModel(script), planner, BacktrackingController(3))
+    assert [a.outcome for a in result.attempts] == ["done"]
+    assert result.stopped_by is NavStop.PLANNER_DONE
+    assert result.trajectory == [VP["s"], VP["a"]]
+    assert planner.calls == [("next", 0, None), ("next", 1, None)]
+    assert result.metrics["TL"] == 2.0
+
+
+def test_backtrack_walks_back_counts_in_tl_replans_and_avoids_the_failed_first_move(
+        env: Mp3dGraphEnvironment) -> None:
+    obs = env.reset(episode())
+    right, ahead = index_towards(obs, 90), index_towards(obs, 0)
+    model = ScriptedActionModel([ActionChoice(right, 0, 0.1),   # R < 0.25: backtrack
+                                 ActionChoice(ahead, 1, 0.9),   # re-planned subtask: done
+                                 ActionChoice(None, 1, 1.0, stop=True)])
+    planner = ListPlanner(["turn right", "stop"], replans=["walk ahead"])
+    result = run_nav_episode(episode(), env, model, planner, BacktrackingController(3))
+    assert [(a.outcome, a.walked_back, a.replan) for a in result.attempts] == [
+        ("backtracked", 1, False), ("done", 0, True), ("stopped", 0, False)]
+    assert (result.backtracks, result.replans) == (1, 1)
+    assert result.attempts[0].reason == "r_below_threshold"
+    assert result.trajectory == [VP[k] for k in "srsa"]
+    assert result.metrics["TL"] == pytest.approx(6.0)            # 2 out, 2 back, 2 ahead
+    assert model.calls[1] == ("walk ahead", 0, frozenset({right}))
+    assert planner.calls[1] == ("replan", 0, "r_below_threshold")
+
+
+def test_without_backtracking_a_low_r_runs_on(env: Mp3dGraphEnvironment) -> None:
+    obs = env.reset(episode())
+    model = ScriptedActionModel([ActionChoice(index_towards(obs, 90), 0, 0.1), ActionChoice(None, 1, 0.1)])
+    result = run_nav_episode(episode(), env, model, ListPlanner(["go"]), BacktrackingController(3, backtracking=False))
+    assert [a.outcome for a in result.attempts] == ["done"] and result.backtracks == 0
+
+
+def test_the_move_budget_ends_the_episode(data: Path) -> None:
+    env = Mp3dGraphEnvironment(Mp3dWorld(data), max_moves=2)
+    obs = env.reset(episode())
+    right = index_towards(obs, 90)
+    model = ScriptedActionModel([ActionChoice(right, 0, 0.8), ActionChoice(0, 0, 0.8), ActionChoice(0, 0, 0.8)])
+    result = run_nav_episode(episode(), env, model, ListPlanner(["wander"]), BacktrackingController(5))
+    assert result.stopped_by is NavStop.MOVE_BUDGET
+    assert result.metrics["moves"] == 2
+
+
+def test_base_mode_is_the_whole_instruction_once() -> None:
+    p = WholeInstructionPlanner()
+    assert p.next("the route", None, (), None) == PlanStep("the route")
+    assert p.next("the route", None, (PlanStep("the route"),), PlanStep("the route")).done
+    assert p.replan("the route", None, (), None, PlanStep("the route"), "r_falling") == PlanStep("the route")
+
+
+# --- the heuristic model ---
+
+def test_heuristic_reads_direction_words_and_landmarks() -> None:
+    r = read_subtask("Turn slightly left, then go up the stairs to the kitchen")
+    assert [(c.kind, round(math.degrees(c.heading))) for c in r.cues] == [("turn", -45), ("up", 0)]
+    assert any("sink" in g and "kitchen" in g for g in r.landmarks)  # a room matches its typical objects
+    assert not any(c.kind == "turn" and c.heading > 0 for c in read_subtask("stop right there").cues)
+    assert read_subtask("Wait there.").only_stop
+    assert landmark_match(read_subtask("walk to the sofa").landmarks, ["sofa", "lamp"]) == 1.0
+    assert landmark_match(read_subtask("walk to the sofa").landmarks, ["coffee table"]) == 0.0
+
+
+@pytest.mark.parametrize(("text", "degrees"), [("turn left", -90), ("turn right", 90), ("walk straight", 0),
+                                               ("walk toward the sofa", 90), ("go to the kitchen", -90)])
+def test_heuristic_first_move_follows_the_words(env: Mp3dGraphEnvironment, text: str, degrees: float) -> None:
+    obs = env.reset(episode())
+    choice = HeuristicActionModel(1.4).act(obs, text, text, [])
+    assert choice.move == index_towards(obs, degrees) and choice.s == 0
+
+
+def test_heuristic_r_is_low_against_the_words_and_s_when_the_landmark_is_around(env: Mp3dGraphEnvironment) -> None:
+    model = HeuristicActionModel(1.4)
+    obs = env.reset(episode())
+    good = model.act(obs, "turn right", "", [])
+    assert good.r > 0.5
+    # At l, facing west, the only neighbour is behind: told to go straight on, nothing matches.
+    obs = env.move(index_towards(obs, -90))
+    bad = model.act(obs, "walk straight to the bathroom", "", [])
+    assert bad.r < 0.25
+    env.reset(episode())
+    for k in "abc":  # walk to c, where the coffee table is
+        obs = env.move(env.state.graph.neighbours(env.state.trajectory[-1]).index(VP[k]))
+    from services.agent.action_model import StepRecord
+    history = [StepRecord(obs, ActionChoice(0, 0, 0.7))] * 3
+    done = HeuristicActionModel(1.0).act(obs, "walk ahead and stop at the coffee table", "", history)
+    assert (done.s, done.stop, done.move) == (1, True, None)
+
+
+def test_heuristic_avoids_a_first_move_that_failed(env: Mp3dGraphEnvironment) -> None:
+    obs = env.reset(episode())
+    right = index_towards(obs, 90)
+    assert HeuristicActionModel().act(obs, "turn right", "", [], avoid=frozenset({right})).move != right
+
+
+# --- the baselines ---
+
+def test_baselines(env: Mp3dGraphEnvironment) -> None:
+    assert run_shortest(env, episode())["SR"] == 1.0
+    assert run_stop(env, episode())["TL"] == 0.0
+    a, b = run_random(env, episode(), seed=3), run_random(env, episode(), seed=3)
+    assert a == b and a["moves"] <= 5
+    env.reset(episode())
+    assert forward_candidate(env) == index_towards(env.observation(), 0)
+    env.turn(math.radians(45))   # 45 degrees off every neighbour: nothing within the 40 degree half-FOV
+    assert forward_candidate(env) is None
+    env.turn(math.radians(10))   # 35 degrees from r
+    assert forward_candidate(env) == index_towards(env.observation(), 35)
+
+
+# --- the HTTP planner client ---
+
+def test_http_planner_speaks_the_planner_contract() -> None:
+    seen: list[tuple[str, dict]] = []
+
+    def handler(request: httpx.Request) -> httpx.Response:
+        body = json.loads(request.content)
+        seen.append((request.url.path, body))
+        if len(seen) == 3:
+            return httpx.Response(200, json={"subtask": None, "done": True, "candidates": [], "policy": "kg",
+                                             "mode": "planS", "latency_ms": 1})
+        return httpx.Response(200, json={"subtask": {"text": f"step {len(seen)}"}, "done": False,
+                                         "candidates": [], "policy": "kg", "mode": "planS", "latency_ms": 1})
+
+    client = httpx.Client(base_url="http://planner", transport=httpx.MockTransport(handler))
+    p = HttpPlanner("http://planner", "r2r", "planS", "kg", client=client)
+    first = p.next("route", None, (), None)
+    assert first == PlanStep("step 1")
+    assert p.replan("route", None, (), None, first, "r_falling") == PlanStep("step 2")
+    assert p.replan("route", None, (), None, PlanStep("step 2"), "r_falling").done
+    assert [s[0] for s in seen] == ["/v1/plan/next", "/v1/plan/replan", "/v1/plan/replan"]
+    assert seen[0][1] == {"task": "route", "history": [], "mode": "planS", "dataset": "r2r", "k": 5, "policy": "kg"}
+    assert seen[1][1]["failed_subtask"] == {"text": "step 1"} and seen[1][1]["earlier_failures"] == []
+    assert seen[2][1]["earlier_failures"] == [{"text": "step 1"}]
+    with pytest.raises(BadInput):
+        HttpPlanner("http://planner", "r2r", "base")
+
+
+# --- eval nav ---
+
+def test_eval_nav_keys_and_bad_records_are_reported_and_skipped(data: Path) -> None:
+    bad = [{"path_id": 2, "scan": "noSuchScan", "path": [VP["s"], VP["a"]], "heading": 0, "instructions": ["go"]},
+           {"path_id": 3, "scan": SCAN, "path": [VP["s"], "f" * 32], "heading": 0, "instructions": ["go"]},
+           {"path_id": 4, "scan": SCAN, "heading": 0, "instructions": ["go"]},
+           "not a record"]
+    items = json.loads((data / "r2r" / "R2R_val_seen.json").read_text()) + bad
+    (data / "r2r" / "R2R_val_seen.json").write_text(json.dumps(items))
+    episodes, read_errors = read_episodes(data, "r2r", "val_seen")
+    assert len(episodes) == 4 and len(read_errors) == 2
+    out = run_nav_evaluation(NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", progress=False),
+                             AgentSettings(_env_file=None))  # type: ignore[call-arg]
+    assert out["episodes"] == 2 and out["errors"] == 4
+    text = "\n".join(out["error_samples"])
+    for record in ("record 4", "record #4", "2_0", "3_0", "noSuchScan", "f" * 32):
+        assert record in text
+    assert "R2R_val_seen.json" in text
+    keys = {"episodes", "sr", "spl", "ne", "tl", "osr", "backtracks", "replans"}
+    assert keys <= set(out) and set(out["baselines"]) == {"shortest", "random", "stop"}
+    assert all(keys <= set(v) for v in out["baselines"].values())
+    assert out["baselines"]["shortest"]["sr"] == 1.0 and out["baselines"]["stop"]["tl"] == 0.0
+
+
+def test_eval_nav_reverie_on_the_hand_made_world(data: Path) -> None:
+    out = run_nav_evaluation(NavEvalOptions(data_dir=data, dataset="reverie", split="val_seen", progress=False,
+                                            backtrack=True),
+                             AgentSettings(_env_file=None))  # type: ignore[call-arg]
+    assert out["episodes"] == 1 and out["errors"] == 0
+    assert out["baselines"]["shortest"]["sr"] == 1.0
+    with pytest.raises(BadInput):
+        NavEvalOptions(data_dir=data, dataset="alfred", split="val_seen")
