@@ -107,13 +107,14 @@ class KgPolicy:
 
     def _decompose(self, ctx: PlanContext, candidates: Sequence[Candidate]) -> Decision:
         """R2R/REVERIE: the instruction's own sub-instructions (the project's rule extractor), in order;
-        subtask i+1 is piece i+1 whatever the history's wording (a re-planned step stands for its piece).
+        each history step stands for the piece it was planned for (a merged step for all it merged),
+        whatever its wording.
         On re-plan the failed piece is replaced: in planS/planF by the retrieved successor (L) sharing
         the most words with it (ties by score), else (planD, or no candidate shares a word) by the failed
         piece joined with the next one, so the agent retries with more of the route in view; with
         nothing left, done."""
         pieces = _pieces(ctx.task)
-        i = len(ctx.history)
+        i = _position(pieces, ctx.history)
         if i >= len(pieces):
             return Decision(None)
         step = Step(pieces[i])
@@ -147,6 +148,16 @@ _WORDS_IGNORED = frozenset(_WORDS_IGNORED_TEXT.split())
 
 def _content_words(text: str) -> set[str]:
     return {w for w in re.findall(r"[a-z]+", text.lower()) if w not in _WORDS_IGNORED and len(w) > 2}
+
+
+def _position(pieces: Sequence[str], history: Sequence[Step]) -> int:
+    """How many pieces the history covers: a step merging pieces i..j covers them all, any other one."""
+    pos = 0
+    for h in history:
+        merged = next((j for j in range(len(pieces), pos + 1, -1)
+                       if h.text.strip().lower() == ", ".join(pieces[pos:j]).lower()), None)
+        pos = merged if merged is not None else pos + 1
+    return pos
 
 
 @lru_cache(maxsize=4096)

@@ -127,6 +127,8 @@ def test_r2r_replan_takes_the_successor_sharing_words_with_the_failed_piece_else
     assert policy.choose(ctx, cands).step == Step("walk past the kitchen island")
     merged = policy.choose(_ctx(ROUTE, done, dataset=Dataset.R2R, mode=PlanMode.PLAN_D, failed=failed), [])
     assert merged.step == Step("Walk down the hall past the kitchen, and stop at the bathroom door")
+    # A merged step covers both pieces: the plan is then complete.
+    assert policy.choose(_ctx(ROUTE, [*done, merged.step], dataset=Dataset.R2R), []).done
     last = _ctx(ROUTE, [*done, failed], dataset=Dataset.R2R, mode=PlanMode.PLAN_D,
                 failed=Step("and stop at the bathroom door"))
     assert policy.choose(last, []).done  # nothing left to merge with, no graph: no other idea
