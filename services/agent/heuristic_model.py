@@ -2,32 +2,38 @@
 text observations of the Matterport3D graph, and reports an S and R of its own. No learning, no
 gold information: only the observation, the subtask text and its own steps.
 
-Reading the subtask
-- Direction cues, in text order: "turn around / go back / behind you" (180 deg), "slight(ly) left /
-  veer left / bear left" (-45), "left" (-90), the same for right (+45, +90; not "right there", "right
-  in front of", ...), "straight / forward / ahead / continue / down the hall" (0), "up the stairs /
-  upstairs / climb" (up), "down the stairs / downstairs / descend" (down).
-- Landmarks: the remaining content words, plural s stripped; a room word also matches the objects
+Reading the subtask (cached per text)
+- Clauses: the project's rule extractor (services.ingest.extract) splits the subtask; a planned
+  sub-instruction is usually one clause, a whole R2R instruction (base mode) three to four.
+- Per clause, direction cues in text order: "turn around / go back / behind you" (180 deg),
+  "slight(ly) left / veer left / bear left" (-45), "left" (-90), the same for right (+45, +90; not
+  "right there", "right in front of", ...), "straight / forward / ahead / continue / down the hall"
+  (0), "up the stairs / upstairs / climb" (up), "down the stairs / downstairs / descend" (down).
+- Per clause, landmarks: the remaining content words (plural s stripped; verbs of REVERIE's
+  object tasks such as "clean", "bring" are not landmarks); a room word also matches the objects
   typical of that room (`ROOM_OBJECTS`: kitchen -> sink, countertop, stove, ...), because the object
-  annotations name objects, never rooms.
-- Expected moves E = max(1, round(moves_per_clause x clauses)), clauses by the project's rule
-  extractor (services.ingest.extract), moves_per_clause measured on the train split.
+  annotations name objects, never rooms. Words after "exit / leave / out of" name what to move away from.
+- The goal: the landmarks of the last clause that has any, the last word and the word before it when
+  adjacent in the text ("coffee table").
+- Expected moves E = max(1, ceil(moves_per_clause x clauses)), moves_per_clause the train split's
+  mean path edges per extracted clause of the instruction followed.
 
-Choosing a move (step i of the subtask, 0-based): the cues are spread evenly over the E expected
-moves; a turn cue applies to the first move of its share and "keep going straight" (0 deg, relative to
-the direction just walked) to the rest; a stairs cue prefers candidates above/below. Each candidate
-scores 0.55 x direction agreement ((1 + cos(delta)) / 2) + 0.35 x landmark match (share of landmark
-groups named among the objects in that direction) + 0.10 x elevation agreement, minus 0.5 when the
-agent has been there and minus 1 for a first move that already failed from here (`avoid`).
+Choosing a move (step i of the subtask, 0-based): the E expected moves are spread evenly over the
+clauses, and a clause's moves over its cues; a turn cue applies to the first move of its share and
+"keep going straight" (0 deg, relative to the direction just walked) to the rest; a stairs cue
+prefers candidates above/below. Each candidate scores 0.55 x direction agreement ((1 + cos(delta)) / 2)
++ 0.3 x landmark match of the clause (share of its landmark groups named among the objects in that
+direction) + 0.15 x that of the next clause + 0.1 x elevation agreement, minus 0.2 when it shows what
+the clause says to leave, 0.5 when the agent has been there, and 1 for a first move that already
+failed from here (`avoid`).
 
 S and R
 - R: how well the recent moves match the subtask: the mean, over the last two moves, of
   q = 0.6 x direction agreement + 0.4 x landmark match of the chosen candidate, mapped to
   0.15 + 0.85 q (0.5 before any move). A move against the cue with nothing named in its direction
   gives R near 0.15, under the backtracking threshold x = 0.25.
-- S = 1 when the subtask's last landmark group is among the objects around and at least
-  ceil(E / 2) moves were made, or when E moves were made; a subtask that is only "stop"/"wait" is
-  done (and stops) without moving.
+- S = 1 when the goal is among the objects around and at least ceil(E / 2) moves were made, or when E
+  moves were made; a subtask that is only "stop"/"wait" is done (and stops) without moving.
 - STOP with S = 1 when the subtask says to stop, wait or stand; also when no candidate is left.
 """
 
@@ -81,7 +87,10 @@ _STOP_WORDS_TEXT = (
     "slight slightly around back behind there here it its that this which where when once after before "
     "toward towards room area side end front way all first second third other another again just little "
     "bit few feet steps long short towards past across between along inside outside out over under is are "
-    "be will should see find yourself level floor"
+    "be will should see find yourself level floor clean wipe bring pick remove open close fold fix push pull "
+    "switch empty fill water dust polish straighten adjust check touch sit lie look grab put place replace "
+    "arrange tidy organize lift carry rinse wash unplug plug lower raise flip set bottom top middle "
+    "near nearest closest far furthest one ones can could please"
 )
 _STOP_WORDS = frozenset(_STOP_WORDS_TEXT.split())
 _WORD = re.compile(r"[a-z]+")
@@ -109,14 +118,31 @@ class Cue:
 
 
 @dataclass(frozen=True)
-class Reading:
-    """What the model reads from a subtask text (cached per text)."""
-
+class Clause:
     cues: tuple[Cue, ...]
     landmarks: tuple[frozenset[str], ...]   # groups: a word and, for rooms, its typical objects
-    clauses: int
+    away: tuple[frozenset[str], ...]        # what "exit / leave / out of" says to move away from
+
+
+@dataclass(frozen=True)
+class Reading:
+    """What the model reads from a subtask text."""
+
+    clauses: tuple[Clause, ...]
+    goal: tuple[frozenset[str], ...]
     says_stop: bool
     only_stop: bool
+
+    @property
+    def cues(self) -> tuple[Cue, ...]:
+        return tuple(c for cl in self.clauses for c in cl.cues)
+
+    @property
+    def landmarks(self) -> tuple[frozenset[str], ...]:
+        return tuple(g for cl in self.clauses for g in cl.landmarks)
+
+
+_AWAY = re.compile(r"\b(?:exit|leave|out of|outside of)\s+(?:the\s+)?([a-z]+(?:\s+[a-z]+)?)")
 
 
 def _stem(word: str) -> str:
@@ -127,9 +153,12 @@ def _stem(word: str) -> str:
     return word
 
 
-@lru_cache(maxsize=50_000)
-def read_subtask(text: str) -> Reading:
-    low = text.lower()
+def _group(raw: str) -> frozenset[str]:
+    word = _stem(raw)
+    return frozenset({word, *ROOM_OBJECTS.get(word, ()), *ROOM_OBJECTS.get(raw, ())})
+
+
+def _cues(low: str) -> tuple[Cue, ...]:
     found: list[tuple[int, Cue]] = []
     taken: list[tuple[int, int]] = []
     for pattern, kind, degrees in _CUES:
@@ -138,17 +167,46 @@ def read_subtask(text: str) -> Reading:
                 continue  # part of an earlier, more specific cue ("slightly left" is not also "left")
             taken.append(m.span())
             found.append((m.start(), Cue(kind, math.radians(degrees))))
-    cues = tuple(c for _, c in sorted(found, key=lambda x: x[0]))
-    groups: list[frozenset[str]] = []
-    seen: set[str] = set()
-    for raw in _WORD.findall(low):
-        word = _stem(raw)
-        if raw in _STOP_WORDS or word in _STOP_WORDS or len(word) < 3 or word in seen:
+    return tuple(c for _, c in sorted(found, key=lambda x: x[0]))
+
+
+def _content(low: str) -> list[tuple[int, str]]:
+    """(token position, word) of the landmark words of a text."""
+    out = []
+    for pos, raw in enumerate(_WORD.findall(low)):
+        if raw in _STOP_WORDS or _stem(raw) in _STOP_WORDS or len(raw) < 3:
             continue
-        seen.add(word)
-        groups.append(frozenset({word, *ROOM_OBJECTS.get(word, ()), *ROOM_OBJECTS.get(raw, ())}))
-    clauses = max(1, len(RuleExtractor().split(text)))
-    return Reading(cues, tuple(groups), clauses, bool(_STOP_CUE.search(low)), bool(_ONLY_STOP.match(low.strip())))
+        out.append((pos, raw))
+    return out
+
+
+def _clause(text: str) -> tuple[Clause, list[tuple[int, str]]]:
+    low = text.lower()
+    away_words = {w for m in _AWAY.finditer(low) for w in m.group(1).split() if w not in _STOP_WORDS}
+    content = _content(low)
+    groups, seen = [], set()
+    for _, raw in content:
+        if raw in away_words or _stem(raw) in seen:
+            continue
+        seen.add(_stem(raw))
+        groups.append(_group(raw))
+    away = tuple(_group(w) for w in sorted(away_words))
+    return Clause(_cues(low), tuple(groups), away), [(p, w) for p, w in content if w not in away_words]
+
+
+@lru_cache(maxsize=50_000)
+def read_subtask(text: str) -> Reading:
+    low = text.lower()
+    pieces = [p for p in RuleExtractor().split(text) if p.strip()] or [text]
+    clauses, goal = [], ()
+    for piece in pieces:
+        clause, content = _clause(piece)
+        clauses.append(clause)
+        if content:
+            (p_last, w_last), before = content[-1], content[-2] if len(content) > 1 else None
+            words = [w_last] if before is None or before[0] != p_last - 1 else [before[1], w_last]
+            goal = tuple(_group(w) for w in words)
+    return Reading(tuple(clauses), goal, bool(_STOP_CUE.search(low)), bool(_ONLY_STOP.match(low.strip())))
 
 
 def _object_words(names: Sequence[str]) -> frozenset[str]:
@@ -179,18 +237,28 @@ class HeuristicActionModel:
         self.moves_per_clause = moves_per_clause
 
     def expected_moves(self, reading: Reading) -> int:
-        return max(1, round(self.moves_per_clause * reading.clauses))
+        return max(1, math.ceil(self.moves_per_clause * len(reading.clauses) - 1e-9))
 
-    def _cue_at(self, reading: Reading, step: int, expected: int) -> tuple[Cue | None, bool]:
-        """The cue that governs move `step` and whether this is the first move of its share."""
-        if not reading.cues or step >= expected:
-            return None, False
-        n = len(reading.cues)
-        index = min(n - 1, step * n // expected)
-        first = step == 0 or index != min(n - 1, (step - 1) * n // expected)
-        return reading.cues[index], first
+    @staticmethod
+    def _plan(reading: Reading, expected: int) -> list[tuple[int, Cue | None, bool]]:
+        """Per expected move: (clause index, the cue governing it, first move of that cue's share)."""
+        n = len(reading.clauses)
+        shares = [min(n - 1, s * n // expected) for s in range(expected)]
+        plan: list[tuple[int, Cue | None, bool]] = []
+        for s, k in enumerate(shares):
+            local = s - shares.index(k)
+            size = shares.count(k)
+            cues = reading.clauses[k].cues
+            if not cues:
+                plan.append((k, None, local == 0))
+                continue
+            j = min(len(cues) - 1, local * len(cues) // size)
+            first = local == 0 or j != min(len(cues) - 1, (local - 1) * len(cues) // size)
+            plan.append((k, cues[j], first))
+        return plan
 
-    def _direction(self, c: NavCandidate, cue: Cue | None, first: bool) -> tuple[float, float]:
+    @staticmethod
+    def _direction(c: NavCandidate, cue: Cue | None, first: bool) -> tuple[float, float]:
         """(direction agreement, elevation agreement) of a candidate."""
         target = cue.heading if cue is not None and cue.kind == "turn" and first else 0.0
         d = _agreement(c.heading - target)
@@ -209,38 +277,41 @@ class HeuristicActionModel:
         if reading.only_stop:
             return ActionChoice(None, 1, 1.0, stop=True)
         expected = self.expected_moves(reading)
-        last_group = reading.landmarks[-1:] if reading.landmarks else ()
-        if step > 0 and last_group and step >= math.ceil(expected / 2) \
-                and landmark_match(last_group, observation.around) > 0:
-            return ActionChoice(None, 1, self._r(reading, history, expected, None), stop=reading.says_stop)
-        if step >= expected:
-            return ActionChoice(None, 1, self._r(reading, history, expected, None), stop=reading.says_stop)
+        plan = self._plan(reading, expected)
+        arrived = bool(reading.goal) and all(landmark_match((g,), observation.around) for g in reading.goal)
+        if (step > 0 and arrived and step >= math.ceil(expected / 2)) or step >= expected:
+            return ActionChoice(None, 1, self._r(reading, plan, history, None), stop=reading.says_stop)
         if not observation.candidates:
             return ActionChoice(None, 1, 0.0, stop=True)
         best, best_score, best_q = None, -math.inf, 0.0
         for c in observation.candidates:
-            score, q = self._score(c, reading, step, expected)
+            score, q = self._score(c, reading, plan[step])
             if step == 0 and c.index in avoid:
                 score -= 1.0
             if score > best_score:
                 best, best_score, best_q = c, score, q
         assert best is not None
-        return ActionChoice(best.index, 0, self._r(reading, history, expected, best_q))
+        return ActionChoice(best.index, 0, self._r(reading, plan, history, best_q))
 
-    def _score(self, c: NavCandidate, reading: Reading, step: int, expected: int) -> tuple[float, float]:
-        """(choice score, step quality q) of moving to candidate `c` at move `step` of the subtask."""
-        cue, first = self._cue_at(reading, step, expected)
-        d, e = self._direction(c, cue, first)
-        o = landmark_match(reading.landmarks, c.objects)
-        return 0.55 * d + 0.35 * o + 0.10 * e - (0.5 if c.visited else 0.0), 0.6 * d + 0.4 * o
+    @staticmethod
+    def _score(c: NavCandidate, reading: Reading, at: tuple[int, Cue | None, bool]) -> tuple[float, float]:
+        """(choice score, step quality q) of moving to candidate `c` (see the module docstring)."""
+        k, cue, first = at
+        clause = reading.clauses[k]
+        d, e = HeuristicActionModel._direction(c, cue, first)
+        o = landmark_match(clause.landmarks, c.objects)
+        ahead = landmark_match(reading.clauses[k + 1].landmarks, c.objects) if k + 1 < len(reading.clauses) else 0.0
+        away = landmark_match(clause.away, c.objects)
+        score = 0.55 * d + 0.3 * o + 0.15 * ahead + 0.1 * e - 0.2 * away - (0.5 if c.visited else 0.0)
+        return score, 0.6 * d + 0.4 * max(o, ahead)
 
-    def _r(self, reading: Reading, history: Sequence[StepRecord], expected: int,
+    def _r(self, reading: Reading, plan: list[tuple[int, Cue | None, bool]], history: Sequence[StepRecord],
            quality: float | None) -> float:
         """R = 0.15 + 0.85 x the mean quality of the last two moves (this one, when moving, included)."""
         qs = []
         for j, h in enumerate(history):
-            if h.choice.move is not None and h.choice.move < len(h.observation.candidates):
-                qs.append(self._score(h.observation.candidates[h.choice.move], reading, j, expected)[1])
+            if h.choice.move is not None and h.choice.move < len(h.observation.candidates) and j < len(plan):
+                qs.append(self._score(h.observation.candidates[h.choice.move], reading, plan[j])[1])
         if quality is not None:
             qs.append(quality)
         qs = qs[-2:]
