@@ -198,7 +198,8 @@ def _clause(text: str) -> tuple[Clause, list[tuple[int, str]]]:
 def read_subtask(text: str) -> Reading:
     low = text.lower()
     pieces = [p for p in RuleExtractor().split(text) if p.strip()] or [text]
-    clauses, goal = [], ()
+    clauses: list[Clause] = []
+    goal: tuple[frozenset[str], ...] = ()
     for piece in pieces:
         clause, content = _clause(piece)
         clauses.append(clause)
