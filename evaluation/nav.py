@@ -184,7 +184,11 @@ def make_model(name: str, moves_per_clause: float) -> HeuristicActionModel:
     return HeuristicActionModel(moves_per_clause=moves_per_clause)
 
 
-def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = None) -> dict[str, Any]:
+def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = None,
+                       trajectories: Path | None = None) -> dict[str, Any]:
+    """Run the split (see the module docstring); `trajectories` receives the agent's paths in the
+    benchmarks' result format (headings and elevations are written as 0: the scripts read only the
+    viewpoints)."""
     from evaluation.nav_baselines import run_random, run_shortest, run_stop
     from services.agent.settings import get_agent_settings
 
@@ -224,6 +228,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         runnable.append(ep)
 
     agent_rows: list[dict[str, Any]] = []
+    paths: list[dict[str, Any]] = []
     base_rows: dict[str, list[dict[str, Any]]] = {b: [] for b in BASELINES}
     backtracks = replans = 0
     stops: dict[str, int] = {}
@@ -239,6 +244,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
                 errors.append(f"{ep.file}: {ep.instr_id}: {exc}")
                 continue
             agent_rows.append(result.metrics)
+            paths.append({"instr_id": ep.instr_id, "trajectory": [[vp, 0.0, 0.0] for vp in result.trajectory]})
             backtracks += result.backtracks
             replans += result.replans
             stops[result.stopped_by.value] = stops.get(result.stopped_by.value, 0) + 1
@@ -250,6 +256,8 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         if http is not None:
             http.close()
 
+    if trajectories is not None:
+        Path(trajectories).write_text(json.dumps(paths))
     out: dict[str, Any] = {
         **_summary(agent_rows, backtracks, replans),
         "baselines": {b: _summary(rows) for b, rows in base_rows.items()} if opts.baselines else {},

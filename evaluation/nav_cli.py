@@ -15,9 +15,9 @@ def _run(args: argparse.Namespace) -> int:
     opts = NavEvalOptions(data_dir=args.data, dataset=args.dataset, split=args.split, mode=args.mode,
                           policy=args.policy, model=args.model, backtrack=args.backtrack, limit=args.limit,
                           kg_url=args.kg_url, planner_url=args.planner_url, max_moves=args.max_moves, k=args.k,
-                          seed=args.seed, train_split=args.train_split, progress=not (args.quiet or args.json),
+                          seed=args.seed, train_split=args.train_split, progress=not args.quiet,
                           baselines=not args.no_baselines)
-    result = run_nav_evaluation(opts)
+    result = run_nav_evaluation(opts, trajectories=args.trajectories)
     print(json.dumps(result, indent=2) if args.json else format_table(result))
     return 0
 
@@ -41,6 +41,9 @@ def register_nav(eval_sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the random baseline")
     p.add_argument("--train-split", default="train", help="split D_avg and the heuristic's prior are measured on")
     p.add_argument("--no-baselines", action="store_true", help="skip the shortest/random/stop rows")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--trajectories", type=Path,
+                   help="write the agent's trajectories here, in the R2R/REVERIE result format "
+                   "([{instr_id, trajectory: [[viewpoint, heading, elevation], ...]}]) for the official scripts")
+    p.add_argument("--quiet", action="store_true", help="no progress bar (it goes to stderr)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(handler=_run)

@@ -80,7 +80,8 @@ def test_observation_directions_objects_and_visited(world: Mp3dWorld) -> None:
     obs = env.move(by_heading[90].index)                    # to r; now facing east
     back = obs.candidates[0]
     assert back.visited and math.degrees(abs(back.heading)) == pytest.approx(180)
-    assert "kitchen cabinet" in obs.text() or "nothing annotated" in obs.text()
+    assert obs.around == () and back.objects == ()        # r has no BBox file: nothing annotated
+    assert "objects around: none annotated" in obs.text() and "visited: nothing annotated" in obs.text()
 
 
 def test_budget_walk_back_and_stop(world: Mp3dWorld) -> None:

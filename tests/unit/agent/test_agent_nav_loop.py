@@ -231,10 +231,13 @@ def test_eval_nav_keys_and_bad_records_are_reported_and_skipped(data: Path) -> N
 
 
 def test_eval_nav_reverie_on_the_hand_made_world(data: Path) -> None:
+    written = data / "trajectories.json"
     out = run_nav_evaluation(NavEvalOptions(data_dir=data, dataset="reverie", split="val_seen", progress=False,
                                             backtrack=True),
-                             AgentSettings(_env_file=None))  # type: ignore[call-arg]
+                             AgentSettings(_env_file=None), trajectories=written)  # type: ignore[call-arg]
     assert out["episodes"] == 1 and out["errors"] == 0
+    (row,) = json.loads(written.read_text())
+    assert row["instr_id"] == "1_7_0" and row["trajectory"][0] == [VP["s"], 0.0, 0.0]
     assert out["baselines"]["shortest"]["sr"] == 1.0
     with pytest.raises(BadInput):
         NavEvalOptions(data_dir=data, dataset="alfred", split="val_seen")

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import itertools
+
 import pytest
 
 from kg_schema.errors import BadInput
 from services.agent.environments.mp3d_graph import Mp3dWorld, NavEpisode, score_trajectory
+from tests.unit.agent.conftest import DATA_DIR
 from tests.unit.agent.nav_world import SCAN, VP, write_world
 
 
@@ -62,3 +65,66 @@ def test_reverie_without_target_is_bad_input(world: Mp3dWorld) -> None:
     ep = NavEpisode("reverie", "1_0", SCAN, (VP["s"], VP["c"]), 0.0, "go", obj_id=None)
     with pytest.raises(BadInput, match="objId"):
         score_trajectory(world, ep, world.graph(SCAN), [VP["s"]])
+
+
+# --- cross-check on real episodes against the official scripts' logic, re-implemented independently ---
+
+def _official_graph(scan: str):  # type: ignore[no-untyped-def]
+    """load_nav_graphs of Matterport3DSimulator tasks/R2R/utils.py, written out independently."""
+    import json
+
+    import networkx as nx
+
+    data = json.loads((DATA_DIR / "mp3d" / "connectivity" / f"{scan}_connectivity.json").read_text())
+    g = nx.Graph()
+    for item in data:
+        if item["included"]:
+            for j, conn in enumerate(item["unobstructed"]):
+                if conn and data[j]["included"]:
+                    p, q = item["pose"], data[j]["pose"]
+                    g.add_edge(item["image_id"], data[j]["image_id"],
+                               weight=((p[3] - q[3]) ** 2 + (p[7] - q[7]) ** 2 + (p[11] - q[11]) ** 2) ** 0.5)
+    return g
+
+
+def _official_visible(scan: str, vp: str, obj_id: str) -> bool:
+    """eval_release.py's test: the objId is listed with a non-empty visible_pos in the viewpoint's BBox file."""
+    import json
+
+    file = DATA_DIR / "reverie" / "BBox" / f"{scan}_{vp}.json"
+    objs = json.loads(file.read_text()).get(vp, {}) if file.exists() else {}
+    return bool(objs.get(obj_id, {}).get("visible_pos"))
+
+
+@pytest.mark.parametrize("dataset", ["r2r", "reverie"])
+def test_scores_of_real_trajectories_equal_the_official_rules(dataset: str) -> None:
+
+    import networkx as nx
+
+    from evaluation.nav import read_episodes
+    from evaluation.nav_baselines import run_random
+    from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment
+
+    world = Mp3dWorld(DATA_DIR)
+    env = Mp3dGraphEnvironment(world)
+    episodes, _ = read_episodes(DATA_DIR, dataset, "val_seen")
+    successes = 0
+    for ep in episodes[::37][:30]:
+        ours = run_random(env, ep, seed=1)
+        path = env.trajectory
+        dist = dict(nx.all_pairs_dijkstra_path_length(_official_graph(ep.scan)))
+        goal = ep.path[-1]
+        length = sum(dist[a][b] for a, b in itertools.pairwise(path))
+        shortest = dist[path[0]][goal]
+        if dataset == "r2r":
+            success = dist[path[-1]][goal] < 3.0
+            oracle = min(dist[vp][goal] for vp in path) < 3.0
+        else:
+            seen = [_official_visible(ep.scan, vp, str(ep.obj_id)) for vp in path]
+            success, oracle = seen[-1], any(seen)
+        successes += success
+        assert ours["TL"] == pytest.approx(length)
+        assert ours["NE"] == pytest.approx(dist[path[-1]][goal])
+        assert (ours["SR"], ours["OSR"]) == (float(success), float(oracle))
+        assert ours["SPL"] == pytest.approx(shortest / max(length, shortest) if success else 0.0)
+    assert successes < 30  # a random walk: the check saw failures (and, on R2R, usually a success too)
