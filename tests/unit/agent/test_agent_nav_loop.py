@@ -241,3 +241,17 @@ def test_eval_nav_reverie_on_the_hand_made_world(data: Path) -> None:
     assert out["baselines"]["shortest"]["sr"] == 1.0
     with pytest.raises(BadInput):
         NavEvalOptions(data_dir=data, dataset="alfred", split="val_seen")
+
+
+def test_the_cli_runs_eval_nav_and_prints_json(data: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from services.cli import main
+
+    assert main(["eval", "nav", "--data", str(data), "--dataset", "r2r", "--split", "val_seen", "--json",
+                 "--quiet"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["episodes"] == 2 and out["mode"] == "base" and out["baselines"]["shortest"]["sr"] == 1.0
+    assert main(["eval", "nav", "--data", str(data), "--dataset", "r2r", "--split", "val_seen", "--quiet"]) == 0
+    table = capsys.readouterr().out
+    assert "baseline shortest" in table and "eventnav heuristic base" in table
+    assert main(["eval", "nav", "--data", str(data), "--dataset", "r2r", "--split", "val_unknown"]) == 2
+    assert "val_unknown" in capsys.readouterr().err
