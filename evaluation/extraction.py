@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from kg_schema.errors import BadInput
-from services.ingest.extract import Piece, split_punctuation, split_rules, word_spans
+from kg_schema.instructions import Piece, split_punctuation, split_rules, word_spans
 from services.ingest.readers.fgr2r import HumanSplit, human_boundaries, load_human_splits
 
 Splitter = Callable[[str], list[Piece]]

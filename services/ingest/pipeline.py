@@ -17,11 +17,11 @@ from kg_schema.db import reset_bookmarks
 from kg_schema.embedding import embed, model_dimension
 from kg_schema.errors import BadInput
 from kg_schema.graph import Dataset
+from kg_schema.instructions import Extractor
 from kg_schema.migrations import Migrator
 from kg_schema.paths import MIGRATIONS_DIR
 from kg_schema.settings import EmbeddingConfig
 from services.ingest import bulk_import
-from services.ingest.extract import Extractor
 from services.ingest.graph_build import GraphRows, build_rows
 from services.ingest.load import Loader
 from services.ingest.progress import BuildProgress

@@ -20,8 +20,8 @@ from pathlib import Path
 from typing import Any
 
 from kg_schema.graph import Dataset
+from kg_schema.instructions import Extractor, RuleExtractor
 from kg_schema.records import TaskRecord
-from services.ingest.extract import Extractor, RuleExtractor
 from services.ingest.readers.common import (
     Malformed,
     display_path,

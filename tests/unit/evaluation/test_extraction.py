@@ -10,7 +10,7 @@ import pytest
 from cli.main import main
 from evaluation.extraction import evaluate, predicted_boundaries, score
 from kg_schema.errors import BadInput
-from services.ingest.extract import split_rules
+from kg_schema.instructions import split_rules
 from services.ingest.readers.fgr2r import HumanSplit, human_boundaries
 from tests.conftest import DATA_DIR
 

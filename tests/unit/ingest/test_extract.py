@@ -10,16 +10,8 @@ import httpx
 import pytest
 
 from kg_schema.errors import BadInput
-from services.ingest.extract import (
-    PROMPT_VERSION,
-    LLMExtractConfig,
-    LLMExtractor,
-    RuleExtractor,
-    make_extractor,
-    parse_llm_answer,
-    split_punctuation,
-    split_rules,
-)
+from kg_schema.instructions import RuleExtractor, split_punctuation, split_rules
+from services.ingest.extract import PROMPT_VERSION, LLMExtractConfig, LLMExtractor, make_extractor, parse_llm_answer
 
 
 def texts(paragraph: str) -> list[str]:
