@@ -1,4 +1,4 @@
-"""`eventkg eval extraction|plan`: offline evaluations on real data (package `evaluation`)."""
+"""`eventkg eval extraction|plan|nav`: evaluations on real data (package `evaluation`)."""
 
 from __future__ import annotations
 
@@ -97,10 +97,24 @@ def _plan_table(r: dict[str, Any]) -> str:
             f"  {r['seconds']} s")
 
 
+def _nav(args: argparse.Namespace) -> int:
+    from evaluation.nav import NavEvalOptions, format_table, run_nav_evaluation
+
+    opts = NavEvalOptions(data_dir=args.data, dataset=args.dataset, split=args.split, mode=args.mode,
+                          policy=args.policy, model=args.model, backtrack=args.backtrack, limit=args.limit,
+                          kg_url=args.kg_url, planner_url=args.planner_url, max_moves=args.max_moves, k=args.k,
+                          seed=args.seed, train_split=args.train_split, progress=not args.quiet,
+                          baselines=not args.no_baselines)
+    result = run_nav_evaluation(opts, trajectories=args.trajectories)
+    print(json.dumps(result, indent=2) if args.json else format_table(result))
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     from evaluation.plan_baselines import NEAREST_GOAL, ORACLE_MODE_PLAN
 
-    p = sub.add_parser("eval", help="offline evaluations (subtask extraction, ALFRED plans and goal grounding)")
+    p = sub.add_parser("eval", help="evaluations (subtask extraction, ALFRED plans and goal grounding, "
+                       "R2R/REVERIE navigation)")
     evals = p.add_subparsers(dest="eval_command", required=True)
 
     ex = evals.add_parser("extraction", help="boundary precision/recall/F1 of subtask extraction vs FGR2R")
@@ -153,3 +167,28 @@ def register(sub: argparse._SubParsersAction) -> None:
     gr.add_argument("--limit", type=int, help="at most this many annotations")
     gr.add_argument("--json", action="store_true", help="print the result as JSON")
     gr.set_defaults(handler=_grounding)
+
+    nv = evals.add_parser("nav", help="R2R/REVERIE navigation on the Matterport3D graphs (agent + baselines)")
+    nv.add_argument("--data", type=Path, default=DEFAULT_DATA_DIR,
+                   help="data root holding r2r/, reverie/ (with BBox/) and mp3d/connectivity/")
+    nv.add_argument("--dataset", required=True, choices=["r2r", "reverie"])
+    nv.add_argument("--split", required=True, help="split to evaluate, e.g. val_seen")
+    nv.add_argument("--mode", default="base", choices=["base", "planD", "planS", "planF"],
+                   help="base: no planner (the whole instruction is the one subtask); plan*: the planner service")
+    nv.add_argument("--policy", default="kg", choices=["kg", "llm"], help="the planner's policy (plan modes)")
+    nv.add_argument("--model", default="heuristic", help="the action model: heuristic")
+    nv.add_argument("--backtrack", action="store_true", help="enable the backtracking controller's priority 2")
+    nv.add_argument("--limit", type=int, help="at most this many instructions")
+    nv.add_argument("--kg-url", help="kg_api URL: take D_avg (for W) from its /v1/stats instead of the train split")
+    nv.add_argument("--planner-url", help="planner service URL (default EVENTKG_PLANNER_URL, http://127.0.0.1:8300)")
+    nv.add_argument("--max-moves", type=int, help="moves per episode (default EVENTKG_MAX_MOVES, 15)")
+    nv.add_argument("--k", type=int, default=5, help="similar subtasks the planner retrieves per step")
+    nv.add_argument("--seed", type=int, default=0, help="seed of the random baseline")
+    nv.add_argument("--train-split", default="train", help="split D_avg and the heuristic's prior are measured on")
+    nv.add_argument("--no-baselines", action="store_true", help="skip the shortest/random/stop rows")
+    nv.add_argument("--trajectories", type=Path,
+                   help="write the agent's trajectories here, in the R2R/REVERIE result format "
+                   "([{instr_id, trajectory: [[viewpoint, heading, elevation], ...]}]) for the official scripts")
+    nv.add_argument("--quiet", action="store_true", help="no progress bar (it goes to stderr)")
+    nv.add_argument("--json", action="store_true", help="print the result as JSON")
+    nv.set_defaults(handler=_nav)

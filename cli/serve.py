@@ -1,8 +1,9 @@
-"""`eventkg serve kg-api|planner|llm`: the HTTP services, in the foreground."""
+"""`eventkg serve kg-api|planner|llm|mcp`: the services, in the foreground."""
 
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 
@@ -53,10 +54,25 @@ def _llm(args: argparse.Namespace) -> int:
     return subprocess.call(server_command(host, port))
 
 
+def _mcp(args: argparse.Namespace) -> int:
+    import logging
+
+    from services.mcp_server.server import build_server
+
+    # One INFO line per HTTP call would drown the host's log of this server.
+    logging.getLogger("httpx").setLevel(logging.WARNING)
+    server = build_server(args.kg_url, args.planner_url, api_key=os.environ.get("EVENTKG_API_KEY") or None)
+    if args.transport == "stdio":
+        server.run("stdio")
+    else:
+        server.run("streamable-http", host=args.host, port=args.port)
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     from services.local_llm import LOCAL_LLM_PORT
 
-    p = sub.add_parser("serve", help="run an HTTP service (kg-api, planner, llm)")
+    p = sub.add_parser("serve", help="run a service (kg-api, planner, llm, mcp)")
     serve = p.add_subparsers(dest="service", required=True, metavar="SERVICE")
     kg = serve.add_parser("kg-api", help="the knowledge service: /v1/retrieve and friends (FastAPI)")
     add_serve_args(kg, "EVENTKG_KG_API", 8100)
@@ -67,3 +83,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     llm = serve.add_parser("llm", help="the offline SmolLM2-135M chat server (OpenAI-compatible)")
     add_serve_args(llm, "the local LLM's", LOCAL_LLM_PORT, workers=False, openapi=False)
     llm.set_defaults(handler=_llm)
+    mcp = serve.add_parser("mcp", help="MCP tool server: the knowledge service and planner as LLM tools")
+    mcp.add_argument("--transport", choices=["stdio", "streamable-http"], default="stdio",
+                     help="stdio (default: an MCP host launches this command) or streamable-http")
+    mcp.add_argument("--kg-url", default=os.environ.get("EVENTKG_KG_API_URL", "http://127.0.0.1:8100"),
+                     help="kg_api base URL (default EVENTKG_KG_API_URL or http://127.0.0.1:8100); "
+                          "its API key is read from EVENTKG_API_KEY")
+    mcp.add_argument("--planner-url", default=os.environ.get("EVENTKG_PLANNER_URL", "http://127.0.0.1:8300"),
+                     help="planner base URL (default EVENTKG_PLANNER_URL or http://127.0.0.1:8300)")
+    mcp.add_argument("--host", default="127.0.0.1", help="streamable-http: interface to bind")
+    mcp.add_argument("--port", type=int, default=8400, help="streamable-http: port to bind (default 8400; path /mcp)")
+    mcp.set_defaults(handler=_mcp)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -48,6 +49,9 @@ class AgentSettings(BaseSettings):
     alfred_d_avg: float = Field(default=PAPER_D_AVG[Dataset.ALFRED], gt=0)
     max_subtasks: int = Field(default=50, ge=1, description="episode limit: executed subtasks incl. re-plans")
     max_actions: int = Field(default=1000, ge=1, description="episode limit: primitive actions")
+    max_moves: int = Field(default=15, ge=1, description="navigation (Matterport3D graph): moves per episode")
+    planner_url: str = Field(default="http://127.0.0.1:8300", description="the planner service the agent calls")
+    kg_api_url: str = Field(default="http://127.0.0.1:8100", description="the knowledge service (D_avg from /v1/stats)")
 
     def window_multiplier(self, dataset: Dataset | str) -> float:
         return float(getattr(self, f"{Dataset(dataset).value}_window_multiplier"))
@@ -61,3 +65,8 @@ class AgentSettings(BaseSettings):
             return self.backtrack_window
         return window_size(self.d_avg(dataset) if d_avg is None else d_avg, self.window_multiplier(dataset))
 
+
+
+@lru_cache(maxsize=1)
+def get_agent_settings() -> AgentSettings:
+    return AgentSettings()

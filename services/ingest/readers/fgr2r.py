@@ -22,8 +22,8 @@ from pathlib import Path
 from typing import Any
 
 from kg_schema.graph import Dataset
+from kg_schema.instructions import word_spans, words
 from kg_schema.records import Subtask, TaskRecord
-from services.ingest.extract import word_spans, words
 from services.ingest.readers.common import (
     Malformed,
     display_path,

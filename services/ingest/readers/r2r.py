@@ -5,7 +5,7 @@ Splits: `train`, `val_seen`, ...; ALFRED spellings are mapped (`valid_seen` -> `
 `valid_unseen` -> `val_unseen`).
 
 Each `instructions[i]` of a path gives one TaskRecord, source_id `<path_id>_<i>`:
-- subtasks: the paragraph split by the extractor (rule-based by default, `services.ingest.extract`);
+- subtasks: the paragraph split by the extractor (rule-based by default, `kg_schema.instructions`);
 - n_actions: the path's len(path)-1 edges spread over the subtasks (`distribute_edges`), since the
   extractor does not know which viewpoints a sub-instruction covers;
 - the coarse task, derived from where the instruction ends (`goal_task`): the last "stop / wait /
@@ -25,8 +25,8 @@ from typing import Any
 
 from kg_schema.errors import BadInput
 from kg_schema.graph import Dataset
+from kg_schema.instructions import Extractor, RuleExtractor
 from kg_schema.records import Subtask, TaskRecord
-from services.ingest.extract import Extractor, RuleExtractor
 from services.ingest.readers.common import (
     Malformed,
     display_path,
