@@ -43,10 +43,11 @@ TABLES: dict[str, list[tuple[str, str]]] = {
     ],
     "signal": [
         ("planS + backtrack, oracle signal", "--policy kg --mode planS --backtrack"),
-        ("planS + backtrack, noise 0.01,0.05", "--policy kg --mode planS --backtrack --signal-noise 0.01,0.05"),
-        ("planS + backtrack, noise 0.02,0.1", "--policy kg --mode planS --backtrack --signal-noise 0.02,0.1"),
-        ("planS + backtrack, noise 0.05,0.2", "--policy kg --mode planS --backtrack --signal-noise 0.05,0.2"),
-        ("planS, no backtrack, noise 0.02,0.1", "--policy kg --mode planS --signal-noise 0.02,0.1"),
+        ("planS + backtrack, R noise only", "--policy kg --mode planS --backtrack --signal-noise 0,0.1"),
+        ("planS + backtrack, noise 0.005,0.05", "--policy kg --mode planS --backtrack --signal-noise 0.005,0.05"),
+        ("planS + backtrack, noise 0.01,0.1", "--policy kg --mode planS --backtrack --signal-noise 0.01,0.1"),
+        ("planS + backtrack, noise 0.02,0.2", "--policy kg --mode planS --backtrack --signal-noise 0.02,0.2"),
+        ("planS, no backtrack, noise 0.01,0.1", "--policy kg --mode planS --signal-noise 0.01,0.1"),
     ],
     "named-source": [
         ("planS", "--policy kg --mode planS"),
@@ -78,10 +79,13 @@ def main() -> int:
     p.add_argument("--split", default="valid_seen")
     p.add_argument("--train-split", default="train")
     p.add_argument("--out", type=Path, default=Path("eval_table.jsonl"), help="JSON lines of every run")
+    p.add_argument("--rows", help="only the rows whose name contains one of these comma-separated words")
     args = p.parse_args()
     for table in args.tables:
         print(f"\n{table} ({args.split})\n\n{HEADER}", flush=True)
         for name, flags in TABLES[table]:
+            if args.rows and not any(w in name for w in args.rows.split(",")):
+                continue
             cmd = [sys.executable, "-m", "cli", "eval", "plan", "--alfred", args.alfred, "--split", args.split,
                    "--train-split", args.train_split, "--kg-url", args.kg_url, "--json", "--quiet",
                    *shlex.split(flags)]
