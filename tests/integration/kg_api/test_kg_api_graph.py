@@ -99,6 +99,10 @@ def test_stats_counts_equal_the_graph_and_the_source_records(base_url: str, kg_g
         "WHERE b.i = a.i + 1 RETURN count(DISTINCT [x.uid, y.uid]) AS n")
     assert stats["model"]["dimension"] == EMBEDDING_DIM == stats["model"]["index_dimension"]
     assert stats["model"]["graph_model"] == stats["model"]["name"]
+    # the provenance eval plan's leak guard reads: every Load, with its dataset and split
+    assert len(stats["loads"]) == kg_graph.count("MATCH (l:Load) RETURN count(l) AS n") >= len(Dataset)
+    assert {(ld["dataset"], ld["split"]) for ld in stats["loads"]} == {(d.value, "train") for d in Dataset}
+    assert all(ld["uid"].startswith(f"{ld['dataset']}:train:") for ld in stats["loads"])
     for d in Dataset:
         records, _ = read_all(d, DATA_DIR, "train", limit=50)
         ds = stats["datasets"][d.value]
