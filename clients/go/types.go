@@ -169,6 +169,16 @@ type StatsResponse struct {
 	Relationships map[string]int          `json:"relationships"`
 	Model         ModelInfo               `json:"model"`
 	Datasets      map[string]DatasetStats `json:"datasets"`
+	Loads         []LoadInfo              `json:"loads"`
+}
+
+// LoadInfo is one (:Load) node of the graph's provenance: which dataset and split a build read.
+type LoadInfo struct {
+	UID        *string `json:"uid"`
+	Dataset    *string `json:"dataset"`
+	Split      *string `json:"split"`
+	Status     *string `json:"status"`
+	FinishedAt *string `json:"finished_at"`
 }
 
 // Readiness of either service: Status is "ready" or "unavailable", Checks says why.

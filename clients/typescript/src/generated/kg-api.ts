@@ -189,7 +189,8 @@ export interface paths {
          * Graph counts, model, D_avg
          * @description Node counts per label, relationship counts per type, the embedding model, and per dataset the
          *     mean subtasks per task and D_avg (mean primitive actions per subtask): from the latest Load record
-         *     when it has them, else computed from the graph's STEP relationships.
+         *     when it has them, else computed from the graph's STEP relationships; and the graph's provenance,
+         *     every Load (dataset, split, status), which `eventkg eval plan` checks against the split it evaluates.
          */
         get: operations["stats_v1_stats_get"];
         put?: never;
@@ -450,6 +451,34 @@ export interface components {
              */
             successors: components["schemas"]["Transition"][];
         };
+        /** LoadInfo */
+        LoadInfo: {
+            /**
+             * Uid
+             * @description the Load node's uid (`<dataset>:<split>:<started at>`)
+             */
+            uid?: string | null;
+            /**
+             * Dataset
+             * @description the dataset the load read
+             */
+            dataset?: string | null;
+            /**
+             * Split
+             * @description the split the load read (e.g. train, train-fit)
+             */
+            split?: string | null;
+            /**
+             * Status
+             * @description running, done or failed
+             */
+            status?: string | null;
+            /**
+             * Finished At
+             * @description when the load finished (ISO 8601)
+             */
+            finished_at?: string | null;
+        };
         /**
          * Mode
          * @enum {string}
@@ -611,6 +640,11 @@ export interface components {
             datasets: {
                 [key: string]: components["schemas"]["DatasetStats"];
             };
+            /**
+             * Loads
+             * @description the graph's provenance: every (:Load), newest first
+             */
+            loads?: components["schemas"]["LoadInfo"][];
         };
         /** TaskDetail */
         TaskDetail: {
