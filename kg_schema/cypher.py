@@ -48,7 +48,7 @@ WITH t, row
 WHERE NOT EXISTS { (t)-[:STEP]->() }
 UNWIND row.steps AS s
 MATCH (e:Event {uid: s.event_uid})
-CREATE (t)-[:STEP {i: s.i, text: s.text, n_actions: s.n_actions}]->(e)
+CREATE (t)-[:STEP {i: s.i, text: s.text, n_actions: s.n_actions, action: s.action, args: s.args}]->(e)
 """)
 
 STEP_SEQUENCES = _per_dataset("""

@@ -58,4 +58,5 @@ class TaskRecord:
     file: str = ""                     # provenance: the file it came from
     scan: str | None = None            # R2R/REVERIE Matterport3D scan
     task_type: str | None = None       # ALFRED task type
+    scene: str | None = None           # ALFRED scene (FloorPlan<n>, from the task folder name)
     path: tuple[str, ...] | None = None  # R2R/REVERIE viewpoint path

@@ -102,9 +102,10 @@ EVENT_HEADER = ["uid:ID(Event)", ":LABEL", "dataset", "norm", "text", "concept",
                 "embedding:float[]", "frequency:long"]
 CONCEPT_HEADER = ["uid:ID(Concept)", ":LABEL", "dataset", "key", "action", "n_events:long", "frequency:long"]
 TASK_HEADER = ["uid:ID(Task)", ":LABEL", "dataset", "split", "source_id", "text", "scan", "task_type",
-               "n_steps:long", "embedding:float[]"]
+               "scene", "n_steps:long", "embedding:float[]"]
 IS_A_HEADER = [":START_ID(Event)", ":END_ID(Concept)", ":TYPE"]
-STEP_HEADER = [":START_ID(Task)", ":END_ID(Event)", ":TYPE", "i:long", "text", "n_actions:long"]
+STEP_HEADER = [":START_ID(Task)", ":END_ID(Event)", ":TYPE", "i:long", "text", "n_actions:long", "action",
+               "args:string[]"]
 EVENT_NEXT_HEADER = [":START_ID(Event)", ":END_ID(Event)", ":TYPE", "count:long", "probability:double"]
 CONCEPT_NEXT_HEADER = [":START_ID(Concept)", ":END_ID(Concept)", ":TYPE", "count:long", "probability:double"]
 
@@ -158,11 +159,13 @@ def _write_dataset(files: dict[str, _CsvFile], part: DatasetImport, progress: Bu
     for task, v in zip(rows.tasks, part.task_vectors, strict=True):
         p = task.props()
         files["tasks"].write([_text(task.uid), labels["task"], _text(d), _text(p["split"]), _text(p["source_id"]),
-                              _text(p["text"]), _text(p["scan"]), _text(p["task_type"]), _number(p["n_steps"]),
+                              _text(p["text"]), _text(p["scan"]), _text(p["task_type"]), _text(p["scene"]),
+                              _number(p["n_steps"]),
                               task_vector(v)])
         for s in task.steps:
             files["step"].write([_text(task.uid), _text(s["event_uid"]), "STEP", _number(s["i"]), _text(s["text"]),
-                                 _number(s["n_actions"])])
+                                 _number(s["n_actions"]), _text(s["action"]),
+                                 _strings(s["args"], f"step {s['i']} of task {task.uid}")])
         bar.update(1)
     bar.close()
     event_next, concept_next = transitions.event_next_rows(), transitions.concept_next_rows()

@@ -54,11 +54,13 @@ class TaskRow:
     text: str
     scan: str | None
     task_type: str | None
-    steps: list[dict]  # {i, event_uid, text, n_actions}
+    steps: list[dict]  # {i, event_uid, text, n_actions, action, args}
+    scene: str | None = None
 
     def props(self) -> dict:
         return {"uid": self.uid, "dataset": self.dataset, "split": self.split, "source_id": self.source_id,
-                "text": self.text, "scan": self.scan, "task_type": self.task_type, "n_steps": len(self.steps)}
+                "text": self.text, "scan": self.scan, "task_type": self.task_type, "scene": self.scene,
+                "n_steps": len(self.steps)}
 
 
 @dataclass
@@ -92,10 +94,13 @@ def build_rows(records: Iterable[TaskRecord]) -> GraphRows:
                 event = rows.events[euid] = EventRow(euid, dataset.value, norm)
             event._surface[sub.text.strip()] += 1
             event._structured[_structured_key(sub)] += 1
+            # The step keeps its own subgoal: an event is deduplicated on text, and its action/args
+            # are the most common among its steps, not necessarily this one's.
             steps.append({"i": len(steps), "event_uid": euid, "text": sub.text.strip(),
-                          "n_actions": sub.n_actions, "source_i": i})
+                          "n_actions": sub.n_actions, "action": sub.action,
+                          "args": list(sub.args) if sub.args is not None else None, "source_i": i})
         rows.tasks.append(TaskRow(uid, dataset.value, rec.split, rec.source_id, rec.text.strip(),
-                                  rec.scan, rec.task_type, steps))
+                                  rec.scan, rec.task_type, steps, rec.scene))
     for event in rows.events.values():
         _settle(event, rows)
     return rows

@@ -130,6 +130,12 @@ def _annotations(traj: Any) -> list[Any]:
     return anns
 
 
+def scene_of(traj_id: str) -> str | None:
+    """ALFRED names a task folder `<task type>-<object>-<mrecep>-<receptacle>-<scene number>`."""
+    number = traj_id.split("/", 1)[0].rsplit("-", 1)[-1]
+    return f"FloorPlan{number}" if number.isdigit() else None
+
+
 def _trajectory_tasks(traj: Any, traj_id: str, file: str, split: str,
                       report: ReadReport) -> Iterator[TaskRecord]:
     try:
@@ -161,7 +167,7 @@ def _trajectory_tasks(traj: Any, traj_id: str, file: str, split: str,
         yield TaskRecord(
             dataset=Dataset.ALFRED, split=split, source_id=source_id, text=task_desc.strip(),
             subtasks=tuple(Subtask(text, g.action, g.args, g.n_actions) for text, g in pairs),
-            file=file, task_type=task_type)
+            file=file, task_type=task_type, scene=scene_of(traj_id))
 
 
 def _split_dir(data_dir: Path, split: str) -> Path:
