@@ -74,14 +74,12 @@ services:
     environment:
       EVENTKG_KG_API_URL: http://kg_api:8100
       EVENTKG_KG_API_KEY: ${EVENTKG_API_KEY:-}
-      # The kg policy's ALFRED plan model is learnt from the train records; any OpenAI-compatible
-      # endpoint serves the llm policy (e.g. http://host.docker.internal:8200/v1).
-      EVENTKG_ALFRED_DATA_DIR: /data
+      # Everything the planner knows comes from kg_api (the kg policy's ALFRED plan model is built
+      # from the graph's train chains, GET /v1/tasks): no data mount. Any OpenAI-compatible endpoint
+      # serves the llm policy (e.g. http://host.docker.internal:8200/v1).
       EVENTKG_LLM_BASE_URL: ${EVENTKG_LLM_BASE_URL:-http://127.0.0.1:8200/v1}
       EVENTKG_LLM_MODEL: ${EVENTKG_LLM_MODEL:-smollm2-135m-instruct}
       EVENTKG_LLM_API_KEY: ${EVENTKG_LLM_API_KEY:-}
-    volumes:
-      - ${EVENTKG_DATA_DIR:-../shared/data}:/data:ro
     ports:
       - "127.0.0.1:8300:8300"
     depends_on:

@@ -42,7 +42,8 @@ def _plan(args: argparse.Namespace) -> int:
                        backtrack=args.backtrack, limit=args.limit, kg_url=args.kg_url or settings.kg_api_url,
                        k=args.k, use_scene=args.scene, train_split=args.train_split, train_limit=args.train_limit,
                        concurrency=args.concurrency, progress=not args.quiet,
-                       oracle_grounding=args.oracle_grounding, graph_weight=args.graph_weight)
+                       oracle_grounding=args.oracle_grounding, graph_weight=args.graph_weight,
+                       chain_weight=args.chain_weight, chain_k=args.chain_k)
     result = asyncio.run(run_evaluation(opts, settings))
     print(json.dumps(result, indent=2) if args.json else _plan_table(result))
     return 0
@@ -61,6 +62,7 @@ def _plan_table(r: dict[str, Any]) -> str:
 
 def register(sub: argparse._SubParsersAction) -> None:
     from evaluation.plan_baselines import NEAREST_GOAL, ORACLE_MODE_PLAN
+    from services.planner.settings import CHAIN_K, CHAIN_WEIGHT, GRAPH_WEIGHT
 
     p = sub.add_parser("eval", help="offline evaluations (subtask extraction, ALFRED plans)")
     evals = p.add_subparsers(dest="eval_command", required=True)
@@ -81,8 +83,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     pl.add_argument("--policy", default="kg", choices=["kg", "llm", NEAREST_GOAL, ORACLE_MODE_PLAN],
                     help=f"planner policy; baselines: {NEAREST_GOAL} (copy the most similar train goal's plan), "
                     f"{ORACLE_MODE_PLAN} (ORACLE: the gold pddl_params, then their most common train plan)")
-    pl.add_argument("--graph-weight", type=float, default=0.2,
-                    help="ablation: weight w of the retrieved L in the kg policy's score (1-w) P_model + w P_graph")
+    pl.add_argument("--graph-weight", type=float, default=GRAPH_WEIGHT,
+                    help="ablation: weight w of the retrieved successors L in the kg policy's score "
+                    "(1-w-v) P_model + w P_graph + v P_chains")
+    pl.add_argument("--chain-weight", type=float, default=CHAIN_WEIGHT,
+                    help="ablation: weight v of the similar train tasks' chains (kNN plan transfer); "
+                    "--graph-weight 0 --chain-weight 0 is the planner with retrieval off")
+    pl.add_argument("--chain-k", type=int, default=CHAIN_K, help="similar train tasks whose chains vote")
     pl.add_argument("--oracle-grounding", action="store_true",
                     help="ORACLE ablation: the kg policy gets the gold pddl_params instead of reading the goal")
     pl.add_argument("--mode", default="planS", choices=["planD", "planS", "planF"])

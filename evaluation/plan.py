@@ -12,7 +12,8 @@ Metrics (NoOp is never part of a plan):
   (services.agent; expert subgoals, not the AI2-THOR simulator), with the backtracking controller
   on or off.
 The planner runs in-process; its knowledge comes from a live kg_api over HTTP (a graph built from
-the train split), and the kg policy's plan model from the train split of the same data folder.
+the train split): L, the similar tasks' chains, and the kg policy's plan model (the graph's train
+chains, `GET /v1/tasks`). The data folder gives only the evaluated split (and the oracles' labels).
 """
 
 from __future__ import annotations
@@ -53,7 +54,7 @@ from services.planner.policies.kg import GRAPH_WEIGHT, KgPolicy
 from services.planner.policies.llm import LlmPolicy
 from services.planner.policies.llm_client import ChatClient
 from services.planner.schemas import PlanMode, PlanRequest, PlanResponse, ReplanRequest
-from services.planner.settings import PlannerSettings, PolicyName
+from services.planner.settings import CHAIN_K, CHAIN_WEIGHT, PlannerSettings, PolicyName
 
 EXTRA_STEPS = 10               # a rollout may run this many steps past the expert's length
 EVAL_CACHE_SIZE = 200_000      # retrieval answers kept during one evaluation (see Knowledge)
@@ -74,6 +75,8 @@ class EvalOptions:
     train_limit: int | None = None
     oracle_grounding: bool = False  # ablation: the kg policy is given the gold pddl_params as its frame
     graph_weight: float = GRAPH_WEIGHT  # ablation: the kg policy's weight of the retrieved L
+    chain_weight: float = CHAIN_WEIGHT  # ablation: the kg policy's weight of the similar tasks' chains
+    chain_k: int = CHAIN_K              # similar tasks whose chains vote
     concurrency: int = 16
     progress: bool = True
 
@@ -276,6 +279,7 @@ async def evaluate_async(opts: EvalOptions, core: PlannerCore, policy: Policy) -
     return {
         "split": opts.split, "policy": opts.policy, "mode": opts.mode.value, "backtrack": opts.backtrack,
         "oracle_grounding": opts.oracle_grounding, "graph_weight": opts.graph_weight,
+        "chain_weight": opts.chain_weight, "chain_k": opts.chain_k,
         "scene_priors": opts.use_scene, "k": opts.k, "episodes": len(episodes),
         **hlp_scores([(ep.predicted, ep.gold) for ep in episodes]),
         "next_subtask_accuracy": sum(ep.next_right for ep in episodes) / steps, "next_subtask_steps": steps,
@@ -291,19 +295,21 @@ def build_core(opts: EvalOptions, settings: PlannerSettings, client: AsyncKgApiC
                plan_model: AlfredPlanModel | None, chat: ChatClient | None,
                frames: dict[str, Any] | None = None) -> tuple[PlannerCore, Policy]:
     frames = frames or {}
-    kg = KgPolicy(plan_model, max_steps=settings.max_plan_steps, graph_weight=opts.graph_weight)
+    kg = KgPolicy(plan_model, max_steps=settings.max_plan_steps, graph_weight=opts.graph_weight,
+                  chain_weight=opts.chain_weight)
     policies: dict[PolicyName, Policy] = {PolicyName.KG: kg}
     if chat is not None:
         vocabulary = plan_model.vocabulary.names if plan_model is not None else None
         policies[PolicyName.LLM] = LlmPolicy(chat, kg, vocabulary)
-    core = PlannerCore(Knowledge(client, cache_size=EVAL_CACHE_SIZE), policies, PolicyName.KG)
+    core = PlannerCore(Knowledge(client, cache_size=EVAL_CACHE_SIZE), policies, PolicyName.KG,
+                       chain_k=opts.chain_k if opts.chain_weight > 0 else 0)
     if opts.policy == NEAREST_GOAL:
         return core, NearestGoalCopy(client)
     if opts.policy == ORACLE_MODE_PLAN:
         return core, OracleModePlan(load_train_plans(opts), frames)
     if opts.oracle_grounding:
         return core, OracleFrameKg(plan_model, frames, max_steps=settings.max_plan_steps,
-                                   graph_weight=opts.graph_weight)
+                                   graph_weight=opts.graph_weight, chain_weight=opts.chain_weight)
     return core, core.policy(PolicyName(opts.policy))
 
 
@@ -311,12 +317,12 @@ async def run_evaluation(opts: EvalOptions, settings: PlannerSettings) -> dict[s
     from services.planner.app import chat_client
 
     plan_model = None
-    if opts.policy not in (NEAREST_GOAL, ORACLE_MODE_PLAN):
-        plan_model = await asyncio.to_thread(load_plan_model, opts.alfred_dir, opts.train_split, opts.train_limit)
-    client = AsyncKgApiClient(opts.kg_url, timeout=settings.kg_api_timeout)
+    client = AsyncKgApiClient(opts.kg_url, timeout=max(settings.kg_api_timeout, 60.0))
     chat = chat_client(settings) if opts.policy == PolicyName.LLM.value else None
     try:
         await client.ready()  # fail early and clearly when kg_api is not there
+        if opts.policy not in (NEAREST_GOAL, ORACLE_MODE_PLAN):
+            plan_model = (await load_plan_model(client, opts.train_split, limit=opts.train_limit)).model
         frames = gold_frames(opts) if opts.oracle_grounding or opts.policy == ORACLE_MODE_PLAN else {}
         core, policy = build_core(opts, settings, client, plan_model, chat, frames)
         return await evaluate_async(opts, core, policy)

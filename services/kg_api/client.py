@@ -33,6 +33,7 @@ from services.kg_api.schemas import (
     RetrieveResponse,
     StartResponse,
     StatsResponse,
+    TaskPage,
     TaskResponse,
 )
 from services.web.health import Health, Readiness
@@ -139,11 +140,21 @@ class _Requests:
                      json={"queries": [_query_body(q) for q in queries]})
 
     @staticmethod
-    def retrieve_start(task: str, k: int, mode: str, dataset: str | None) -> _Call[StartResponse]:
+    def retrieve_start(task: str, k: int, mode: str, dataset: str | None,
+                       chains: bool = False) -> _Call[StartResponse]:
         body: dict[str, Any] = {"task": task, "k": k, "mode": mode}
         if dataset is not None:
             body["dataset"] = dataset
+        if chains:
+            body["chains"] = True
         return _Call("POST", "/v1/retrieve/start", StartResponse, json=body)
+
+    @staticmethod
+    def tasks(dataset: str, split: str, after: str | None, limit: int) -> _Call[TaskPage]:
+        params: dict[str, Any] = {"dataset": dataset, "split": split, "limit": limit}
+        if after is not None:
+            params["after"] = after
+        return _Call("GET", "/v1/tasks", TaskPage, params=params)
 
     @staticmethod
     def event(uid: str, limit: int) -> _Call[EventResponse]:
@@ -222,8 +233,12 @@ class KgApiClient:
         return self._send(_Requests.retrieve_batch(queries)).results
 
     def retrieve_start(self, task: str, *, k: int = 5, mode: str = "fused",
-                       dataset: str | None = None) -> StartResponse:
-        return self._send(_Requests.retrieve_start(task, k, mode, dataset))
+                       dataset: str | None = None, chains: bool = False) -> StartResponse:
+        return self._send(_Requests.retrieve_start(task, k, mode, dataset, chains))
+
+    def tasks(self, dataset: str, split: str, *, after: str | None = None, limit: int = 1000) -> TaskPage:
+        """One page of GET /v1/tasks; pass the page's `next` as `after` for the next one."""
+        return self._send(_Requests.tasks(dataset, split, after, limit))
 
     def event(self, uid: str, *, limit: int = 20) -> EventResponse:
         return self._send(_Requests.event(uid, limit))
@@ -290,8 +305,12 @@ class AsyncKgApiClient:
         return (await self._send(_Requests.retrieve_batch(queries))).results
 
     async def retrieve_start(self, task: str, *, k: int = 5, mode: str = "fused",
-                             dataset: str | None = None) -> StartResponse:
-        return await self._send(_Requests.retrieve_start(task, k, mode, dataset))
+                             dataset: str | None = None, chains: bool = False) -> StartResponse:
+        return await self._send(_Requests.retrieve_start(task, k, mode, dataset, chains))
+
+    async def tasks(self, dataset: str, split: str, *, after: str | None = None, limit: int = 1000) -> TaskPage:
+        """One page of GET /v1/tasks; pass the page's `next` as `after` for the next one."""
+        return await self._send(_Requests.tasks(dataset, split, after, limit))
 
     async def event(self, uid: str, *, limit: int = 20) -> EventResponse:
         return await self._send(_Requests.event(uid, limit))

@@ -63,6 +63,52 @@ RETURN node {_TASK} AS task, score,
 ORDER BY score DESC, task.uid
 """
 
+# The chain of a task: each step with its own subgoal. A graph loaded before steps kept their subgoal
+# has none on the STEP: the event's (the most common among its steps) stands in.
+_CHAIN = """
+  MATCH (t)-[s:STEP]->(e:Event)
+  WITH s, e ORDER BY s.i
+  RETURN collect({i: s.i, text: s.text, event: e.uid,
+                  action: CASE WHEN s.action IS NULL THEN e.action ELSE s.action END,
+                  args: CASE WHEN s.action IS NULL THEN e.args ELSE s.args END}) AS chain
+"""
+
+# The same, with each similar task's whole chain, task type and scene (the kNN plan transfer).
+RETRIEVE_START_CHAINS = f"""
+CALL db.index.vector.queryNodes($index, $candidates, $vector) YIELD node, score
+WITH node, score ORDER BY score DESC, node.uid LIMIT $k
+CALL (node) {{
+  OPTIONAL MATCH (node)-[s:STEP {{i: 0}}]->(e:Event)
+  RETURN s, e LIMIT 1
+}}
+CALL (node) {{
+  WITH node AS t
+  {_CHAIN}
+}}
+RETURN node {_TASK} AS task, score, node.task_type AS task_type, node.scene AS scene, chain,
+       CASE WHEN e IS NULL THEN null ELSE {{i: s.i, text: s.text, event: e {_EVENT}}} END AS first
+ORDER BY score DESC, task.uid
+"""
+
+# One page of a dataset's split, in uid order (uids are `<dataset>:<split>:<source id>`, so the
+# prefix selects the split and the uniqueness index serves both the range and the order).
+TASK_PAGE = f"""
+MATCH (t:Task) WHERE t.uid STARTS WITH $prefix AND t.uid > $after
+WITH t ORDER BY t.uid LIMIT $limit
+CALL (t) {{
+  {_CHAIN}
+}}
+RETURN t {{.uid, .dataset, .split, .source_id, .text, .n_steps, .scan, .task_type, .scene}} AS task, chain
+ORDER BY task.uid
+"""
+
+# The load that last changed the graph: a running one counts (the graph is changing under it).
+LATEST_LOAD = """
+MATCH (l:Load) WITH l ORDER BY l.started_at DESC, l.uid LIMIT 1
+RETURN l.uid AS uid, l.dataset AS dataset, l.split AS split, l.status AS status,
+       toString(l.finished_at) AS finished_at
+"""
+
 # Stored embeddings of events whose text equals a query text (index event_text).
 STORED_EMBEDDINGS = """
 UNWIND $texts AS t

@@ -80,6 +80,6 @@ class Retriever:
         self._check_length(request.task, ("task",))
         (vector,) = await self.embedder.embed([request.task])
         index = task_index(request.dataset if request.mode == Mode.SEPARATE else None)
-        rows = await self.store.retrieve_start(index, request.k, max(request.k, self.vector_candidates),
-                                               vector.tolist())
+        read = self.store.retrieve_start_chains if request.chains else self.store.retrieve_start
+        rows = await read(index, request.k, max(request.k, self.vector_candidates), vector.tolist())
         return StartResponse.model_validate({"hits": rows})

@@ -19,10 +19,11 @@ from services.kg_api.schemas import (
     StartRequest,
     StartResponse,
     StatsResponse,
+    TaskPage,
     TaskResponse,
 )
 from services.kg_api.stats import stats_response
-from services.web.errors import ErrorResponse
+from services.web.errors import ErrorResponse, InvalidField
 
 _ERRORS: dict[int | str, dict[str, Any]] = {
     401: {"model": ErrorResponse, "description": "API key required (when EVENTKG_API_KEY is set)"},
@@ -39,6 +40,9 @@ router = APIRouter(prefix="/v1", responses=_ERRORS, dependencies=[Depends(requir
 
 _TASK_UID = "alfred:train:pick_and_place_simple-Apple-None-Fridge-1/trial_T20190908_000000_000000/ann0"
 Limit = Annotated[int, Query(ge=1, le=1000, description="most neighbours returned per direction, by count")]
+MAX_TASK_PAGE = 5000
+Split = Annotated[str, Query(min_length=1, max_length=40, pattern=r"^[A-Za-z0-9_]+$",
+                             description="the split the tasks were loaded from", examples=["train"])]
 
 
 @router.post("/retrieve", response_model=RetrieveResponse, tags=["retrieval"],
@@ -76,6 +80,31 @@ async def get_event(
     if row is None:
         raise NotFound(f"no event with uid {uid!r}")
     return EventResponse.model_validate(row)
+
+
+@router.get("/tasks", response_model=TaskPage, responses=_NOT_FOUND, tags=["graph"],
+            summary="A dataset's tasks, each with its whole chain of steps (paged)")
+async def list_tasks(
+    dataset: Annotated[Dataset, Query(description="the tasks' dataset")],
+    split: Split, rt: RuntimeDep,
+    after: Annotated[str | None, Query(max_length=2000, description="the `next` of the previous page; "
+                                       "omit for the first page")] = None,
+    limit: Annotated[int, Query(ge=1, le=MAX_TASK_PAGE, description="tasks per page")] = 1000,
+) -> TaskPage:
+    """Every task of a dataset's split in uid order, each with its task type, scene and ordered steps,
+    every step with its own subgoal (action, args): the examples a planner learns from. Page with
+    `after` = the previous page's `next` (null on the last page). `load` is the latest `(:Load)`:
+    a consumer that sees it change knows the graph changed. 404 when the split holds no task."""
+    prefix = f"{dataset.value}:{split}:"
+    if after is not None and not after.startswith(prefix):
+        raise InvalidField(("query", "after"), f"not a task uid of {dataset.value} {split} (they start {prefix!r})")
+    rows = await rt.store.task_page(prefix, after or prefix, limit)
+    if not rows and after is None:
+        raise NotFound(f"no {dataset.value} tasks in split {split!r}")
+    load = await rt.store.latest_load()
+    tasks = [{**row["task"], "steps": row["chain"]} for row in rows]
+    return TaskPage.model_validate({"tasks": tasks, "next": tasks[-1]["uid"] if len(tasks) == limit else None,
+                                    "load": load})
 
 
 @router.get("/tasks/{uid:path}", response_model=TaskResponse, responses=_NOT_FOUND, tags=["graph"],

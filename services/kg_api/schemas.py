@@ -78,6 +78,17 @@ class TaskStep(BaseModel):
     event: EventRef
 
 
+class ChainStep(BaseModel):
+    """One step of a task's chain with the subgoal of that step (not the deduplicated event's)."""
+
+    i: int = Field(description="position in the task's sequence, from 0")
+    text: str = Field(description="the subtask as written in this task")
+    action: str | None = Field(default=None, description="ALFRED subgoal action of this step",
+                               examples=["PickupObject"])
+    args: list[str] | None = Field(default=None, description="ALFRED subgoal args of this step", examples=[["apple"]])
+    event: str = Field(description="uid of the step's event")
+
+
 class ConceptRef(BaseModel):
     uid: str = Field(examples=["alfred:c:PickupObject apple"])
     dataset: Dataset
@@ -144,6 +155,9 @@ class StartRequest(_Model):
     dataset: Dataset | None = Field(
         default=None, validate_default=True, description="required with mode=separate, refused with fused")
 
+    chains: bool = Field(default=False, description="also return each similar task's whole chain of steps, "
+                         "with its task type and scene (the kNN plan transfer)")
+
     _check_dataset = field_validator("dataset")(_dataset_for_mode)
 
 
@@ -151,6 +165,9 @@ class StartHit(BaseModel):
     task: TaskRef
     score: float = Field(description=_SCORE)
     first: TaskStep | None = Field(description="the task's first subtask (STEP i = 0)")
+    task_type: str | None = Field(default=None, description="ALFRED task type (with chains=true)")
+    scene: str | None = Field(default=None, description="ALFRED scene, FloorPlan<n> (with chains=true)")
+    chain: list[ChainStep] | None = Field(default=None, description="with chains=true: every step, in order")
 
 
 class StartResponse(BaseModel):
@@ -168,11 +185,32 @@ class EventResponse(BaseModel):
 class TaskDetail(TaskRef):
     scan: str | None = Field(default=None, description="Matterport3D scan (R2R, REVERIE)")
     task_type: str | None = Field(default=None, description="ALFRED task type")
+    scene: str | None = Field(default=None, description="ALFRED scene, FloorPlan<n> (from the task folder name)")
 
 
 class TaskResponse(BaseModel):
     task: TaskDetail
     steps: list[TaskStep] = Field(description="the ordered subtasks (STEP i = 0, 1, ...)")
+
+
+class TaskChain(TaskDetail):
+    steps: list[ChainStep] = Field(description="the ordered steps (STEP i = 0, 1, ...), each with its own subgoal")
+
+
+class LoadRef(BaseModel):
+    """The `(:Load)` that last changed the graph: when it changes, what a consumer learnt is stale."""
+
+    uid: str = Field(description="the load's id")
+    dataset: str | None = Field(default=None, description="the dataset it loaded")
+    split: str | None = Field(default=None, description="the split it loaded")
+    status: str | None = Field(default=None, description="its status (running, complete, failed)")
+    finished_at: str | None = Field(default=None, description="when it finished (ISO 8601), null while running")
+
+
+class TaskPage(BaseModel):
+    tasks: list[TaskChain] = Field(description="tasks of the dataset and split in uid order, each with its chain")
+    next: str | None = Field(description="pass as `after` for the next page; null on the last page")
+    load: LoadRef | None = Field(description="the latest load of the graph (null in a graph without Load records)")
 
 
 class ConceptNextResponse(BaseModel):

@@ -95,6 +95,18 @@ class GraphStore:
                              vector: list[float]) -> list[dict[str, Any]]:
         return await self.read(queries.RETRIEVE_START, index=index, k=k, candidates=candidates, vector=vector)
 
+    async def retrieve_start_chains(self, index: str, k: int, candidates: int,
+                                    vector: list[float]) -> list[dict[str, Any]]:
+        return await self.read(queries.RETRIEVE_START_CHAINS, index=index, k=k, candidates=candidates,
+                               vector=vector)
+
+    async def task_page(self, prefix: str, after: str, limit: int) -> list[dict[str, Any]]:
+        return await self.read(queries.TASK_PAGE, prefix=prefix, after=after, limit=limit)
+
+    async def latest_load(self) -> dict[str, Any] | None:
+        rows = await self.read(queries.LATEST_LOAD)
+        return rows[0] if rows else None
+
     async def stored_embeddings(self, texts: Sequence[str]) -> dict[str, list[float]]:
         rows = await self.read(queries.STORED_EMBEDDINGS, texts=list(texts))
         return {row["text"]: row["embedding"] for row in rows if row["embedding"] is not None}

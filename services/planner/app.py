@@ -1,8 +1,10 @@
-"""The planner FastAPI app: `create_app(settings)`; the lifespan owns the kg_api and LLM clients."""
+"""The planner FastAPI app: `create_app(settings)`; the lifespan owns the kg_api and LLM clients and the
+ALFRED plan model, built from the graph over kg_api and rebuilt when the graph's latest load changes."""
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -12,7 +14,7 @@ from fastapi import FastAPI
 from services.kg_api.client import AsyncKgApiClient, RetryPolicy
 from services.planner import routes
 from services.planner.alfred.plan_model import AlfredPlanModel
-from services.planner.alfred.source import load_plan_model
+from services.planner.alfred.source import LoadedModel, current_load, load_plan_model
 from services.planner.core import PlannerCore
 from services.planner.errors import install_planner_error_handlers
 from services.planner.knowledge import Knowledge
@@ -45,39 +47,95 @@ def chat_client(settings: PlannerSettings) -> ChatClient:
 
 def build_policies(settings: PlannerSettings, plan_model: AlfredPlanModel | None,
                    chat: ChatClient) -> dict[PolicyName, Policy]:
-    kg = KgPolicy(plan_model, max_steps=settings.max_plan_steps)
+    kg = KgPolicy(plan_model, max_steps=settings.max_plan_steps, graph_weight=settings.graph_weight,
+                  chain_weight=settings.chain_weight)
     vocabulary = plan_model.vocabulary.names if plan_model is not None else None
     return {PolicyName.KG: kg, PolicyName.LLM: LlmPolicy(chat, kg, vocabulary)}
 
 
-async def _plan_model(app: FastAPI, settings: PlannerSettings) -> AlfredPlanModel | None:
-    if not settings.plan_model:
-        app.state.plan_model_status = "disabled (EVENTKG_PLAN_MODEL=false)"
-        return None
-    try:
-        model = await asyncio.to_thread(load_plan_model, settings.alfred_data_dir, settings.plan_model_split)
-    except Exception as exc:  # a missing data folder must not stop the service: kg works from L alone
-        log.warning("no ALFRED plan model (%s): the kg policy uses the retrieved successors only", exc)
-        app.state.plan_model_status = f"unavailable: {exc}"
-        return None
-    app.state.plan_model_status = f"ok ({model.examples} {settings.plan_model_split} plans)"
-    return model
+class PlanKnowledge:
+    """The plan model the policies use and where it came from; `refresh` rebuilds it from the graph."""
+
+    def __init__(self, settings: PlannerSettings, client: AsyncKgApiClient, chat: ChatClient) -> None:
+        self.settings, self.client, self.chat = settings, client, chat
+        self.loaded: LoadedModel | None = None
+        self.status = "not loaded"
+        self.core: PlannerCore | None = None
+
+    def use(self, model: AlfredPlanModel | None) -> None:
+        policies = build_policies(self.settings, model, self.chat)
+        if self.core is None:
+            self.core = PlannerCore(Knowledge(self.client), policies, self.settings.default_policy,
+                                    chain_k=self.settings.chain_k)
+        else:
+            self.core.policies = policies  # one assignment: a request sees the old or the new model
+
+    async def load(self) -> None:
+        """Build the model from the graph; on failure keep the one in use (kg then works from L alone)."""
+        try:
+            loaded = await load_plan_model(self.client, self.settings.plan_model_split)
+        except Exception as exc:  # kg_api down or an empty graph must not stop the service
+            log.warning("no ALFRED plan model from kg_api (%s): the kg policy uses the retrieved successors only",
+                        exc)
+            if self.loaded is None:
+                self.status = f"unavailable: {exc}"
+            return
+        self.loaded = loaded
+        self.status = f"ok ({loaded.describe()})"
+        self.use(loaded.model)
+
+    async def refresh(self) -> bool:
+        """Rebuild when the graph's latest load is not the one the model was built from (or there is
+        no model yet); True when it rebuilt."""
+        try:
+            load = await current_load(self.client, self.settings.plan_model_split)
+        except Exception as exc:
+            log.info("knowledge refresh: kg_api did not answer (%s)", exc)
+            return False
+        if self.loaded is not None and load == self.loaded.load:
+            return False
+        await self.load()
+        return True
+
+    async def keep_fresh(self) -> None:
+        while True:
+            await asyncio.sleep(self.settings.knowledge_refresh_s)
+            await self.refresh()
+
+    @property
+    def load_uid(self) -> str:
+        if self.loaded is None:
+            return "none"
+        return self.loaded.load.uid if self.loaded.load is not None else "no Load record"
 
 
 @asynccontextmanager
 async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     settings: PlannerSettings = app.state.settings
     client, chat = kg_client(settings), chat_client(settings)
+    knowledge = PlanKnowledge(settings, client, chat)
+    refresher: asyncio.Task[None] | None = None
     try:
-        model: AlfredPlanModel | None = app.state.plan_model_override
-        if model is None:
-            model = await _plan_model(app, settings)
+        given: AlfredPlanModel | None = app.state.plan_model_override
+        if given is not None:
+            knowledge.status = f"ok ({given.examples} plans, given)"
+            knowledge.use(given)
+        elif settings.plan_model:
+            knowledge.use(None)
+            await knowledge.load()
+            if settings.knowledge_refresh_s > 0:
+                refresher = asyncio.create_task(knowledge.keep_fresh())
         else:
-            app.state.plan_model_status = f"ok ({model.examples} plans, given)"
-        app.state.core = PlannerCore(Knowledge(client), build_policies(settings, model, chat),
-                                     settings.default_policy)
+            knowledge.status = "disabled (EVENTKG_PLAN_MODEL=false)"
+            knowledge.use(None)
+        app.state.knowledge = knowledge
+        app.state.core = knowledge.core
         yield
     finally:
+        if refresher is not None:
+            refresher.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await refresher
         app.state.core = None
         await client.aclose()
         await chat.aclose()
@@ -90,7 +148,7 @@ def create_app(settings: PlannerSettings | None = None, plan_model: AlfredPlanMo
     app.state.settings = settings
     app.state.plan_model_override = plan_model
     app.state.core = None
-    app.state.plan_model_status = "not loaded"
+    app.state.knowledge = None
     install_planner_error_handlers(app, settings.kg_api_url, settings.retry_after_s)
     app.include_router(routes.ops)
     app.include_router(routes.router)

@@ -3,9 +3,10 @@ choose, and answer with timing. Used by the HTTP routes and, in-process, by the 
 
 from __future__ import annotations
 
+import asyncio
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from kg_schema.errors import BadInput
 from kg_schema.records import Subtask
@@ -13,7 +14,7 @@ from services.planner import schemas
 from services.planner.knowledge import Knowledge, RetrievalQuery
 from services.planner.policies.base import Decision, PlanContext, Policy
 from services.planner.schemas import Candidate, PlanRequest, PlanResponse, ReplanRequest
-from services.planner.settings import PolicyName
+from services.planner.settings import CHAIN_K, PolicyName
 
 
 def from_wire(s: schemas.Subtask) -> Subtask:
@@ -46,6 +47,7 @@ class PlannerCore:
     knowledge: Knowledge
     policies: dict[PolicyName, Policy]
     default_policy: PolicyName = PolicyName.KG
+    chain_k: int = CHAIN_K  # similar tasks whose chains are retrieved with L (0: none)
 
     def policy(self, name: PolicyName | None) -> Policy:
         chosen = name or self.default_policy
@@ -59,8 +61,15 @@ class PlannerCore:
         """`policy` overrides the request's (the evaluation's baselines are policies too)."""
         started = time.perf_counter()
         policy = policy or self.policy(request.policy)
-        candidates = await self.knowledge.candidates(query_of(request))
-        decision = await policy.decide(context_of(request), candidates)
+        ctx = context_of(request)
+        if self.chain_k > 0:
+            candidates, similar = await asyncio.gather(
+                self.knowledge.candidates(query_of(request)),
+                self.knowledge.similar(request.task, self.chain_k, request.mode, request.dataset))
+            ctx = replace(ctx, similar=similar)
+        else:
+            candidates = await self.knowledge.candidates(query_of(request))
+        decision = await policy.decide(ctx, candidates)
         return respond(request, policy, candidates, decision, started)
 
 

@@ -13,8 +13,11 @@ from dataclasses import dataclass
 
 from kg_schema.graph import Dataset
 from services.kg_api.client import AsyncKgApiClient
-from services.kg_api.schemas import EventRef, RetrieveResponse, StartResponse
+from services.kg_api.schemas import EventRef, RetrieveResponse, StartHit, StartResponse
+from services.planner.policies.base import SimilarPlan
 from services.planner.schemas import Candidate, PlanMode
+
+NOOP = "NoOp"
 
 
 @dataclass(frozen=True)
@@ -78,6 +81,12 @@ def start_candidates(response: StartResponse) -> list[Candidate]:
     return _ranked(acc)
 
 
+def similar_plan(hit: StartHit) -> SimilarPlan | None:
+    """A similar task with its chain as subgoals; None when its steps carry none (R2R, REVERIE)."""
+    plan = tuple((s.action, tuple(s.args or ())) for s in hit.chain or () if s.action and s.action != NOOP)
+    return SimilarPlan(hit.task.text, hit.score, hit.task_type, plan) if plan else None
+
+
 class Knowledge:
     """Retrieval through the async kg_api client; planD asks nothing.
 
@@ -90,6 +99,26 @@ class Knowledge:
         self.successors = successors
         self.cache_size = cache_size
         self._cache: OrderedDict[RetrievalQuery, list[Candidate]] = OrderedDict()
+        self._similar: OrderedDict[RetrievalQuery, tuple[SimilarPlan, ...]] = OrderedDict()
+
+    async def similar(self, task: str, k: int, mode: PlanMode, dataset: Dataset) -> tuple[SimilarPlan, ...]:
+        """The k tasks whose goals are closest to `task` (the task index of the mode), each with its whole
+        subgoal chain: one /v1/retrieve/start call with chains. ALFRED only; planD asks nothing."""
+        if mode is PlanMode.PLAN_D or dataset is not Dataset.ALFRED:
+            return ()
+        query = RetrievalQuery(text=task, start=True, k=k, mode=mode, dataset=dataset)
+        cached = self._similar.get(query)
+        if cached is not None:
+            self._similar.move_to_end(query)
+            return cached
+        kg_mode, kg_dataset = query.kg_mode()
+        response = await self.client.retrieve_start(task, k=k, mode=kg_mode, dataset=kg_dataset, chains=True)
+        found = tuple(p for p in (similar_plan(h) for h in response.hits) if p is not None)
+        if self.cache_size > 0:
+            self._similar[query] = found
+            while len(self._similar) > self.cache_size:
+                self._similar.popitem(last=False)
+        return found
 
     async def candidates(self, query: RetrievalQuery) -> list[Candidate]:
         if query.mode is PlanMode.PLAN_D:

@@ -65,7 +65,9 @@ async def readyz(request: Request) -> JSONResponse:
             checks["kg_api"] = "ok" if ready.status == "ready" else f"not ready: {ready.checks}"
         except StoreUnavailable as exc:
             checks["kg_api"] = f"unreachable: {exc}"
-    checks["plan_model"] = getattr(request.app.state, "plan_model_status", "not loaded")
+    knowledge = getattr(request.app.state, "knowledge", None)
+    checks["plan_model"] = knowledge.status if knowledge is not None else "not loaded"
+    checks["knowledge_load"] = knowledge.load_uid if knowledge is not None else "none"
     ok = checks.get("kg_api") == "ok"
     return JSONResponse(Readiness(status="ready" if ok else "unavailable", checks=checks).model_dump(),
                         status_code=200 if ok else 503)

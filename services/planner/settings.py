@@ -4,13 +4,17 @@ from __future__ import annotations
 
 from enum import StrEnum
 from functools import lru_cache
-from pathlib import Path
 
 from pydantic import Field, SecretStr
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from kg_schema.paths import DEFAULT_DATA_DIR, LOCAL_ENV_FILE
+from kg_schema.paths import LOCAL_ENV_FILE
 from services.local_llm import LOCAL_LLM_URL, MODEL_ALIAS
+
+# The kg policy's mixing defaults (chosen on ALFRED valid_seen, docs/evaluation.md).
+GRAPH_WEIGHT = 0.2
+CHAIN_WEIGHT = 0.3
+CHAIN_K = 10
 
 
 class PolicyName(StrEnum):
@@ -38,10 +42,18 @@ class PlannerSettings(BaseSettings):
     default_policy: PolicyName = Field(default=PolicyName.KG, description="policy when a request names none")
     planner_host: str = Field(default="127.0.0.1", description="interface `eventkg serve planner` binds")
     planner_port: int = Field(default=8300, ge=1, le=65535, description="port `eventkg serve planner` binds")
-    alfred_data_dir: Path = Field(default=DEFAULT_DATA_DIR,
-                                  description="data root whose ALFRED train plans feed the kg policy's model")
-    plan_model_split: str = Field(default="train", description="split the ALFRED plan model is built from")
-    plan_model: bool = Field(default=True, description="build the ALFRED plan model at startup (kg policy)")
+    plan_model_split: str = Field(default="train",
+                                  description="split of the graph's ALFRED tasks the plan model is built from")
+    plan_model: bool = Field(default=True, description="build the ALFRED plan model from kg_api at startup (kg policy)")
+    knowledge_refresh_s: float = Field(
+        default=60.0, ge=0, description="seconds between checks of the graph's latest load; a changed load "
+        "rebuilds the plan model (0: never check)")
+    graph_weight: float = Field(default=GRAPH_WEIGHT, ge=0, le=1,
+                                description="kg policy: weight of the retrieved successors L (paper eq. 5-6)")
+    chain_weight: float = Field(default=CHAIN_WEIGHT, ge=0, le=1,
+                                description="kg policy: weight of the similar train tasks' chains (kNN transfer)")
+    chain_k: int = Field(default=CHAIN_K, ge=1, le=50,
+                         description="kg policy: similar train tasks whose chains vote for the next step")
     retry_after_s: int = Field(default=5, ge=1, description="Retry-After seconds of a 503 answer")
     max_plan_steps: int = Field(default=30, ge=1, description="a plan this long is done, whatever the policy says")
 

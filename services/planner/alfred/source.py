@@ -1,37 +1,91 @@
-"""The train plans the plan model learns from: the ALFRED records the graph is built from.
+"""The train plans the plan model learns from: the graph's own Task -[STEP]-> Event chains, read from
+kg_api over HTTP (`GET /v1/tasks`), never from dataset files.
 
-The scene of a train record is read from its task folder name, which ALFRED writes as
-`<task type>-<object>-<mrecep>-<receptacle>-<scene number>` (FloorPlan<scene number>).
+Each task of the split gives one `PlanExample`: its goal, task type and scene (written on the Task by
+ingest) and the subgoal of each of its steps (written on the STEP), NoOp excluded. The answer names
+the `(:Load)` that last changed the graph; the model remembers it, so a changed graph is noticed
+(`KnowledgeSource.changed`) and the model rebuilt.
 """
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import time
-from pathlib import Path
+from dataclasses import dataclass
 
 from kg_schema.graph import Dataset
-from kg_schema.records import TaskRecord
-from services.ingest.readers import read_dataset
+from services.kg_api.client import AsyncKgApiClient
+from services.kg_api.schemas import LoadRef, TaskChain
 from services.planner.alfred.plan_model import AlfredPlanModel, PlanExample
 
 log = logging.getLogger(__name__)
+PAGE_SIZE = 2000
+NOOP = "NoOp"
 
 
-def scene_of(record: TaskRecord) -> str | None:
-    folder = record.source_id.split("/", 1)[0]
-    number = folder.rsplit("-", 1)[-1]
-    return f"FloorPlan{number}" if number.isdigit() else None
+def example_of(task: TaskChain) -> PlanExample:
+    plan = tuple((s.action, tuple(s.args or ())) for s in task.steps if s.action and s.action != NOOP)
+    return PlanExample(task.text, task.task_type, plan, task.scene)
 
 
-def example_of(record: TaskRecord) -> PlanExample:
-    plan = tuple((s.action, tuple(s.args or ())) for s in record.subtasks if s.action and s.action != "NoOp")
-    return PlanExample(record.text, record.task_type, plan, scene_of(record))
+@dataclass(frozen=True)
+class LoadedModel:
+    """A plan model and where its knowledge came from."""
+
+    model: AlfredPlanModel
+    split: str
+    load: LoadRef | None
+    seconds: float
+
+    def describe(self) -> str:
+        load = f"load {self.load.uid} ({self.load.status}, finished {self.load.finished_at})" if self.load \
+            else "a graph without Load records"
+        return f"{self.model.examples} {self.split} plans from {load}, built in {self.seconds:.1f}s"
 
 
-def load_plan_model(data_dir: Path, split: str = "train", limit: int | None = None) -> AlfredPlanModel:
+class GraphChanged(RuntimeError):
+    """A load ran while the tasks were being read: the pages may mix two graphs."""
+
+
+async def fetch_examples(client: AsyncKgApiClient, split: str = "train",
+                         page_size: int = PAGE_SIZE) -> tuple[list[PlanExample], LoadRef | None]:
+    examples: list[PlanExample] = []
+    after: str | None = None
+    load: LoadRef | None = None
+    first = True
+    while True:
+        page = await client.tasks(Dataset.ALFRED.value, split, after=after, limit=page_size)
+        if first:
+            load, first = page.load, False
+        elif page.load != load:
+            raise GraphChanged(f"the graph changed while its {split} tasks were read "
+                               f"({load.uid if load else None} -> {page.load.uid if page.load else None})")
+        examples.extend(example_of(t) for t in page.tasks)
+        if page.next is None:
+            return examples, load
+        after = page.next
+
+
+async def load_plan_model(client: AsyncKgApiClient, split: str = "train", page_size: int = PAGE_SIZE,
+                          attempts: int = 3, limit: int | None = None) -> LoadedModel:
+    """The ALFRED plan model of the graph's `split` tasks (read again when a load ran meanwhile);
+    `limit`: only the first tasks in uid order (an evaluation's quick run)."""
     started = time.perf_counter()
-    records, _ = read_dataset(Dataset.ALFRED, data_dir, split, limit=limit)
-    model = AlfredPlanModel.build(example_of(r) for r in records)
-    log.info("ALFRED plan model: %d %s plans in %.1fs", model.examples, split, time.perf_counter() - started)
-    return model
+    for attempt in range(attempts):
+        try:
+            examples, load = await fetch_examples(client, split, page_size)
+            break
+        except GraphChanged:
+            if attempt == attempts - 1:
+                raise
+            log.info("the graph changed while reading; reading again")
+    model = await asyncio.to_thread(AlfredPlanModel.build, examples[:limit] if limit is not None else examples)
+    loaded = LoadedModel(model, split, load, time.perf_counter() - started)
+    log.info("ALFRED plan model: %s", loaded.describe())
+    return loaded
+
+
+async def current_load(client: AsyncKgApiClient, split: str = "train") -> LoadRef | None:
+    """The graph's latest load, as the tasks endpoint names it (one task read)."""
+    return (await client.tasks(Dataset.ALFRED.value, split, limit=1)).load

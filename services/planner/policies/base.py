@@ -12,6 +12,16 @@ from services.planner.schemas import Candidate, PlanMode
 
 
 @dataclass(frozen=True)
+class SimilarPlan:
+    """A train task whose goal is close to this one, with its whole subgoal chain (NoOp excluded)."""
+
+    text: str
+    score: float
+    task_type: str | None
+    plan: tuple[Subgoal, ...]
+
+
+@dataclass(frozen=True)
 class PlanContext:
     task: str                       # D
     caption: str | None             # V
@@ -22,6 +32,7 @@ class PlanContext:
     failed: Subtask | None = None      # on re-plan: the subtask judged failing
     reason: str | None = None
     earlier_failures: tuple[Subtask, ...] = ()  # earlier failed attempts at the same step
+    similar: tuple[SimilarPlan, ...] = ()  # L's similar tasks with their chains (ALFRED, planS/planF)
 
     @property
     def failures(self) -> tuple[Subtask, ...]:

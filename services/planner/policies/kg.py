@@ -1,11 +1,13 @@
 """The kg policy: no LLM; the next subtask is chosen among what the graph says comes next.
 
 ALFRED: the goal is grounded (task type and objects), the plan model proposes the next subgoals by
-composing concept transitions and the location prior, and the retrieved successors (L) are mixed in by
-their similarity-weighted counts: score = (1 - w) P_model + w P_graph. The plan model's end token
-says when the task is done. Without a plan model (or for R2R/REVERIE) the choice is the retrieved
-successor with the highest similarity-weighted count that does not repeat the last subtask, and the
-task is done when nothing followed. planD (no graph) is the stated trivial baseline: a fixed recipe
+composing concept transitions and the location prior, the retrieved successors (L) are mixed in by
+their similarity-weighted counts, and the chains of the k train tasks with the closest goals vote
+(kNN plan transfer: each chain abstracted to roles, re-instantiated with this goal's objects):
+score = (1 - w - v) P_model + w P_graph + v P_chains. The end token says when the task is done.
+Without a plan model (or for R2R/REVERIE) the choice is the retrieved successor with the highest
+similarity-weighted count that does not repeat the last subtask, and the task is done when nothing
+followed. planD (no graph) is the stated trivial baseline: a fixed recipe
 per grounded task type.
 """
 
@@ -20,12 +22,14 @@ from kg_schema.records import Subgoal, Subtask
 from services.planner.alfred.grounding import TaskFrame, ground
 from services.planner.alfred.plan_model import AlfredPlanModel
 from services.planner.alfred.recipe import next_from_recipe
+from services.planner.alfred.roles import GOTO, Roles, abstract, abstract_plan, instantiate, roles_of_plan
 from services.planner.alfred.templates import describe
 from services.planner.alfred.vocabulary import Vocabulary
-from services.planner.policies.base import Decision, PlanContext, candidate_step
+from services.planner.policies.base import Decision, PlanContext, SimilarPlan, candidate_step
 from services.planner.schemas import Candidate, PlanMode
+from services.planner.settings import CHAIN_WEIGHT, GRAPH_WEIGHT
 
-GRAPH_WEIGHT = 0.2
+__all__ = ["CHAIN_WEIGHT", "GRAPH_WEIGHT", "KgPolicy", "chain_votes"]
 MAX_REPEATS = 3
 
 
@@ -33,10 +37,13 @@ class KgPolicy:
     name = "kg"
 
     def __init__(self, plan_model: AlfredPlanModel | None = None, max_steps: int = 30,
-                 graph_weight: float = GRAPH_WEIGHT) -> None:
+                 graph_weight: float = GRAPH_WEIGHT, chain_weight: float = CHAIN_WEIGHT) -> None:
+        if graph_weight + chain_weight > 1:
+            raise ValueError(f"graph_weight + chain_weight must be at most 1 (got {graph_weight} + {chain_weight})")
         self.plan_model = plan_model
         self.max_steps = max_steps
         self.graph_weight = graph_weight
+        self.chain_weight = chain_weight
         self._default_vocabulary = Vocabulary.default()
 
     async def decide(self, ctx: PlanContext, candidates: Sequence[Candidate]) -> Decision:
@@ -69,10 +76,15 @@ class KgPolicy:
         frame = self.frame(ctx, model)
         graph = {(c.action, tuple(c.args or ())): c for c in candidates if c.action}
         scores: dict[Subgoal | None, float] = {}
+        w, v = self.graph_weight, self.chain_weight
         for proposal in model.propose(frame, ctx.subgoals, ctx.scene, n=8):
-            scores[proposal.subgoal] = (1 - self.graph_weight) * proposal.probability
+            scores[proposal.subgoal] = (1 - w - v) * proposal.probability
         for key, c in graph.items():
-            scores[key] = scores.get(key, 0.0) + self.graph_weight * c.score
+            scores[key] = scores.get(key, 0.0) + w * c.score
+        if v > 0 and ctx.similar:
+            votes = chain_votes(ctx.similar, model.roles_for(frame, ctx.subgoals, ctx.scene), ctx.subgoals)
+            for sub, p in votes.items():
+                scores[sub] = scores.get(sub, 0.0) + v * p
         if ctx.failures:
             scores = {k: v for k, v in scores.items() if k is None or not any(_same(k, f) for f in ctx.failures)}
         # No ALFRED plan does one subgoal more than three times: a fourth is a loop (e.g. a chain
@@ -98,6 +110,42 @@ class KgPolicy:
                 continue
             return Decision(step)
         return Decision(None)
+
+
+def chain_votes(similar: Sequence[SimilarPlan], roles: Roles,
+                history: Sequence[Subgoal]) -> dict[Subgoal | None, float]:
+    """What the similar tasks did next, as a distribution over this goal's subgoals (None: the end).
+
+    Each chain is abstracted to role tokens with its own roles; a chain whose prefix is this
+    history's (same tokens, navigation targets aside) votes, with its similarity, for its next token
+    instantiated with this goal's roles. A navigation target is mapped through the role it played
+    (where the chain took its object, this goal takes ours) or kept as the place it named."""
+    done = tuple(abstract(s, roles) for s in history)
+    ours = roles.by_role()
+    weights: dict[Subgoal | None, float] = {}
+    for plan in similar:
+        theirs = roles_of_plan(plan.task_type, plan.plan)
+        tokens = abstract_plan(plan.plan, theirs)
+        i = len(done)
+        if tokens[:i] != done:
+            continue
+        nxt: Subgoal | None
+        if i == len(tokens):
+            nxt = None
+        elif plan.plan[i][0] == GOTO and plan.plan[i][1]:
+            target = plan.plan[i][1][0]
+            role = next((r for r, value in theirs.by_role().items() if value == target), None)
+            place = ours.get(role) if role is not None else target
+            if place is None:
+                continue
+            nxt = (GOTO, (place,))
+        else:
+            nxt = instantiate(tokens[i], roles)
+            if nxt is None:
+                continue
+        weights[nxt] = weights.get(nxt, 0.0) + plan.score
+    total = sum(weights.values())
+    return {k: w / total for k, w in weights.items()} if total > 0 else {}
 
 
 def _same(subgoal: Subgoal, step: Subtask) -> bool:

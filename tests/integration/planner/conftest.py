@@ -8,9 +8,8 @@ import neo4j
 import pytest
 
 from services.planner.alfred.plan_model import AlfredPlanModel
-from services.planner.alfred.source import load_plan_model
-from tests.conftest import DATA_DIR, Neo4jServer, reset_graph
-from tests.integration.planner.planner_harness import build_graph, serve_kg_api
+from tests.conftest import Neo4jServer, reset_graph
+from tests.integration.planner.planner_harness import build_graph, plan_model_from_records, serve_kg_api
 
 
 @pytest.fixture(scope="package")
@@ -25,4 +24,4 @@ def kg_url(session_driver: neo4j.Driver, neo4j_server: Neo4jServer) -> Iterator[
 @pytest.fixture(scope="package")
 def plan_model() -> AlfredPlanModel:
     # All of train (seconds): a slice of the sorted folders would hold only some task types.
-    return load_plan_model(DATA_DIR, "train")
+    return plan_model_from_records("train")

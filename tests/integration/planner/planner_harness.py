@@ -13,11 +13,13 @@ from fastapi import FastAPI, Request
 
 from bench.harness import serve_app_in_thread
 from kg_schema.graph import Dataset
+from kg_schema.records import TaskRecord
 from kg_schema.settings import EmbeddingConfig
 from services.ingest.pipeline import ingest
+from services.ingest.readers import read_dataset
 from services.kg_api.app import create_app as create_kg_api
 from services.kg_api.settings import KgApiSettings
-from services.planner.alfred.plan_model import AlfredPlanModel
+from services.planner.alfred.plan_model import AlfredPlanModel, PlanExample
 from services.planner.app import create_app as create_planner
 from services.planner.settings import PlannerSettings
 from tests.conftest import DATA_DIR, Neo4jServer
@@ -30,6 +32,18 @@ def build_graph(driver: neo4j.Driver, database: str) -> None:
     emb = EmbeddingConfig(_env_file=None)  # type: ignore[call-arg]
     ingest(driver, database, DATA_DIR, [Dataset.ALFRED], "train", emb, limit=ALFRED_LIMIT, progress=False)
     ingest(driver, database, DATA_DIR, [Dataset.R2R], "train", emb, limit=R2R_LIMIT, progress=False)
+
+
+def example_of_record(record: TaskRecord) -> PlanExample:
+    """A train record as a plan example, read directly (not through the graph): the reference the
+    graph's chains are compared with."""
+    plan = tuple((s.action, tuple(s.args or ())) for s in record.subtasks if s.action and s.action != "NoOp")
+    return PlanExample(record.text, record.task_type, plan, record.scene)
+
+
+def plan_model_from_records(split: str = "train", limit: int | None = None) -> AlfredPlanModel:
+    records, _ = read_dataset(Dataset.ALFRED, DATA_DIR, split, limit=limit)
+    return AlfredPlanModel.build(example_of_record(r) for r in records)
 
 
 def kg_api_settings(server: Neo4jServer) -> KgApiSettings:

@@ -65,9 +65,10 @@ def test_import_files_keep_quotes_commas_newlines_and_nulls(tmp_path):
     steps = _read(tmp_path / "step.csv")
     assert [(s["i:long"], s["n_actions:long"]) for s in steps] == [("0", "7"), ("1", ""), ("0", "3")]
     # A null is an unquoted empty field, an empty string would be "": the importer tells them apart.
-    assert ',STEP,1,"Go to the fridge",,"GotoLocation","fridge"\n' in (tmp_path / "step.csv").read_text(encoding="utf-8")
+    text = (tmp_path / "step.csv").read_text(encoding="utf-8")
+    assert ',STEP,1,"Go to the fridge",,"GotoLocation","fridge"\n' in text
     # Each step keeps its own subgoal (the event's is the most common among its steps).
-    assert [(s["action"], s["args:string[]"]) for s in steps][0] == ("PutObject", f"knife{ARRAY_DELIMITER}countertop")
+    assert (steps[0]["action"], steps[0]["args:string[]"]) == ("PutObject", f"knife{ARRAY_DELIMITER}countertop")
 
 
 def test_an_array_value_holding_the_delimiter_is_refused(tmp_path):

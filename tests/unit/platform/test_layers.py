@@ -26,6 +26,8 @@ CONTRACTS: dict[str, tuple[str, ...]] = {
     "services.kg_api": ("services.kg_api.client", "services.kg_api.schemas"),
     "services.planner": ("services.planner.schemas",),
 }
+# Everything the planner knows comes from kg_api over HTTP (issue 11): it may not import ingest at all.
+FORBIDDEN: dict[str, tuple[str, ...]] = {"services.planner": ("services.ingest",)}
 SERVICES_ABOVE = {"services.planner": ("services.kg_api",), "services.agent": ("services.planner", "services.kg_api"),
                   "services.mcp_server": ("services.planner", "services.kg_api")}
 PACKAGES = ("kg_schema", "services", "evaluation", "bench", "cli")
@@ -74,6 +76,8 @@ def violations() -> list[str]:
             where = f"{path.relative_to(PROJECT_ROOT)}:{line} imports {target}"
             if theirs[0] >= mine[0]:
                 bad.append(f"{where}: layer {theirs[1]} is not below {mine[1]}")
+            elif theirs[1] in FORBIDDEN.get(mine[1], ()):
+                bad.append(f"{where}: {mine[1]} may not import {theirs[1]} (its knowledge comes over HTTP)")
             elif theirs[1] in SERVICES_ABOVE.get(mine[1], ()):
                 allowed = CONTRACTS.get(theirs[1], ())
                 if not any(target == a or target.startswith(a + ".") for a in allowed):
@@ -89,11 +93,12 @@ def test_no_module_imports_a_layer_above_its_own() -> None:
     ("from services.agent.episode import run_episode\n", "not below"),
     ("from services.planner.core import PlannerCore\n", "only through"),
     ("def f():\n    import cli.main\n", "not below"),
+    ("from services.ingest.readers import read_dataset\n", "may not import"),
 ])
 def test_the_check_catches_an_upward_import(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                                             source: str, expected: str) -> None:
     """The rule itself is tested: a planted upward import in the planner or agent is reported."""
-    target = "services.planner" if "agent" in source or "cli" in source else "services.agent"
+    target = "services.planner" if any(w in source for w in ("agent", "cli", "ingest")) else "services.agent"
     module_path = tmp_path / f"{target.replace('.', '/')}/planted.py"
     module_path.parent.mkdir(parents=True)
     module_path.write_text(source, encoding="utf-8")
