@@ -98,12 +98,12 @@ async def list_tasks(
     prefix = f"{dataset.value}:{split}:"
     if after is not None and not after.startswith(prefix):
         raise InvalidField(("query", "after"), f"not a task uid of {dataset.value} {split} (they start {prefix!r})")
-    rows = await rt.store.task_page(prefix, after or prefix, limit)
+    rows = await rt.store.task_page(prefix, after or prefix, limit + 1)  # one more: is there a next page?
     if not rows and after is None:
         raise NotFound(f"no {dataset.value} tasks in split {split!r}")
     load = await rt.store.latest_load()
-    tasks = [{**row["task"], "steps": row["chain"]} for row in rows]
-    return TaskPage.model_validate({"tasks": tasks, "next": tasks[-1]["uid"] if len(tasks) == limit else None,
+    tasks = [{**row["task"], "steps": row["chain"]} for row in rows[:limit]]
+    return TaskPage.model_validate({"tasks": tasks, "next": tasks[-1]["uid"] if len(rows) > limit else None,
                                     "load": load})
 
 

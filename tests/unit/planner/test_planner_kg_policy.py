@@ -4,13 +4,16 @@ from __future__ import annotations
 
 import asyncio
 
+import pytest
+
 from kg_schema.graph import Dataset
 from kg_schema.records import Subtask
 from services.kg_api.schemas import RetrieveResponse, StartResponse
 from services.planner.alfred.plan_model import AlfredPlanModel
+from services.planner.alfred.roles import Roles
 from services.planner.knowledge import start_candidates, successor_candidates
-from services.planner.policies.base import PlanContext
-from services.planner.policies.kg import KgPolicy
+from services.planner.policies.base import PlanContext, SimilarPlan
+from services.planner.policies.kg import KgPolicy, chain_votes
 from services.planner.schemas import Candidate, PlanMode
 
 
@@ -127,3 +130,42 @@ def test_replan_skips_every_earlier_failure_at_the_step(plan_model: AlfredPlanMo
         assert all(not decision.step.same_as(t) for t in tried)
         tried.append(decision.step)
     assert len({s.subgoal for s in tried}) == len(tried)
+
+
+# --- the similar tasks' chains (kNN plan transfer) ---
+
+HEAT_EGG = (("GotoLocation", ("diningtable",)), ("PickupObject", ("egg",)), ("GotoLocation", ("microwave",)),
+            ("HeatObject", ("egg",)), ("GotoLocation", ("fridge",)), ("PutObject", ("egg", "fridge")))
+
+
+def test_chains_are_re_instantiated_with_this_goals_roles() -> None:
+    similar = [SimilarPlan("heat an egg, put it in the fridge", 0.9, "pick_heat_then_place_in_recep", HEAT_EGG),
+               SimilarPlan("warm an egg", 0.6, "pick_heat_then_place_in_recep", HEAT_EGG[:2] + HEAT_EGG[3:])]
+    roles = Roles(obj="apple", recep="fridge")
+    # At the start both vote for where they went first: a place that plays no role stays literal.
+    assert chain_votes(similar, roles, []) == {("GotoLocation", ("diningtable",)): 1.0}
+    # After go-to + pick-up, the chains part: the first heads to the microwave, the second heats at once
+    # (the object role is re-instantiated: the egg's chain heats our apple).
+    votes = chain_votes(similar, roles, [("GotoLocation", ("countertop",)), ("PickupObject", ("apple",))])
+    assert votes == pytest.approx({("GotoLocation", ("microwave",)): 0.9 / 1.5, ("HeatObject", ("apple",)): 0.6 / 1.5})
+    # A target that is the chain's receptacle (R) goes to this goal's receptacle.
+    done = [("GotoLocation", ("x",)), ("PickupObject", ("apple",)), ("GotoLocation", ("microwave",)),
+            ("HeatObject", ("apple",))]
+    assert chain_votes(similar[:1], Roles(obj="apple", recep="sinkbasin"), done) == {
+        ("GotoLocation", ("sinkbasin",)): 1.0}
+    # A chain whose prefix is not this history does not vote; a finished chain votes for the end.
+    assert chain_votes(similar, roles, [("PickupObject", ("apple",))]) == {}
+    finished = [*done, ("GotoLocation", ("fridge",)), ("PutObject", ("apple", "fridge"))]
+    assert chain_votes(similar[:1], roles, finished) == {None: 1.0}
+
+
+def test_the_chain_weight_moves_the_choice(plan_model: AlfredPlanModel) -> None:
+    ctx = _ctx("Put a heated apple in the fridge.")
+    similar = (SimilarPlan("heat an egg", 0.9, "pick_heat_then_place_in_recep", HEAT_EGG),)
+    without = KgPolicy(plan_model, graph_weight=0.0, chain_weight=0.0).choose(ctx, [])
+    with_chains = KgPolicy(plan_model, graph_weight=0.0, chain_weight=0.9).choose(
+        PlanContext(**{**ctx.__dict__, "similar": similar}), [])
+    assert without.step is not None and without.step.args == ("countertop",)
+    assert with_chains.step is not None and with_chains.step.args == ("diningtable",)
+    with pytest.raises(ValueError, match="at most 1"):
+        KgPolicy(plan_model, graph_weight=0.5, chain_weight=0.6)

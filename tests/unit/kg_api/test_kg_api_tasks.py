@@ -1,0 +1,127 @@
+"""GET /v1/tasks (a dataset's tasks with their chains, paged) against a fake store: the contract, its
+422s and 404, and paging that visits every task once. (Real Neo4j: tests/integration/kg_api.)"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+
+from services.kg_api.app import create_app
+from services.kg_api.deps import Runtime, get_runtime
+from services.kg_api.routes import MAX_TASK_PAGE
+from services.kg_api.schemas import TaskPage
+from services.kg_api.settings import KgApiSettings
+
+LOAD = {"uid": "load-1", "dataset": "alfred", "split": "train", "status": "complete",
+        "finished_at": "2026-12-15T06:00:00Z"}
+
+
+def _task(n: int, split: str = "train") -> dict[str, Any]:
+    uid = f"alfred:{split}:pick_and_place_simple-Apple-None-Fridge-{n}/trial_T{n:04d}/ann0"
+    return {"task": {"uid": uid, "dataset": "alfred", "split": split, "source_id": uid.split(":", 2)[2],
+                     "text": f"put apple {n} in the fridge", "n_steps": 2, "scan": None,
+                     "task_type": "pick_and_place_simple", "scene": f"FloorPlan{n}"},
+            "chain": [{"i": 0, "text": "go to the counter", "action": "GotoLocation", "args": ["countertop"],
+                       "event": "alfred:e:1"},
+                      {"i": 1, "text": "pick up the apple", "action": "PickupObject", "args": ["apple"],
+                       "event": "alfred:e:2"}]}
+
+
+class FakeStore:
+    """The two reads of the route, over rows held in memory, recording what it was asked."""
+
+    def __init__(self, rows: list[dict[str, Any]]) -> None:
+        self.rows = sorted(rows, key=lambda r: r["task"]["uid"])
+        self.asked: list[tuple[str, str, int]] = []
+
+    async def task_page(self, prefix: str, after: str, limit: int) -> list[dict[str, Any]]:
+        self.asked.append((prefix, after, limit))
+        return [r for r in self.rows if r["task"]["uid"].startswith(prefix) and r["task"]["uid"] > after][:limit]
+
+    async def latest_load(self) -> dict[str, Any] | None:
+        return LOAD
+
+
+@pytest.fixture
+def store() -> FakeStore:
+    return FakeStore([_task(n) for n in range(1, 8)] + [_task(99, split="valid_seen")])
+
+
+@pytest.fixture
+def client(store: FakeStore) -> Iterator[TestClient]:
+    app = create_app(KgApiSettings(_env_file=None, api_key=None, cors_origins=[]))  # type: ignore[call-arg]
+    runtime = Runtime(settings=app.state.settings, store=store, embedder=None, retriever=None,  # type: ignore[arg-type]
+                      metrics=None, dimension=4)  # type: ignore[arg-type]
+
+    async def fake_runtime() -> Runtime:
+        return runtime
+
+    app.dependency_overrides[get_runtime] = fake_runtime
+    yield TestClient(app)  # no lifespan: nothing but the fake store is used
+
+
+def test_pages_visit_every_task_of_the_split_once_in_uid_order(client: TestClient, store: FakeStore) -> None:
+    seen: list[str] = []
+    after: str | None = None
+    pages = 0
+    while True:
+        params: dict[str, Any] = {"dataset": "alfred", "split": "train", "limit": 3}
+        if after is not None:
+            params["after"] = after
+        r = client.get("/v1/tasks", params=params)
+        assert r.status_code == 200, r.text
+        page = TaskPage.model_validate(r.json())
+        assert page.load is not None and page.load.uid == "load-1"
+        seen += [t.uid for t in page.tasks]
+        pages += 1
+        if page.next is None:
+            break
+        after = page.next
+    expected = [r["task"]["uid"] for r in store.rows if ":train:" in r["task"]["uid"]]
+    assert seen == expected and pages == 3  # 3 + 3 + 1
+    assert {prefix for prefix, _, _ in store.asked} == {"alfred:train:"}
+
+
+def test_a_task_carries_its_type_scene_and_each_steps_own_subgoal(client: TestClient) -> None:
+    body = client.get("/v1/tasks", params={"dataset": "alfred", "split": "valid_seen"}).json()
+    (task,) = body["tasks"]
+    assert task["task_type"] == "pick_and_place_simple" and task["scene"] == "FloorPlan99"
+    assert [(s["i"], s["action"], s["args"]) for s in task["steps"]] == [
+        (0, "GotoLocation", ["countertop"]), (1, "PickupObject", ["apple"])]
+    assert body["next"] is None
+
+
+@pytest.mark.parametrize(("params", "field"), [
+    ({"split": "train"}, "dataset"),
+    ({"dataset": "alfredo", "split": "train"}, "dataset"),
+    ({"dataset": "alfred"}, "split"),
+    ({"dataset": "alfred", "split": "train; MATCH (n) DETACH DELETE n"}, "split"),
+    ({"dataset": "alfred", "split": "train", "limit": 0}, "limit"),
+    ({"dataset": "alfred", "split": "train", "limit": MAX_TASK_PAGE + 1}, "limit"),
+    ({"dataset": "alfred", "split": "train", "after": "r2r:train:x"}, "after"),
+])
+def test_bad_queries_are_422_naming_the_field(client: TestClient, store: FakeStore, params: dict[str, Any],
+                                              field: str) -> None:
+    r = client.get("/v1/tasks", params=params)
+    assert r.status_code == 422, r.text
+    error = r.json()["error"]
+    named = [f["loc"][-1] for f in error.get("fields", [])] or [error["message"].split(":")[0].split(".")[-1]]
+    assert field in named, error
+    assert store.asked == []  # refused before the store is asked
+
+
+def test_the_largest_page_is_accepted(client: TestClient, store: FakeStore) -> None:
+    r = client.get("/v1/tasks", params={"dataset": "alfred", "split": "train", "limit": MAX_TASK_PAGE})
+    assert r.status_code == 200 and len(r.json()["tasks"]) == 7 and r.json()["next"] is None
+    assert store.asked[-1][2] == MAX_TASK_PAGE + 1  # one more than the page: whether there is a next
+
+
+def test_a_split_without_tasks_is_404_but_a_page_past_the_end_is_empty(client: TestClient) -> None:
+    r = client.get("/v1/tasks", params={"dataset": "alfred", "split": "valid_unseen"})
+    assert r.status_code == 404 and r.json()["error"]["code"] == "not_found"
+    assert "valid_unseen" in r.json()["error"]["message"]
+    last = client.get("/v1/tasks", params={"dataset": "alfred", "split": "train", "after": "alfred:train:~"})
+    assert last.status_code == 200 and last.json()["tasks"] == [] and last.json()["next"] is None
