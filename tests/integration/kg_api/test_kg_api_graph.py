@@ -11,6 +11,7 @@ import pytest
 from kg_schema.graph import Dataset, event_label, task_label, vector_index_names
 from services.ingest.readers import read_all
 from tests.conftest import DATA_DIR, EMBEDDING_DIM
+from tests.integration.kg_api.kg_api_harness import LIMIT
 
 if TYPE_CHECKING:
     from tests.integration.kg_api.kg_api_harness import GraphTruth
@@ -131,3 +132,68 @@ def test_healthz_readyz_metrics(base_url: str, kg_graph: GraphTruth) -> None:
     # the text is an event's own text: its stored embedding was reused, then cached
     assert 'kg_api_embedding_texts_total{source="stored"}' in body
     assert 'kg_api_embedding_texts_total{source="cache"}' in body
+
+
+# --- GET /v1/tasks: a split's tasks with their chains (the planner's examples) ---
+
+def _all_pages(base_url: str, dataset: str, limit: int) -> tuple[list[dict], int, set[str]]:
+    tasks: list[dict] = []
+    pages, loads = 0, set()
+    params: dict[str, str | int] = {"dataset": dataset, "split": "train", "limit": limit}
+    while True:
+        r = get(base_url, "/v1/tasks", **params)
+        assert r.status_code == 200, r.text
+        body = r.json()
+        tasks += body["tasks"]
+        loads.add(body["load"]["uid"])
+        pages += 1
+        if body["next"] is None:
+            return tasks, pages, loads
+        params["after"] = body["next"]
+
+
+@pytest.mark.parametrize("dataset", [d.value for d in Dataset])
+def test_task_pages_hold_every_task_once_with_the_records_own_subgoals(
+        base_url: str, kg_graph: GraphTruth, dataset: str) -> None:
+    tasks, pages, loads = _all_pages(base_url, dataset, limit=7)
+    uids = [t["uid"] for t in tasks]
+    truth = kg_graph.rows("MATCH (t:Task {dataset: $d, split: 'train'}) RETURN t.uid AS uid ORDER BY uid", d=dataset)
+    assert uids == [r["uid"] for r in truth] and len(set(uids)) == len(uids)
+    assert pages == -(-len(uids) // 7)  # the last page says it is the last: no empty page after it
+    latest = kg_graph.rows("MATCH (l:Load) RETURN l.uid AS uid ORDER BY l.started_at DESC LIMIT 1")[0]["uid"]
+    assert loads == {latest}
+    for t in tasks[:20]:
+        assert [(s["i"], s["text"], s["event"]) for s in t["steps"]] == kg_graph.sequence(t["uid"])
+    if dataset != "alfred":
+        return
+    # Each step carries its own record's subgoal (not its deduplicated event's), the task its type and scene.
+    records = {f"{r.dataset.value}:{r.split}:{r.source_id}": r for r in read_all(Dataset.ALFRED, DATA_DIR, "train",
+                                                                               limit=LIMIT)[0]}
+    assert set(records) == set(uids)
+    by_uid = {t["uid"]: t for t in tasks}
+    for uid, record in records.items():
+        task = by_uid[uid]
+        assert [(s["action"], tuple(s["args"] or ())) for s in task["steps"]] == \
+            [(s.action, tuple(s.args or ())) for s in record.subtasks]
+        assert task["task_type"] == record.task_type and task["scene"] == record.scene
+        assert task["scene"] is not None and task["scene"].startswith("FloorPlan")
+
+
+def test_task_pages_refuse_bad_queries_and_an_empty_split_is_404(base_url: str, kg_graph: GraphTruth) -> None:
+    assert get(base_url, "/v1/tasks", dataset="alfred", split="valid_unseen").status_code == 404
+    assert get(base_url, "/v1/tasks", dataset="alfred", split="train", limit=5001).status_code == 422
+    assert get(base_url, "/v1/tasks", dataset="alfred", split="train", after="r2r:train:x").status_code == 422
+
+
+def test_start_retrieval_with_chains_returns_each_similar_tasks_whole_chain(
+        base_url: str, kg_graph: GraphTruth) -> None:
+    body = {"task": "Put a heated apple in the fridge.", "k": 4, "mode": "separate", "dataset": "alfred",
+            "chains": True}
+    hits = httpx.post(base_url + "/v1/retrieve/start", json=body, timeout=30).json()["hits"]
+    plain = httpx.post(base_url + "/v1/retrieve/start", json={**body, "chains": False}, timeout=30).json()["hits"]
+    assert len(hits) == 4 and [h["task"]["uid"] for h in hits] == [h["task"]["uid"] for h in plain]
+    for hit in hits:
+        assert [(s["i"], s["text"], s["event"]) for s in hit["chain"]] == kg_graph.sequence(hit["task"]["uid"])
+        assert hit["task_type"] and hit["scene"].startswith("FloorPlan")
+        assert hit["first"]["event"]["uid"] == hit["chain"][0]["event"]
+    assert all(h.get("chain") is None for h in plain)
