@@ -39,10 +39,10 @@ def _tables(model: AlfredPlanModel) -> tuple[Any, ...]:
 def _rollout(model: AlfredPlanModel, goal: str, scene: str | None) -> list[Any]:
     frame, history = model.ground(goal, scene), []
     for _ in range(20):
-        best = model.propose(frame, history, scene)[0]
-        if best.subgoal is None:
+        proposals = model.propose(frame, history, scene)
+        if not proposals or proposals[0].subgoal is None:
             break
-        history.append(best.subgoal)
+        history.append(proposals[0].subgoal)
     return history
 
 
@@ -104,8 +104,11 @@ def test_the_planner_starts_from_kg_api_alone_and_follows_a_new_load(
         after = _latest_load(session_driver, neo4j_server.database)
         n_after = _graph_tasks(session_driver, neo4j_server.database)
         assert after != before and n_after > n_before
+        # The planner may have seen the load while it ran (and rebuilt then); once it is complete the
+        # model is rebuilt from the grown graph.
+        expected = f"ok ({n_after} train plans from load {after} (complete"
         deadline = time.monotonic() + 120  # a bound on the wait, not a measured duration
-        while _ready(url)["checks"]["knowledge_load"] != after:
+        while not _ready(url)["checks"]["plan_model"].startswith(expected):
             assert time.monotonic() < deadline, _ready(url)
             time.sleep(0.5)
-        assert _ready(url)["checks"]["plan_model"].startswith(f"ok ({n_after} train plans from load {after}")
+        assert _ready(url)["checks"]["knowledge_load"] == after
