@@ -65,8 +65,9 @@ class PlanKnowledge:
     def use(self, model: AlfredPlanModel | None) -> None:
         policies = build_policies(self.settings, model, self.chat)
         if self.core is None:
-            self.core = PlannerCore(Knowledge(self.client), policies, self.settings.default_policy,
-                                    chain_k=self.settings.chain_k)
+            # No chain weight: the similar tasks' chains are not asked for at all.
+            chain_k = self.settings.chain_k if self.settings.chain_weight > 0 else 0
+            self.core = PlannerCore(Knowledge(self.client), policies, self.settings.default_policy, chain_k=chain_k)
         else:
             self.core.policies = policies  # one assignment: a request sees the old or the new model
 

@@ -13,7 +13,7 @@ from services.local_llm import LOCAL_LLM_URL, MODEL_ALIAS
 
 # The kg policy's mixing defaults (chosen on ALFRED valid_seen, docs/evaluation.md).
 GRAPH_WEIGHT = 0.2
-CHAIN_WEIGHT = 0.3
+CHAIN_WEIGHT = 0.0  # measured: the chain vote did not improve HLP at any weight tried (docs/evaluation.md)
 CHAIN_K = 10
 
 
