@@ -17,7 +17,7 @@ from evaluation.plan import EvalOptions, _scene_of, _traj, check_splits
 from evaluation.plan_baselines import gold_frame
 from kg_schema.graph import Dataset
 from services.ingest.readers import read_dataset
-from services.planner.alfred.source import load_plan_model
+from services.planner.alfred.plan_model import AlfredPlanModel, PlanExample
 
 FIELDS = {"type": "task_type", "object": "obj", "receptacle": "recep", "movable_receptacle": "mrecep",
           "lamp": "toggle"}
@@ -26,7 +26,11 @@ FIELDS = {"type": "task_type", "object": "obj", "receptacle": "recep", "movable_
 def evaluate_grounding(alfred_dir: Path, split: str, train_split: str = "train", use_scene: bool = False,
                        limit: int | None = None) -> dict[str, Any]:
     check_splits(EvalOptions(alfred_dir=alfred_dir, split=split, train_split=train_split))
-    model = load_plan_model(alfred_dir, train_split)
+    # Read from the train records directly, as the graph stores them: the same model the planner
+    # builds from kg_api's GET /v1/tasks (tested equal), without a service to run.
+    train, _ = read_dataset(Dataset.ALFRED, alfred_dir, train_split)
+    model = AlfredPlanModel.build(PlanExample.of(r.text, r.task_type, ((s.action, s.args) for s in r.subtasks),
+                                                 r.scene) for r in train)
     records, _ = read_dataset(Dataset.ALFRED, alfred_dir, split, limit=limit)
     scenes: dict[str, str | None] = {}
     right = dict.fromkeys(FIELDS, 0)

@@ -41,6 +41,7 @@ type StartRequest struct {
 	K       int     `json:"k,omitempty"`
 	Mode    Mode    `json:"mode,omitempty"`
 	Dataset Dataset `json:"dataset,omitempty"`
+	Chains  bool    `json:"chains,omitempty"`
 }
 
 type EventRef struct {
@@ -100,6 +101,7 @@ type TaskDetail struct {
 	NSteps   int     `json:"n_steps"`
 	Scan     *string `json:"scan"`
 	TaskType *string `json:"task_type"`
+	Scene    *string `json:"scene"`
 }
 
 type TaskStep struct {
@@ -109,9 +111,42 @@ type TaskStep struct {
 }
 
 type StartHit struct {
-	Task  TaskRef   `json:"task"`
-	Score float64   `json:"score"`
-	First *TaskStep `json:"first"`
+	Task     TaskRef     `json:"task"`
+	Score    float64     `json:"score"`
+	First    *TaskStep   `json:"first"`
+	TaskType *string     `json:"task_type"`
+	Scene    *string     `json:"scene"`
+	Chain    []ChainStep `json:"chain"`
+}
+
+// ChainStep is one step of a task's chain, with the step's own ALFRED subgoal.
+type ChainStep struct {
+	I      int      `json:"i"`
+	Text   string   `json:"text"`
+	Action *string  `json:"action"`
+	Args   []string `json:"args"`
+	Event  string   `json:"event"`
+}
+
+// TaskChain is a task with its whole chain of steps (GET /v1/tasks).
+type TaskChain struct {
+	UID      string      `json:"uid"`
+	Dataset  Dataset     `json:"dataset"`
+	Split    string      `json:"split"`
+	SourceID string      `json:"source_id"`
+	Text     string      `json:"text"`
+	NSteps   int         `json:"n_steps"`
+	Scan     *string     `json:"scan"`
+	TaskType *string     `json:"task_type"`
+	Scene    *string     `json:"scene"`
+	Steps    []ChainStep `json:"steps"`
+}
+
+// TaskPage is one page of GET /v1/tasks: pass Next as `after` for the next one (nil on the last).
+type TaskPage struct {
+	Tasks []TaskChain `json:"tasks"`
+	Next  *string     `json:"next"`
+	Load  *LoadRef    `json:"load"`
 }
 
 type StartResponse struct {
@@ -169,12 +204,12 @@ type StatsResponse struct {
 	Relationships map[string]int          `json:"relationships"`
 	Model         ModelInfo               `json:"model"`
 	Datasets      map[string]DatasetStats `json:"datasets"`
-	Loads         []LoadInfo              `json:"loads"`
+	Loads         []LoadRef               `json:"loads"`
 }
 
-// LoadInfo is one (:Load) node of the graph's provenance: which dataset and split a build read.
-type LoadInfo struct {
-	UID        *string `json:"uid"`
+// LoadRef is one (:Load) node: which dataset and split a build read (the graph's provenance).
+type LoadRef struct {
+	UID        string  `json:"uid"`
 	Dataset    *string `json:"dataset"`
 	Split      *string `json:"split"`
 	Status     *string `json:"status"`

@@ -17,7 +17,7 @@ from collections import Counter, defaultdict
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 
-from kg_schema.records import Subgoal
+from kg_schema.records import NOOP, Subgoal
 from services.planner.alfred.grounding import GroundingPriors, TaskFrame, ground, prior_keys
 from services.planner.alfred.roles import (
     ANYWHERE,
@@ -43,6 +43,13 @@ class PlanExample:
     task_type: str | None
     plan: tuple[Subgoal, ...]
     scene: str | None = None
+
+    @classmethod
+    def of(cls, text: str, task_type: str | None, steps: Iterable[tuple[str | None, Sequence[str] | None]],
+           scene: str | None = None) -> PlanExample:
+        """From (action, args) steps, a graph chain's or a record's: the structured ones, NoOp excluded."""
+        plan = tuple((a, tuple(args or ())) for a, args in steps if a and a.strip().lower() != NOOP)
+        return cls(text, task_type, plan, scene)
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,7 @@ from services.ingest.readers.alfred import (
     splits_overlap,
 )
 from services.kg_api.client import KgApiNotFound
-from services.kg_api.schemas import LoadInfo
+from services.kg_api.schemas import LoadRef
 
 PUT = ("PutObject", ("apple", "fridge"))
 SLICE = ("SliceObject", ("apple",))
@@ -95,7 +95,7 @@ def test_split_overlap_rules() -> None:
 
 
 class FakeKgApi:
-    def __init__(self, loads: list[LoadInfo], tasks: set[str] = frozenset()) -> None:  # type: ignore[assignment]
+    def __init__(self, loads: list[LoadRef], tasks: set[str] = frozenset()) -> None:  # type: ignore[assignment]
         self.loads, self.tasks, self.looked_up = loads, tasks, []
 
     async def stats(self) -> Any:
@@ -110,8 +110,8 @@ class FakeKgApi:
         return {"task": {"uid": uid}}
 
 
-def _load(split: str, dataset: str = "alfred") -> LoadInfo:
-    return LoadInfo(uid=f"{dataset}:{split}:2026-12-15T06:00:00", dataset=dataset, split=split, status="done")
+def _load(split: str, dataset: str = "alfred") -> LoadRef:
+    return LoadRef(uid=f"{dataset}:{split}:2026-12-15T06:00:00", dataset=dataset, split=split, status="done")
 
 
 def _episodes() -> list[Episode]:

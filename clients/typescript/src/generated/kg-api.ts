@@ -139,6 +139,29 @@ export interface paths {
         patch?: never;
         trace?: never;
     };
+    "/v1/tasks": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /**
+         * A dataset's tasks, each with its whole chain of steps (paged)
+         * @description Every task of a dataset's split in uid order, each with its task type, scene and ordered steps,
+         *     every step with its own subgoal (action, args): the examples a planner learns from. Page with
+         *     `after` = the previous page's `next` (null on the last page). `load` is the latest `(:Load)`:
+         *     a consumer that sees it change knows the graph changed. 404 when the split holds no task.
+         */
+        get: operations["list_tasks_v1_tasks_get"];
+        put?: never;
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
     "/v1/tasks/{uid}": {
         parameters: {
             query?: never;
@@ -236,6 +259,41 @@ export interface components {
              * @description one result per query, in the queries' order
              */
             results: components["schemas"]["RetrieveResponse"][];
+        };
+        /**
+         * ChainStep
+         * @description One step of a task's chain with the subgoal of that step (not the deduplicated event's).
+         */
+        ChainStep: {
+            /**
+             * I
+             * @description position in the task's sequence, from 0
+             */
+            i: number;
+            /**
+             * Text
+             * @description the subtask as written in this task
+             */
+            text: string;
+            /**
+             * Action
+             * @description ALFRED subgoal action of this step
+             * @example PickupObject
+             */
+            action?: string | null;
+            /**
+             * Args
+             * @description ALFRED subgoal args of this step
+             * @example [
+             *       "apple"
+             *     ]
+             */
+            args?: string[] | null;
+            /**
+             * Event
+             * @description uid of the step's event
+             */
+            event: string;
         };
         /** ConceptNextResponse */
         ConceptNextResponse: {
@@ -451,31 +509,35 @@ export interface components {
              */
             successors: components["schemas"]["Transition"][];
         };
-        /** LoadInfo */
-        LoadInfo: {
+        /**
+         * LoadRef
+         * @description One `(:Load)`: what a build read. The latest one tells a consumer whether what it learnt is stale;
+         *     all of them are the graph's provenance.
+         */
+        LoadRef: {
             /**
              * Uid
-             * @description the Load node's uid (`<dataset>:<split>:<started at>`)
+             * @description the load's id (`<dataset>:<split>:<started at>`)
              */
-            uid?: string | null;
+            uid: string;
             /**
              * Dataset
-             * @description the dataset the load read
+             * @description the dataset it loaded
              */
             dataset?: string | null;
             /**
              * Split
-             * @description the split the load read (e.g. train, train-fit)
+             * @description the split it loaded
              */
             split?: string | null;
             /**
              * Status
-             * @description running, done or failed
+             * @description its status (running, complete, failed)
              */
             status?: string | null;
             /**
              * Finished At
-             * @description when the load finished (ISO 8601)
+             * @description when it finished (ISO 8601), null while running
              */
             finished_at?: string | null;
         };
@@ -581,6 +643,21 @@ export interface components {
             score: number;
             /** @description the task's first subtask (STEP i = 0) */
             first: components["schemas"]["TaskStep"] | null;
+            /**
+             * Task Type
+             * @description ALFRED task type (with chains=true)
+             */
+            task_type?: string | null;
+            /**
+             * Scene
+             * @description ALFRED scene, FloorPlan<n> (with chains=true)
+             */
+            scene?: string | null;
+            /**
+             * Chain
+             * @description with chains=true: every step, in order
+             */
+            chain?: components["schemas"]["ChainStep"][] | null;
         };
         /**
          * StartRequest
@@ -610,6 +687,12 @@ export interface components {
             mode?: components["schemas"]["Mode"];
             /** @description required with mode=separate, refused with fused */
             dataset?: components["schemas"]["Dataset"] | null;
+            /**
+             * Chains
+             * @description also return each similar task's whole chain of steps, with its task type and scene (the kNN plan transfer)
+             * @default false
+             */
+            chains?: boolean;
         };
         /** StartResponse */
         StartResponse: {
@@ -644,7 +727,58 @@ export interface components {
              * Loads
              * @description the graph's provenance: every (:Load), newest first
              */
-            loads?: components["schemas"]["LoadInfo"][];
+            loads?: components["schemas"]["LoadRef"][];
+        };
+        /** TaskChain */
+        TaskChain: {
+            /**
+             * Uid
+             * @description the task's id
+             * @example alfred:train:trial_T2019_a:0
+             */
+            uid: string;
+            dataset: components["schemas"]["Dataset"];
+            /**
+             * Split
+             * @example train
+             */
+            split: string;
+            /**
+             * Source Id
+             * @description the record's id in the source dataset
+             */
+            source_id: string;
+            /**
+             * Text
+             * @description the coarse instruction
+             * @example put a clean apple in the fridge
+             */
+            text: string;
+            /**
+             * N Steps
+             * @description number of subtasks
+             */
+            n_steps: number;
+            /**
+             * Scan
+             * @description Matterport3D scan (R2R, REVERIE)
+             */
+            scan?: string | null;
+            /**
+             * Task Type
+             * @description ALFRED task type
+             */
+            task_type?: string | null;
+            /**
+             * Scene
+             * @description ALFRED scene, FloorPlan<n> (from the task folder name)
+             */
+            scene?: string | null;
+            /**
+             * Steps
+             * @description the ordered steps (STEP i = 0, 1, ...), each with its own subgoal
+             */
+            steps: components["schemas"]["ChainStep"][];
         };
         /** TaskDetail */
         TaskDetail: {
@@ -686,6 +820,26 @@ export interface components {
              * @description ALFRED task type
              */
             task_type?: string | null;
+            /**
+             * Scene
+             * @description ALFRED scene, FloorPlan<n> (from the task folder name)
+             */
+            scene?: string | null;
+        };
+        /** TaskPage */
+        TaskPage: {
+            /**
+             * Tasks
+             * @description tasks of the dataset and split in uid order, each with its chain
+             */
+            tasks: components["schemas"]["TaskChain"][];
+            /**
+             * Next
+             * @description pass as `after` for the next page; null on the last page
+             */
+            next: string | null;
+            /** @description the latest load of the graph (null in a graph without Load records) */
+            load: components["schemas"]["LoadRef"] | null;
         };
         /** TaskRef */
         TaskRef: {
@@ -1019,6 +1173,73 @@ export interface operations {
                 };
                 content: {
                     "application/json": components["schemas"]["EventResponse"];
+                };
+            };
+            /** @description API key required (when EVENTKG_API_KEY is set) */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorResponse"];
+                };
+            };
+            /** @description no such node */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorResponse"];
+                };
+            };
+            /** @description invalid input; `error.fields` names each field */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorResponse"];
+                };
+            };
+            /** @description Neo4j unavailable; retry after the Retry-After seconds */
+            503: {
+                headers: {
+                    /** @description seconds to wait before retrying */
+                    "Retry-After"?: number;
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorResponse"];
+                };
+            };
+        };
+    };
+    list_tasks_v1_tasks_get: {
+        parameters: {
+            query: {
+                /** @description the tasks' dataset */
+                dataset: components["schemas"]["Dataset"];
+                /** @description the split the tasks were loaded from */
+                split: string;
+                /** @description the `next` of the previous page; omit for the first page */
+                after?: string | null;
+                /** @description tasks per page */
+                limit?: number;
+            };
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["TaskPage"];
                 };
             };
             /** @description API key required (when EVENTKG_API_KEY is set) */
