@@ -10,11 +10,10 @@ import neo4j
 import pytest
 
 from services.neo4j_local.server import free_port
-from services.planner.alfred.source import load_plan_model
-from tests.conftest import DATA_DIR, Neo4jServer
+from tests.conftest import Neo4jServer
 from tests.integration.clients.clients_harness import API_KEY, Live, write_facts
 from tests.integration.kg_api.kg_api_harness import GraphTruth, app_settings, build_graph, serve
-from tests.integration.planner.planner_harness import serve_planner
+from tests.integration.planner.planner_harness import plan_model_from_records, serve_planner
 
 
 @pytest.fixture(scope="package")
@@ -33,7 +32,7 @@ def live(clients_graph: GraphTruth, neo4j_server: Neo4jServer,
         # Neo4j at a port nobody listens on: every /v1 call is a 503 with Retry-After: 1.
         gone = Neo4jServer(f"bolt://127.0.0.1:{free_port()}", "neo4j", "unused")
         down_url = stack.enter_context(serve(app_settings(gone, retry_after_s=1, reuse_stored_embeddings=False)))
-        planner_url = stack.enter_context(serve_planner(kg_url, load_plan_model(DATA_DIR, "train"),
+        planner_url = stack.enter_context(serve_planner(kg_url, plan_model_from_records("train"),
                                                         kg_api_key=API_KEY))
         # A planner whose knowledge service is gone: plans that need the graph are 503s.
         down_planner_url = stack.enter_context(serve_planner(f"http://127.0.0.1:{free_port()}", None))
