@@ -63,12 +63,28 @@ def _nav(args: argparse.Namespace) -> int:
     from evaluation.nav import NavEvalOptions, format_table, run_nav_evaluation
 
     opts = NavEvalOptions(data_dir=args.data, dataset=args.dataset, split=args.split, mode=args.mode,
-                          policy=args.policy, model=args.model, backtrack=args.backtrack, limit=args.limit,
+                          policy=args.policy, model=args.model, threshold=args.threshold, backtrack=args.backtrack,
+                          limit=args.limit,
                           kg_url=args.kg_url, planner_url=args.planner_url, max_moves=args.max_moves, k=args.k,
                           seed=args.seed, train_split=args.train_split, progress=not args.quiet,
                           baselines=not args.no_baselines)
     result = run_nav_evaluation(opts, trajectories=args.trajectories)
     print(json.dumps(result, indent=2) if args.json else format_table(result))
+    return 0
+
+
+def _calibration(args: argparse.Namespace) -> int:
+    from evaluation.nav_calibration import calibrate
+
+    result = calibrate(args.model, args.data, args.dataset, args.split, args.limit, args.seed, args.fgr2r)
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print(f"{result['dataset']} {result['split']}: {result['instructions']} instructions, units: {result['units']}")
+    for key in ("expert_action_acc", "s_fires_at_end", "s_fires_before_end", "r_auc_expert_vs_random",
+                "r_mean_expert", "r_mean_random"):
+        value = result[key]
+        print(f"  {key:<24}{'-' if value is None else f'{value:.3f}'}")
     return 0
 
 
@@ -118,7 +134,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     nv.add_argument("--mode", default="base", choices=["base", "planD", "planS", "planF"],
                    help="base: no planner (the whole instruction is the one subtask); plan*: the planner service")
     nv.add_argument("--policy", default="kg", choices=["kg", "llm"], help="the planner's policy (plan modes)")
-    nv.add_argument("--model", default="heuristic", help="the action model: heuristic")
+    nv.add_argument("--model", help="the action model: heuristic, or a checkpoint written by "
+                    "eventkg train action-model (default EVENTKG_ACTION_MODEL, heuristic)")
+    nv.add_argument("--threshold", type=float,
+                    help="backtracking threshold x (default EVENTKG_BACKTRACK_THRESHOLD, 0.25)")
     nv.add_argument("--backtrack", action="store_true", help="enable the backtracking controller's priority 2")
     nv.add_argument("--limit", type=int, help="at most this many instructions")
     nv.add_argument("--kg-url", help="kg_api URL: take D_avg (for W) from its /v1/stats instead of the train split")
@@ -134,3 +153,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     nv.add_argument("--quiet", action="store_true", help="no progress bar (it goes to stderr)")
     nv.add_argument("--json", action="store_true", help="print the result as JSON")
     nv.set_defaults(handler=_nav)
+
+    ca = evals.add_parser("calibration", help="S and R calibration of a learned action model on gold paths")
+    ca.add_argument("--model", type=Path, required=True, help="checkpoint written by eventkg train action-model")
+    ca.add_argument("--data", type=Path, default=DEFAULT_DATA_DIR, help="data root (r2r/, reverie/, mp3d/)")
+    ca.add_argument("--dataset", required=True, choices=["r2r", "reverie"])
+    ca.add_argument("--split", required=True, help="split, e.g. val_seen")
+    ca.add_argument("--fgr2r", type=Path, help="R2R: FGR2R file; use its human sub-paths (chunk_view) as the units")
+    ca.add_argument("--limit", type=int, help="at most this many instructions")
+    ca.add_argument("--seed", type=int, default=0, help="seed of the random rollouts")
+    ca.add_argument("--json", action="store_true", help="print the result as JSON")
+    ca.set_defaults(handler=_calibration)

@@ -9,7 +9,7 @@ import sys
 from kg_schema.errors import EventKGError
 
 # One module per top-level command, each exposing `register(subparsers)`, in `eventkg --help` order.
-_COMMANDS = ["neo4j", "migrate", "ingest", "kg", "serve", "eval", "bench"]
+_COMMANDS = ["neo4j", "migrate", "ingest", "kg", "serve", "eval", "train", "bench"]
 
 
 def build_parser() -> argparse.ArgumentParser:

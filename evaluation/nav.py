@@ -22,6 +22,7 @@ from typing import Any
 
 from kg_schema.errors import BadInput, EventKGError
 from kg_schema.instructions import RuleExtractor
+from services.agent.action_model import ActionModel
 from services.agent.backtracking import BacktrackingController
 from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWorld, NavEpisode
 from services.agent.heuristic_model import HeuristicActionModel
@@ -45,7 +46,8 @@ class NavEvalOptions:
     split: str
     mode: str = "base"
     policy: str = "kg"
-    model: str = "heuristic"
+    model: str | None = None          # "heuristic" or a learned checkpoint's path; None: EVENTKG_ACTION_MODEL
+    threshold: float | None = None    # backtracking x; None: EVENTKG_BACKTRACK_THRESHOLD (0.25)
     backtrack: bool = False
     limit: int | None = None
     kg_url: str | None = None         # D_avg from the graph's /v1/stats when given
@@ -178,10 +180,27 @@ def _summary(rows: list[dict[str, Any]], backtracks: int = 0, replans: int = 0) 
             "osr": s["OSR"], "backtracks": backtracks, "replans": replans}
 
 
-def make_model(name: str, moves_per_clause: float) -> HeuristicActionModel:
-    if name != "heuristic":
-        raise BadInput(f"action model {name!r} is not available; this build has: heuristic")
-    return HeuristicActionModel(moves_per_clause=moves_per_clause)
+def make_model(name: str, moves_per_clause: float, dataset: str = "r2r") -> ActionModel:
+    """`heuristic`, or the path of a learned checkpoint (`eventkg train action-model --out PATH`)."""
+    if name == "heuristic":
+        return HeuristicActionModel(moves_per_clause=moves_per_clause)
+    if name.endswith(".pt") or Path(name).exists():
+        from services.agent.nav_model.model import LearnedActionModel
+
+        return LearnedActionModel.load(Path(name), dataset)
+    raise BadInput(f"action model {name!r} is not available: use heuristic or the path of a checkpoint "
+                   "written by eventkg train action-model")
+
+
+def _warm(model: ActionModel, episodes: list[NavEpisode]) -> None:
+    """Embed every text the learned model will read in one batch (instructions and their pieces)."""
+    warm = getattr(model, "warm", None)
+    if warm is None:
+        return
+    extractor = RuleExtractor()
+    texts = {ep.instruction for ep in episodes}
+    texts.update(p.strip() for ep in episodes for p in extractor.split(ep.instruction) if p.strip())
+    warm(sorted(texts))
 
 
 def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = None,
@@ -203,9 +222,11 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         from_graph = graph_d_avg(opts.kg_url, opts.dataset)
         if from_graph is not None:
             d_avg, d_avg_source = from_graph, f"kg_api {opts.kg_url} /v1/stats"
+    threshold = settings.backtrack_threshold if opts.threshold is None else opts.threshold
     controller = BacktrackingController(window=settings.window(opts.dataset, d_avg),
-                                        threshold=settings.backtrack_threshold, backtracking=opts.backtrack)
-    model = make_model(opts.model, priors["moves_per_clause"])
+                                        threshold=threshold, backtracking=opts.backtrack)
+    model_name = opts.model or settings.action_model
+    model = make_model(model_name, priors["moves_per_clause"], opts.dataset)
     planner: Planner
     http: HttpPlanner | None = None
     if opts.mode == "base":
@@ -227,6 +248,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
             continue
         runnable.append(ep)
 
+    _warm(model, runnable)
     agent_rows: list[dict[str, Any]] = []
     paths: list[dict[str, Any]] = []
     base_rows: dict[str, list[dict[str, Any]]] = {b: [] for b in BASELINES}
@@ -262,7 +284,8 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         **_summary(agent_rows, backtracks, replans),
         "baselines": {b: _summary(rows) for b, rows in base_rows.items()} if opts.baselines else {},
         "dataset": opts.dataset, "split": vln_split(opts.split), "mode": opts.mode,
-        "policy": opts.policy if opts.mode != "base" else None, "model": opts.model,
+        "policy": opts.policy if opts.mode != "base" else None, "model": model.name,
+        "model_source": model_name,
         "backtrack": opts.backtrack, "window": controller.window, "threshold": controller.threshold,
         "d_avg": round(d_avg, 4), "d_avg_source": d_avg_source,
         "moves_per_clause": round(priors["moves_per_clause"], 4), "max_moves": env.max_moves,

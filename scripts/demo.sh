@@ -24,3 +24,8 @@ for _ in $(seq 120); do
 done
 .venv/bin/eventkg eval plan --alfred "$DATA" --split "$EVAL_SPLIT" --train-split "$SPLIT" \
   --policy kg --mode planS --backtrack --kg-url "http://127.0.0.1:$PORT"
+
+# The learned R2R/REVERIE action model (docs/navigation.md): trained when its checkpoint is missing.
+MODEL=${EVENTKG_DEMO_ACTION_MODEL:-runs/action-model.pt}
+[ -f "$MODEL" ] || .venv/bin/eventkg train action-model --data "$DATA" --datasets r2r,reverie --split "$SPLIT" --out "$MODEL"
+.venv/bin/eventkg eval nav --data "$DATA" --dataset r2r --split val_seen --model "$MODEL" --backtrack --quiet

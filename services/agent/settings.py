@@ -50,6 +50,9 @@ class AgentSettings(BaseSettings):
     max_subtasks: int = Field(default=50, ge=1, description="episode limit: executed subtasks incl. re-plans")
     max_actions: int = Field(default=1000, ge=1, description="episode limit: primitive actions")
     max_moves: int = Field(default=15, ge=1, description="navigation (Matterport3D graph): moves per episode")
+    action_model: str = Field(
+        default="heuristic", description="the navigation action model: heuristic, or the path of a checkpoint "
+        "written by `eventkg train action-model` (services/agent/nav_model)")
     planner_url: str = Field(default="http://127.0.0.1:8300", description="the planner service the agent calls")
     kg_api_url: str = Field(default="http://127.0.0.1:8100", description="the knowledge service (D_avg from /v1/stats)")
 

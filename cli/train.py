@@ -1,0 +1,64 @@
+"""`eventkg train action-model`: the learned R2R/REVERIE action model (services/agent/nav_model)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from kg_schema.paths import DEFAULT_DATA_DIR
+
+
+def _action_model(args: argparse.Namespace) -> int:
+    from evaluation.nav import train_priors
+    from kg_schema.errors import BadInput
+    from kg_schema.settings import EmbeddingConfig
+    from services.agent.nav_model.training import TrainConfig, train
+
+    datasets = tuple(d.strip() for d in args.datasets.split(",") if d.strip())
+    if args.split in ("val_unseen", "test", "valid_unseen"):
+        raise BadInput(f"the action model trains on train (or val_seen for a check), not {args.split}")
+    priors = {d: dict(train_priors(Path(args.data), d, args.split)) for d in datasets if d in ("r2r", "reverie")}
+    cfg = TrainConfig(data_dir=args.data, out=args.out, datasets=datasets, split=args.split, epochs=args.epochs,
+                      dagger_rounds=args.dagger_rounds, seed=args.seed,
+                      max_episodes=None if args.max_episodes == 0 else args.max_episodes,
+                      threads=args.threads, embedding_model=EmbeddingConfig().embedding_model,
+                      priors=priors, progress=not args.quiet)
+
+    def log(entry: dict[str, Any]) -> None:
+        if not args.quiet:
+            print(json.dumps(entry), file=sys.stderr)
+
+    card = train(cfg, log=log)
+    if args.json:
+        print(json.dumps(card, indent=2))
+    else:
+        held = card["held_in"]
+        print(f"wrote {args.out} (+ {args.out}.json): {card['rows']} training steps of "
+              f"{sum(card['instructions'].values())} instructions, {card['parameters']} parameters, "
+              f"{card['seconds']} s")
+        print(f"  held-in: expert action accuracy {held['expert_action_acc']:.3f}, S fires at the sub-path end "
+              f"{held['s_fires_at_end']:.3f} (before it {held['s_fires_before_end']:.3f}), R AUC expert vs random "
+              f"{held['r_auc_expert_vs_random']:.3f}")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("train", help="train models (the learned R2R/REVERIE action model)")
+    models = p.add_subparsers(dest="train_command", required=True)
+    am = models.add_parser("action-model", help="the small action model with the paper's S and R heads (CPU)")
+    am.add_argument("--data", type=Path, default=DEFAULT_DATA_DIR, help="data root (r2r/, reverie/, mp3d/)")
+    am.add_argument("--datasets", default="r2r,reverie", help="comma list of r2r, reverie")
+    am.add_argument("--split", default="train", help="split to train on (default train)")
+    am.add_argument("--out", type=Path, required=True, help="checkpoint to write (the card goes to OUT.json)")
+    am.add_argument("--epochs", type=int, default=4, help="teacher-forced epochs")
+    am.add_argument("--dagger-rounds", type=int, default=1, help="DAgger rounds (rollouts + one epoch each)")
+    am.add_argument("--max-episodes", type=int, default=2500,
+                    help="instructions sampled per dataset (0 = all); the default fits the time budget")
+    am.add_argument("--seed", type=int, default=0)
+    am.add_argument("--threads", type=int, default=1, help="torch threads (default 1: a shared machine)")
+    am.add_argument("--quiet", action="store_true", help="no progress bars or log lines")
+    am.add_argument("--json", action="store_true", help="print the card as JSON")
+    am.set_defaults(handler=_action_model)

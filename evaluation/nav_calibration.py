@@ -1,0 +1,82 @@
+"""`eventkg eval calibration`: how well the learned action model's S and R heads are calibrated on a
+split's gold paths (docs/navigation.md, "S and R calibration").
+
+Per instruction, the training units (the whole instruction over the whole path, and each rule piece
+over its aligned sub-path; for R2R with `--fgr2r`, FGR2R's human sub-instructions over their
+`chunk_view` sub-paths instead) are walked by the expert, and a random-action rollout of W moves
+starts from each unit's start, exactly as training builds its samples. Reported:
+- `s_fires_at_end`: share of the moves that reach a unit's end where S >= 0.5 (S's recall);
+- `s_fires_before_end`: share of the expert's other moves where S >= 0.5 (false fires);
+- `r_auc_expert_vs_random`: R's AUC separating expert moves from random-rollout moves;
+- `expert_action_acc`: the action head's agreement with the gold next hop (and STOP at the end).
+"""
+
+from __future__ import annotations
+
+import ast
+import json
+import random
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from kg_schema.errors import BadInput
+from kg_schema.instructions import RuleExtractor
+from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWorld
+from services.agent.nav_model.model import LearnedActionModel
+from services.agent.nav_model.training import Samples, Unit, _arrays, evaluate_rows, expert_and_negatives, read_split
+
+
+def _fgr2r_units(file: Path) -> dict[str, list[Unit]]:
+    """instr_id -> the human sub-instructions over their chunk_view sub-paths (0-based)."""
+    out: dict[str, list[Unit]] = {}
+    for item in json.loads(Path(file).read_text()):
+        splits = ast.literal_eval(item["new_instructions"])
+        for i, (subs, chunks) in enumerate(zip(splits, item["chunk_view"], strict=False)):
+            if len(subs) == len(chunks):
+                out[f"{item['path_id']}_{i}"] = [Unit(" ".join(t), a - 1, b - 1) for t, (a, b) in
+                                                 zip(subs, chunks, strict=True)]
+    return out
+
+
+def calibrate(model_path: Path, data_dir: Path, dataset: str, split: str, limit: int | None = None,
+              seed: int = 0, fgr2r: Path | None = None) -> dict[str, Any]:
+    started = time.perf_counter()
+    model = LearnedActionModel.load(model_path, dataset)
+    window = model.checkpoint.windows.get(dataset)
+    if window is None:
+        raise BadInput(f"{model_path} was not trained on {dataset}")
+    episodes = read_split(data_dir, dataset, split)
+    if limit is not None:
+        episodes = episodes[:limit]
+    human = _fgr2r_units(fgr2r) if fgr2r is not None else None
+    extractor = RuleExtractor()
+    texts = {e.instruction for e in episodes}
+    texts.update(p.strip() for e in episodes for p in extractor.split(e.instruction) if p.strip())
+    if human is not None:
+        texts.update(u.text for units in human.values() for u in units)
+    model.warm(sorted(texts))
+    env = Mp3dGraphEnvironment(Mp3dWorld(data_dir))
+    samples = Samples()
+    rng = random.Random(seed)
+    used = 0
+    for ep in episodes:
+        try:
+            env.check(ep)
+        except BadInput:
+            continue
+        units = None
+        if human is not None:
+            units = human.get(ep.instr_id)
+            if units is None:
+                continue
+        expert_and_negatives(ep, env, model.featurizer, window, rng, samples, extractor, units=units)
+        used += 1
+    model.vectors.save()
+    packed, lab = _arrays(samples)
+    metrics = evaluate_rows(model.net, packed, lab, model.featurizer, np.arange(len(packed)))
+    return {"model": str(model_path), "dataset": dataset, "split": split, "instructions": used,
+            "units": "fgr2r chunk_view" if human is not None else "rule pieces + aligner (as training)",
+            "window": window, **metrics, "seconds": round(time.perf_counter() - started, 1)}

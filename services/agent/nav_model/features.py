@@ -1,0 +1,180 @@
+"""One step of a subtask -> the network's inputs. The same code encodes training steps and the
+agent's steps at run time, so the model sees at run time exactly what it was trained on.
+
+Per step:
+- text: the current subtask and the whole instruction (MiniLM vectors, `text.py`);
+- around: the mean vector of the object names around the viewpoint;
+- per candidate (at most `MAX_CANDIDATES`): the mean vector of the object names in its direction and
+  `GEOM` numbers: sin/cos of its relative heading, elevation, distance, visited, how many objects,
+  the share of the subtask's / instruction's landmark words among its objects, whether it turns
+  back, whether it is an avoided first move, and the heuristic model's direction / elevation /
+  landmark / next-landmark / leave agreements for this step (services.agent.heuristic_model);
+- history (the trajectory so far in this subtask): the object vectors of the last `HISTORY` chosen
+  candidates, and numbers: dataset, step index (one-hot, capped), moves made in the episode, the
+  last move's relative heading.
+Object-name sets and texts are kept as ids into growing tables (`Featurizer.texts`, `.sets`) so that
+a training set stores ints, not vectors.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from services.agent.environments.mp3d_graph import NavCandidate, NavObservation
+from services.agent.heuristic_model import HeuristicActionModel, landmark_match, read_subtask
+from services.agent.nav_model.text import TextVectors
+
+MAX_CANDIDATES = 14          # the graphs' largest degree is 13
+STOP = MAX_CANDIDATES        # the STOP slot of the outputs
+HISTORY = 4
+STEP_BINS = 8
+GEOM = 18
+DATASETS = ("r2r", "reverie")
+SCALARS = len(DATASETS) + STEP_BINS + 4
+MAX_MOVES_SCALE = 15.0
+
+
+@dataclass
+class StepRow:
+    """One encoded step: ids into the featurizer's tables plus numbers."""
+
+    sub: int
+    instr: int
+    around: int
+    cands: list[int]               # set ids, one per real candidate
+    geom: np.ndarray               # [n, GEOM] float32
+    hist: list[int]                # set ids of the last HISTORY chosen candidates (oldest first)
+    scalars: np.ndarray            # [SCALARS] float32
+
+
+@dataclass(frozen=True)
+class Chosen:
+    """What the history keeps of a chosen move: the objects in its direction and its relative heading."""
+
+    objects: tuple[str, ...]
+    heading: float
+
+
+def chosen_of(candidate: NavCandidate) -> Chosen:
+    return Chosen(candidate.objects, candidate.heading)
+
+
+class Featurizer:
+    def __init__(self, vectors: TextVectors, moves_per_clause: dict[str, float]) -> None:
+        self.vectors = vectors
+        self.moves_per_clause = dict(moves_per_clause)
+        self._heuristics = {d: HeuristicActionModel(m) for d, m in self.moves_per_clause.items()}
+        self.texts: dict[str, int] = {}
+        self.sets: dict[tuple[str, ...], int] = {(): 0}
+        self._text_rows: list[np.ndarray] = []
+        self._set_rows: list[np.ndarray] = [np.zeros(vectors.dim, dtype=np.float32)]
+        self._frozen: tuple[int, int, np.ndarray, np.ndarray] | None = None
+
+    # --- tables ---
+
+    def text_id(self, text: str) -> int:
+        found = self.texts.get(text)
+        if found is None:
+            found = self.texts[text] = len(self._text_rows)
+            self._text_rows.append(self.vectors(text))
+        return found
+
+    def set_id(self, names: Sequence[str]) -> int:
+        key = tuple(sorted(set(names)))
+        found = self.sets.get(key)
+        if found is None:
+            found = self.sets[key] = len(self._set_rows)
+            vec = np.mean([self.vectors(n) for n in key], axis=0).astype(np.float32)
+            self._set_rows.append(vec)
+        return found
+
+    def tables(self) -> tuple[np.ndarray, np.ndarray]:
+        """(text vectors, set vectors) as arrays (rebuilt only when a table grew)."""
+        n_t, n_s = len(self._text_rows), len(self._set_rows)
+        if self._frozen is None or self._frozen[:2] != (n_t, n_s):
+            dim = self.vectors.dim
+            texts = np.stack(self._text_rows) if self._text_rows else np.zeros((0, dim), np.float32)
+            self._frozen = (n_t, n_s, texts, np.stack(self._set_rows))
+        return self._frozen[2], self._frozen[3]
+
+    # --- one step ---
+
+    def step(self, obs: NavObservation, subtask: str, instruction: str, history: Sequence[Chosen],
+             dataset: str, avoid: frozenset[int] = frozenset()) -> StepRow:
+        if dataset not in DATASETS:
+            raise ValueError(f"dataset must be one of {DATASETS}, got {dataset!r}")
+        if len(obs.candidates) > MAX_CANDIDATES:
+            raise ValueError(f"{len(obs.candidates)} candidates; the model takes at most {MAX_CANDIDATES}")
+        n_step = len(history)
+        reading = read_subtask(subtask)
+        whole = read_subtask(instruction)
+        heuristic = self._heuristics.get(dataset) or HeuristicActionModel()
+        plan = heuristic._plan(reading, heuristic.expected_moves(reading))
+        at = plan[min(n_step, len(plan) - 1)]
+        k, cue, first = at
+        clause = reading.clauses[k]
+        nxt = reading.clauses[k + 1].landmarks if k + 1 < len(reading.clauses) else ()
+        geom = np.zeros((len(obs.candidates), GEOM), dtype=np.float32)
+        cands = []
+        for i, c in enumerate(obs.candidates):
+            d, e = heuristic._direction(c, cue, first)
+            geom[i] = (
+                math.sin(c.heading), math.cos(c.heading), math.sin(c.elevation), c.elevation,
+                min(c.distance, 6.0) / 3.0, float(c.visited), min(len(c.objects), 20) / 10.0,
+                landmark_match(reading.landmarks, c.objects), landmark_match(whole.landmarks, c.objects),
+                float(abs(c.heading) > math.radians(135)), float(n_step == 0 and c.index in avoid),
+                d, e, landmark_match(clause.landmarks, c.objects), landmark_match(nxt, c.objects),
+                landmark_match(clause.away, c.objects), float(cue is not None and cue.kind == "turn" and first),
+                landmark_match(reading.goal, c.objects),
+            )
+            cands.append(self.set_id(c.objects))
+        scalars = np.zeros(SCALARS, dtype=np.float32)
+        scalars[DATASETS.index(dataset)] = 1.0
+        scalars[len(DATASETS) + min(n_step, STEP_BINS - 1)] = 1.0
+        base = len(DATASETS) + STEP_BINS
+        scalars[base] = obs.moves / MAX_MOVES_SCALE
+        if history:
+            scalars[base + 1] = 1.0
+            scalars[base + 2] = math.sin(history[-1].heading)
+            scalars[base + 3] = math.cos(history[-1].heading)
+        return StepRow(sub=self.text_id(subtask), instr=self.text_id(instruction), around=self.set_id(obs.around),
+                       cands=cands, geom=geom, hist=[self.set_id(h.objects) for h in history[-HISTORY:]],
+                       scalars=scalars)
+
+
+@dataclass
+class Packed:
+    """Many StepRows as padded arrays (ids, not vectors)."""
+
+    sub: np.ndarray        # [N] int
+    instr: np.ndarray      # [N]
+    around: np.ndarray     # [N]
+    cands: np.ndarray      # [N, C] set ids (0 = padding)
+    mask: np.ndarray       # [N, C] bool: a real candidate
+    geom: np.ndarray       # [N, C, GEOM] float16
+    hist: np.ndarray       # [N, HISTORY] set ids (0 = none)
+    scalars: np.ndarray    # [N, SCALARS] float32
+
+    def __len__(self) -> int:
+        return int(self.sub.shape[0])
+
+
+def pack(rows: Sequence[StepRow]) -> Packed:
+    n = len(rows)
+    out = Packed(sub=np.zeros(n, np.int64), instr=np.zeros(n, np.int64), around=np.zeros(n, np.int64),
+                 cands=np.zeros((n, MAX_CANDIDATES), np.int64), mask=np.zeros((n, MAX_CANDIDATES), bool),
+                 geom=np.zeros((n, MAX_CANDIDATES, GEOM), np.float16), hist=np.zeros((n, HISTORY), np.int64),
+                 scalars=np.zeros((n, SCALARS), np.float32))
+    for i, r in enumerate(rows):
+        out.sub[i], out.instr[i], out.around[i] = r.sub, r.instr, r.around
+        m = len(r.cands)
+        out.cands[i, :m] = r.cands
+        out.mask[i, :m] = True
+        out.geom[i, :m] = r.geom
+        out.hist[i, :len(r.hist)] = r.hist
+        out.scalars[i] = r.scalars
+    return out

@@ -1,0 +1,92 @@
+"""`LearnedActionModel`: the trained network as the agent's `ActionModel` (services.agent.action_model).
+
+Per call it encodes the step (features.py), runs the network once, and answers:
+- the argmax over the candidates + STOP (an avoided first move is never chosen);
+- STOP means "the subtask is done where I stand": `ActionChoice(None, s=1, r)`; the planner then
+  gives the next subtask (in base mode, none: the episode ends there);
+- a move reports S = 1 when sigmoid(S logit) of the chosen candidate is >= `s_threshold` (0.5), and
+  R = sigmoid(R logit) of the chosen candidate.
+With no candidate at all it stops the episode (S = 1, R = 0).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from services.agent.action_model import ActionChoice, StepRecord
+from services.agent.environments.mp3d_graph import NavObservation
+from services.agent.nav_model.checkpoint import Checkpoint, CheckpointError, load_checkpoint
+from services.agent.nav_model.features import STOP, Featurizer, chosen_of, pack
+from services.agent.nav_model.text import DEFAULT_CACHE, TextVectors
+
+
+class LearnedActionModel:
+    name = "learned"
+
+    def __init__(self, checkpoint: Checkpoint, dataset: str, vectors: TextVectors | None = None,
+                 s_threshold: float = 0.5) -> None:
+        import torch
+
+        from services.agent.nav_model.network import NavNet
+
+        torch.set_num_threads(1)
+        self.checkpoint = checkpoint
+        self.dataset = dataset
+        self.s_threshold = s_threshold
+        if vectors is None:
+            vectors = TextVectors(checkpoint.embedding_model, cache_dir=DEFAULT_CACHE)
+        self.vectors = vectors
+        if self.vectors.dim != checkpoint.text_dim:
+            raise CheckpointError(f"the checkpoint was trained on {checkpoint.text_dim}-dimensional embeddings "
+                                  f"({checkpoint.embedding_model}); {self.vectors.model} gives {self.vectors.dim}")
+        self.featurizer = Featurizer(self.vectors, checkpoint.moves_per_clause)
+        self.net = NavNet(checkpoint.text_dim, checkpoint.hidden)
+        try:
+            self.net.load_state_dict(checkpoint.state_dict)
+        except RuntimeError as exc:
+            raise CheckpointError(f"the checkpoint's weights do not fit this network: {exc}") from exc
+        self.net.eval()
+
+    @classmethod
+    def load(cls, path: Path, dataset: str, vectors: TextVectors | None = None) -> LearnedActionModel:
+        ckpt = load_checkpoint(path, expect_dim=vectors.dim if vectors is not None else None)
+        return cls(ckpt, dataset, vectors)
+
+    def warm(self, texts: Sequence[str]) -> None:
+        """Embed many texts at once (faster than one by one on first use)."""
+        self.vectors.ensure(texts)
+
+    def outputs(self, observation: NavObservation, subtask: str, instruction: str,
+                history: Sequence[StepRecord], avoid: frozenset[int] = frozenset()
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(action probabilities, S, R) per slot (candidates, then STOP at index STOP)."""
+        import torch
+
+        from services.agent.nav_model.network import tensors
+
+        chosen = [chosen_of(h.observation.candidates[h.choice.move]) for h in history
+                  if h.choice.move is not None and h.choice.move < len(h.observation.candidates)]
+        row = self.featurizer.step(observation, subtask, instruction, chosen, self.dataset, avoid)
+        texts, sets = self.featurizer.tables()
+        with torch.no_grad():
+            logits, s, r = self.net(**tensors(pack([row]), np.array([0]), texts, sets))
+        probs = torch.softmax(logits, dim=-1)[0].numpy()
+        return probs, torch.sigmoid(s)[0].numpy(), torch.sigmoid(r)[0].numpy()
+
+    def act(self, observation: NavObservation, subtask: str, instruction: str,
+            history: Sequence[StepRecord], avoid: frozenset[int] = frozenset()) -> ActionChoice:
+        if not observation.candidates:
+            return ActionChoice(None, 1, 0.0, stop=True)
+        probs, s, r = self.outputs(observation, subtask, instruction, history, avoid)
+        if not history:
+            for i in avoid:
+                if 0 <= i < len(observation.candidates):
+                    probs[i] = -1.0
+        best = int(np.argmax(probs))
+        r_value = float(min(1.0, max(0.0, r[best])))
+        if best == STOP:
+            return ActionChoice(None, 1, r_value)
+        return ActionChoice(best, int(s[best] >= self.s_threshold), r_value)

@@ -1,0 +1,234 @@
+"""The learned action model (services/agent/nav_model): its labels (paper section 5.3), the aligner,
+a training step on a tiny slice of R2R train, the checkpoint round trip and its errors.
+
+Text vectors here are hashed bags of words (`HashVectors`, 32 dimensions), not MiniLM: the tests
+exercise the model and its training, not the sentence encoder, and stay fast."""
+
+from __future__ import annotations
+
+import json
+import random
+import zlib
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cli.main import main as cli_main
+from evaluation.nav_baselines import run_random
+from kg_schema.instructions import RuleExtractor
+from services.agent.backtracking import BacktrackingController, r_labels
+from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWorld
+from services.agent.http_planner import WholeInstructionPlanner
+from services.agent.nav_episode import run_nav_episode
+from services.agent.nav_model.align import accuracy_vs_fgr2r, align, edge_counts
+from services.agent.nav_model.checkpoint import VERSION, Checkpoint, CheckpointError, load_checkpoint
+from services.agent.nav_model.features import STOP, Featurizer
+from services.agent.nav_model.model import LearnedActionModel
+from services.agent.nav_model.text import TextVectors
+from services.agent.nav_model.training import (
+    Samples,
+    TrainConfig,
+    _r_label,
+    auc,
+    expert_and_negatives,
+    read_split,
+    train,
+    units_of,
+)
+from tests.unit.agent.conftest import DATA_DIR
+
+pytestmark = pytest.mark.skipif(not (DATA_DIR / "r2r" / "R2R_train.json").is_file(), reason="needs the R2R data")
+
+DIM = 32
+
+
+class HashVectors(TextVectors):
+    """Deterministic bag-of-words vectors: each word a fixed random vector (seeded by its crc32)."""
+
+    def __init__(self, dim: int = DIM) -> None:
+        super().__init__("hash-bow", dim=dim, cache_dir=None)
+
+    def ensure(self, texts: Iterable[str], batch_size: int = 128) -> None:
+        for t in texts:
+            if t not in self._vectors:
+                v = np.zeros(self.dim, np.float32)
+                for w in t.lower().split():
+                    v += np.random.default_rng(zlib.crc32(w.encode())).standard_normal(self.dim).astype(np.float32)
+                n = float(np.linalg.norm(v))
+                self._vectors[t] = v / n if n > 0 else v
+
+
+@pytest.fixture(scope="module")
+def world() -> Mp3dWorld:
+    return Mp3dWorld(DATA_DIR)
+
+
+@pytest.fixture(scope="module")
+def r2r_train() -> list:
+    return read_split(DATA_DIR, "r2r", "train")
+
+
+# --- labels ---
+
+def test_r_labels_run_from_half_to_one_or_zero_and_clip_past_w() -> None:
+    assert r_labels(3, True) == pytest.approx([0.5 + 1 / 6, 0.5 + 2 / 6, 1.0])
+    assert r_labels(3, False) == pytest.approx([0.5 - 1 / 6, 0.5 - 2 / 6, 0.0])
+    pos, neg = r_labels(2, True), r_labels(2, False)
+    assert [_r_label(pos, i, True) for i in (1, 2, 3, 7)] == pytest.approx([0.75, 1.0, 1.0, 1.0])
+    assert [_r_label(neg, i, False) for i in (1, 2, 3)] == pytest.approx([0.25, 0.0, 0.0])
+
+
+def test_samples_of_a_real_episode_carry_the_papers_labels(world: Mp3dWorld, r2r_train: list) -> None:
+    ep = next(e for e in r2r_train if len(RuleExtractor().split(e.instruction)) >= 3)
+    env = Mp3dGraphEnvironment(world)
+    feat = Featurizer(HashVectors(), {"r2r": 1.39})
+    out = Samples()
+    units = expert_and_negatives(ep, env, feat, 3, random.Random(0), out, RuleExtractor())
+    pieces, _ = units_of(ep, RuleExtractor())
+    assert units[0].text == ep.instruction and (units[0].start, units[0].end) == (0, len(ep.path) - 1)
+    assert [u.text for u in units[1:]] == pieces and units[-1].end == len(ep.path) - 1
+    rows = list(zip(out.act, out.taken, out.s, out.r, out.kind, strict=True))
+    # The whole instruction's expert steps first: the gold next hops, S only on the last move.
+    n = len(ep.path) - 1
+    whole = rows[:n + 1]
+    assert all(k == 0 for *_, k in whole)
+    assert [s for _, _, s, _, _ in whole] == [0.0] * (n - 1) + [1.0, 1.0]
+    assert whole[-1][:2] == (STOP, STOP) and whole[-1][3] == 1.0
+    expected = [_r_label(r_labels(3, True), i, True) for i in range(1, n + 1)]
+    assert [r for *_, r, _ in whole[:n]] == pytest.approx(expected)
+    # The gold hops really are the gold path.
+    env.reset(ep)
+    for j, (act, taken, *_rest) in enumerate(whole[:n]):
+        assert act == taken and env.state.neighbours[act] == ep.path[j + 1]
+        env.move(act)
+    # Negatives: R = 0.5 - i/(2W) along each random rollout; its first move is not the expert's.
+    negatives = [i for i, row in enumerate(rows) if row[4] == 1]
+    assert negatives
+    first = [i for i in negatives if i == 0 or rows[i - 1][4] != 1]
+    for i in first:
+        run = [rows[j] for j in range(i, len(rows)) if j in set(negatives)][:3]
+        assert [r for *_, r, _ in run][:1] == pytest.approx([0.5 - 1 / 6])
+        assert run[0][1] != run[0][0] or run[0][0] == STOP  # off the expert's hop (the label points back)
+    assert all(0.0 <= r <= 0.5 - 1 / 6 + 1e-9 for _, _, _, r, k in rows if k == 1)
+
+
+def test_auc() -> None:
+    assert auc([0.9, 0.8, 0.1], [True, True, False]) == 1.0
+    assert auc([0.1, 0.9], [True, False]) == 0.0
+    assert auc([0.5, 0.5], [True, False]) == 0.5
+    assert auc([0.5], [True]) is None
+
+
+# --- the aligner ---
+
+def test_aligner_shares_the_edges_and_gives_bare_stops_none() -> None:
+    pieces = ["walk down the hall", "turn left into the kitchen", "stop"]
+    assert edge_counts(pieces, 5) == [3, 2, 0]
+    assert align(pieces, 5) == [(0, 3), (3, 5), (5, 5)]
+    assert sum(edge_counts(["a b c d e f", "g"], 4, "words")) == 4
+    assert edge_counts(["a b c d e f", "g"], 4, "words")[0] > edge_counts(["a b c d e f", "g"], 4, "words")[1]
+    with pytest.raises(ValueError, match="strategy"):
+        edge_counts(pieces, 3, "magic")
+
+
+def test_aligner_accuracy_against_a_chunk_view(tmp_path: Path) -> None:
+    item = {"path": ["a", "b", "c", "d", "e"],
+            "new_instructions": "[[['walk', 'ahead'], ['turn', 'left'], ['stop']], [['go'], ['go', 'on']]]",
+            "chunk_view": [[[1, 3], [3, 5], [5, 5]], [[1, 2], [2, 5]]]}
+    file = tmp_path / "fg.json"
+    file.write_text(json.dumps([item]))
+    out = accuracy_vs_fgr2r(file)
+    # Instruction 1: predicted ends 2, 4, 4 (0-based) = gold 3-1, 5-1, 5-1: all exact.
+    # Instruction 2: predicted (0,2), (2,4); gold ends 1, 4: the first is one off.
+    assert out["sub_instructions"] == 5 and out["instructions"] == 2
+    assert out["end_exact"] == pytest.approx(4 / 5) and out["end_within_1"] == 1.0
+    assert out["all_exact"] == 0.5 and out["inner_end_exact"] == pytest.approx(2 / 3)
+
+
+# --- training on a tiny slice ---
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory: pytest.TempPathFactory, r2r_train: list) -> tuple[Path, dict, list]:
+    out = tmp_path_factory.mktemp("am") / "tiny.pt"
+    cfg = TrainConfig(data_dir=DATA_DIR, out=out, datasets=("r2r",), epochs=6, dagger_rounds=1, dagger_units=60,
+                      max_episodes=300, seed=3, progress=False, lr=3e-3,
+                      priors={"r2r": {"d_avg": 1.39, "moves_per_clause": 1.39}})
+    card = train(cfg, vectors=HashVectors())
+    ids = {f"{i}" for i in card["episode_ids"]["r2r"]}
+    episodes = [e for e in r2r_train if e.instr_id in ids]
+    return out, card, episodes
+
+
+def test_training_lowers_the_loss_and_writes_a_card(tiny: tuple[Path, dict, list]) -> None:
+    out, card, episodes = tiny
+    losses = card["losses"]
+    assert losses[5] < losses[0] and len(losses) == 7
+    assert json.loads(Path(str(out) + ".json").read_text())["rows"] == card["rows"] > 0
+    assert card["windows"] == {"r2r": 3} and card["seed"] == 3 and len(episodes) == 300
+    held = card["held_in"]
+    assert held["expert_action_acc"] > 0.4 and held["r_auc_expert_vs_random"] > 0.6
+
+
+def test_the_trained_tiny_model_beats_the_random_agent_on_its_episodes(world: Mp3dWorld,
+                                                                       tiny: tuple[Path, dict, list]) -> None:
+    out, _, episodes = tiny
+    model = LearnedActionModel.load(out, "r2r", vectors=HashVectors())
+    env = Mp3dGraphEnvironment(world)
+    learned = random_sr = 0.0
+    for ep in episodes:
+        controller = BacktrackingController(3, backtracking=False)
+        result = run_nav_episode(ep, env, model, WholeInstructionPlanner(), controller)
+        learned += result.metrics["SR"]
+        random_sr += run_random(env, ep, 0)["SR"]
+    assert learned > random_sr + 0.05 * len(episodes)
+
+
+# --- checkpoints ---
+
+def test_checkpoint_round_trip_predicts_the_same(world: Mp3dWorld, tiny: tuple[Path, dict, list]) -> None:
+    out, _, episodes = tiny
+    a = LearnedActionModel.load(out, "r2r", vectors=HashVectors())
+    b = LearnedActionModel(load_checkpoint(out), "r2r", vectors=HashVectors())
+    env = Mp3dGraphEnvironment(world)
+    ep = episodes[0]
+    obs = env.reset(ep)
+    pa, sa, ra = a.outputs(obs, ep.instruction, ep.instruction, [])
+    pb, sb, rb = b.outputs(obs, ep.instruction, ep.instruction, [])
+    assert np.allclose(pa, pb) and np.allclose(sa, sb) and np.allclose(ra, rb)
+    assert pa.shape == (STOP + 1,) and pa[len(obs.candidates):STOP].sum() == 0  # padding never chosen
+    choice = a.act(obs, ep.instruction, ep.instruction, [])
+    assert 0.0 <= choice.r <= 1.0 and (choice.move is None or choice.move < len(obs.candidates))
+    # An avoided first move is never chosen.
+    if choice.move is not None:
+        again = a.act(obs, ep.instruction, ep.instruction, [], avoid=frozenset({choice.move}))
+        assert again.move != choice.move
+
+
+def test_missing_or_incompatible_checkpoints_fail_clearly(tmp_path: Path, tiny: tuple[Path, dict, list]) -> None:
+    out, _, _ = tiny
+    with pytest.raises(CheckpointError, match="does not exist"):
+        load_checkpoint(tmp_path / "none.pt")
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="not a readable"):
+        load_checkpoint(junk)
+    ckpt = load_checkpoint(out)
+    with pytest.raises(CheckpointError, match="32-dimensional"):
+        load_checkpoint(out, expect_dim=384)
+    with pytest.raises(CheckpointError, match="32-dimensional"):
+        LearnedActionModel(ckpt, "r2r", vectors=HashVectors(dim=16))
+    old = tmp_path / "old.pt"
+    Checkpoint(ckpt.state_dict, ckpt.embedding_model, ckpt.text_dim, ckpt.hidden, ckpt.moves_per_clause,
+               ckpt.windows, version=VERSION + 1).save(old)
+    with pytest.raises(CheckpointError, match=f"version {VERSION + 1}"):
+        load_checkpoint(old)
+
+
+def test_eval_nav_with_a_missing_checkpoint_is_a_one_line_error(tmp_path: Path,
+                                                                capsys: pytest.CaptureFixture[str]) -> None:
+    code = cli_main(["eval", "nav", "--data", str(DATA_DIR), "--dataset", "r2r", "--split", "val_seen",
+                     "--model", str(tmp_path / "missing.pt"), "--limit", "1", "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and "does not exist" in err and err.count("\n") == 1
