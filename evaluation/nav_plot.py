@@ -1,0 +1,72 @@
+"""The figure of docs/navigation.md: SR of the ablation rows and of the backtracking threshold sweep,
+drawn from `eventkg eval nav --json` outputs (one file per row).
+
+    python -m evaluation.nav_plot ROWS_DIR docs/img/nav-learned-ablation.png
+
+ROWS_DIR holds `<dataset>_<row>.json` files; rows: base, base_bt, planD, planS, planF, planF_bt,
+bt_x015, base_bt (x = 0.25), bt_x035. Missing files are left out of the figure.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+ABLATION = [("base", "base"), ("planD", "+planD"), ("planS", "+planS"), ("planF", "+planF"),
+            ("planF_bt", "+planF\n+backtrack"), ("base_bt", "base\n+backtrack")]
+SWEEP = [("bt_x015", 0.15), ("base_bt", 0.25), ("bt_x035", 0.35)]
+DATASETS = (("r2r", "R2R"), ("rev", "REVERIE"))
+
+
+def _row(rows: Path, dataset: str, name: str) -> dict[str, Any] | None:
+    file = rows / f"{dataset}_{name}.json"
+    return json.loads(file.read_text()) if file.is_file() else None
+
+
+def plot(rows: Path, out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), gridspec_kw={"width_ratios": [2.2, 1]})
+    width = 0.38
+    for k, (ds, label) in enumerate(DATASETS):
+        xs, ys, names = [], [], []
+        for i, (name, text) in enumerate(ABLATION):
+            r = _row(rows, ds, name)
+            if r is not None:
+                xs.append(i + (k - 0.5) * width)
+                ys.append(100 * r["sr"])
+                names.append(text)
+        bars = axes[0].bar(xs, ys, width, label=f"{label} (learned model)")
+        axes[0].bar_label(bars, fmt="%.1f", fontsize=7)
+        base = _row(rows, ds, "base")
+        if base is not None:
+            for b, style in (("random", ":"), ("stop", "-.")):
+                if b in base.get("baselines", {}):
+                    axes[0].axhline(100 * base["baselines"][b]["sr"], color=f"C{k}", ls=style, lw=0.8,
+                                    label=f"{label} {b} baseline")
+        sweep = [(x, _row(rows, ds, name)) for name, x in SWEEP]
+        points = [(x, 100 * r["sr"]) for x, r in sweep if r is not None]
+        if points:
+            axes[1].plot(*zip(*points, strict=True), marker="o", color=f"C{k}", label=f"{label} base +backtrack")
+        if base is not None:
+            axes[1].axhline(100 * base["sr"], color=f"C{k}", ls="--", lw=0.8, label=f"{label} base (no backtrack)")
+    axes[0].set_xticks(range(len(ABLATION)), [t for _, t in ABLATION], fontsize=8)
+    axes[0].set_ylabel("SR (%) val_seen")
+    axes[0].set_title("Ablation (text-only Matterport3D graphs)")
+    axes[0].legend(fontsize=7)
+    axes[1].set_xlabel("backtracking threshold x")
+    axes[1].set_ylabel("SR (%)")
+    axes[1].set_title("Threshold sweep")
+    axes[1].legend(fontsize=7)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+
+
+if __name__ == "__main__":
+    plot(Path(sys.argv[1]), Path(sys.argv[2]))
