@@ -36,7 +36,7 @@ def _action_model(args: argparse.Namespace) -> int:
         print(json.dumps(card, indent=2))
     else:
         held = card["held_in"]
-        print(f"wrote {args.out} (+ {args.out}.json): {card['rows']} training steps of "
+        print(f"wrote {args.out} (+ {args.out}.json): {card['rows']} training rows of "
               f"{sum(card['instructions'].values())} instructions, {card['parameters']} parameters, "
               f"{card['seconds']} s")
         print(f"  held-in: expert action accuracy {held['expert_action_acc']:.3f}, S fires at the sub-path end "

@@ -1,0 +1,40 @@
+"""The learned action model in the full loop: a tiny model trained here on R2R train (MiniLM vectors,
+as the checkpoint records), loaded by `eval nav --model PATH`, with the real Neo4j, kg_api and
+planner over HTTP (the fixtures of conftest.py), on real val_seen episodes with backtracking."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from evaluation.nav import NavEvalOptions, run_nav_evaluation
+from services.agent.nav_model.training import TrainConfig, train
+from services.agent.settings import AgentSettings
+from tests.conftest import DATA_DIR
+
+pytestmark = pytest.mark.integration
+
+
+@pytest.fixture(scope="module")
+def tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("learned") / "tiny.pt"
+    train(TrainConfig(data_dir=DATA_DIR, out=out, datasets=("r2r",), epochs=2, dagger_rounds=0, max_episodes=80,
+                      seed=0, progress=False, priors={"r2r": {"d_avg": 1.39, "moves_per_clause": 1.39}}))
+    return out
+
+
+@pytest.mark.parametrize("mode", ["planS", "planF"])
+def test_the_learned_model_runs_the_loop_over_http(nav_kg_url: str, nav_planner_url: str, tiny_checkpoint: Path,
+                                                   mode: str) -> None:
+    out = run_nav_evaluation(NavEvalOptions(
+        data_dir=DATA_DIR, dataset="r2r", split="val_seen", mode=mode, backtrack=True, limit=4,
+        model=str(tiny_checkpoint), kg_url=nav_kg_url, planner_url=nav_planner_url, progress=False,
+        baselines=False), AgentSettings(_env_file=None))  # type: ignore[call-arg]
+    assert out["episodes"] == 4 and out["errors"] == 0
+    assert out["model"] == "learned" and out["model_source"] == str(tiny_checkpoint)
+    assert out["d_avg_source"].startswith("kg_api")
+    # Every episode asked the planner for its first subtask; every backtrack was re-planned over HTTP.
+    assert out["planner_calls"] >= out["episodes"] + out["replans"]
+    assert out["replans"] == out["backtracks"]
+    assert 0.0 <= out["sr"] <= 1.0 and out["tl"] > 0  # it moved
