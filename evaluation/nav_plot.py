@@ -22,7 +22,7 @@ DATASETS = (("r2r", "R2R"), ("rev", "REVERIE"))
 
 def _row(rows: Path, dataset: str, name: str) -> dict[str, Any] | None:
     file = rows / f"{dataset}_{name}.json"
-    return json.loads(file.read_text()) if file.is_file() else None
+    return json.loads(file.read_text()) if file.is_file() and file.stat().st_size else None
 
 
 def plot(rows: Path, out: Path) -> None:
@@ -45,7 +45,7 @@ def plot(rows: Path, out: Path) -> None:
         axes[0].bar_label(bars, fmt="%.1f", fontsize=7)
         base = _row(rows, ds, "base")
         if base is not None:
-            for b, style in (("random", ":"), ("stop", "-.")):
+            for b, style in (("random", ":"),):
                 if b in base.get("baselines", {}):
                     axes[0].axhline(100 * base["baselines"][b]["sr"], color=f"C{k}", ls=style, lw=0.8,
                                     label=f"{label} {b} baseline")
