@@ -2,12 +2,14 @@
 # The main job end to end on the bundled data with local defaults: set up, start the local Neo4j,
 # build the fused graph from the train splits of ALFRED, R2R and REVERIE, print its statistics,
 # serve the knowledge service and evaluate the kg planner on an ALFRED split from the goal alone.
-# DATA=<dir> SPLIT=<train split> EVAL_SPLIT=<split> override the dataset folder and splits.
+# DATA=<dir> SPLIT=<train split> EVAL_SPLIT=<ALFRED split> NAV_SPLIT=<R2R split> override the dataset folder
+# and splits.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 DATA=${DATA:-../shared/data}
 SPLIT=${SPLIT:-train}
 EVAL_SPLIT=${EVAL_SPLIT:-valid_seen}
+NAV_SPLIT=${NAV_SPLIT:-val_seen}
 PORT=${EVENTKG_KG_API_PORT:-8100}
 bash scripts/setup.sh
 .venv/bin/eventkg ingest --data "$DATA" --datasets alfred,r2r,reverie --split "$SPLIT"
@@ -28,4 +30,4 @@ done
 # The learned R2R/REVERIE action model (docs/navigation.md): trained when its checkpoint is missing.
 MODEL=${EVENTKG_DEMO_ACTION_MODEL:-runs/action-model.pt}
 [ -f "$MODEL" ] || .venv/bin/eventkg train action-model --data "$DATA" --datasets r2r,reverie --split "$SPLIT" --out "$MODEL"
-.venv/bin/eventkg eval nav --data "$DATA" --dataset r2r --split val_seen --model "$MODEL" --backtrack --quiet
+.venv/bin/eventkg eval nav --data "$DATA" --dataset r2r --split "$NAV_SPLIT" --model "$MODEL" --backtrack --quiet
