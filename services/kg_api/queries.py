@@ -51,15 +51,17 @@ RETURN q.i AS i, vector IS NOT NULL AS searched, hits
 """
 
 # Tasks similar to a coarse instruction, each with its first subtask (STEP i = 0); candidates as above.
-RETRIEVE_START = f"""
+_START_HITS = """
 CALL db.index.vector.queryNodes($index, $candidates, $vector) YIELD node, score
 WITH node, score ORDER BY score DESC, node.uid LIMIT $k
-CALL (node) {{
-  OPTIONAL MATCH (node)-[s:STEP {{i: 0}}]->(e:Event)
+CALL (node) {
+  OPTIONAL MATCH (node)-[s:STEP {i: 0}]->(e:Event)
   RETURN s, e LIMIT 1
-}}
-RETURN node {_TASK} AS task, score,
-       CASE WHEN e IS NULL THEN null ELSE {{i: s.i, text: s.text, event: e {_EVENT}}} END AS first
+}
+"""
+_FIRST = f"CASE WHEN e IS NULL THEN null ELSE {{i: s.i, text: s.text, event: e {_EVENT}}} END AS first"
+RETRIEVE_START = f"""{_START_HITS}
+RETURN node {_TASK} AS task, score, {_FIRST}
 ORDER BY score DESC, task.uid
 """
 
@@ -74,19 +76,12 @@ _CHAIN = """
 """
 
 # The same, with each similar task's whole chain, task type and scene (the kNN plan transfer).
-RETRIEVE_START_CHAINS = f"""
-CALL db.index.vector.queryNodes($index, $candidates, $vector) YIELD node, score
-WITH node, score ORDER BY score DESC, node.uid LIMIT $k
-CALL (node) {{
-  OPTIONAL MATCH (node)-[s:STEP {{i: 0}}]->(e:Event)
-  RETURN s, e LIMIT 1
-}}
+RETRIEVE_START_CHAINS = f"""{_START_HITS}
 CALL (node) {{
   WITH node AS t
   {_CHAIN}
 }}
-RETURN node {_TASK} AS task, score, node.task_type AS task_type, node.scene AS scene, chain,
-       CASE WHEN e IS NULL THEN null ELSE {{i: s.i, text: s.text, event: e {_EVENT}}} END AS first
+RETURN node {_TASK} AS task, score, node.task_type AS task_type, node.scene AS scene, chain, {_FIRST}
 ORDER BY score DESC, task.uid
 """
 
