@@ -199,6 +199,15 @@ def _api_key(api_key: str | None) -> str | None:
     return api_key if api_key is not None else os.environ.get("EVENTKG_API_KEY") or None
 
 
+def _sleep(seconds: float) -> None:
+    time.sleep(seconds)
+
+
+async def _async_sleep(seconds: float) -> None:
+    # A module-level seam: tests replace this, not asyncio.sleep, which other threads' loops share.
+    await asyncio.sleep(seconds)
+
+
 class KgApiClient:
     """Sync client. base_url defaults to EVENTKG_KG_API_URL, api_key to EVENTKG_API_KEY."""
 
@@ -217,10 +226,10 @@ class KgApiClient:
             except _RETRYABLE_ERRORS as exc:
                 if last:
                     raise KgApiUnavailable(f"kg_api at {self._http.base_url} unreachable: {exc}") from exc
-                time.sleep(self.retry.delay(attempt))
+                _sleep(self.retry.delay(attempt))
                 continue
             if response.status_code == 503 and not last and 503 not in call.ok_statuses:
-                time.sleep(self.retry.delay(attempt, response.headers.get("Retry-After")))
+                _sleep(self.retry.delay(attempt, response.headers.get("Retry-After")))
                 continue
             return _decode(call, response)
         raise AssertionError("unreachable")
@@ -287,10 +296,10 @@ class AsyncKgApiClient:
             except _RETRYABLE_ERRORS as exc:
                 if last:
                     raise KgApiUnavailable(f"kg_api at {self._http.base_url} unreachable: {exc}") from exc
-                await asyncio.sleep(self.retry.delay(attempt))
+                await _async_sleep(self.retry.delay(attempt))
                 continue
             if response.status_code == 503 and not last and 503 not in call.ok_statuses:
-                await asyncio.sleep(self.retry.delay(attempt, response.headers.get("Retry-After")))
+                await _async_sleep(self.retry.delay(attempt, response.headers.get("Retry-After")))
                 continue
             return _decode(call, response)
         raise AssertionError("unreachable")

@@ -48,8 +48,8 @@ def sleeps(monkeypatch: pytest.MonkeyPatch) -> list[float]:
     async def fake_async_sleep(seconds: float) -> None:
         slept.append(seconds)
 
-    monkeypatch.setattr(client_module.time, "sleep", slept.append)
-    monkeypatch.setattr(client_module.asyncio, "sleep", fake_async_sleep)
+    monkeypatch.setattr(client_module, "_sleep", slept.append)
+    monkeypatch.setattr(client_module, "_async_sleep", fake_async_sleep)
     return slept
 
 
