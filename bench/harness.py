@@ -14,6 +14,7 @@ import statistics
 import subprocess
 import threading
 import time
+from collections import Counter
 from collections.abc import Awaitable, Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -118,6 +119,8 @@ class LoadResult:
     errors: int = 0
     seconds: float = 0.0
     latencies_ms: list[float] = field(default_factory=list)
+    error_latencies_ms: list[float] = field(default_factory=list)
+    codes: Counter[str] = field(default_factory=Counter)  # HTTP status (or exception name) -> count
 
     @property
     def qps(self) -> float:
@@ -129,11 +132,20 @@ class LoadResult:
                 "latency_ms": summary_ms(self.latencies_ms)}
 
 
-async def closed_loop_async(call: Callable[[T], Awaitable[bool]], items: Sequence[T], concurrency: int,
+def _outcome(answer: bool | int, result: LoadResult) -> bool:
+    """A call's answer -> success; an HTTP status (int) is also counted in `result.codes`."""
+    if isinstance(answer, bool):
+        return answer
+    result.codes[str(answer)] += 1
+    return 200 <= answer < 300
+
+
+async def closed_loop_async(call: Callable[[T], Awaitable[bool | int]], items: Sequence[T], concurrency: int,
                             max_requests: int, max_seconds: float) -> LoadResult:
     """`concurrency` coroutines cycling through `items` until `max_requests` or `max_seconds`.
 
-    `call(item)` returns True on success; an exception or False counts as an error.
+    `call(item)` returns True on success, or the HTTP status it got (2xx a success, counted by code);
+    an exception or False counts as an error.
     """
     result = LoadResult(concurrency)
     if not items:
@@ -149,14 +161,17 @@ async def closed_loop_async(call: Callable[[T], Awaitable[bool]], items: Sequenc
             issued += 1
             t0 = time.perf_counter()
             try:
-                ok = await call(item)
-            except Exception:  # a benchmark counts failures; it does not stop on them
+                ok = _outcome(await call(item), result)
+            except Exception as exc:  # a benchmark counts failures; it does not stop on them
+                result.codes[type(exc).__name__] += 1
                 ok = False
+            elapsed = (time.perf_counter() - t0) * 1000
             if ok:
                 result.completed += 1
-                result.latencies_ms.append((time.perf_counter() - t0) * 1000)
+                result.latencies_ms.append(elapsed)
             else:
                 result.errors += 1
+                result.error_latencies_ms.append(elapsed)
 
     await asyncio.gather(*(worker() for _ in range(concurrency)))
     result.seconds = time.perf_counter() - started

@@ -40,17 +40,22 @@ class BenchOptions:
     max_seconds: float = 300.0  # wall-clock budget of the timed requests: the loop always stops
 
 
-def request_bodies(opts: BenchOptions) -> list[dict[str, Any]]:
-    records, _ = read_dataset(Dataset.ALFRED, opts.alfred_dir, opts.split)
+def plan_bodies(data_dir: Path, split: str, mode: str = "planS", limit: int | None = None) -> list[dict[str, Any]]:
+    """/v1/plan/next bodies: each ALFRED goal of `split` at every step of its expert history."""
+    records, _ = read_dataset(Dataset.ALFRED, data_dir, split)
     bodies: list[dict[str, Any]] = []
     for record in records:
         gold = [{"text": s.text, "action": s.action, "args": list(s.args or ())} for s in gold_subgoals(record)]
         for i in range(len(gold)):
-            bodies.append({"task": record.text, "history": gold[:i], "mode": opts.mode, "dataset": "alfred",
+            bodies.append({"task": record.text, "history": gold[:i], "mode": mode, "dataset": "alfred",
                            "k": 5, "policy": "kg"})
-            if len(bodies) >= opts.requests + opts.warmup:
+            if limit is not None and len(bodies) >= limit:
                 return bodies
     return bodies
+
+
+def request_bodies(opts: BenchOptions) -> list[dict[str, Any]]:
+    return plan_bodies(opts.alfred_dir, opts.split, opts.mode, limit=opts.requests + opts.warmup)
 
 
 @contextlib.contextmanager

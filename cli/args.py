@@ -48,6 +48,10 @@ def add_serve_args(p: argparse.ArgumentParser, host_setting: str, port_default: 
     if workers:
         p.add_argument("--workers", type=int, default=1, help="worker processes (each with its own clients)")
     p.add_argument("--log-level", default="info", choices=LOG_LEVELS)
+    if workers:
+        # Off by default: a log line per request is event-loop work on the serving path (the
+        # services count and time every request in /metrics instead).
+        p.add_argument("--access-log", action="store_true", help="log every request (uvicorn's access log)")
     if openapi:
         p.add_argument("--print-openapi", action="store_true",
                        help="print the OpenAPI document and exit (regenerates the committed one in docs/)")

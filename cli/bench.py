@@ -29,6 +29,16 @@ def _share(value: str) -> float:
     return share
 
 
+def _positive_float(value: str) -> float:
+    try:
+        number = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a number > 0, got {value!r}") from None
+    if number <= 0:
+        raise argparse.ArgumentTypeError(f"a number > 0, got {value!r}")
+    return number
+
+
 def _build(args: argparse.Namespace) -> int:
     from bench.build import BuildBenchOptions, format_table, run_build_bench
     from kg_schema.errors import BadInput
@@ -82,8 +92,19 @@ def _planner(args: argparse.Namespace) -> int:
     return 0
 
 
+def _load(args: argparse.Namespace) -> int:
+    from bench.load import LoadOptions, format_table, run_load
+
+    opts = LoadOptions(url=args.url, clients=args.clients, seconds=args.seconds, mix=args.mix, data_dir=args.data,
+                       split=args.split, datasets=tuple(args.datasets or Dataset), max_requests=args.max_requests,
+                       warmup=args.warmup, timeout_s=args.timeout, api_key=args.api_key)
+    result = run_load(opts)
+    print(json.dumps(result, indent=2) if args.json else format_table(result))
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("bench", help="benchmarks (build, retrieval, planner)")
+    p = sub.add_parser("bench", help="benchmarks (build, retrieval, planner, load)")
     benches = p.add_subparsers(dest="bench_command", required=True)
 
     bd = benches.add_parser("build", help="the full graph build by phase, into scratch local Neo4j servers")
@@ -143,3 +164,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     pl.add_argument("--mode", default="planS", choices=["planD", "planS", "planF"])
     pl.add_argument("--json", action="store_true")
     pl.set_defaults(handler=_planner)
+
+    ld = benches.add_parser("load", help="closed-loop load on a running kg_api or planner: q/s, latency, status codes")
+    ld.add_argument("--url", required=True, help="the running service (kg_api or planner)")
+    ld.add_argument("--clients", type=positive_ints, default=(50,),
+                    help="concurrent clients; a comma list runs one level after the other (default 50)")
+    ld.add_argument("--seconds", type=_positive_float, default=60.0, help="seconds per level (default 60)")
+    ld.add_argument("--mix", choices=["retrieve", "start", "plan"],
+                    help="what is sent (default: retrieve with novel texts to kg_api, plan/next to the planner)")
+    ld.add_argument("--data", type=Path, default=DEFAULT_DATA_DIR, help="data root the request texts come from")
+    ld.add_argument("--split", default="valid_seen", help="held-out split of the request texts")
+    ld.add_argument("--datasets", type=datasets, help="comma list for the retrieve and start mixes (default all)")
+    ld.add_argument("--max-requests", type=int, default=10_000_000, help="most requests per level")
+    ld.add_argument("--warmup", type=int, default=50, help="untimed requests before the first level")
+    ld.add_argument("--timeout", type=_positive_float, default=30.0, help="seconds per request before it is an error")
+    ld.add_argument("--api-key", help="the service's API key, when it has one")
+    ld.add_argument("--json", action="store_true")
+    ld.set_defaults(handler=_load)

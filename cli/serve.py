@@ -25,7 +25,7 @@ def _kg_api(args: argparse.Namespace) -> int:
     # A factory, so each worker process builds its own app and its own driver.
     uvicorn.run("services.kg_api.app:create_app", factory=True, host=args.host or settings.kg_api_host,
                 port=args.port or settings.kg_api_port, workers=args.workers, log_level=args.log_level,
-                proxy_headers=True)
+                proxy_headers=True, access_log=args.access_log)
     return 0
 
 
@@ -42,7 +42,8 @@ def _planner(args: argparse.Namespace) -> int:
     import uvicorn
 
     uvicorn.run("services.planner.app:create_app", factory=True, host=args.host or settings.planner_host,
-                port=args.port or settings.planner_port, workers=args.workers, log_level=args.log_level)
+                port=args.port or settings.planner_port, workers=args.workers, log_level=args.log_level,
+                access_log=args.access_log)
     return 0
 
 

@@ -30,6 +30,8 @@ class Metrics:
         self.latency = Histogram("kg_api_request_duration_seconds", "HTTP request latency",
                                  ["method", "route"], buckets=_LATENCY_BUCKETS, registry=r)
         self.in_flight = Gauge("kg_api_requests_in_flight", "HTTP requests being served", registry=r)
+        self.overloaded = Counter("kg_api_overloaded_total",
+                                  "Requests answered 503 overloaded by the admission queue", registry=r)
         self.store_errors = Counter("kg_api_store_errors_total",
                                     "Requests failed because Neo4j was unavailable", ["kind"], registry=r)
         self.embedding_batch = Histogram("kg_api_embedding_batch_size", "Texts per embedding model call",

@@ -9,9 +9,10 @@ from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import NoDecode
 
 from kg_schema.settings import EmbeddingConfig, Neo4jConfig
+from services.web.admission import AdmissionConfig
 
 
-class KgApiSettings(Neo4jConfig, EmbeddingConfig):
+class KgApiSettings(Neo4jConfig, EmbeddingConfig, AdmissionConfig):
     kg_api_host: str = Field(default="127.0.0.1", description="interface `eventkg serve kg-api` binds")
     kg_api_port: int = Field(default=8100, ge=1, le=65535, description="port `eventkg serve kg-api` binds")
     api_key: SecretStr | None = Field(

@@ -40,21 +40,26 @@ def _missing_index(exc: nx.Neo4jError) -> bool:
     return "index" in message and ("no such" in message or "not exist" in message or "not found" in message)
 
 
+EVENT_TEXTS_TIMEOUT_S = 300.0
+
+
 class GraphStore:
     def __init__(self, driver: neo4j.AsyncDriver, database: str, query_timeout_s: float = 10.0) -> None:
         self.driver = driver
         self.database = database
         self.query_timeout_s = query_timeout_s
 
-    async def read(self, query: LiteralString, **params: Any) -> list[dict[str, Any]]:
+    async def read(self, query: LiteralString, timeout_s: float | None = None, **params: Any) -> list[dict[str, Any]]:
+        """Rows of a read; `timeout_s` (default the request timeout) bounds it, a 503 past it."""
+        timeout_s = timeout_s or self.query_timeout_s
         try:
             try:
-                return await self._execute(query, params)
+                return await self._execute(query, params, timeout_s)
             except _RECONNECTABLE:
                 # A pooled connection from before a Neo4j restart fails once; the second try gets a
                 # fresh one, and fails just as fast when the server is really down. (The driver's own
                 # retries sleep a second or more first: too slow for a 503.)
-                return await self._execute(query, params)
+                return await self._execute(query, params, timeout_s)
         except nx.AuthError as exc:
             raise StoreUnavailable(f"Neo4j refused the credentials: {exc.message}") from exc
         except nx.ClientError as exc:
@@ -65,8 +70,8 @@ class GraphStore:
         except _UNAVAILABLE as exc:
             raise StoreUnavailable(f"Neo4j is unavailable: {exc}") from exc
 
-    async def _execute(self, query: LiteralString, params: dict[str, Any]) -> list[dict[str, Any]]:
-        async with asyncio.timeout(self.query_timeout_s):
+    async def _execute(self, query: LiteralString, params: dict[str, Any], timeout_s: float) -> list[dict[str, Any]]:
+        async with asyncio.timeout(timeout_s):
             result = await self.driver.execute_query(
                 query, params, routing_=neo4j.RoutingControl.READ, database_=self.database)
         return [record.data() for record in result.records]
@@ -89,7 +94,12 @@ class GraphStore:
         return [by_i.get(i, []) for i in range(len(batch))]
 
     async def event_texts(self) -> set[str]:
-        return {row["text"] for row in await self.read(queries.EVENT_TEXTS)}
+        # 140k rows: seconds, more on a busy machine, and no request waits for it. Under the request
+        # timeout it timed out at load average 7+ and was retried every 5 s, forever: a read of the
+        # whole graph's texts every 15 s on the event loop, and every query a stored-embedding
+        # round trip meanwhile (the texts unknown).
+        return {row["text"] for row in await self.read(queries.EVENT_TEXTS,
+                                                        timeout_s=max(EVENT_TEXTS_TIMEOUT_S, self.query_timeout_s))}
 
     async def retrieve_start(self, index: str, k: int, candidates: int,
                              vector: list[float]) -> list[dict[str, Any]]:

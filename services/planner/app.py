@@ -23,6 +23,7 @@ from services.planner.policies.kg import KgPolicy
 from services.planner.policies.llm import LlmPolicy
 from services.planner.policies.llm_client import ChatClient
 from services.planner.settings import PlannerSettings, PolicyName, get_settings
+from services.web.admission import install_admission
 
 log = logging.getLogger("services.planner")
 API_VERSION = "1.0.0"
@@ -151,6 +152,7 @@ def create_app(settings: PlannerSettings | None = None, plan_model: AlfredPlanMo
     app.state.core = None
     app.state.knowledge = None
     install_planner_error_handlers(app, settings.kg_api_url, settings.retry_after_s)
+    install_admission(app, settings)
     app.include_router(routes.ops)
     app.include_router(routes.router)
     return app

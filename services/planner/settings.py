@@ -6,10 +6,11 @@ from enum import StrEnum
 from functools import lru_cache
 
 from pydantic import Field, SecretStr
-from pydantic_settings import BaseSettings, SettingsConfigDict
+from pydantic_settings import SettingsConfigDict
 
 from kg_schema.paths import LOCAL_ENV_FILE
 from services.local_llm import LOCAL_LLM_URL, MODEL_ALIAS
+from services.web.admission import AdmissionConfig
 
 # The kg policy's mixing defaults (chosen on ALFRED valid_seen, docs/evaluation.md).
 GRAPH_WEIGHT = 0.2
@@ -22,7 +23,7 @@ class PolicyName(StrEnum):
     LLM = "llm"
 
 
-class PlannerSettings(BaseSettings):
+class PlannerSettings(AdmissionConfig):
     model_config = SettingsConfigDict(
         env_prefix="EVENTKG_", env_file=str(LOCAL_ENV_FILE), env_file_encoding="utf-8", extra="ignore"
     )

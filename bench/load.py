@@ -1,0 +1,179 @@
+"""`eventkg bench load`: a closed-loop load on a running kg_api or planner, per client count.
+
+`clients` coroutines each send their next request as soon as the last one is answered, for
+`seconds` (and at most `max_requests`), from one httpx connection pool. What is sent is a *mix*:
+
+- `retrieve` (kg_api's default): `POST /v1/retrieve`, fused, k 5, with novel texts: held-out subtask
+  texts behind a filler word ("then ...", "now ..."), so practically none is an event's text and the
+  service runs its model for each (a text repeats only after the whole list, longer than the
+  default query cache of 10,000);
+- `start`: `POST /v1/retrieve/start` with held-out coarse instructions;
+- `plan` (the planner's default): `POST /v1/plan/next`, kg policy, planS on ALFRED: held-out goals
+  step by step with their expert history (both the start and the subtask retrieval paths).
+
+Which service `--url` is, is read from its OpenAPI document when no mix is named. Latency is over
+the 2xx answers; every answer is counted by status in `codes` (an early 503/429 from the admission
+queue is an answer, not a hang). The machine's load average is printed beside each level: on a
+shared machine it says what the figures are worth.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import random
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import httpx
+
+from bench import harness
+from kg_schema.graph import Dataset
+from kg_schema.paths import DEFAULT_DATA_DIR
+
+Mix = Literal["retrieve", "start", "plan"]
+MIXES: dict[str, str] = {"retrieve": "/v1/retrieve", "start": "/v1/retrieve/start", "plan": "/v1/plan/next"}
+FILLERS = ("then ", "now ", "next, ", "after that, ")
+
+
+@dataclass(frozen=True)
+class LoadOptions:
+    url: str
+    clients: tuple[int, ...] = (50,)
+    seconds: float = 60.0
+    mix: Mix | None = None                  # None: retrieve for kg_api, plan for the planner
+    data_dir: Path = DEFAULT_DATA_DIR
+    split: str = "valid_seen"               # held-out split the request texts come from
+    datasets: tuple[Dataset, ...] = tuple(Dataset)
+    max_requests: int = 10_000_000          # a second bound besides `seconds`
+    warmup: int = 50                        # untimed requests before the first level
+    timeout_s: float = 30.0                 # per request: a hung request is an error, not a stall
+    api_key: str | None = None
+    seed: int = 0
+
+
+def detect_mix(url: str, api_key: str | None = None) -> Mix:
+    """retrieve for a kg_api, plan for a planner: whichever operation its OpenAPI document has."""
+    response = httpx.get(url.rstrip("/") + "/openapi.json", headers=_headers(api_key), timeout=10)
+    response.raise_for_status()
+    paths = response.json().get("paths", {})
+    if MIXES["plan"] in paths:
+        return "plan"
+    if MIXES["retrieve"] in paths:
+        return "retrieve"
+    raise ValueError(f"{url} is neither kg_api nor the planner (no {MIXES['retrieve']} or {MIXES['plan']})")
+
+
+def _headers(api_key: str | None) -> dict[str, str]:
+    return {"X-API-Key": api_key} if api_key else {}
+
+
+def novel_texts(held_out: dict[Dataset, list[str]], seed: int) -> list[str]:
+    """Every held-out text behind every filler, shuffled with `seed`: distinct, and no event's text."""
+    texts = [filler + text for dataset in sorted(held_out) for text in held_out[dataset] for filler in FILLERS]
+    random.Random(seed).shuffle(texts)
+    return texts
+
+
+def request_bodies(opts: LoadOptions, mix: Mix) -> list[dict[str, Any]]:
+    from bench.retrieval_inputs import held_out_texts
+
+    if mix == "plan":
+        from bench.planner import plan_bodies
+
+        bodies = plan_bodies(opts.data_dir, opts.split, mode="planS", limit=None)
+    elif mix == "retrieve":
+        bodies = [{"text": t, "k": 5, "mode": "fused", "successors": 5}
+                  for t in novel_texts(held_out_texts(opts.data_dir, opts.split, opts.datasets), opts.seed)]
+    else:
+        bodies = [{"task": t, "k": 5, "mode": "fused"} for t in _task_texts(opts)]
+    if not bodies:
+        raise ValueError(f"no request could be built from {opts.data_dir}/{opts.split}")
+    return bodies
+
+
+def _task_texts(opts: LoadOptions) -> list[str]:
+    from services.ingest.readers import read_dataset
+
+    texts: set[str] = set()
+    for dataset in opts.datasets:
+        records, _ = read_dataset(dataset, opts.data_dir, opts.split)
+        texts.update(r.text.strip() for r in records if r.text.strip())
+    ordered = sorted(texts)
+    random.Random(opts.seed).shuffle(ordered)
+    return ordered
+
+
+def load_average() -> list[float]:
+    return [round(x, 2) for x in os.getloadavg()]
+
+
+def level_report(result: harness.LoadResult, load_before: list[float]) -> dict[str, Any]:
+    """The keys of one level: requests (answered or failed), errors (non-2xx or no answer), qps (2xx
+    per second), latency_ms over the 2xx, codes by status, and the load average around it."""
+    latency = harness.summary_ms(result.latencies_ms)
+    rejected = harness.summary_ms(result.error_latencies_ms)
+    return {
+        "clients": result.concurrency,
+        "seconds": round(result.seconds, 2),
+        "requests": result.completed + result.errors,
+        "errors": result.errors,
+        "qps": round(result.qps, 1),
+        "latency_ms": latency,
+        "error_latency_ms": rejected,
+        "codes": dict(sorted(result.codes.items())),
+        "load_average": {"before": load_before, "after": load_average()},
+    }
+
+
+async def _run(opts: LoadOptions, mix: Mix, bodies: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    path = MIXES[mix]
+    most = max(opts.clients)
+    limits = httpx.Limits(max_connections=most, max_keepalive_connections=most)
+    async with httpx.AsyncClient(base_url=opts.url.rstrip("/"), timeout=opts.timeout_s, limits=limits,
+                                 headers=_headers(opts.api_key)) as client:
+
+        async def one(body: dict[str, Any]) -> int:
+            return (await client.post(path, json=body)).status_code
+
+        warm = bodies[-opts.warmup:] if opts.warmup else []
+        await harness.closed_loop_async(one, warm, min(4, most), len(warm), max(10.0, opts.seconds))
+        reports = []
+        for clients in opts.clients:
+            before = load_average()
+            result = await harness.closed_loop_async(one, bodies, clients, opts.max_requests, opts.seconds)
+            reports.append(level_report(result, before))
+            await asyncio.sleep(0)
+    return reports
+
+
+def run_load(opts: LoadOptions) -> dict[str, Any]:
+    """One report per client count, with what was sent and to whom."""
+    mix = opts.mix or detect_mix(opts.url, opts.api_key)
+    started = time.time()
+    bodies = request_bodies(opts, mix)
+    levels = asyncio.run(_run(opts, mix, bodies))
+    out = {"url": opts.url, "endpoint": f"POST {MIXES[mix]}", "mix": mix, "distinct_requests": len(bodies),
+           "split": opts.split, "started_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(started)),
+           "cpu_count": os.cpu_count(), "levels": levels}
+    if len(levels) == 1:  # one client count: its keys at the top too (requests, errors, qps, ...)
+        out.update(levels[0])
+    return out
+
+
+def format_table(result: dict[str, Any]) -> str:
+    lines = [f"{result['endpoint']} at {result['url']} ({result['mix']}, {result['distinct_requests']:,} distinct "
+             "requests)", "",
+             "| clients | requests | errors | q/s (2xx) | p50 ms | p99 ms | max ms | codes "
+             "| load avg (1 min) before/after |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for level in result["levels"]:
+        lat = level["latency_ms"]
+        codes = ", ".join(f"{code}: {n:,}" for code, n in level["codes"].items())
+        load = level["load_average"]
+        lines.append(f"| {level['clients']} | {level['requests']:,} | {level['errors']:,} | {level['qps']} | "
+                     f"{lat.get('p50', '-')} | {lat.get('p99', '-')} | {lat.get('max', '-')} | {codes} | "
+                     f"{load['before'][0]} / {load['after'][0]} |")
+    return "\n".join(lines)

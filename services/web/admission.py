@@ -1,0 +1,135 @@
+"""A bounded admission queue in front of a service's /v1 routes.
+
+Without it every request that arrives is taken in at once: under more load than the CPU can serve,
+all of them share it, each one slows down and latency grows without limit (the service answered
+fewer requests at 32 clients than at 8, with a p99 of seconds). With it at most `limit` requests are
+served at once, at most `queue` more wait in arrival order, and none waits longer than `max_wait_s`:
+a request beyond that is answered at once with 503 `overloaded` and `Retry-After`, so a client
+learns early that it should back off instead of timing out.
+
+Pure ASGI (no per-request thread or task) and single-threaded by the event loop, so the counters
+need no lock. Health, readiness, metrics and the OpenAPI document are never queued.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from collections import deque
+from collections.abc import Callable
+
+from fastapi import FastAPI
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+from starlette.types import ASGIApp, Receive, Scope, Send
+
+from kg_schema.paths import LOCAL_ENV_FILE
+from services.web.errors import error_body
+
+
+class AdmissionConfig(BaseSettings):
+    """The admission settings both services share (mixed into their settings classes)."""
+
+    model_config = SettingsConfigDict(env_prefix="EVENTKG_", env_file=str(LOCAL_ENV_FILE),
+                                      env_file_encoding="utf-8", extra="ignore")
+
+    admission_limit: int = Field(
+        default=16, ge=0, description="/v1 requests served at once; more wait in the admission queue "
+        "(0: no limit, every request is taken in at once)")
+    admission_queue: int = Field(
+        default=64, ge=0, description="/v1 requests that may wait for a place; one more is answered 503 "
+        "`overloaded` at once, with Retry-After")
+    admission_max_wait_ms: float = Field(
+        default=500.0, ge=0, description="longest wait in the admission queue before a 503 `overloaded` "
+        "(bounds the latency a client sees under overload)")
+    overload_retry_after_s: int = Field(default=1, ge=1, description="Retry-After seconds of a 503 `overloaded`")
+
+
+class AdmissionQueue:
+    """`limit` requests at once, `queue` more waiting FIFO, each for at most `max_wait_s`."""
+
+    def __init__(self, limit: int, queue: int, max_wait_s: float) -> None:
+        self.limit = limit
+        self.queue = queue
+        self.max_wait_s = max_wait_s
+        self.active = 0
+        self._waiters: deque[asyncio.Future[None]] = deque()
+        self.rejected = 0
+
+    @property
+    def waiting(self) -> int:
+        return len(self._waiters)
+
+    async def acquire(self) -> bool:
+        """True once the request may run; False when it must be turned away (queue full, or waited too long)."""
+        if self.active < self.limit and not self._waiters:
+            self.active += 1
+            return True
+        if len(self._waiters) >= self.queue or self.max_wait_s <= 0:
+            self.rejected += 1
+            return False
+        slot: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+        self._waiters.append(slot)
+        try:
+            # asyncio.wait, not wait_for: the slot is never cancelled under our feet, so a slot
+            # handed over at the moment the wait ends is seen as granted, not lost.
+            await asyncio.wait({slot}, timeout=self.max_wait_s)
+        except BaseException:  # the request was cancelled while it waited (client gone)
+            if slot.done() and not slot.cancelled():
+                self.release()  # handed over just now: pass it on
+            else:
+                slot.cancel()
+            raise
+        if slot.done():
+            return True
+        slot.cancel()  # left in the deque: release() skips cancelled slots
+        self.rejected += 1
+        return False
+
+    def release(self) -> None:
+        """The request is done: hand its place to the longest waiter, if any."""
+        while self._waiters:
+            slot = self._waiters.popleft()
+            if not slot.done():
+                slot.set_result(None)
+                return
+        self.active -= 1
+
+
+class AdmissionMiddleware:
+    """Queues the requests whose path starts with `prefix`; the rest pass straight through."""
+
+    def __init__(self, app: ASGIApp, admission: AdmissionQueue, retry_after_s: int, prefix: str = "/v1/",
+                 on_reject: Callable[[], None] | None = None) -> None:
+        self.app = app
+        self.admission = admission
+        self.prefix = prefix
+        self.on_reject = on_reject
+        self._body = json.dumps(error_body(
+            "overloaded", f"the service is at capacity ({admission.limit} requests served, {admission.queue} "
+            f"waiting): retry after {retry_after_s} s")).encode()
+        self._headers = [(b"content-type", b"application/json"), (b"retry-after", str(retry_after_s).encode()),
+                         (b"content-length", str(len(self._body)).encode())]
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http" or not scope["path"].startswith(self.prefix):
+            await self.app(scope, receive, send)
+            return
+        if not await self.admission.acquire():
+            if self.on_reject is not None:
+                self.on_reject()
+            await send({"type": "http.response.start", "status": 503, "headers": self._headers})
+            await send({"type": "http.response.body", "body": self._body})
+            return
+        try:
+            await self.app(scope, receive, send)
+        finally:
+            self.admission.release()
+
+
+def install_admission(app: FastAPI, config: AdmissionConfig, on_reject: Callable[[], None] | None = None) -> None:
+    """Adds the middleware when a limit is set (0: every request is taken in at once)."""
+    if config.admission_limit > 0:
+        app.add_middleware(AdmissionMiddleware, admission=AdmissionQueue(
+            config.admission_limit, config.admission_queue, config.admission_max_wait_ms / 1000),
+            retry_after_s=config.overload_retry_after_s, on_reject=on_reject)
