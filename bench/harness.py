@@ -132,20 +132,25 @@ class LoadResult:
                 "latency_ms": summary_ms(self.latencies_ms)}
 
 
-def _outcome(answer: bool | int, result: LoadResult) -> bool:
-    """A call's answer -> success; an HTTP status (int) is also counted in `result.codes`."""
+Answer = bool | int | tuple[int, float]  # success, or an HTTP status, or (status, seconds to pause after it)
+
+
+def _outcome(answer: Answer, result: LoadResult) -> tuple[bool, float]:
+    """A call's answer -> (success, pause); an HTTP status is also counted in `result.codes`."""
     if isinstance(answer, bool):
-        return answer
-    result.codes[str(answer)] += 1
-    return 200 <= answer < 300
+        return answer, 0.0
+    status, pause = answer if isinstance(answer, tuple) else (answer, 0.0)
+    result.codes[str(status)] += 1
+    return 200 <= status < 300, pause
 
 
-async def closed_loop_async(call: Callable[[T], Awaitable[bool | int]], items: Sequence[T], concurrency: int,
+async def closed_loop_async(call: Callable[[T], Awaitable[Answer]], items: Sequence[T], concurrency: int,
                             max_requests: int, max_seconds: float) -> LoadResult:
     """`concurrency` coroutines cycling through `items` until `max_requests` or `max_seconds`.
 
-    `call(item)` returns True on success, or the HTTP status it got (2xx a success, counted by code);
-    an exception or False counts as an error.
+    `call(item)` returns True on success, or the HTTP status it got (2xx a success, counted by code),
+    or (status, pause): that caller then waits `pause` seconds, untimed, before its next request (a
+    client honouring Retry-After); an exception or False counts as an error.
     """
     result = LoadResult(concurrency)
     if not items:
@@ -160,8 +165,9 @@ async def closed_loop_async(call: Callable[[T], Awaitable[bool | int]], items: S
             item = items[issued % len(items)]
             issued += 1
             t0 = time.perf_counter()
+            pause = 0.0
             try:
-                ok = _outcome(await call(item), result)
+                ok, pause = _outcome(await call(item), result)
             except Exception as exc:  # a benchmark counts failures; it does not stop on them
                 result.codes[type(exc).__name__] += 1
                 ok = False
@@ -172,6 +178,8 @@ async def closed_loop_async(call: Callable[[T], Awaitable[bool | int]], items: S
             else:
                 result.errors += 1
                 result.error_latencies_ms.append(elapsed)
+            if pause > 0:
+                await asyncio.sleep(min(pause, max(0.0, deadline - time.perf_counter())))
 
     await asyncio.gather(*(worker() for _ in range(concurrency)))
     result.seconds = time.perf_counter() - started

@@ -13,13 +13,15 @@
 
 Which service `--url` is, is read from its OpenAPI document when no mix is named. Latency is over
 the 2xx answers; every answer is counted by status in `codes` (an early 503/429 from the admission
-queue is an answer, not a hang). The machine's load average is printed beside each level: on a
-shared machine it says what the figures are worth.
+queue is an answer, not a hang), and a client told to back off waits its Retry-After before it sends
+again, as a well-behaved client does (`--no-retry-after`: at once). The machine's load average is
+printed beside each level: on a shared machine it says what the figures are worth.
 """
 
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import os
 import random
 import time
@@ -51,7 +53,8 @@ class LoadOptions:
     warmup: int = 50                        # untimed requests before the first level
     timeout_s: float = 30.0                 # per request: a hung request is an error, not a stall
     api_key: str | None = None
-    seed: int = 0
+    seed: int | None = None                 # the order of the requests; None: a new one each run
+    honour_retry_after: bool = True         # a client told 503/429 + Retry-After waits before its next request
 
 
 def detect_mix(url: str, api_key: str | None = None) -> Mix:
@@ -70,7 +73,7 @@ def _headers(api_key: str | None) -> dict[str, str]:
     return {"X-API-Key": api_key} if api_key else {}
 
 
-def novel_texts(held_out: dict[Dataset, list[str]], seed: int) -> list[str]:
+def novel_texts(held_out: dict[Dataset, list[str]], seed: int | None) -> list[str]:
     """Every held-out text behind every filler, shuffled with `seed`: distinct, and no event's text."""
     texts = [filler + text for dataset in sorted(held_out) for text in held_out[dataset] for filler in FILLERS]
     random.Random(seed).shuffle(texts)
@@ -84,6 +87,7 @@ def request_bodies(opts: LoadOptions, mix: Mix) -> list[dict[str, Any]]:
         from bench.planner import plan_bodies
 
         bodies = plan_bodies(opts.data_dir, opts.split, mode="planS", limit=None)
+        random.Random(opts.seed).shuffle(bodies)
     elif mix == "retrieve":
         bodies = [{"text": t, "k": 5, "mode": "fused", "successors": 5}
                   for t in novel_texts(held_out_texts(opts.data_dir, opts.split, opts.datasets), opts.seed)]
@@ -104,6 +108,16 @@ def _task_texts(opts: LoadOptions) -> list[str]:
     ordered = sorted(texts)
     random.Random(opts.seed).shuffle(ordered)
     return ordered
+
+
+def _pause(response: httpx.Response) -> float:
+    """Seconds a well-behaved client waits after a 503/429 (its Retry-After), else 0."""
+    if response.status_code not in (429, 503):
+        return 0.0
+    try:
+        return max(0.0, float(response.headers.get("retry-after", "0")))
+    except ValueError:
+        return 0.0
 
 
 def load_average() -> list[float]:
@@ -135,17 +149,22 @@ async def _run(opts: LoadOptions, mix: Mix, bodies: list[dict[str, Any]]) -> lis
     async with httpx.AsyncClient(base_url=opts.url.rstrip("/"), timeout=opts.timeout_s, limits=limits,
                                  headers=_headers(opts.api_key)) as client:
 
-        async def one(body: dict[str, Any]) -> int:
-            return (await client.post(path, json=body)).status_code
+        async def one(body: dict[str, Any]) -> tuple[int, float]:
+            response = await client.post(path, json=body)
+            return response.status_code, _pause(response) if opts.honour_retry_after else 0.0
 
         warm = bodies[-opts.warmup:] if opts.warmup else []
         await harness.closed_loop_async(one, warm, min(4, most), len(warm), max(10.0, opts.seconds))
         reports = []
+        offset = 0
         for clients in opts.clients:
+            # Each level goes on where the last one stopped: a text the service has just seen would
+            # come from its query cache, not the model.
+            rotated = bodies[offset:] + bodies[:offset]
             before = load_average()
-            result = await harness.closed_loop_async(one, bodies, clients, opts.max_requests, opts.seconds)
+            result = await harness.closed_loop_async(one, rotated, clients, opts.max_requests, opts.seconds)
             reports.append(level_report(result, before))
-            await asyncio.sleep(0)
+            offset = (offset + result.completed + result.errors) % len(bodies)
     return reports
 
 
@@ -153,9 +172,12 @@ def run_load(opts: LoadOptions) -> dict[str, Any]:
     """One report per client count, with what was sent and to whom."""
     mix = opts.mix or detect_mix(opts.url, opts.api_key)
     started = time.time()
+    if opts.seed is None:  # a run after another against the same service must not find its texts cached
+        opts = dataclasses.replace(opts, seed=random.SystemRandom().randrange(2**31))
     bodies = request_bodies(opts, mix)
     levels = asyncio.run(_run(opts, mix, bodies))
     out = {"url": opts.url, "endpoint": f"POST {MIXES[mix]}", "mix": mix, "distinct_requests": len(bodies),
+           "seed": opts.seed, "honour_retry_after": opts.honour_retry_after,
            "split": opts.split, "started_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(started)),
            "cpu_count": os.cpu_count(), "levels": levels}
     if len(levels) == 1:  # one client count: its keys at the top too (requests, errors, qps, ...)

@@ -66,8 +66,8 @@ PEER_EMBEDDERS = ("service", "torch")  # `--peer-embedder` choices besides `both
 def service_encoder(settings: KgApiSettings) -> tuple[Callable[[list[str]], Any], str]:
     """The encoder the service embeds queries with (`services.kg_api.app._encoder`: ONNX Runtime when
     available, else torch) and the backend it resolved to."""
+    from kg_schema.onnx_encoder import OnnxEncoder
     from services.kg_api.app import _encoder
-    from services.kg_api.onnx_encoder import OnnxEncoder
 
     torch_threads(settings.embedding_threads)
     encode = _encoder(settings)

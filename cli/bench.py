@@ -19,6 +19,13 @@ def _methods(value: str) -> tuple[str, ...]:
     return tuple("import" if m == "import" else "cypher" for m in methods)
 
 
+def _backends(value: str) -> tuple[str, ...]:
+    backends = tuple(b.strip() for b in value.split(",") if b.strip())
+    if not backends or set(backends) - {"torch", "onnx"}:
+        raise argparse.ArgumentTypeError(f"a comma list of torch, onnx: {value!r}")
+    return backends
+
+
 def _share(value: str) -> float:
     try:
         share = float(value)
@@ -92,12 +99,22 @@ def _planner(args: argparse.Namespace) -> int:
     return 0
 
 
+def _embed(args: argparse.Namespace) -> int:
+    from bench.embed import EmbedBenchOptions, run_embed_bench
+
+    result = run_embed_bench(EmbedBenchOptions(args.data, tuple(args.datasets), args.split, args.texts,
+                                               args.backends, args.rounds))
+    print(json.dumps(result, indent=2))
+    return 0
+
+
 def _load(args: argparse.Namespace) -> int:
     from bench.load import LoadOptions, format_table, run_load
 
     opts = LoadOptions(url=args.url, clients=args.clients, seconds=args.seconds, mix=args.mix, data_dir=args.data,
                        split=args.split, datasets=tuple(args.datasets or Dataset), max_requests=args.max_requests,
-                       warmup=args.warmup, timeout_s=args.timeout, api_key=args.api_key)
+                       warmup=args.warmup, timeout_s=args.timeout, api_key=args.api_key, seed=args.seed,
+                       honour_retry_after=not args.no_retry_after)
     result = run_load(opts)
     print(json.dumps(result, indent=2) if args.json else format_table(result))
     return 0
@@ -118,6 +135,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     bd.add_argument("--quiet", action="store_true", help="no progress bars")
     bd.add_argument("--json", action="store_true")
     bd.set_defaults(handler=_build)
+
+    em = benches.add_parser("embed", help="ingest's embedding phase alone, torch against onnx in one run")
+    em.add_argument("--data", type=Path, default=DEFAULT_DATA_DIR, help="folder holding alfred/, r2r/, reverie/")
+    em.add_argument("--datasets", type=datasets, default=list(Dataset), help="comma list (default all)")
+    em.add_argument("--split", default="train")
+    em.add_argument("--texts", type=int, default=4000, help="texts sampled (subtasks and coarse instructions)")
+    em.add_argument("--backends", type=_backends, default=("torch", "onnx"), help="comma list, alternated each round")
+    em.add_argument("--rounds", type=int, default=2)
+    em.set_defaults(handler=_embed)
 
     rt = benches.add_parser(
         "retrieval", help="kg_api /v1/retrieve latency, throughput and recall vs neo4j-graphrag and exact search")
@@ -179,5 +205,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     ld.add_argument("--warmup", type=int, default=50, help="untimed requests before the first level")
     ld.add_argument("--timeout", type=_positive_float, default=30.0, help="seconds per request before it is an error")
     ld.add_argument("--api-key", help="the service's API key, when it has one")
+    ld.add_argument("--no-retry-after", action="store_true",
+                    help="a client answered 503/429 sends its next request at once (default: it waits its Retry-After)")
+    ld.add_argument("--seed", type=int, help="order of the requests (default: a new one each run, so that a "
+                    "service's query cache has not seen them)")
     ld.add_argument("--json", action="store_true")
     ld.set_defaults(handler=_load)

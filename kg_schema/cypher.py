@@ -130,6 +130,11 @@ SHOW INDEXES YIELD name, type, state, labelsOrTypes, properties, options WHERE t
 RETURN name, state, labelsOrTypes AS labels, properties, options.indexConfig.`vector.dimensions` AS dimension
 ORDER BY name
 """
+# The migrator's wait: how far each vector index's population has got (0-100).
+VECTOR_INDEX_POPULATION = """
+SHOW INDEXES YIELD name, type, state, populationPercent WHERE type = 'VECTOR'
+RETURN name, state, populationPercent AS percent ORDER BY name
+"""
 LATEST_LOADS = """
 MATCH (l:Load) WITH l ORDER BY l.started_at DESC
 RETURN l.uid AS uid, l.dataset AS dataset, l.split AS split, l.status AS status, l.model AS model,

@@ -126,7 +126,8 @@ class Migrator:
                 )
 
     def migrate(self, timeout: float = 300.0) -> list[MigrationFile]:
-        """Apply pending migrations in order; returns those applied now. Waits for vector indexes."""
+        """Apply pending migrations in order; returns those applied now. Waits for vector indexes
+        (failing after `timeout` seconds without population progress)."""
         self._run(_BOOTSTRAP)
         files = discover(self.directory)
         applied = self._applied()
@@ -173,16 +174,30 @@ class Migrator:
         return [{"name": r["name"], "state": r["state"], "dimension": r["dimension"]}
                 for r in self._run(cypher.VECTOR_INDEXES)]
 
-    def wait_online(self, timeout: float) -> None:
-        deadline = time.monotonic() + timeout
+    def wait_online(self, timeout: float, poll_s: float = 0.2) -> None:
+        """Until every vector index is ONLINE, for as long as their population advances: `timeout` is
+        the longest wait without progress, not a limit on the whole (a big graph on a busy machine
+        took longer than 300 s to populate, and failed a build that was getting there)."""
+        last_progress, stalled_since = -1.0, _clock()
         while True:
-            states = self.index_states()
-            failed = [r["name"] for r in states if r["state"] == "FAILED"]
+            rows = self._run(cypher.VECTOR_INDEX_POPULATION)
+            failed = [r["name"] for r in rows if r["state"] == "FAILED"]
             if failed:
                 raise MigrationError(f"vector indexes failed: {', '.join(failed)}")
-            if all(r["state"] == "ONLINE" for r in states):
+            if all(r["state"] == "ONLINE" for r in rows):
                 return
-            if time.monotonic() > deadline:
-                waiting = [f"{r['name']}={r['state']}" for r in states if r["state"] != "ONLINE"]
-                raise MigrationError(f"vector indexes not ONLINE after {timeout:.0f}s: {', '.join(waiting)}")
-            time.sleep(0.2)
+            progress = sum(float(r["percent"] or 0.0) for r in rows)
+            now = _clock()
+            if progress > last_progress:
+                last_progress, stalled_since = progress, now
+            elif now - stalled_since > timeout:
+                waiting = [f"{r['name']}={r['state']} {float(r['percent'] or 0.0):.0f}%" for r in rows
+                           if r["state"] != "ONLINE"]
+                raise MigrationError(f"vector indexes not ONLINE and no population progress for {timeout:.0f}s: "
+                                     f"{', '.join(waiting)}")
+            _sleep(poll_s)
+
+
+# Seams for the wait's tests (a scripted clock instead of minutes of real waiting).
+_clock = time.monotonic
+_sleep = time.sleep

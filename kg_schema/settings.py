@@ -40,6 +40,12 @@ class EmbeddingConfig(BaseSettings):
     )
     embedding_batch_size: int = Field(128, ge=1, le=4096, description="texts per model call when ingesting")
     embedding_device: str = Field("cpu")
+    embedding_backend: Literal["auto", "onnx", "torch"] = Field(
+        "auto", description="what runs the model, for ingest and the service's queries: onnx (its transformer "
+        "exported once to ONNX Runtime: the same vectors within 1e-6; a single query ~2.5x faster, ingest's "
+        "batches ~1.5-2x), torch (sentence-transformers as is), or auto (onnx, else torch with a warning when "
+        "onnxruntime is missing or the export fails; bfloat16 precision always runs on torch)",
+    )
     embedding_precision: Literal["auto", "float32", "bfloat16"] = Field(
         "float32", description="ingest embedding arithmetic: float32 (the model's exact vectors), bfloat16 "
         "autocast (about 2x faster on CPUs with AMX; cosine to float32 >= 0.9999, but near-tied neighbours "

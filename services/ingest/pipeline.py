@@ -6,6 +6,7 @@ import json
 import time
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, Literal
 
@@ -14,7 +15,7 @@ import numpy as np
 
 from kg_schema import cypher
 from kg_schema.db import reset_bookmarks
-from kg_schema.embedding import embed, model_dimension
+from kg_schema.embedding import Encode, encode_all, make_encoder, model_dimension
 from kg_schema.errors import BadInput
 from kg_schema.graph import Dataset
 from kg_schema.instructions import Extractor
@@ -136,13 +137,20 @@ def _use_import(method: Method, driver: neo4j.Driver, database: str, server: Loc
     return n == 0
 
 
+@lru_cache(maxsize=2)
+def _encoder(model: str, device: str, backend: str, batch_size: int, precision: str) -> Encode:
+    # Every core (threads 0): a build has the machine to itself, unlike the service's one query thread.
+    return make_encoder(model, device, backend, threads=0, batch_size=batch_size, precision=precision)
+
+
 def _embed(texts: list[str], emb: EmbeddingConfig, progress: BuildProgress, what: str) -> np.ndarray:
     """One row per text; a text that repeats (many tasks share a coarse instruction) is embedded once."""
     unique = list(dict.fromkeys(texts))
     progress.phase(f"{what}: {len(unique):,} distinct texts")
     with progress.bar(len(unique), what, unit="text") as bar:
-        vectors = embed(unique, emb.embedding_model, emb.embedding_device, emb.embedding_batch_size,
-                        on_progress=bar.update, precision=emb.embedding_precision)
+        encode = _encoder(emb.embedding_model, emb.embedding_device, emb.embedding_backend,
+                          emb.embedding_batch_size, emb.embedding_precision)
+        vectors = encode_all(encode, unique, on_progress=bar.update)
     if len(unique) == len(texts):
         return vectors
     row = {text: i for i, text in enumerate(unique)}

@@ -4,17 +4,15 @@ from __future__ import annotations
 
 import asyncio
 import logging
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from functools import partial
-from typing import Any
 
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 
-from kg_schema.embedding import embed, model_dimension
+from kg_schema.embedding import Encode, make_encoder, model_dimension
 from kg_schema.errors import StoreUnavailable
-from kg_schema.paths import CACHE_DIR
 from services.kg_api import ops, routes
 from services.kg_api.deps import Runtime
 from services.kg_api.embedder import Embedder
@@ -46,19 +44,10 @@ def _embedding_thread_init(threads: int) -> None:
         torch.set_num_threads(threads)
 
 
-def _encoder(settings: KgApiSettings) -> Callable[[list[str]], Any]:
-    if settings.embedding_backend in ("auto", "onnx"):
-        from services.kg_api.onnx_encoder import OnnxEncoder
-
-        try:
-            return OnnxEncoder(settings.embedding_model, CACHE_DIR / "onnx", threads=settings.embedding_threads,
-                               batch_size=settings.embedding_forward_batch, device=settings.embedding_device)
-        except Exception as exc:  # auto: any failure of the faster path leaves the plain one
-            if settings.embedding_backend == "onnx":
-                raise
-            log.warning("query embedding on torch: the onnx backend is not available (%s)", exc)
-    return partial(embed, name=settings.embedding_model, device=settings.embedding_device,
-                   batch_size=settings.embedding_forward_batch)
+def _encoder(settings: KgApiSettings) -> Encode:
+    # One thread and short passes: a query is short, and the cores are Neo4j's and the loop's too.
+    return make_encoder(settings.embedding_model, settings.embedding_device, settings.embedding_backend,
+                        threads=settings.embedding_threads, batch_size=settings.embedding_forward_batch)
 
 
 async def _refresh_event_texts(stored: StoredVectors, every_s: float) -> None:

@@ -17,11 +17,11 @@ from typing import Any
 
 import numpy as np
 
+from kg_schema.embedding import Encode
 from services.kg_api.metrics import Metrics
 
 log = logging.getLogger(__name__)
 
-Encode = Callable[[list[str]], Any]  # texts -> array-like (len(texts), dimension)
 StoredLookup = Callable[[Sequence[str]], Awaitable[Mapping[str, Sequence[float]]]]
 
 

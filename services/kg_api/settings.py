@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from functools import lru_cache
-from typing import Annotated, Literal
+from typing import Annotated
 
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import NoDecode
@@ -25,10 +25,6 @@ class KgApiSettings(Neo4jConfig, EmbeddingConfig, AdmissionConfig):
     embedding_max_batch: int = Field(default=256, ge=1, description="most texts embedded in one model call")
     embedding_batch_window_ms: float = Field(
         default=0.0, ge=0, description="extra wait for more texts before a model call (0: only what is queued)")
-    embedding_backend: Literal["auto", "onnx", "torch"] = Field(
-        default="auto", description="what runs the query model: onnx (its transformer exported once to ONNX "
-        "Runtime: the same vectors, a single query ~2.5x faster), torch (sentence-transformers as is), or auto "
-        "(onnx, else torch with a warning when onnxruntime is missing or the export fails)")
     embedding_forward_batch: int = Field(
         default=8, ge=1, description="texts per forward pass within one model call (length-sorted; smaller "
         "passes pad short queries less: 32 mixed queries embed ~1.5x faster in passes of 8 than in one)")

@@ -58,7 +58,7 @@ class AdmissionQueue:
 
     @property
     def waiting(self) -> int:
-        return len(self._waiters)
+        return sum(1 for slot in self._waiters if not slot.done())
 
     async def acquire(self) -> bool:
         """True once the request may run; False when it must be turned away (queue full, or waited too long)."""

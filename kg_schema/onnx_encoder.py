@@ -1,4 +1,5 @@
-"""Query embedding with the model's transformer run by ONNX Runtime (`EVENTKG_EMBEDDING_BACKEND=onnx`).
+"""Embedding with the model's transformer run by ONNX Runtime (`EVENTKG_EMBEDDING_BACKEND=onnx`), for
+the service's queries and ingest's texts alike (`kg_schema.embedding.make_encoder`).
 
 For one short query PyTorch's per-operator overhead dominates: ONNX Runtime runs the same network
 about 2.5x faster on these CPUs (one thread: ~4 ms instead of ~11 ms for an ALFRED sentence), with

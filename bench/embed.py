@@ -1,0 +1,71 @@
+"""`eventkg bench embed`: ingest's embedding phase alone, backend against backend, in one run.
+
+The same sample of train texts (subtasks and coarse instructions, as ingest embeds them) goes through
+each backend's encoder the way ingest calls it (`kg_schema.embedding.make_encoder` with every core,
+`encode_all` length-sorted in chunks), the backends alternating for `rounds` rounds so that a shared
+machine's load falls on each alike. Reports texts/s per round and the largest difference between
+the backends' vectors (they must agree within float tolerance).
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from kg_schema.embedding import encode_all, make_encoder
+from kg_schema.graph import Dataset
+from kg_schema.settings import EmbeddingConfig
+
+
+@dataclass(frozen=True)
+class EmbedBenchOptions:
+    data_dir: Path
+    datasets: tuple[Dataset, ...] = tuple(Dataset)
+    split: str = "train"
+    texts: int = 4000
+    backends: tuple[str, ...] = ("torch", "onnx")
+    rounds: int = 2
+    seed: int = 0
+
+
+def sample_texts(opts: EmbedBenchOptions) -> list[str]:
+    from services.ingest.readers import read_dataset
+
+    texts: set[str] = set()
+    for dataset in opts.datasets:
+        records, _ = read_dataset(dataset, opts.data_dir, opts.split)
+        for record in records:
+            texts.add(record.text)
+            texts.update(s.text for s in record.subtasks)
+    pool = sorted(t for t in texts if t.strip())
+    return random.Random(opts.seed).sample(pool, min(opts.texts, len(pool)))
+
+
+def run_embed_bench(opts: EmbedBenchOptions) -> dict[str, Any]:
+    emb = EmbeddingConfig()
+    texts = sample_texts(opts)
+    encoders = {b: make_encoder(emb.embedding_model, emb.embedding_device, b, threads=0,
+                                batch_size=emb.embedding_batch_size, precision="float32") for b in opts.backends}
+    rates: dict[str, list[float]] = {b: [] for b in opts.backends}
+    vectors: dict[str, np.ndarray] = {}
+    loads: list[list[float]] = []
+    for _ in range(opts.rounds):
+        for backend, encode in encoders.items():
+            loads.append([round(x, 2) for x in os.getloadavg()])
+            t0 = time.perf_counter()
+            vectors[backend] = encode_all(encode, texts)
+            rates[backend].append(round(len(texts) / (time.perf_counter() - t0), 1))
+    first = vectors[opts.backends[0]]
+    return {
+        "texts": len(texts), "model": emb.embedding_model, "batch_size": emb.embedding_batch_size,
+        "rounds": opts.rounds, "cpu_count": os.cpu_count(), "load_average_1min": [x[0] for x in loads],
+        "texts_per_s": rates,
+        "max_abs_diff_vs_" + opts.backends[0]: {b: float(np.abs(v - first).max()) for b, v in vectors.items()},
+        "min_cosine_vs_" + opts.backends[0]: {b: float((v * first).sum(axis=1).min()) for b, v in vectors.items()},
+    }

@@ -1,0 +1,106 @@
+"""`eventkg bench load`'s report over real HTTP against a small stand-in app (the kg_api and planner
+runs are in tests/integration): its keys, codes counted by status, levels in order, the mix read from
+the service's OpenAPI document, and texts that go on across levels instead of repeating."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from typing import Any
+
+import httpx
+import pytest
+from fastapi import FastAPI
+from fastapi.responses import JSONResponse
+
+from bench.harness import serve_app_in_thread
+from bench.load import FILLERS, LoadOptions, _pause, detect_mix, format_table, novel_texts, run_load
+from kg_schema.graph import Dataset
+from kg_schema.paths import PROJECT_ROOT
+from tests.conftest import DATA_DIR
+
+LEVEL_KEYS = {"clients", "seconds", "requests", "errors", "qps", "latency_ms", "error_latency_ms", "codes",
+              "load_average"}
+
+
+def _stand_in(path: str) -> tuple[FastAPI, list[Any]]:
+    """Answers `path`; every third request 503 (as an overloaded service would)."""
+    app = FastAPI()
+    seen: list[Any] = []
+
+    @app.post(path)
+    async def answer(body: dict[str, Any]) -> JSONResponse:
+        seen.append(body)
+        if len(seen) % 3 == 0:
+            return JSONResponse({"error": {"code": "overloaded", "message": "busy"}}, status_code=503,
+                                headers={"Retry-After": "1"})
+        return JSONResponse({"hits": []})
+
+    return app, seen
+
+
+def _opts(url: str, **kw: Any) -> LoadOptions:
+    base: dict[str, Any] = {"url": url, "clients": (2,), "seconds": 60.0, "max_requests": 30, "warmup": 3,
+                            "data_dir": DATA_DIR, "datasets": (Dataset.ALFRED,), "seed": 1,
+                            "honour_retry_after": False}
+    return LoadOptions(**(base | kw))
+
+
+def test_one_level_has_its_keys_at_the_top_and_counts_every_answer_by_status() -> None:
+    app, seen = _stand_in("/v1/retrieve")
+    with serve_app_in_thread(app, what="the stand-in") as url:
+        result = run_load(_opts(url))
+    assert result["endpoint"] == "POST /v1/retrieve" and result["mix"] == "retrieve" and result["seed"] == 1
+    assert set(result) >= LEVEL_KEYS and len(result["levels"]) == 1
+    assert result["requests"] == 30 and result["codes"] == {"200": 20, "503": 10} and result["errors"] == 10
+    assert set(result["latency_ms"]) >= {"p50", "p99", "max"} and result["latency_ms"]["n"] == 20
+    assert result["qps"] > 0 and len(result["load_average"]["before"]) == 3
+    # retrieve bodies: fused k=5 with a held-out text behind a filler
+    body = seen[-1]
+    assert body["mode"] == "fused" and body["k"] == 5 and body["text"].startswith(FILLERS)
+    json.dumps(result)
+    assert "| 2 | 30 | 10 |" in format_table(result)
+
+
+def test_levels_run_in_order_and_go_on_through_the_texts() -> None:
+    app, seen = _stand_in("/v1/retrieve")
+    with serve_app_in_thread(app, what="the stand-in") as url:
+        result = run_load(_opts(url, clients=(1, 3), max_requests=12, warmup=0))
+    assert [level["clients"] for level in result["levels"]] == [1, 3]
+    assert "requests" not in result  # several levels: the figures are per level
+    texts = [b["text"] for b in seen]
+    assert len(texts) == 24 and len(set(texts)) == 24  # the second level did not start again from the first text
+
+
+def test_the_mix_is_read_from_the_services_openapi_document() -> None:
+    planner, seen = _stand_in("/v1/plan/next")
+    with serve_app_in_thread(planner, what="the stand-in") as url:
+        assert detect_mix(url) == "plan"
+        result = run_load(_opts(url, max_requests=6, warmup=0))
+    assert result["endpoint"] == "POST /v1/plan/next"
+    assert seen[0]["dataset"] == "alfred" and seen[0]["policy"] == "kg" and "history" in seen[0]
+    other = FastAPI()
+    with serve_app_in_thread(other, what="not a service") as url, pytest.raises(ValueError, match="neither"):
+        detect_mix(url)
+
+
+def test_a_client_told_to_back_off_waits_its_retry_after() -> None:
+    def answer(status: int, headers: dict[str, str]) -> httpx.Response:
+        return httpx.Response(status, headers=headers)
+
+    assert _pause(answer(503, {"Retry-After": "2"})) == 2.0 and _pause(answer(429, {"Retry-After": "0.5"})) == 0.5
+    assert _pause(answer(200, {"Retry-After": "2"})) == 0.0 and _pause(answer(503, {})) == 0.0
+    assert _pause(answer(503, {"Retry-After": "Wed, 21 Oct 2015 07:28:00 GMT"})) == 0.0  # a date: not followed
+
+
+def test_novel_texts_are_distinct_and_carry_a_filler() -> None:
+    texts = novel_texts({Dataset.ALFRED: ["pick up the apple", "go left"]}, seed=3)
+    assert len(texts) == 2 * len(FILLERS) == len(set(texts))
+    assert all(t.startswith(FILLERS) for t in texts)
+
+
+def test_the_cli_names_a_bad_argument() -> None:
+    out = subprocess.run([sys.executable, "-m", "cli", "bench", "load", "--url", "http://127.0.0.1:9", "--clients",
+                          "0"], cwd=PROJECT_ROOT, capture_output=True, text=True)
+    assert out.returncode == 2 and "--clients" in out.stderr and "Traceback" not in out.stderr
