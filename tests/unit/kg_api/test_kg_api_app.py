@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
+from kg_schema import embedding
 from kg_schema.errors import ConfigError
 from services.kg_api import app as app_module
 from services.kg_api.app import create_app
@@ -23,7 +24,7 @@ def fake_embed(texts: list[str], **_: Any) -> np.ndarray:
 @pytest.fixture(autouse=True)
 def fake_model(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(app_module, "model_dimension", lambda *_: 4)
-    monkeypatch.setattr(app_module, "embed", fake_embed)
+    monkeypatch.setattr(embedding, "embed", fake_embed)
 
 
 def settings(**overrides: Any) -> KgApiSettings:

@@ -13,6 +13,7 @@ import pytest
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
 
+from kg_schema import embedding
 from services.kg_api import app as kg_api_module
 from services.kg_api.app import create_app as create_kg_api
 from services.kg_api.settings import KgApiSettings
@@ -49,7 +50,7 @@ def service(request: pytest.FixtureRequest) -> Iterator[tuple[str, TestClient]]:
 @pytest.fixture(params=sorted(SERVICES))
 def started(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> Iterator[tuple[str, TestClient]]:
     monkeypatch.setattr(kg_api_module, "model_dimension", lambda *_: 4)
-    monkeypatch.setattr(kg_api_module, "embed",
+    monkeypatch.setattr(embedding, "embed",
                         lambda texts, **_: np.ones((len(texts), 4), dtype=np.float32) / 2)
     with TestClient(_app(request.param)) as client:
         yield request.param, client
