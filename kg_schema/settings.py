@@ -43,8 +43,9 @@ class EmbeddingConfig(BaseSettings):
     embedding_backend: Literal["auto", "onnx", "torch"] = Field(
         "auto", description="what runs the model, for ingest and the service's queries: onnx (its transformer "
         "exported once to ONNX Runtime: the same vectors within 1e-6; a single query ~2.5x faster; ingest's "
-        "batches as fast as torch on an idle machine, 1.4-2x faster on a busy one), torch (sentence-transformers as is), or auto (onnx, else torch with a warning when "
-        "onnxruntime is missing or the export fails; bfloat16 precision always runs on torch)",
+        "batches as fast as torch on an idle machine, 1.4-2x faster on a busy one), torch "
+        "(sentence-transformers as is), or auto (onnx, else torch with a warning when onnxruntime is missing "
+        "or the export fails; bfloat16 precision always runs on torch)",
     )
     embedding_precision: Literal["auto", "float32", "bfloat16"] = Field(
         "float32", description="ingest embedding arithmetic: float32 (the model's exact vectors), bfloat16 "
