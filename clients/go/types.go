@@ -23,7 +23,9 @@ const (
 
 // ---- kg_api ----
 
-// RetrieveRequest: zero K, Successors and Mode mean the service's defaults (5, 5, fused).
+// RetrieveRequest: zero K, Successors and Mode mean the service's defaults (5, 5, fused). One type
+// for the document's two shapes (RetrieveFused, RetrieveSeparate): Dataset is left empty (omitted)
+// with fused and set with separate.
 type RetrieveRequest struct {
 	Text       string  `json:"text"`
 	K          int     `json:"k,omitempty"`
@@ -36,6 +38,7 @@ type BatchRetrieveRequest struct {
 	Queries []RetrieveRequest `json:"queries"`
 }
 
+// StartRequest: one type for the shapes StartFused and StartSeparate, like RetrieveRequest.
 type StartRequest struct {
 	Task    string  `json:"task"`
 	K       int     `json:"k,omitempty"`

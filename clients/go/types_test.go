@@ -2,7 +2,8 @@ package eventkg
 
 // The hand-written types against the committed OpenAPI documents: for every schema a type stands
 // for, the same JSON field names, compatible JSON types, pointers (or nil-able slices and maps)
-// exactly where the schema allows null, and omitempty on every optional field of a request.
+// exactly where the schema allows null, and omitempty on every optional field of a request. A schema
+// that is oneOf shapes (a request per mode) is one Go type standing for every shape.
 
 import (
 	"encoding/json"
@@ -17,6 +18,7 @@ type schema struct {
 	Type       string             `json:"type"`
 	Ref        string             `json:"$ref"`
 	AnyOf      []schema           `json:"anyOf"`
+	OneOf      []schema           `json:"oneOf"`
 	Enum       []string           `json:"enum"`
 	Items      *schema            `json:"items"`
 	Properties map[string]*schema `json:"properties"`
@@ -42,7 +44,8 @@ func loadSchemas(t *testing.T, path string) map[string]*schema {
 
 var kgTypes = map[string]any{
 	"RetrieveRequest": RetrieveRequest{}, "BatchRetrieveRequest": BatchRetrieveRequest{},
-	"StartRequest": StartRequest{}, "EventRef": EventRef{}, "EventDetail": EventDetail{},
+	"StartRequest": StartRequest{}, "RetrieveFused": RetrieveRequest{}, "RetrieveSeparate": RetrieveRequest{},
+	"StartFused": StartRequest{}, "StartSeparate": StartRequest{}, "EventRef": EventRef{}, "EventDetail": EventDetail{},
 	"Transition": Transition{}, "Hit": Hit{}, "RetrieveResponse": RetrieveResponse{},
 	"BatchRetrieveResponse": BatchRetrieveResponse{}, "TaskRef": TaskRef{}, "TaskDetail": TaskDetail{},
 	"TaskStep": TaskStep{}, "StartHit": StartHit{}, "StartResponse": StartResponse{}, "EventResponse": EventResponse{},
@@ -109,7 +112,22 @@ func checkAll(t *testing.T, schemas map[string]*schema, types map[string]any) {
 			}
 			continue
 		}
-		checkStruct(t, name, reflect.TypeOf(v), s, schemas, strings.HasSuffix(name, "Request"))
+		typ := reflect.TypeOf(v)
+		if s.OneOf != nil {
+			checkShapes(t, name, typ, s, types)
+			continue
+		}
+		checkStruct(t, name, typ, s, schemas, strings.HasSuffix(typ.Name(), "Request"))
+	}
+}
+
+// checkShapes: every shape of a oneOf is the same Go type (each shape's fields are checked as its own schema).
+func checkShapes(t *testing.T, name string, typ reflect.Type, s *schema, types map[string]any) {
+	for _, shape := range s.OneOf {
+		ref := strings.TrimPrefix(shape.Ref, "#/components/schemas/")
+		if v, ok := types[ref]; !ok || reflect.TypeOf(v) != typ {
+			t.Errorf("%s: its shape %q is not the Go type %s", name, shape.Ref, typ)
+		}
 	}
 }
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import secrets
 from dataclasses import dataclass
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import Depends, Request, Security
 from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
@@ -50,6 +50,12 @@ RuntimeDep = Annotated[Runtime, Depends(get_runtime)]
 _api_key_header = APIKeyHeader(name="X-API-Key", auto_error=False,
                                description="the API key, when the service sets EVENTKG_API_KEY")
 _bearer = HTTPBearer(auto_error=False, description="the API key as a Bearer token (alternative to X-API-Key)")
+
+
+#: FastAPI lists the Security schemes below as required; `{}` (no scheme) is added to each /v1 operation
+#: as the third alternative: the key is checked only when EVENTKG_API_KEY is set, and one document
+#: serves both deployments, so a client generated from it must not believe a key is always required.
+KEY_OPTIONAL: dict[str, Any] = {"security": [{}]}
 
 
 async def require_api_key(

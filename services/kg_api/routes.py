@@ -5,10 +5,11 @@ from __future__ import annotations
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Path, Query
+from fastapi.routing import APIRoute
 
 from kg_schema.errors import NotFound
 from kg_schema.graph import Dataset, concept_uid
-from services.kg_api.deps import RuntimeDep, require_api_key
+from services.kg_api.deps import KEY_OPTIONAL, RuntimeDep, require_api_key
 from services.kg_api.schemas import (
     BatchRetrieveRequest,
     BatchRetrieveResponse,
@@ -26,7 +27,8 @@ from services.kg_api.stats import stats_response
 from services.web.errors import ErrorResponse, InvalidField
 
 _ERRORS: dict[int | str, dict[str, Any]] = {
-    401: {"model": ErrorResponse, "description": "API key required (when EVENTKG_API_KEY is set)"},
+    401: {"model": ErrorResponse, "description": "when the service sets EVENTKG_API_KEY: the key is missing or "
+          "wrong (`WWW-Authenticate: Bearer`)"},
     422: {"model": ErrorResponse, "description": "invalid input; `error.fields` names each field"},
     503: {"model": ErrorResponse, "description": "Neo4j unavailable; retry after the Retry-After seconds",
           "headers": {"Retry-After": {"description": "seconds to wait before retrying",
@@ -141,3 +143,8 @@ async def stats(rt: RuntimeDep) -> StatsResponse:
     when it has them, else computed from the graph's STEP relationships; and the graph's provenance,
     every Load (dataset, split, status), which `eventkg eval plan` checks against the split it evaluates."""
     return await stats_response(rt.store, rt.settings.embedding_model, rt.dimension)
+
+
+for _route in router.routes:  # every /v1 route: the key is an alternative, not a requirement (deps.KEY_OPTIONAL)
+    if isinstance(_route, APIRoute):
+        _route.openapi_extra = {**(_route.openapi_extra or {}), **KEY_OPTIONAL}

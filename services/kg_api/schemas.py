@@ -3,13 +3,27 @@
 from __future__ import annotations
 
 from enum import StrEnum
-from typing import Annotated
+from typing import Annotated, Any, ClassVar, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StringConstraints, ValidationInfo, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    GetJsonSchemaHandler,
+    StringConstraints,
+    TypeAdapter,
+    ValidationInfo,
+    field_validator,
+)
+from pydantic.json_schema import JsonSchemaValue
+from pydantic_core import CoreSchema
 
 from kg_schema.graph import Dataset
 
 QueryText = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1)]
+#: The default of EVENTKG_MAX_TEXT_LENGTH: the longest query text the service accepts unless configured
+#: otherwise (a runtime setting, so not in the static schema; the planner bounds its queries by it).
+DEFAULT_MAX_TEXT_LENGTH = 1000
 
 _SCORE = "Neo4j's cosine similarity score, (1 + cosine) / 2, in [0, 1]; higher is more similar"
 _TEXT_LIMIT = " (at most EVENTKG_MAX_TEXT_LENGTH characters, default 1000)"
@@ -33,6 +47,28 @@ def _dataset_for_mode(value: Dataset | None, info: ValidationInfo) -> Dataset | 
     if mode == Mode.FUSED and value is not None:
         raise ValueError("dataset is only used with mode 'separate' (fused searches every dataset)")
     return value
+
+
+class _ShapedByMode(_Model):
+    """A request whose `dataset` depends on `mode`. Requests are validated by the class itself (its
+    `dataset` validator, so a 422 names `dataset`); its JSON schema is `oneOf` its two shapes, the
+    fused one (no dataset) and the separate one (dataset required), so the contract states the rule too."""
+
+    #: (fused shape, separate shape), set on the request class below its shapes' definitions.
+    shapes: ClassVar[tuple[type[BaseModel], type[BaseModel]] | None] = None
+
+    @classmethod
+    def __get_pydantic_json_schema__(cls, core_schema: CoreSchema, handler: GetJsonSchemaHandler) -> JsonSchemaValue:
+        shapes = cls.__dict__.get("shapes")  # the request class only: its shapes are plain objects
+        if shapes is None:
+            return handler(core_schema)
+        union = handler(TypeAdapter(shapes[0] | shapes[1]).core_schema)
+        extra: dict[str, Any] = dict(cls.model_config.get("json_schema_extra") or {})  # type: ignore[arg-type]
+        return {"oneOf": union["anyOf"], "title": cls.__name__,
+                "description": "mode `fused` (the default) without dataset, or mode `separate` with one", **extra}
+
+
+_FUSED_DATASET = "not used with mode fused (fused searches every dataset); null or left out"
 
 
 # ---- graph objects ---------------------------------------------------------------------------------
@@ -105,7 +141,7 @@ class ConceptTransition(BaseModel):
 
 # ---- retrieval -------------------------------------------------------------------------------------
 
-class RetrieveRequest(_Model):
+class RetrieveRequest(_ShapedByMode):
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
         {"text": "pick up the apple on the counter", "k": 5, "mode": "fused", "successors": 5},
         {"text": "walk into the kitchen", "k": 3, "mode": "separate", "dataset": "r2r"},
@@ -119,6 +155,24 @@ class RetrieveRequest(_Model):
     successors: int = Field(default=5, ge=0, le=100, description="most NEXT successors returned per hit, by count")
 
     _check_dataset = field_validator("dataset")(_dataset_for_mode)
+
+
+class RetrieveFused(RetrieveRequest):
+    model_config = ConfigDict(json_schema_extra={"examples": [{"text": "pick up the apple", "k": 5}]})
+
+    mode: Literal[Mode.FUSED] = Field(default=Mode.FUSED, description="fused: every dataset's events")
+    dataset: None = Field(default=None, description=_FUSED_DATASET)
+
+
+class RetrieveSeparate(RetrieveRequest):
+    model_config = ConfigDict(json_schema_extra={"examples": [
+        {"text": "walk into the kitchen", "k": 3, "mode": "separate", "dataset": "r2r"}]})
+
+    mode: Literal[Mode.SEPARATE] = Field(description="separate: one dataset's events")
+    dataset: Dataset = Field(description="the dataset whose own index is searched")
+
+
+RetrieveRequest.shapes = (RetrieveFused, RetrieveSeparate)
 
 
 class Hit(BaseModel):
@@ -144,7 +198,7 @@ class BatchRetrieveResponse(BaseModel):
     results: list[RetrieveResponse] = Field(description="one result per query, in the queries' order")
 
 
-class StartRequest(_Model):
+class StartRequest(_ShapedByMode):
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
         {"task": "put a clean apple in the fridge", "k": 5, "mode": "separate", "dataset": "alfred"},
     ]})
@@ -159,6 +213,24 @@ class StartRequest(_Model):
                          "with its task type and scene (the kNN plan transfer)")
 
     _check_dataset = field_validator("dataset")(_dataset_for_mode)
+
+
+class StartFused(StartRequest):
+    model_config = ConfigDict(json_schema_extra={"examples": [{"task": "put a clean apple in the fridge", "k": 5}]})
+
+    mode: Literal[Mode.FUSED] = Field(default=Mode.FUSED, description="fused: every dataset's tasks")
+    dataset: None = Field(default=None, description=_FUSED_DATASET)
+
+
+class StartSeparate(StartRequest):
+    model_config = ConfigDict(json_schema_extra={"examples": [
+        {"task": "put a clean apple in the fridge", "k": 5, "mode": "separate", "dataset": "alfred"}]})
+
+    mode: Literal[Mode.SEPARATE] = Field(description="separate: one dataset's tasks")
+    dataset: Dataset = Field(description="the dataset whose own index is searched")
+
+
+StartRequest.shapes = (StartFused, StartSeparate)
 
 
 class StartHit(BaseModel):

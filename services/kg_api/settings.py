@@ -9,6 +9,7 @@ from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import NoDecode
 
 from kg_schema.settings import EmbeddingConfig, Neo4jConfig
+from services.kg_api.schemas import DEFAULT_MAX_TEXT_LENGTH
 
 
 class KgApiSettings(Neo4jConfig, EmbeddingConfig):
@@ -19,7 +20,7 @@ class KgApiSettings(Neo4jConfig, EmbeddingConfig):
     # NoDecode: a comma-separated list reads more naturally in an env file than JSON.
     cors_origins: Annotated[list[str], NoDecode] = Field(
         default_factory=list, description="comma-separated origins allowed by CORS; empty = CORS closed")
-    max_text_length: int = Field(default=1000, ge=1, description="longest query text (characters) accepted")
+    max_text_length: int = Field(default=DEFAULT_MAX_TEXT_LENGTH, ge=1, description="longest query text (characters) accepted")
     embedding_cache_size: int = Field(default=10_000, ge=0, description="query embeddings kept in the LRU cache")
     embedding_max_batch: int = Field(default=256, ge=1, description="most texts embedded in one model call")
     embedding_batch_window_ms: float = Field(

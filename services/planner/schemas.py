@@ -8,9 +8,14 @@ from typing import Annotated
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints
 
 from kg_schema.graph import Dataset
+from services.kg_api.schemas import DEFAULT_MAX_TEXT_LENGTH
 from services.planner.settings import PolicyName
 
 Text = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=2000)]
+# The task and the subtasks become kg_api queries: no longer than kg_api accepts by default, so a
+# request valid by this schema is not refused by kg_api (a kg_api configured shorter still is: a 422).
+QueryText = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1,
+                                             max_length=DEFAULT_MAX_TEXT_LENGTH)]
 SceneId = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=100)]
 
 
@@ -23,7 +28,7 @@ class PlanMode(StrEnum):
 class Subtask(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    text: Text = Field(description="the subtask in words", examples=["pick up the apple"])
+    text: QueryText = Field(description="the subtask in words", examples=["pick up the apple"])
     action: str | None = Field(None, description="ALFRED subgoal action", examples=["PickupObject"])
     args: list[str] | None = Field(None, description="ALFRED subgoal args (lower case)", examples=[["apple"]])
 
@@ -34,7 +39,7 @@ class PlanRequest(BaseModel):
             {"text": "go to the counter", "action": "GotoLocation", "args": ["countertop"]}],
         "mode": "planS", "dataset": "alfred", "k": 5, "policy": "kg"}]})
 
-    task: Text = Field(description="D: the coarse instruction")
+    task: QueryText = Field(description="D: the coarse instruction")
     caption: Text | None = Field(None, description="V: a caption of the current view")
     history: list[Subtask] = Field(default_factory=list, max_length=100,
                                    description="H: subtasks done, in order")

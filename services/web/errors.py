@@ -1,9 +1,10 @@
 """Domain errors -> HTTP for every service, in one place, with one body: `ErrorResponse`
 (`{"error": {"code", "message", "fields"?}}`).
 
-422 bad input (naming each field), 404 unknown (routes too), 405 wrong method, 401 no key, 503 a
-dependency unavailable or the service still starting (both with Retry-After). A service adds its own
-mapping (`classify`) for errors only it knows, e.g. the planner's kg_api failures.
+422 bad input (naming each field; a body that is not JSON is one too, at `loc` ["body"]), 404 unknown
+(routes too), 405 wrong method, 401 no key, 503 a dependency unavailable or the service still starting
+(both with Retry-After). A service adds its own mapping (`classify`) for errors only it knows, e.g. the
+planner's kg_api failures.
 """
 
 from __future__ import annotations
@@ -106,6 +107,11 @@ def install_error_handlers(app: FastAPI, retry_after_s: int, classify: Classifie
 
     async def http_error(request: Request, exc: Exception) -> JSONResponse:
         assert isinstance(exc, StarletteHTTPException)
+        if exc.status_code == 400:
+            # FastAPI's answer to a body it cannot decode (not UTF-8, say); malformed JSON is already a
+            # 422, and every operation with a body documents 422: one answer for both.
+            fields = [{"loc": ["body"], "msg": f"{exc.detail}: not a JSON document", "type": "json_invalid"}]
+            return JSONResponse(error_body("bad_input", "invalid request: body", fields), status_code=422)
         code = {404: "not_found", 405: "method_not_allowed"}.get(exc.status_code, "http_error")
         return JSONResponse(error_body(code, str(exc.detail)), status_code=exc.status_code,
                             headers=getattr(exc, "headers", None))

@@ -23,10 +23,17 @@ export type Transition = S["Transition"];
 
 export const DEFAULT_KG_API_URL = "http://127.0.0.1:8100";
 
-/** Options of a retrieval besides the text: k (default 5), mode (fused | separate), dataset
- * (required with separate), successors per hit (default 5). */
-export type RetrieveOptions = Omit<RetrieveRequest, "text">;
-export type StartOptions = Omit<StartRequest, "task">;
+/** A request's fields without `Left`, per shape (the requests are one shape per mode): a fused
+ * request has no `dataset` (the document allows null there, which the typed fetch does not send). */
+type Sendable<T, Left extends PropertyKey = never> = T extends { mode: "separate" } ? Omit<T, Left>
+  : Omit<T, Left | "dataset">;
+
+/** One query of a batch: mode fused (the default) without a dataset, or separate with one. */
+export type RetrieveQuery = Sendable<RetrieveRequest>;
+/** Options of a retrieval besides the text: k (default 5), mode (fused, the default, without a
+ * dataset | separate with one), successors per hit (default 5). */
+export type RetrieveOptions = Sendable<RetrieveRequest, "text">;
+export type StartOptions = Sendable<StartRequest, "task">;
 
 export class KgApiClient {
   private readonly http;
@@ -45,7 +52,7 @@ export class KgApiClient {
   }
 
   /** Many retrievals in one request; results in the queries' order. */
-  retrieveBatch(queries: RetrieveRequest[]): Promise<BatchRetrieveResponse> {
+  retrieveBatch(queries: RetrieveQuery[]): Promise<BatchRetrieveResponse> {
     return unwrap(this.http.POST("/v1/retrieve/batch", { body: { queries } }));
   }
 

@@ -11,6 +11,7 @@ import {
   KgApiClient,
   NotFoundError,
   PlannerClient,
+  type RetrieveOptions,
   UnauthorizedError,
   UnavailableError,
   parseErrorBody,
@@ -118,7 +119,9 @@ describe("kg_api", () => {
       assert.ok(e.fields.some((f) => f.loc.join(".") === "body.k"), JSON.stringify(e.fields));
       return true;
     });
-    await assert.rejects(kg.retrieve("go to the kitchen", { mode: "separate" }), BadInputError);
+    // The types refuse separate without a dataset; the service does too, with a 422.
+    await assert.rejects(kg.retrieve("go to the kitchen", { mode: "separate" } as unknown as RetrieveOptions),
+      BadInputError);
   });
 
   it("404: NotFoundError", async () => {

@@ -82,6 +82,17 @@ def test_bad_body_is_422_naming_the_field(started: tuple[str, TestClient]) -> No
     assert any(f["loc"][:1] == ["body"] for f in error["fields"]), error
 
 
+@pytest.mark.parametrize("body", [b"\xa7\xdd\xb5\x1b>", b"{\"text\": ", b"not json"],
+                         ids=["not-utf8", "truncated", "text"])
+def test_a_body_that_is_not_json_is_422_at_the_body(started: tuple[str, TestClient], body: bytes) -> None:
+    # Not UTF-8 is FastAPI's 400 otherwise, which no operation documents; malformed JSON was a 422.
+    name, client = started
+    r = client.post(SERVICES[name][0], content=body, headers={"Content-Type": "application/json"})
+    error = _error(r)
+    assert r.status_code == 422 and error["code"] == "bad_input", error
+    assert [f["loc"][:1] for f in error["fields"]] == [["body"]], error
+
+
 def test_a_starting_service_is_503_with_retry_after(service: tuple[str, TestClient]) -> None:
     name, client = service
     route, body = SERVICES[name]

@@ -585,7 +585,46 @@ export interface components {
             };
         };
         /**
+         * RetrieveFused
+         * @example {
+         *       "k": 5,
+         *       "text": "pick up the apple"
+         *     }
+         */
+        RetrieveFused: {
+            /**
+             * Text
+             * @description the subtask just done (T_i) (at most EVENTKG_MAX_TEXT_LENGTH characters, default 1000)
+             */
+            text: string;
+            /**
+             * K
+             * @description how many similar events to return
+             * @default 5
+             */
+            k?: number;
+            /**
+             * Mode
+             * @description fused: every dataset's events
+             * @default fused
+             * @constant
+             */
+            mode?: "fused";
+            /**
+             * Dataset
+             * @description not used with mode fused (fused searches every dataset); null or left out
+             */
+            dataset?: null;
+            /**
+             * Successors
+             * @description most NEXT successors returned per hit, by count
+             * @default 5
+             */
+            successors?: number;
+        };
+        /**
          * RetrieveRequest
+         * @description mode `fused` (the default) without dataset, or mode `separate` with one
          * @example {
          *       "k": 5,
          *       "mode": "fused",
@@ -599,7 +638,25 @@ export interface components {
          *       "text": "walk into the kitchen"
          *     }
          */
-        RetrieveRequest: {
+        RetrieveRequest: components["schemas"]["RetrieveFused"] | components["schemas"]["RetrieveSeparate"];
+        /** RetrieveResponse */
+        RetrieveResponse: {
+            /**
+             * Hits
+             * @description the k most similar events, most similar first
+             */
+            hits: components["schemas"]["Hit"][];
+        };
+        /**
+         * RetrieveSeparate
+         * @example {
+         *       "dataset": "r2r",
+         *       "k": 3,
+         *       "mode": "separate",
+         *       "text": "walk into the kitchen"
+         *     }
+         */
+        RetrieveSeparate: {
             /**
              * Text
              * @description the subtask just done (T_i) (at most EVENTKG_MAX_TEXT_LENGTH characters, default 1000)
@@ -612,12 +669,13 @@ export interface components {
              */
             k?: number;
             /**
-             * @description fused: every dataset's events; separate: one dataset's
-             * @default fused
+             * Mode
+             * @description separate: one dataset's events
+             * @constant
              */
-            mode?: components["schemas"]["Mode"];
-            /** @description required with mode=separate, refused with fused */
-            dataset?: components["schemas"]["Dataset"] | null;
+            mode: "separate";
+            /** @description the dataset whose own index is searched */
+            dataset: components["schemas"]["Dataset"];
             /**
              * Successors
              * @description most NEXT successors returned per hit, by count
@@ -625,13 +683,43 @@ export interface components {
              */
             successors?: number;
         };
-        /** RetrieveResponse */
-        RetrieveResponse: {
+        /**
+         * StartFused
+         * @example {
+         *       "k": 5,
+         *       "task": "put a clean apple in the fridge"
+         *     }
+         */
+        StartFused: {
             /**
-             * Hits
-             * @description the k most similar events, most similar first
+             * Task
+             * @description the coarse instruction (D) (at most EVENTKG_MAX_TEXT_LENGTH characters, default 1000)
              */
-            hits: components["schemas"]["Hit"][];
+            task: string;
+            /**
+             * K
+             * @description how many similar tasks to return
+             * @default 5
+             */
+            k?: number;
+            /**
+             * Mode
+             * @description fused: every dataset's tasks
+             * @default fused
+             * @constant
+             */
+            mode?: "fused";
+            /**
+             * Dataset
+             * @description not used with mode fused (fused searches every dataset); null or left out
+             */
+            dataset?: null;
+            /**
+             * Chains
+             * @description also return each similar task's whole chain of steps, with its task type and scene (the kNN plan transfer)
+             * @default false
+             */
+            chains?: boolean;
         };
         /** StartHit */
         StartHit: {
@@ -661,6 +749,7 @@ export interface components {
         };
         /**
          * StartRequest
+         * @description mode `fused` (the default) without dataset, or mode `separate` with one
          * @example {
          *       "dataset": "alfred",
          *       "k": 5,
@@ -668,7 +757,25 @@ export interface components {
          *       "task": "put a clean apple in the fridge"
          *     }
          */
-        StartRequest: {
+        StartRequest: components["schemas"]["StartFused"] | components["schemas"]["StartSeparate"];
+        /** StartResponse */
+        StartResponse: {
+            /**
+             * Hits
+             * @description the k most similar tasks, most similar first
+             */
+            hits: components["schemas"]["StartHit"][];
+        };
+        /**
+         * StartSeparate
+         * @example {
+         *       "dataset": "alfred",
+         *       "k": 5,
+         *       "mode": "separate",
+         *       "task": "put a clean apple in the fridge"
+         *     }
+         */
+        StartSeparate: {
             /**
              * Task
              * @description the coarse instruction (D) (at most EVENTKG_MAX_TEXT_LENGTH characters, default 1000)
@@ -681,26 +788,19 @@ export interface components {
              */
             k?: number;
             /**
-             * @description fused: every dataset's tasks; separate: one dataset's
-             * @default fused
+             * Mode
+             * @description separate: one dataset's tasks
+             * @constant
              */
-            mode?: components["schemas"]["Mode"];
-            /** @description required with mode=separate, refused with fused */
-            dataset?: components["schemas"]["Dataset"] | null;
+            mode: "separate";
+            /** @description the dataset whose own index is searched */
+            dataset: components["schemas"]["Dataset"];
             /**
              * Chains
              * @description also return each similar task's whole chain of steps, with its task type and scene (the kNN plan transfer)
              * @default false
              */
             chains?: boolean;
-        };
-        /** StartResponse */
-        StartResponse: {
-            /**
-             * Hits
-             * @description the k most similar tasks, most similar first
-             */
-            hits: components["schemas"]["StartHit"][];
         };
         /** StatsResponse */
         StatsResponse: {
@@ -1014,7 +1114,7 @@ export interface operations {
                     "application/json": components["schemas"]["RetrieveResponse"];
                 };
             };
-            /** @description API key required (when EVENTKG_API_KEY is set) */
+            /** @description when the service sets EVENTKG_API_KEY: the key is missing or wrong (`WWW-Authenticate: Bearer`) */
             401: {
                 headers: {
                     [name: string]: unknown;
@@ -1067,7 +1167,7 @@ export interface operations {
                     "application/json": components["schemas"]["BatchRetrieveResponse"];
                 };
             };
-            /** @description API key required (when EVENTKG_API_KEY is set) */
+            /** @description when the service sets EVENTKG_API_KEY: the key is missing or wrong (`WWW-Authenticate: Bearer`) */
             401: {
                 headers: {
                     [name: string]: unknown;
@@ -1120,7 +1220,7 @@ export interface operations {
                     "application/json": components["schemas"]["StartResponse"];
                 };
             };
-            /** @description API key required (when EVENTKG_API_KEY is set) */
+            /** @description when the service sets EVENTKG_API_KEY: the key is missing or wrong (`WWW-Authenticate: Bearer`) */
             401: {
                 headers: {
                     [name: string]: unknown;
@@ -1175,7 +1275,7 @@ export interface operations {
                     "application/json": components["schemas"]["EventResponse"];
                 };
             };
-            /** @description API key required (when EVENTKG_API_KEY is set) */
+            /** @description when the service sets EVENTKG_API_KEY: the key is missing or wrong (`WWW-Authenticate: Bearer`) */
             401: {
                 headers: {
                     [name: string]: unknown;
@@ -1242,7 +1342,7 @@ export interface operations {
                     "application/json": components["schemas"]["TaskPage"];
                 };
             };
-            /** @description API key required (when EVENTKG_API_KEY is set) */
+            /** @description when the service sets EVENTKG_API_KEY: the key is missing or wrong (`WWW-Authenticate: Bearer`) */
             401: {
                 headers: {
                     [name: string]: unknown;
@@ -1303,7 +1403,7 @@ export interface operations {
                     "application/json": components["schemas"]["TaskResponse"];
                 };
             };
-            /** @description API key required (when EVENTKG_API_KEY is set) */
+            /** @description when the service sets EVENTKG_API_KEY: the key is missing or wrong (`WWW-Authenticate: Bearer`) */
             401: {
                 headers: {
                     [name: string]: unknown;
@@ -1369,7 +1469,7 @@ export interface operations {
                     "application/json": components["schemas"]["ConceptNextResponse"];
                 };
             };
-            /** @description API key required (when EVENTKG_API_KEY is set) */
+            /** @description when the service sets EVENTKG_API_KEY: the key is missing or wrong (`WWW-Authenticate: Bearer`) */
             401: {
                 headers: {
                     [name: string]: unknown;
@@ -1427,7 +1527,7 @@ export interface operations {
                     "application/json": components["schemas"]["StatsResponse"];
                 };
             };
-            /** @description API key required (when EVENTKG_API_KEY is set) */
+            /** @description when the service sets EVENTKG_API_KEY: the key is missing or wrong (`WWW-Authenticate: Bearer`) */
             401: {
                 headers: {
                     [name: string]: unknown;
