@@ -7,9 +7,11 @@ from typing import Annotated, Any, ClassVar, Literal
 
 from pydantic import (
     BaseModel,
+    BeforeValidator,
     ConfigDict,
     Field,
     GetJsonSchemaHandler,
+    StrictBool,
     StringConstraints,
     TypeAdapter,
     ValidationInfo,
@@ -21,6 +23,16 @@ from pydantic_core import CoreSchema
 from kg_schema.graph import Dataset
 
 QueryText = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1)]
+
+
+def _not_bool_or_text(value: Any) -> Any:
+    if isinstance(value, bool | str):
+        raise ValueError("Input should be a valid integer")
+    return value
+
+
+#: A JSON Schema integer: 5 or 5.0, not `true` or "5" (which pydantic's lax int would take).
+JsonInt = Annotated[int, BeforeValidator(_not_bool_or_text)]
 #: The default of EVENTKG_MAX_TEXT_LENGTH: the longest query text the service accepts unless configured
 #: otherwise (a runtime setting, so not in the static schema; the planner bounds its queries by it).
 DEFAULT_MAX_TEXT_LENGTH = 1000
@@ -35,6 +47,9 @@ class Mode(StrEnum):
 
 
 class _Model(BaseModel):
+    """A request body: its integers are JsonInt and its booleans StrictBool (true or false, not 0 or
+    "yes"), so it accepts exactly what its schema says."""
+
     model_config = ConfigDict(extra="forbid")
 
 
@@ -148,11 +163,12 @@ class RetrieveRequest(_ShapedByMode):
     ]})
 
     text: QueryText = Field(description="the subtask just done (T_i)" + _TEXT_LIMIT)
-    k: int = Field(default=5, ge=1, le=50, description="how many similar events to return")
+    k: JsonInt = Field(default=5, ge=1, le=50, description="how many similar events to return")
     mode: Mode = Field(default=Mode.FUSED, description="fused: every dataset's events; separate: one dataset's")
     dataset: Dataset | None = Field(
         default=None, validate_default=True, description="required with mode=separate, refused with fused")
-    successors: int = Field(default=5, ge=0, le=100, description="most NEXT successors returned per hit, by count")
+    successors: JsonInt = Field(default=5, ge=0, le=100,
+                                  description="most NEXT successors returned per hit, by count")
 
     _check_dataset = field_validator("dataset")(_dataset_for_mode)
 
@@ -204,12 +220,12 @@ class StartRequest(_ShapedByMode):
     ]})
 
     task: QueryText = Field(description="the coarse instruction (D)" + _TEXT_LIMIT)
-    k: int = Field(default=5, ge=1, le=50, description="how many similar tasks to return")
+    k: JsonInt = Field(default=5, ge=1, le=50, description="how many similar tasks to return")
     mode: Mode = Field(default=Mode.FUSED, description="fused: every dataset's tasks; separate: one dataset's")
     dataset: Dataset | None = Field(
         default=None, validate_default=True, description="required with mode=separate, refused with fused")
 
-    chains: bool = Field(default=False, description="also return each similar task's whole chain of steps, "
+    chains: StrictBool = Field(default=False, description="also return each similar task's whole chain of steps, "
                          "with its task type and scene (the kNN plan transfer)")
 
     _check_dataset = field_validator("dataset")(_dataset_for_mode)

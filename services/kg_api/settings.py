@@ -20,7 +20,8 @@ class KgApiSettings(Neo4jConfig, EmbeddingConfig):
     # NoDecode: a comma-separated list reads more naturally in an env file than JSON.
     cors_origins: Annotated[list[str], NoDecode] = Field(
         default_factory=list, description="comma-separated origins allowed by CORS; empty = CORS closed")
-    max_text_length: int = Field(default=DEFAULT_MAX_TEXT_LENGTH, ge=1, description="longest query text (characters) accepted")
+    max_text_length: int = Field(default=DEFAULT_MAX_TEXT_LENGTH, ge=1,
+                                 description="longest query text (characters) accepted")
     embedding_cache_size: int = Field(default=10_000, ge=0, description="query embeddings kept in the LRU cache")
     embedding_max_batch: int = Field(default=256, ge=1, description="most texts embedded in one model call")
     embedding_batch_window_ms: float = Field(

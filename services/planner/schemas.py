@@ -8,7 +8,7 @@ from typing import Annotated
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints
 
 from kg_schema.graph import Dataset
-from services.kg_api.schemas import DEFAULT_MAX_TEXT_LENGTH
+from services.kg_api.schemas import DEFAULT_MAX_TEXT_LENGTH, JsonInt
 from services.planner.settings import PolicyName
 
 Text = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=2000)]
@@ -48,7 +48,7 @@ class PlanRequest(BaseModel):
     mode: PlanMode = Field(PlanMode.PLAN_F, description="planD: no graph; planS: the dataset's; planF: fused")
     dataset: Dataset = Field(Dataset.ALFRED, description="the benchmark the task is from; planS retrieves "
                              "from its graph only; ALFRED answers carry (action, args)")
-    k: int = Field(5, ge=1, le=50, description="similar subtasks retrieved (the size of L)")
+    k: JsonInt = Field(5, ge=1, le=50, description="similar subtasks retrieved (the size of L)")
     policy: PolicyName | None = Field(None, description="kg (no LLM) or llm; default EVENTKG_DEFAULT_POLICY")
     scene: SceneId | None = Field(
         None, description="the environment's scene id (ALFRED `scene.floor_plan`), for scene-conditioned "

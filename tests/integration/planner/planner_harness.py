@@ -52,8 +52,8 @@ def kg_api_settings(server: Neo4jServer) -> KgApiSettings:
 
 
 def planner_settings(kg_url: str, **overrides: Any) -> PlannerSettings:
-    return PlannerSettings(_env_file=None, kg_api_url=kg_url, plan_model=False,  # type: ignore[call-arg]
-                           **overrides)
+    values: dict[str, Any] = {"kg_api_url": kg_url, "plan_model": False, **overrides}
+    return PlannerSettings(_env_file=None, **values)  # type: ignore[call-arg]
 
 
 def serve(app: FastAPI, name: str) -> AbstractContextManager[str]:

@@ -85,6 +85,12 @@ BODIES = [  # (schema name, body): the mode/dataset combinations, each valid or 
     ("RetrieveRequest", {"text": "go", "mode": "both", "dataset": "r2r"}),
     ("RetrieveRequest", {"text": "go", "mode": None}),
     ("RetrieveRequest", {"text": "go", "k": 3, "successors": 0, "colour": "red"}),
+    ("RetrieveRequest", {"text": "go", "k": 3, "successors": 0}),
+    ("RetrieveRequest", {"text": "go", "successors": False}),  # lax pydantic would read 0
+    ("RetrieveRequest", {"text": "go", "k": "3"}),
+    ("RetrieveRequest", {"text": "go", "k": 3.0, "successors": 47.0}),  # JSON Schema integers
+    ("RetrieveRequest", {"text": "go", "k": 3.5}),
+    ("StartRequest", {"task": "clean the mug", "chains": 0}),  # lax pydantic would read false
     ("StartRequest", {"task": "clean the mug"}),
     ("StartRequest", {"task": "clean the mug", "chains": True, "dataset": "alfred"}),
     ("StartRequest", {"task": "clean the mug", "mode": "separate", "dataset": "alfred", "chains": True}),
@@ -92,7 +98,8 @@ BODIES = [  # (schema name, body): the mode/dataset combinations, each valid or 
     ("BatchRetrieveRequest", {"queries": [{"text": "a"}, {"text": "b", "mode": "separate", "dataset": "reverie"}]}),
     ("BatchRetrieveRequest", {"queries": [{"text": "a"}, {"text": "b", "mode": "fused", "dataset": "reverie"}]}),
 ]
-MODELS = {"RetrieveRequest": RetrieveRequest, "StartRequest": StartRequest, "BatchRetrieveRequest": BatchRetrieveRequest}
+MODELS = {"RetrieveRequest": RetrieveRequest, "StartRequest": StartRequest,
+          "BatchRetrieveRequest": BatchRetrieveRequest}
 
 
 @pytest.mark.parametrize(("name", "body"), BODIES, ids=[json.dumps(b) for _, b in BODIES])
