@@ -30,6 +30,8 @@ def test_the_service_does_what_its_openapi_document_says(live: dict[bool, Servic
     headers = {"X-API-Key": API_KEY} if keyed and service == "kg_api" else None
     run = run_schemathesis(url, MAX_EXAMPLES[service], tmp_path, headers)
     report = run.report
+    print(f"{service} ({'key set' if keyed else 'no key'}): {run.generated} cases, "  # shown with -rP
+          f"{report['operations']['tested']} operations, phases {report['phases']}, {report['running_time']:.1f} s")
     assert report["exit_code"] == 0 and not report["failures"] and not report["errors"], run.summary()
     assert report["operations"]["tested"] == report["operations"]["total"], run.summary()
     for phase in ("examples", "coverage", "fuzzing"):
