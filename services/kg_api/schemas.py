@@ -38,7 +38,7 @@ JsonInt = Annotated[int, BeforeValidator(_not_bool_or_text)]
 DEFAULT_MAX_TEXT_LENGTH = 1000
 
 _SCORE = "Neo4j's cosine similarity score, (1 + cosine) / 2, in [0, 1]; higher is more similar"
-_TEXT_LIMIT = " (at most EVENTKG_MAX_TEXT_LENGTH characters, default 1000)"
+_TEXT_LIMIT = f" (at most EVENTKG_MAX_TEXT_LENGTH characters, default {DEFAULT_MAX_TEXT_LENGTH})"
 
 
 class Mode(StrEnum):
@@ -168,7 +168,7 @@ class RetrieveRequest(_ShapedByMode):
     dataset: Dataset | None = Field(
         default=None, validate_default=True, description="required with mode=separate, refused with fused")
     successors: JsonInt = Field(default=5, ge=0, le=100,
-                                  description="most NEXT successors returned per hit, by count")
+                                description="most NEXT successors returned per hit, by count")
 
     _check_dataset = field_validator("dataset")(_dataset_for_mode)
 
@@ -225,8 +225,8 @@ class StartRequest(_ShapedByMode):
     dataset: Dataset | None = Field(
         default=None, validate_default=True, description="required with mode=separate, refused with fused")
 
-    chains: StrictBool = Field(default=False, description="also return each similar task's whole chain of steps, "
-                         "with its task type and scene (the kNN plan transfer)")
+    chains: StrictBool = Field(default=False, description="also return each similar task's whole chain of "
+                               "steps, with its task type and scene (the kNN plan transfer)")
 
     _check_dataset = field_validator("dataset")(_dataset_for_mode)
 
