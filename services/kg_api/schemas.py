@@ -3,16 +3,42 @@
 from __future__ import annotations
 
 from enum import StrEnum
-from typing import Annotated
+from typing import Annotated, Any, ClassVar, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StringConstraints, ValidationInfo, field_validator
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    GetJsonSchemaHandler,
+    StrictBool,
+    StringConstraints,
+    TypeAdapter,
+    ValidationInfo,
+    field_validator,
+)
+from pydantic.json_schema import JsonSchemaValue
+from pydantic_core import CoreSchema
 
 from kg_schema.graph import Dataset
 
 QueryText = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1)]
 
+
+def _not_bool_or_text(value: Any) -> Any:
+    if isinstance(value, bool | str):
+        raise ValueError("Input should be a valid integer")
+    return value
+
+
+#: A JSON Schema integer: 5 or 5.0, not `true` or "5" (which pydantic's lax int would take).
+JsonInt = Annotated[int, BeforeValidator(_not_bool_or_text)]
+#: The default of EVENTKG_MAX_TEXT_LENGTH: the longest query text the service accepts unless configured
+#: otherwise (a runtime setting, so not in the static schema; the planner bounds its queries by it).
+DEFAULT_MAX_TEXT_LENGTH = 1000
+
 _SCORE = "Neo4j's cosine similarity score, (1 + cosine) / 2, in [0, 1]; higher is more similar"
-_TEXT_LIMIT = " (at most EVENTKG_MAX_TEXT_LENGTH characters, default 1000)"
+_TEXT_LIMIT = f" (at most EVENTKG_MAX_TEXT_LENGTH characters, default {DEFAULT_MAX_TEXT_LENGTH})"
 
 
 class Mode(StrEnum):
@@ -21,6 +47,9 @@ class Mode(StrEnum):
 
 
 class _Model(BaseModel):
+    """A request body: its integers are JsonInt and its booleans StrictBool (true or false, not 0 or
+    "yes"), so it accepts exactly what its schema says."""
+
     model_config = ConfigDict(extra="forbid")
 
 
@@ -33,6 +62,28 @@ def _dataset_for_mode(value: Dataset | None, info: ValidationInfo) -> Dataset | 
     if mode == Mode.FUSED and value is not None:
         raise ValueError("dataset is only used with mode 'separate' (fused searches every dataset)")
     return value
+
+
+class _ShapedByMode(_Model):
+    """A request whose `dataset` depends on `mode`. Requests are validated by the class itself (its
+    `dataset` validator, so a 422 names `dataset`); its JSON schema is `oneOf` its two shapes, the
+    fused one (no dataset) and the separate one (dataset required), so the contract states the rule too."""
+
+    #: (fused shape, separate shape), set on the request class below its shapes' definitions.
+    shapes: ClassVar[tuple[type[BaseModel], type[BaseModel]] | None] = None
+
+    @classmethod
+    def __get_pydantic_json_schema__(cls, core_schema: CoreSchema, handler: GetJsonSchemaHandler) -> JsonSchemaValue:
+        shapes = cls.__dict__.get("shapes")  # the request class only: its shapes are plain objects
+        if shapes is None:
+            return handler(core_schema)
+        union = handler(TypeAdapter(shapes[0] | shapes[1]).core_schema)
+        extra: dict[str, Any] = dict(cls.model_config.get("json_schema_extra") or {})  # type: ignore[arg-type]
+        return {"oneOf": union["anyOf"], "title": cls.__name__,
+                "description": "mode `fused` (the default) without dataset, or mode `separate` with one", **extra}
+
+
+_FUSED_DATASET = "not used with mode fused (fused searches every dataset); null or left out"
 
 
 # ---- graph objects ---------------------------------------------------------------------------------
@@ -105,20 +156,39 @@ class ConceptTransition(BaseModel):
 
 # ---- retrieval -------------------------------------------------------------------------------------
 
-class RetrieveRequest(_Model):
+class RetrieveRequest(_ShapedByMode):
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
         {"text": "pick up the apple on the counter", "k": 5, "mode": "fused", "successors": 5},
         {"text": "walk into the kitchen", "k": 3, "mode": "separate", "dataset": "r2r"},
     ]})
 
     text: QueryText = Field(description="the subtask just done (T_i)" + _TEXT_LIMIT)
-    k: int = Field(default=5, ge=1, le=50, description="how many similar events to return")
+    k: JsonInt = Field(default=5, ge=1, le=50, description="how many similar events to return")
     mode: Mode = Field(default=Mode.FUSED, description="fused: every dataset's events; separate: one dataset's")
     dataset: Dataset | None = Field(
         default=None, validate_default=True, description="required with mode=separate, refused with fused")
-    successors: int = Field(default=5, ge=0, le=100, description="most NEXT successors returned per hit, by count")
+    successors: JsonInt = Field(default=5, ge=0, le=100,
+                                description="most NEXT successors returned per hit, by count")
 
     _check_dataset = field_validator("dataset")(_dataset_for_mode)
+
+
+class RetrieveFused(RetrieveRequest):
+    model_config = ConfigDict(json_schema_extra={"examples": [{"text": "pick up the apple", "k": 5}]})
+
+    mode: Literal[Mode.FUSED] = Field(default=Mode.FUSED, description="fused: every dataset's events")
+    dataset: None = Field(default=None, description=_FUSED_DATASET)
+
+
+class RetrieveSeparate(RetrieveRequest):
+    model_config = ConfigDict(json_schema_extra={"examples": [
+        {"text": "walk into the kitchen", "k": 3, "mode": "separate", "dataset": "r2r"}]})
+
+    mode: Literal[Mode.SEPARATE] = Field(description="separate: one dataset's events")
+    dataset: Dataset = Field(description="the dataset whose own index is searched")
+
+
+RetrieveRequest.shapes = (RetrieveFused, RetrieveSeparate)
 
 
 class Hit(BaseModel):
@@ -144,21 +214,39 @@ class BatchRetrieveResponse(BaseModel):
     results: list[RetrieveResponse] = Field(description="one result per query, in the queries' order")
 
 
-class StartRequest(_Model):
+class StartRequest(_ShapedByMode):
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
         {"task": "put a clean apple in the fridge", "k": 5, "mode": "separate", "dataset": "alfred"},
     ]})
 
     task: QueryText = Field(description="the coarse instruction (D)" + _TEXT_LIMIT)
-    k: int = Field(default=5, ge=1, le=50, description="how many similar tasks to return")
+    k: JsonInt = Field(default=5, ge=1, le=50, description="how many similar tasks to return")
     mode: Mode = Field(default=Mode.FUSED, description="fused: every dataset's tasks; separate: one dataset's")
     dataset: Dataset | None = Field(
         default=None, validate_default=True, description="required with mode=separate, refused with fused")
 
-    chains: bool = Field(default=False, description="also return each similar task's whole chain of steps, "
-                         "with its task type and scene (the kNN plan transfer)")
+    chains: StrictBool = Field(default=False, description="also return each similar task's whole chain of "
+                               "steps, with its task type and scene (the kNN plan transfer)")
 
     _check_dataset = field_validator("dataset")(_dataset_for_mode)
+
+
+class StartFused(StartRequest):
+    model_config = ConfigDict(json_schema_extra={"examples": [{"task": "put a clean apple in the fridge", "k": 5}]})
+
+    mode: Literal[Mode.FUSED] = Field(default=Mode.FUSED, description="fused: every dataset's tasks")
+    dataset: None = Field(default=None, description=_FUSED_DATASET)
+
+
+class StartSeparate(StartRequest):
+    model_config = ConfigDict(json_schema_extra={"examples": [
+        {"task": "put a clean apple in the fridge", "k": 5, "mode": "separate", "dataset": "alfred"}]})
+
+    mode: Literal[Mode.SEPARATE] = Field(description="separate: one dataset's tasks")
+    dataset: Dataset = Field(description="the dataset whose own index is searched")
+
+
+StartRequest.shapes = (StartFused, StartSeparate)
 
 
 class StartHit(BaseModel):
