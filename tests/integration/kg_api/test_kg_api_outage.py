@@ -9,6 +9,7 @@ from __future__ import annotations
 import asyncio
 import re
 import threading
+import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -130,3 +131,66 @@ def test_app_starts_while_neo4j_is_down_and_serves_once_it_is_up(own_neo4j: tupl
         with KgApiClient(url, retry=PATIENT) as kg:
             assert kg.retrieve("turn left", k=2).hits
         assert httpx.get(url + "/readyz", timeout=30).status_code == 200
+
+
+def test_neo4j_stopped_and_restarted_under_load_answers_only_200_or_503(
+        own_neo4j: tuple[Any, Neo4jServer]) -> None:
+    """Eight clients keep asking while Neo4j stops and comes back: no 500, no dropped connection."""
+    local, server = own_neo4j
+    if local.running_pid() is None:
+        local.start(timeout=180)
+    with neo4j.GraphDatabase.driver(server.uri, auth=(server.user, server.password)) as driver:
+        build_graph(driver, server.database, limit=10, datasets=(Dataset.R2R,))
+        texts = [e["text"] for e in GraphTruth(driver, server.database).events("r2r")[:4]]
+    texts += ["walk past the sofa and wait by the stairs", "turn around and leave the kitchen"]
+
+    phase = {"name": "up"}
+    seen: list[tuple[str, int, str | None]] = []  # (phase, status, Retry-After)
+    failures: list[str] = []
+    stop = threading.Event()
+
+    def client(offset: int) -> None:
+        with httpx.Client(base_url=url, timeout=60) as http:
+            i = offset
+            while not stop.is_set():
+                i += 1
+                try:
+                    r = http.post("/v1/retrieve", json={"text": texts[i % len(texts)], "k": 3})
+                except httpx.HTTPError as exc:  # the service itself must never drop a request
+                    failures.append(f"{phase['name']}: {type(exc).__name__}: {exc}")
+                    continue
+                seen.append((phase["name"], r.status_code, r.headers.get("Retry-After")))
+
+    with serve(app_settings(server, retry_after_s=1)) as url:
+        assert httpx.get(url + "/readyz", timeout=30).status_code == 200
+        workers = [threading.Thread(target=client, args=(n,)) for n in range(8)]
+        for w in workers:
+            w.start()
+        try:
+            wait_for(lambda: sum(1 for p, s, _ in seen if p == "up" and s == 200) >= 20, "answers before the stop")
+            phase["name"] = "stopping"
+            local.stop()
+            phase["name"] = "down"
+            wait_for(lambda: sum(1 for p, s, _ in seen if p == "down") >= 20, "answers while down")
+            phase["name"] = "starting"
+            local.start(timeout=180)
+            phase["name"] = "back"
+            wait_for(lambda: sum(1 for p, s, _ in seen if p == "back" and s == 200) >= 20, "answers once back")
+        finally:
+            stop.set()
+            for w in workers:
+                w.join(timeout=120)
+
+    assert not failures, failures[:5]
+    codes = {s for _, s, _ in seen}
+    assert codes <= {200, 503}, codes
+    assert all(retry == "1" for _, s, retry in seen if s == 503)
+    assert any(p == "down" and s == 503 for p, s, _ in seen)  # the outage was seen, and said so
+
+
+def wait_for(condition: Any, what: str, timeout_s: float = 240) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.1)
