@@ -121,7 +121,8 @@ def _calibration(args: argparse.Namespace) -> int:
         return 0
     print(f"{result['dataset']} {result['split']}: {result['instructions']} instructions, units: {result['units']}")
     for key in ("expert_action_acc", "s_fires_at_end", "s_fires_before_end", "r_auc_expert_vs_random",
-                "r_mean_expert", "r_mean_random"):
+                "r_mean_expert", "r_mean_random", "own_off_course", "r_auc_own_on_vs_off", "r_mean_own_on",
+                "r_mean_own_off"):
         value = result[key]
         print(f"  {key:<24}{'-' if value is None else f'{value:.3f}'}")
     return 0

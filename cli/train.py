@@ -22,7 +22,8 @@ def _action_model(args: argparse.Namespace) -> int:
         raise BadInput(f"the action model trains on train (or val_seen for a check), not {args.split}")
     priors = {d: dict(train_priors(Path(args.data), d, args.split)) for d in datasets if d in ("r2r", "reverie")}
     cfg = TrainConfig(data_dir=args.data, out=args.out, datasets=datasets, split=args.split, epochs=args.epochs,
-                      dagger_rounds=args.dagger_rounds, seed=args.seed,
+                      dagger_rounds=args.dagger_rounds, dagger_units=args.dagger_units, seed=args.seed,
+                      holdout=args.holdout, text=args.text,
                       max_episodes=None if args.max_episodes == 0 else args.max_episodes,
                       threads=args.threads, embedding_model=EmbeddingConfig().embedding_model,
                       priors=priors, progress=not args.quiet)
@@ -53,10 +54,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     am.add_argument("--datasets", default="r2r,reverie", help="comma list of r2r, reverie")
     am.add_argument("--split", default="train", help="split to train on (default train)")
     am.add_argument("--out", type=Path, required=True, help="checkpoint to write (the card goes to OUT.json)")
-    am.add_argument("--epochs", type=int, default=4, help="teacher-forced epochs")
+    am.add_argument("--epochs", type=int, default=3, help="teacher-forced epochs")
     am.add_argument("--dagger-rounds", type=int, default=1, help="DAgger rounds (rollouts + one epoch each)")
-    am.add_argument("--max-episodes", type=int, default=2500,
-                    help="instructions sampled per dataset (0 = all); the default fits the time budget")
+    am.add_argument("--max-episodes", type=int, default=5000,
+                    help="instructions sampled per dataset (0 = all); the default fits the 20 min budget")
+    am.add_argument("--dagger-units", type=int, default=2000, help="units rolled out per DAgger round and dataset")
+    am.add_argument("--holdout", type=int, default=0,
+                    help="never train on the first N instructions per dataset (and their paths): "
+                         "measure them with eval nav --split train --limit N")
+    am.add_argument("--text", choices=("vocab", "minilm"), default="vocab",
+                    help="text input: a learned vocabulary with word attention, or MiniLM sentence vectors")
     am.add_argument("--seed", type=int, default=0)
     am.add_argument("--threads", type=int, default=1, help="torch threads (default 1: a shared machine)")
     am.add_argument("--quiet", action="store_true", help="no progress bars or log lines")

@@ -8,7 +8,10 @@ starts from each unit's start, exactly as training builds its samples. Reported:
 - `s_fires_at_end`: share of the moves that reach a unit's end where S >= 0.5 (S's recall);
 - `s_fires_before_end`: share of the expert's other moves where S >= 0.5 (false fires);
 - `r_auc_expert_vs_random`: R's AUC separating expert moves from random-rollout moves;
-- `expert_action_acc`: the action head's agreement with the gold next hop (and STOP at the end).
+- `expert_action_acc`: the action head's agreement with the gold next hop (and STOP at the end);
+- `r_auc_own_on_vs_off`: what backtracking needs: from each unit's start the model walks greedily
+  (as the agent does); R's AUC separating its moves that advance along the sub-path from the ones
+  off it (`own_off_course`: the share of its moves off it; `r_mean_own_on` / `_off`).
 """
 
 from __future__ import annotations
@@ -26,7 +29,15 @@ from kg_schema.errors import BadInput
 from kg_schema.instructions import RuleExtractor
 from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWorld
 from services.agent.nav_model.model import LearnedActionModel
-from services.agent.nav_model.training import Samples, Unit, _arrays, evaluate_rows, expert_and_negatives, read_split
+from services.agent.nav_model.training import (
+    Samples,
+    Unit,
+    _arrays,
+    dagger_rollouts,
+    evaluate_rows,
+    expert_and_negatives,
+    read_split,
+)
 
 
 def _fgr2r_units(file: Path) -> dict[str, list[Unit]]:
@@ -72,7 +83,9 @@ def calibrate(model_path: Path, data_dir: Path, dataset: str, split: str, limit:
             units = human.get(ep.instr_id)
             if units is None:
                 continue
-        expert_and_negatives(ep, env, model.featurizer, window, rng, samples, extractor, units=units)
+        done = expert_and_negatives(ep, env, model.featurizer, window, rng, samples, extractor, units=units)
+        dagger_rollouts(model.net, model.featurizer, env, [(ep, u) for u in done if u.end > u.start], rng, samples,
+                        False, {dataset: window}, greedy=True)
         used += 1
     model.vectors.save()
     packed, lab = _arrays(samples)

@@ -1,6 +1,7 @@
 """Checkpoints of the learned action model: the weights plus what they were trained with (format
-version, embedding model and dimension, the priors of the features), checked on load so that a
-checkpoint of another version or another embedding fails with a clear error, not a shape mismatch."""
+version, the text input: a learned vocabulary or an embedding model and its dimension, the priors
+of the features), checked on load so that a checkpoint of another version or another embedding fails
+with a clear error, not a shape mismatch."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from typing import Any
 from kg_schema.errors import ConfigError
 
 FORMAT = "eventkg-nav-action-model"
-VERSION = 1
+VERSION = 2   # 2: word attention, progress scalars, the learned vocabulary (text_kind, vocab)
 
 
 class CheckpointError(ConfigError):
@@ -28,6 +29,8 @@ class Checkpoint:
     windows: dict[str, int]
     card: dict[str, Any] = field(default_factory=dict)
     version: int = VERSION
+    text_kind: str = "vectors"                      # "tokens": the learned vocabulary `vocab`
+    vocab: list[str] = field(default_factory=list)
 
     def save(self, path: Path) -> None:
         import torch
@@ -37,7 +40,8 @@ class Checkpoint:
         tmp = path.with_name(path.name + ".tmp")
         torch.save({"format": FORMAT, "version": self.version, "embedding_model": self.embedding_model,
                     "text_dim": self.text_dim, "hidden": self.hidden, "moves_per_clause": self.moves_per_clause,
-                    "windows": self.windows, "card": self.card, "state_dict": self.state_dict}, tmp)
+                    "windows": self.windows, "card": self.card, "state_dict": self.state_dict,
+                    "text_kind": self.text_kind, "vocab": self.vocab}, tmp)
         tmp.replace(path)
 
 
@@ -65,10 +69,13 @@ def load_checkpoint(path: Path, expect_dim: int | None = None) -> Checkpoint:
                           text_dim=int(raw["text_dim"]), hidden=int(raw["hidden"]),
                           moves_per_clause={str(k): float(v) for k, v in raw["moves_per_clause"].items()},
                           windows={str(k): int(v) for k, v in raw["windows"].items()},
-                          card=dict(raw.get("card") or {}), version=int(raw["version"]))
+                          card=dict(raw.get("card") or {}), version=int(raw["version"]),
+                          text_kind=str(raw["text_kind"]), vocab=[str(w) for w in raw["vocab"]])
+        if ckpt.text_kind not in ("tokens", "vectors"):
+            raise ValueError(f"text_kind {ckpt.text_kind!r}")
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
         raise CheckpointError(f"{path}: malformed action model checkpoint ({exc})") from exc
-    if expect_dim is not None and expect_dim != ckpt.text_dim:
+    if expect_dim is not None and ckpt.text_kind == "vectors" and expect_dim != ckpt.text_dim:
         raise CheckpointError(f"{path} was trained on {ckpt.text_dim}-dimensional text embeddings "
                               f"({ckpt.embedding_model}); the configured embedding gives {expect_dim}: "
                               "retrain it or configure its embedding model")

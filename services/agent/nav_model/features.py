@@ -2,16 +2,19 @@
 agent's steps at run time, so the model sees at run time exactly what it was trained on.
 
 Per step:
-- text: the current subtask and the whole instruction (MiniLM vectors, `text.py`);
-- around: the mean vector of the object names around the viewpoint;
-- per candidate (at most `MAX_CANDIDATES`): the mean vector of the object names in its direction and
+- text: the current subtask and the whole instruction (MiniLM vectors or word ids, `text.py`);
+- around: the object names around the viewpoint (their mean vector, or their word ids);
+- per candidate (at most `MAX_CANDIDATES`): the object names in its direction (likewise) and
   `GEOM` numbers: sin/cos of its relative heading, elevation, distance, visited, how many objects,
   the share of the subtask's / instruction's landmark words among its objects, whether it turns
   back, whether it is an avoided first move, and the heuristic model's direction / elevation /
   landmark / next-landmark / leave agreements for this step (services.agent.heuristic_model);
 - history (the trajectory so far in this subtask): the object vectors of the last `HISTORY` chosen
   candidates, and numbers: dataset, step index (one-hot, capped), moves made in the episode, the
-  last move's relative heading.
+  last move's relative heading, and progress: moves made in the subtask over the moves it is
+  expected to take (the heuristic's E, from the number of clauses); for STOP: whether the objects
+  around name the subtask's goal phrase, its landmarks, the current clause's, and whether the
+  subtask says to stop.
 Object-name sets and texts are kept as ids into growing tables (`Featurizer.texts`, `.sets`) so that
 a training set stores ints, not vectors.
 """
@@ -26,7 +29,7 @@ import numpy as np
 
 from services.agent.environments.mp3d_graph import NavCandidate, NavObservation
 from services.agent.heuristic_model import HeuristicActionModel, landmark_match, read_subtask
-from services.agent.nav_model.text import TextVectors
+from services.agent.nav_model.text import TextVectors, Vocabulary
 
 MAX_CANDIDATES = 14          # the graphs' largest degree is 13
 STOP = MAX_CANDIDATES        # the STOP slot of the outputs
@@ -34,7 +37,7 @@ HISTORY = 4
 STEP_BINS = 8
 GEOM = 18
 DATASETS = ("r2r", "reverie")
-SCALARS = len(DATASETS) + STEP_BINS + 4
+SCALARS = len(DATASETS) + STEP_BINS + 10
 MAX_MOVES_SCALE = 15.0
 
 
@@ -64,14 +67,14 @@ def chosen_of(candidate: NavCandidate) -> Chosen:
 
 
 class Featurizer:
-    def __init__(self, vectors: TextVectors, moves_per_clause: dict[str, float]) -> None:
+    def __init__(self, vectors: TextVectors | Vocabulary, moves_per_clause: dict[str, float]) -> None:
         self.vectors = vectors
         self.moves_per_clause = dict(moves_per_clause)
         self._heuristics = {d: HeuristicActionModel(m) for d, m in self.moves_per_clause.items()}
         self.texts: dict[str, int] = {}
         self.sets: dict[tuple[str, ...], int] = {(): 0}
         self._text_rows: list[np.ndarray] = []
-        self._set_rows: list[np.ndarray] = [np.zeros(vectors.dim, dtype=np.float32)]
+        self._set_rows: list[np.ndarray] = [vectors.empty_set()]
         self._frozen: tuple[int, int, np.ndarray, np.ndarray] | None = None
 
     # --- tables ---
@@ -80,7 +83,7 @@ class Featurizer:
         found = self.texts.get(text)
         if found is None:
             found = self.texts[text] = len(self._text_rows)
-            self._text_rows.append(self.vectors(text))
+            self._text_rows.append(self.vectors.text_row(text))
         return found
 
     def set_id(self, names: Sequence[str]) -> int:
@@ -88,16 +91,15 @@ class Featurizer:
         found = self.sets.get(key)
         if found is None:
             found = self.sets[key] = len(self._set_rows)
-            vec = np.mean([self.vectors(n) for n in key], axis=0).astype(np.float32)
-            self._set_rows.append(vec)
+            self._set_rows.append(self.vectors.set_row(key))
         return found
 
     def tables(self) -> tuple[np.ndarray, np.ndarray]:
-        """(text vectors, set vectors) as arrays (rebuilt only when a table grew)."""
+        """(text rows, set rows) as arrays (rebuilt only when a table grew): vectors, or word ids."""
         n_t, n_s = len(self._text_rows), len(self._set_rows)
         if self._frozen is None or self._frozen[:2] != (n_t, n_s):
-            dim = self.vectors.dim
-            texts = np.stack(self._text_rows) if self._text_rows else np.zeros((0, dim), np.float32)
+            empty = self.vectors.empty_set()
+            texts = np.stack(self._text_rows) if self._text_rows else np.zeros((0, *empty.shape), empty.dtype)
             self._frozen = (n_t, n_s, texts, np.stack(self._set_rows))
         return self._frozen[2], self._frozen[3]
 
@@ -137,6 +139,13 @@ class Featurizer:
         scalars[len(DATASETS) + min(n_step, STEP_BINS - 1)] = 1.0
         base = len(DATASETS) + STEP_BINS
         scalars[base] = obs.moves / MAX_MOVES_SCALE
+        expected = max(1, heuristic.expected_moves(reading))
+        scalars[base + 4] = min(n_step / expected, 2.0)
+        scalars[base + 5] = float(n_step >= expected)
+        scalars[base + 6] = landmark_match(reading.goal, obs.around)
+        scalars[base + 7] = landmark_match(reading.landmarks, obs.around)
+        scalars[base + 8] = landmark_match(clause.landmarks, obs.around)
+        scalars[base + 9] = float(reading.says_stop)
         if history:
             scalars[base + 1] = 1.0
             scalars[base + 2] = math.sin(history[-1].heading)

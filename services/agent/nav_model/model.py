@@ -20,7 +20,7 @@ from services.agent.action_model import ActionChoice, StepRecord
 from services.agent.environments.mp3d_graph import NavObservation
 from services.agent.nav_model.checkpoint import Checkpoint, CheckpointError, load_checkpoint
 from services.agent.nav_model.features import STOP, Featurizer, chosen_of, pack
-from services.agent.nav_model.text import DEFAULT_CACHE, TextVectors
+from services.agent.nav_model.text import DEFAULT_CACHE, TextVectors, Vocabulary
 
 
 class LearnedActionModel:
@@ -28,6 +28,8 @@ class LearnedActionModel:
 
     def __init__(self, checkpoint: Checkpoint, dataset: str, vectors: TextVectors | None = None,
                  s_threshold: float = 0.5) -> None:
+        """`vectors` replaces the MiniLM vectors of a "vectors" checkpoint (tests); a learned
+        vocabulary comes from the checkpoint itself."""
         import torch
 
         from services.agent.nav_model.network import NavNet
@@ -36,14 +38,17 @@ class LearnedActionModel:
         self.checkpoint = checkpoint
         self.dataset = dataset
         self.s_threshold = s_threshold
-        if vectors is None:
-            vectors = TextVectors(checkpoint.embedding_model, cache_dir=DEFAULT_CACHE)
-        self.vectors = vectors
+        self.vectors: TextVectors | Vocabulary
+        if checkpoint.text_kind == "tokens":
+            self.vectors = Vocabulary(checkpoint.vocab)
+        else:
+            self.vectors = vectors if vectors is not None else TextVectors(checkpoint.embedding_model,
+                                                                           cache_dir=DEFAULT_CACHE)
         if self.vectors.dim != checkpoint.text_dim:
             raise CheckpointError(f"the checkpoint was trained on {checkpoint.text_dim}-dimensional embeddings "
                                   f"({checkpoint.embedding_model}); {self.vectors.model} gives {self.vectors.dim}")
         self.featurizer = Featurizer(self.vectors, checkpoint.moves_per_clause)
-        self.net = NavNet(checkpoint.text_dim, checkpoint.hidden)
+        self.net = NavNet(checkpoint.text_dim, checkpoint.hidden, checkpoint.text_kind)
         try:
             self.net.load_state_dict(checkpoint.state_dict)
         except RuntimeError as exc:

@@ -12,7 +12,13 @@ Data, per instruction of the split (a seeded sample of `max_episodes` per datase
   toward the sub-path's end (STOP there), S = 1 only if a move happens to reach the end;
 - DAgger rounds: after the teacher-forced epochs, rollouts sampled from the model's own
   distribution on a sample of units, every visited state relabelled with the shortest-path next
-  hop toward the unit's end (R not trained on these), then more epochs on everything.
+  hop toward the unit's end, and R labelled by the paper's rule on the model's OWN moves: a move
+  that advances along the sub-path (to its viewpoint k) R = 0.5 + k/(2W), the i-th move off it
+  R = 0.5 - i/(2W) (what backtracking must tell apart: the policy's plausible wrong turns, not
+  random ones); then more epochs on everything.
+- A hold-out for tuning: the first `holdout` instructions of each train file (and every other
+  instruction of their paths) are never trained on, so `eventkg eval nav --split train --limit
+  <holdout>` measures the model on unseen train instructions.
 W per dataset = ceil(multiplier x D_avg) (AgentSettings.window), D_avg = path edges per extracted
 piece on the split (the number the graph's STEP n_actions give). Everything is seeded (Python,
 NumPy and torch generators; one torch thread by default), so a run repeats exactly.
@@ -38,7 +44,7 @@ from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWor
 from services.agent.nav_model.align import align
 from services.agent.nav_model.checkpoint import Checkpoint
 from services.agent.nav_model.features import STOP, Chosen, Featurizer, Packed, StepRow, chosen_of, pack
-from services.agent.nav_model.text import DEFAULT_CACHE, TextVectors
+from services.agent.nav_model.text import DEFAULT_CACHE, TextVectors, Vocabulary
 from services.agent.settings import AgentSettings
 
 DATASETS = ("r2r", "reverie")
@@ -51,12 +57,14 @@ class TrainConfig:
     out: Path
     datasets: tuple[str, ...] = DATASETS
     split: str = "train"
-    epochs: int = 4
+    epochs: int = 3
     dagger_rounds: int = 1
-    dagger_units: int = 1500          # units rolled out per DAgger round (per dataset)
+    dagger_units: int = 2000          # units rolled out per DAgger round (per dataset)
     dagger_epochs: int = 1
     seed: int = 0
-    max_episodes: int | None = 2500   # instructions per dataset; None = all
+    max_episodes: int | None = 5000   # instructions per dataset (a seeded sample); None = all
+    holdout: int = 0                  # the first N instructions per dataset (and their paths): never trained on
+    text: str = "vocab"               # "vocab": a learned vocabulary with word attention; "minilm": sentence vectors
     batch_size: int = 256
     lr: float = 2e-3
     hidden: int = 128
@@ -74,6 +82,8 @@ class TrainConfig:
             raise BadInput(f"datasets must be among {', '.join(DATASETS)}, got {','.join(self.datasets) or 'none'}")
         if self.epochs < 1 or self.batch_size < 1:
             raise BadInput("epochs and batch size must be >= 1")
+        if self.text not in ("vocab", "minilm"):
+            raise BadInput(f"text must be vocab or minilm, got {self.text!r}")
 
 
 # --- reading episodes ---
@@ -349,6 +359,8 @@ def evaluate_rows(net: Any, packed: Packed, lab: dict[str, np.ndarray], feat: Fe
     inner = moving & (s_lab == 0)
     rollout = (kind == 0) | (kind == 1)
     rollout_moves = rollout & (lab["taken"][idx] != STOP)
+    own = (kind == 2) & (lab["r"][idx] >= 0)
+    on_course = lab["r"][idx] > 0.5
     return {
         "rows": len(idx),
         "expert_action_acc": float((pred[expert] == act[expert]).mean()) if expert.any() else None,
@@ -357,13 +369,21 @@ def evaluate_rows(net: Any, packed: Packed, lab: dict[str, np.ndarray], feat: Fe
         "r_auc_expert_vs_random": auc(r_v[rollout_moves].tolist(), (kind[rollout_moves] == 0).tolist()),
         "r_mean_expert": float(r_v[moving].mean()) if moving.any() else None,
         "r_mean_random": float(r_v[kind == 1].mean()) if (kind == 1).any() else None,
+        # What backtracking needs: R on the model's own moves, on the sub-path vs off it.
+        "own_moves": int(own.sum()), "own_off_course": float((own & ~on_course).sum() / max(1, own.sum())),
+        "r_auc_own_on_vs_off": auc(r_v[own].tolist(), on_course[own].tolist()),
+        "r_mean_own_on": float(r_v[own & on_course].mean()) if (own & on_course).any() else None,
+        "r_mean_own_off": float(r_v[own & ~on_course].mean()) if (own & ~on_course).any() else None,
     }
 
 
 def dagger_rollouts(net: Any, feat: Featurizer, env: Mp3dGraphEnvironment, units: list[tuple[NavEpisode, Unit]],
-                    rng: random.Random, out: Samples, progress: bool) -> int:
-    """Roll out sampled actions of the model from each unit's start; relabel every state with the
-    shortest-path next hop toward the unit's end. Returns the rows added."""
+                    rng: random.Random, out: Samples, progress: bool, windows: dict[str, int],
+                    greedy: bool = False) -> int:
+    """Roll out sampled actions of the model (its argmax with `greedy`, as the agent acts) from each
+    unit's start; relabel every state with the shortest-path next hop toward the unit's end, and R
+    by the paper's rule on the model's own moves (advancing along the sub-path, or the i-th move off
+    it). Returns the rows added."""
     import torch
 
     from services.agent.nav_model.network import tensors
@@ -376,6 +396,9 @@ def dagger_rollouts(net: Any, feat: Featurizer, env: Mp3dGraphEnvironment, units
     for ep, u in bar:
         o = _walk_to(env, ep, u.start)
         target = ep.path[u.end]
+        along = {vp: k for k, vp in enumerate(ep.path[u.start:u.end + 1])}
+        pos, neg = r_labels(windows[ep.dataset], True), r_labels(windows[ep.dataset], False)
+        progress_at, off = 0, 0
         hist: list[Chosen] = []
         for _ in range(u.end - u.start + 3):
             if not o.candidates or env.moves_left == 0:
@@ -385,22 +408,29 @@ def dagger_rollouts(net: Any, feat: Featurizer, env: Mp3dGraphEnvironment, units
             with torch.no_grad():
                 logits, _, _ = net(**tensors(pack([row]), np.array([0]), texts, sets))
             probs = torch.softmax(logits, dim=-1)[0].numpy().astype(np.float64)
-            taken = rng.choices(range(len(probs)), weights=probs.tolist())[0]
+            taken = int(probs.argmax()) if greedy else rng.choices(range(len(probs)), weights=probs.tolist())[0]
             label = next_hop(env, target)
             if taken == STOP:
                 out.add(row, label, STOP, float(label == STOP), NONE, 2)
                 break
-            arrives = env.state.neighbours[taken] == target
-            out.add(row, label, taken, float(arrives), NONE, 2)
+            dest = env.state.neighbours[taken]
+            if along.get(dest, -1) > progress_at:
+                progress_at, off = along[dest], 0
+                r = _r_label(pos, progress_at, True)
+            else:
+                off += 1
+                r = _r_label(neg, off, False)
+            out.add(row, label, taken, float(dest == target), r, 2)
             hist.append(chosen_of(o.candidates[taken]))
             o = env.move(taken)
     return len(out) - before
 
 
 def train(cfg: TrainConfig, settings: AgentSettings | None = None,
-          log: Callable[[dict[str, Any]], None] | None = None, vectors: TextVectors | None = None) -> dict[str, Any]:
+          log: Callable[[dict[str, Any]], None] | None = None,
+          vectors: TextVectors | Vocabulary | None = None) -> dict[str, Any]:
     """Train and write the checkpoint and its card (`<out>.json`); returns the card. `vectors`
-    replaces the MiniLM vectors (tests); the checkpoint records `vectors.model`."""
+    replaces the text input `cfg.text` chooses (tests); the checkpoint records `vectors.model`."""
     import torch
 
     from services.agent.nav_model.network import NavNet, parameter_count
@@ -434,22 +464,24 @@ def train(cfg: TrainConfig, settings: AgentSettings | None = None,
         d_avgs[ds] = p["d_avg"]
         windows[ds] = settings.window(ds, p["d_avg"])
         moves_per_clause[ds] = p["moves_per_clause"]
-        picked = list(episodes)
+        held_paths = {(e.scan, e.path) for e in episodes[:cfg.holdout]}
+        picked = [e for e in episodes if (e.scan, e.path) not in held_paths]
         if cfg.max_episodes is not None and len(picked) > cfg.max_episodes:
             picked = rng.sample(picked, cfg.max_episodes)
         chosen[ds] = picked
 
-    if vectors is None:
-        vectors = TextVectors(cfg.embedding_model, cache_dir=cfg.cache_dir)
     texts: set[str] = set()
     for eps in chosen.values():
         for ep in eps:
             texts.add(ep.instruction)
             texts.update(p.strip() for p in extractor.split(ep.instruction) if p.strip())
     t0 = time.perf_counter()
-    vectors.ensure(texts)
     names = {o.name for eps in chosen.values() for ep in eps for vp in ep.path
              for n in [*env.world.graph(ep.scan).neighbours(vp), vp] for o in world.objects(ep.scan, n)}
+    if vectors is None:
+        vectors = (Vocabulary.build(texts, names) if cfg.text == "vocab"
+                   else TextVectors(cfg.embedding_model, cache_dir=cfg.cache_dir))
+    vectors.ensure(texts)
     vectors.ensure(names)
     vectors.save()
     note({"phase": "embed", "texts": len(texts), "object_names": len(names),
@@ -475,7 +507,7 @@ def train(cfg: TrainConfig, settings: AgentSettings | None = None,
     note({"phase": "samples", "rows": len(samples), "units": len(all_units),
           "seconds": round(time.perf_counter() - t0, 1)})
 
-    net = NavNet(vectors.dim, cfg.hidden)
+    net = NavNet(vectors.dim, cfg.hidden, vectors.kind)
     packed, lab = _arrays(samples)
     held = np_rng.choice(len(packed), size=min(5000, len(packed)), replace=False)
     losses = fit(net, packed, lab, feat, cfg.epochs, cfg, np_rng, "teacher forcing", note)
@@ -485,7 +517,7 @@ def train(cfg: TrainConfig, settings: AgentSettings | None = None,
             per_ds.setdefault(ep.dataset, []).append((ep, u))
         picked_units = [x for group in per_ds.values()
                         for x in rng.sample(group, min(cfg.dagger_units, len(group)))]
-        added = dagger_rollouts(net, feat, env, picked_units, rng, samples, cfg.progress)
+        added = dagger_rollouts(net, feat, env, picked_units, rng, samples, cfg.progress, windows)
         note({"phase": f"dagger {rnd + 1}", "rows_added": added})
         packed, lab = _arrays(samples)
         losses += fit(net, packed, lab, feat, cfg.dagger_epochs, cfg, np_rng, f"dagger {rnd + 1}", note)
@@ -498,6 +530,7 @@ def train(cfg: TrainConfig, settings: AgentSettings | None = None,
         "episode_ids": {d: [e.instr_id for e in eps] for d, eps in chosen.items()},
         "seed": cfg.seed, "epochs": cfg.epochs, "dagger_rounds": cfg.dagger_rounds, "rows": len(samples),
         "parameters": parameter_count(net), "embedding_model": vectors.model, "text_dim": vectors.dim,
+        "text_kind": vectors.kind, "holdout": cfg.holdout,
         "d_avg": {d: round(v, 4) for d, v in d_avgs.items()}, "windows": windows,
         "moves_per_clause": {d: round(v, 4) for d, v in moves_per_clause.items()},
         "losses": [round(x, 4) for x in losses], "held_in": metrics, "threads": cfg.threads,
@@ -506,7 +539,8 @@ def train(cfg: TrainConfig, settings: AgentSettings | None = None,
     }
     card["steps"] = _optimizer_steps(history, len(samples), cfg)
     Checkpoint(state_dict=net.state_dict(), embedding_model=vectors.model, text_dim=vectors.dim,
-               hidden=cfg.hidden, moves_per_clause=moves_per_clause, windows=windows, card=card).save(cfg.out)
+               hidden=cfg.hidden, moves_per_clause=moves_per_clause, windows=windows, card=card,
+               text_kind=vectors.kind, vocab=list(getattr(vectors, "words", []))).save(cfg.out)
     Path(str(cfg.out) + ".json").write_text(json.dumps(card, indent=2))
     return card
 

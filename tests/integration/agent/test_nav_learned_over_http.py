@@ -1,6 +1,7 @@
-"""The learned action model in the full loop: a tiny model trained here on R2R train (MiniLM vectors,
-as the checkpoint records), loaded by `eval nav --model PATH`, with the real Neo4j, kg_api and
-planner over HTTP (the fixtures of conftest.py), on real val_seen episodes with backtracking."""
+"""The learned action model in the full loop: a tiny model trained here on R2R train (the default
+text input, the learned vocabulary the checkpoint carries), loaded by `eval nav --model PATH`, with
+the real Neo4j, kg_api and planner over HTTP (the fixtures of conftest.py), on real val_seen
+episodes with backtracking."""
 
 from __future__ import annotations
 

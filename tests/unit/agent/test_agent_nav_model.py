@@ -1,8 +1,9 @@
 """The learned action model (services/agent/nav_model): its labels (paper section 5.3), the aligner,
 a training step on a tiny slice of R2R train, the checkpoint round trip and its errors.
 
-Text vectors here are hashed bags of words (`HashVectors`, 32 dimensions), not MiniLM: the tests
-exercise the model and its training, not the sentence encoder, and stay fast."""
+The tiny model trains with the default text input, the learned vocabulary. The sentence-vector
+path runs on hashed bags of words (`HashVectors`, 32 dimensions), not MiniLM: the tests exercise the
+model and its training, not the sentence encoder, and stay fast."""
 
 from __future__ import annotations
 
@@ -26,13 +27,15 @@ from services.agent.nav_model.align import accuracy_vs_fgr2r, align, edge_counts
 from services.agent.nav_model.checkpoint import VERSION, Checkpoint, CheckpointError, load_checkpoint
 from services.agent.nav_model.features import STOP, Featurizer
 from services.agent.nav_model.model import LearnedActionModel
-from services.agent.nav_model.text import TextVectors
+from services.agent.nav_model.text import MAX_SET_TOKENS, UNK, TextVectors, Vocabulary, tokens
 from services.agent.nav_model.training import (
     Samples,
     TrainConfig,
     _r_label,
     auc,
+    dagger_rollouts,
     expert_and_negatives,
+    next_hop,
     read_split,
     train,
     units_of,
@@ -155,7 +158,7 @@ def tiny(tmp_path_factory: pytest.TempPathFactory, r2r_train: list) -> tuple[Pat
     cfg = TrainConfig(data_dir=DATA_DIR, out=out, datasets=("r2r",), epochs=6, dagger_rounds=1, dagger_units=60,
                       max_episodes=300, seed=3, progress=False, lr=3e-3,
                       priors={"r2r": {"d_avg": 1.39, "moves_per_clause": 1.39}})
-    card = train(cfg, vectors=HashVectors())
+    card = train(cfg)
     ids = {f"{i}" for i in card["episode_ids"]["r2r"]}
     episodes = [e for e in r2r_train if e.instr_id in ids]
     return out, card, episodes
@@ -174,7 +177,7 @@ def test_training_lowers_the_loss_and_writes_a_card(tiny: tuple[Path, dict, list
 def test_the_trained_tiny_model_beats_the_random_agent_on_its_episodes(world: Mp3dWorld,
                                                                        tiny: tuple[Path, dict, list]) -> None:
     out, _, episodes = tiny
-    model = LearnedActionModel.load(out, "r2r", vectors=HashVectors())
+    model = LearnedActionModel.load(out, "r2r")
     env = Mp3dGraphEnvironment(world)
     learned = random_sr = 0.0
     for ep in episodes:
@@ -189,8 +192,9 @@ def test_the_trained_tiny_model_beats_the_random_agent_on_its_episodes(world: Mp
 
 def test_checkpoint_round_trip_predicts_the_same(world: Mp3dWorld, tiny: tuple[Path, dict, list]) -> None:
     out, _, episodes = tiny
-    a = LearnedActionModel.load(out, "r2r", vectors=HashVectors())
-    b = LearnedActionModel(load_checkpoint(out), "r2r", vectors=HashVectors())
+    a = LearnedActionModel.load(out, "r2r")
+    b = LearnedActionModel(load_checkpoint(out), "r2r")
+    assert a.checkpoint.text_kind == "tokens" and a.vectors.words == b.vectors.words
     env = Mp3dGraphEnvironment(world)
     ep = episodes[0]
     obs = env.reset(ep)
@@ -206,8 +210,28 @@ def test_checkpoint_round_trip_predicts_the_same(world: Mp3dWorld, tiny: tuple[P
         assert again.move != choice.move
 
 
-def test_missing_or_incompatible_checkpoints_fail_clearly(tmp_path: Path, tiny: tuple[Path, dict, list]) -> None:
-    out, _, _ = tiny
+@pytest.fixture(scope="module")
+def tiny_vectors(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A checkpoint of the sentence-vector kind (32-dimensional hashed vectors), one quick epoch."""
+    out = tmp_path_factory.mktemp("amv") / "tiny-vectors.pt"
+    train(TrainConfig(data_dir=DATA_DIR, out=out, datasets=("r2r",), epochs=1, dagger_rounds=0, max_episodes=20,
+                      seed=0, progress=False, text="minilm", priors={"r2r": {"d_avg": 1.39, "moves_per_clause": 1.39}}),
+          vectors=HashVectors())
+    return out
+
+
+def test_a_sentence_vector_checkpoint_round_trips(world: Mp3dWorld, tiny_vectors: Path, r2r_train: list) -> None:
+    a = LearnedActionModel.load(tiny_vectors, "r2r", vectors=HashVectors())
+    b = LearnedActionModel(load_checkpoint(tiny_vectors), "r2r", vectors=HashVectors())
+    assert a.checkpoint.text_kind == "vectors" and a.checkpoint.embedding_model == "hash-bow"
+    ep = r2r_train[0]
+    obs = Mp3dGraphEnvironment(world).reset(ep)
+    assert all(np.allclose(x, y) for x, y in zip(a.outputs(obs, ep.instruction, ep.instruction, []),
+                                                 b.outputs(obs, ep.instruction, ep.instruction, []), strict=True))
+
+
+def test_missing_or_incompatible_checkpoints_fail_clearly(tmp_path: Path, tiny_vectors: Path) -> None:
+    out = tiny_vectors
     with pytest.raises(CheckpointError, match="does not exist"):
         load_checkpoint(tmp_path / "none.pt")
     junk = tmp_path / "junk.pt"
@@ -224,6 +248,12 @@ def test_missing_or_incompatible_checkpoints_fail_clearly(tmp_path: Path, tiny: 
                ckpt.windows, version=VERSION + 1).save(old)
     with pytest.raises(CheckpointError, match=f"version {VERSION + 1}"):
         load_checkpoint(old)
+    # A version-1 checkpoint (before word attention and the vocabulary) is refused, not misread.
+    first = tmp_path / "v1.pt"
+    Checkpoint(ckpt.state_dict, ckpt.embedding_model, ckpt.text_dim, ckpt.hidden, ckpt.moves_per_clause,
+               ckpt.windows, version=1).save(first)
+    with pytest.raises(CheckpointError, match="version 1; this build reads version"):
+        load_checkpoint(first)
 
 
 def test_eval_nav_with_a_missing_checkpoint_is_a_one_line_error(tmp_path: Path,
@@ -232,3 +262,55 @@ def test_eval_nav_with_a_missing_checkpoint_is_a_one_line_error(tmp_path: Path,
                      "--model", str(tmp_path / "missing.pt"), "--limit", "1", "--quiet"])
     err = capsys.readouterr().err
     assert code == 2 and "does not exist" in err and err.count("\n") == 1
+
+
+# --- the learned vocabulary and the DAgger rows ---
+
+def test_the_vocabulary_keeps_frequent_words_and_every_object_word() -> None:
+    vocab = Vocabulary.build(["Walk past the sofa.", "walk to the sofa", "turn left at the piano"],
+                             names=["coffee table", "piano"])
+    assert tokens("Walk past the Sofa!") == ["walk", "past", "the", "sofa"]
+    assert {"walk", "the", "sofa", "coffee", "table", "piano"} <= set(vocab.words)
+    assert "past" not in vocab.words and "left" not in vocab.words    # seen once: UNK
+    row = vocab.text_row("walk past the piano")
+    assert list(row[:4]) == [vocab.index["walk"], UNK, vocab.index["the"], vocab.index["piano"]]
+    assert not row[4:].any()
+    names = vocab.set_row(["coffee table", "table", "piano"])       # distinct words, padded
+    assert list(names[:3]) == [vocab.index["coffee"], vocab.index["table"], vocab.index["piano"]]
+    assert names.shape == (MAX_SET_TOKENS,) and not names[3:].any()
+    assert vocab.dim == len(vocab.words) + 2
+
+
+def test_dagger_rows_label_r_by_the_models_own_moves(world: Mp3dWorld, tiny: tuple[Path, dict, list]) -> None:
+    out, _, episodes = tiny
+    model = LearnedActionModel.load(out, "r2r")
+    env = Mp3dGraphEnvironment(world)
+    pos, neg = r_labels(3, True), r_labels(3, False)
+    seen_on = seen_off = 0
+    rng = random.Random(0)
+    for ep in episodes[:40]:
+        unit = units_of(ep, RuleExtractor())[1][0]          # the whole instruction over the whole path
+        rows = Samples()
+        dagger_rollouts(model.net, model.featurizer, env, [(ep, unit)], rng, rows, False, {"r2r": 3})
+        assert rows.kind and set(rows.kind) == {2}
+        # Replay the rollout: a move to a viewpoint further along the gold path is labelled
+        # 0.5 + k/(2W) (k its index on the path), the i-th other move in a row 0.5 - i/(2W); the
+        # action label is always the shortest-path next hop to the goal.
+        env.reset(ep)
+        along = {vp: j for j, vp in enumerate(ep.path)}
+        at = off = 0
+        for act, taken, r in zip(rows.act, rows.taken, rows.r, strict=True):
+            assert act == next_hop(env, ep.path[-1])
+            if taken == STOP:
+                break
+            dest = env.state.neighbours[taken]
+            if along.get(dest, -1) > at:
+                at, off = along[dest], 0
+                assert r == pytest.approx(_r_label(pos, at, True))
+                seen_on += 1
+            else:
+                off += 1
+                assert r == pytest.approx(_r_label(neg, off, False))
+                seen_off += 1
+            env.move(taken)
+    assert seen_on and seen_off
