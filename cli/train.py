@@ -54,11 +54,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     am.add_argument("--datasets", default="r2r,reverie", help="comma list of r2r, reverie")
     am.add_argument("--split", default="train", help="split to train on (default train)")
     am.add_argument("--out", type=Path, required=True, help="checkpoint to write (the card goes to OUT.json)")
-    am.add_argument("--epochs", type=int, default=3, help="teacher-forced epochs")
+    am.add_argument("--epochs", type=int, default=4, help="teacher-forced epochs")
     am.add_argument("--dagger-rounds", type=int, default=1, help="DAgger rounds (rollouts + one epoch each)")
-    am.add_argument("--max-episodes", type=int, default=5000,
+    am.add_argument("--max-episodes", type=int, default=2500,
                     help="instructions sampled per dataset (0 = all); the default fits the 20 min budget")
-    am.add_argument("--dagger-units", type=int, default=2000, help="units rolled out per DAgger round and dataset")
+    am.add_argument("--dagger-units", type=int, default=1500, help="units rolled out per DAgger round and dataset")
     am.add_argument("--holdout", type=int, default=0,
                     help="never train on the first N instructions per dataset (and their paths): "
                          "measure them with eval nav --split train --limit N")

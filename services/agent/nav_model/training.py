@@ -57,12 +57,12 @@ class TrainConfig:
     out: Path
     datasets: tuple[str, ...] = DATASETS
     split: str = "train"
-    epochs: int = 3
+    epochs: int = 4
     dagger_rounds: int = 1
-    dagger_units: int = 2000          # units rolled out per DAgger round (per dataset)
+    dagger_units: int = 1500          # units rolled out per DAgger round (per dataset)
     dagger_epochs: int = 1
     seed: int = 0
-    max_episodes: int | None = 5000   # instructions per dataset (a seeded sample); None = all
+    max_episodes: int | None = 2500   # instructions per dataset (a seeded sample); None = all
     holdout: int = 0                  # the first N instructions per dataset (and their paths): never trained on
     text: str = "vocab"               # "vocab": a learned vocabulary with word attention; "minilm": sentence vectors
     batch_size: int = 256
