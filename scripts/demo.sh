@@ -29,5 +29,9 @@ done
 
 # The learned R2R/REVERIE action model (docs/navigation.md): trained when its checkpoint is missing.
 MODEL=${EVENTKG_DEMO_ACTION_MODEL:-runs/action-model.pt}
-[ -f "$MODEL" ] || .venv/bin/eventkg train action-model --data "$DATA" --datasets r2r,reverie --split "$SPLIT" --out "$MODEL"
+# Also retrained when it is from another version of the model (load_checkpoint refuses it).
+if ! .venv/bin/python -c "import sys, pathlib; from services.agent.nav_model.checkpoint import load_checkpoint; load_checkpoint(pathlib.Path(sys.argv[1]))" "$MODEL" 2>/dev/null; then
+  echo "demo: training the action model into $MODEL (missing or from another version)"
+  .venv/bin/eventkg train action-model --data "$DATA" --datasets r2r,reverie --split "$SPLIT" --out "$MODEL"
+fi
 .venv/bin/eventkg eval nav --data "$DATA" --dataset r2r --split "$NAV_SPLIT" --model "$MODEL" --backtrack --quiet
