@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from typing import TYPE_CHECKING
 from urllib.parse import quote
 
@@ -123,8 +124,9 @@ def test_healthz_readyz_metrics(base_url: str, kg_graph: GraphTruth) -> None:
     assert {f"index {name}" for name in vector_index_names()} <= set(checks)
     assert set(checks.values()) == {"ok"}
     text = kg_graph.busiest_events("r2r", n=1)[0]["text"]
-    httpx.post(base_url + "/v1/retrieve", json={"text": text}, timeout=30)
-    httpx.post(base_url + "/v1/retrieve", json={"text": text}, timeout=30)
+    novel = "walk past the piano and wait by the second door on the left"
+    for query in (text, novel, novel):
+        assert httpx.post(base_url + "/v1/retrieve", json={"text": query}, timeout=30).status_code == 200
     get(base_url, "/v1/events/nope")
     metrics = get(base_url, "/metrics")
     assert metrics.status_code == 200 and metrics.headers["content-type"].startswith("text/plain")
@@ -133,8 +135,10 @@ def test_healthz_readyz_metrics(base_url: str, kg_graph: GraphTruth) -> None:
     assert 'kg_api_requests_total{method="GET",route="/v1/events/{uid}",status="404"}' in body
     assert "kg_api_request_duration_seconds_bucket" in body
     assert "kg_api_embedding_batch_size_bucket" in body
-    # the text is an event's own text: its stored embedding was reused, then cached
-    assert 'kg_api_embedding_texts_total{source="stored"}' in body
+    # an event's own text is searched with its stored embedding (once the event texts are loaded;
+    # before that it is embedded); a novel text is embedded by the model, then served from the cache
+    assert re.search(r'kg_api_embedding_texts_total\{source="(stored|model)"\}', body)
+    assert 'kg_api_embedding_texts_total{source="model"}' in body
     assert 'kg_api_embedding_texts_total{source="cache"}' in body
 
 
