@@ -1,4 +1,4 @@
-"""`eventkg bench build|retrieval|planner`: the benchmarks (package `bench`), each printing its figures
+"""`eventkg bench build|retrieval|planner|planner-startup`: the benchmarks (package `bench`), each printing its figures
 against its targets or a peer measured in the same run."""
 
 from __future__ import annotations
@@ -82,6 +82,24 @@ def _planner(args: argparse.Namespace) -> int:
     return 0
 
 
+def _planner_startup(args: argparse.Namespace) -> int:
+    from bench.startup import StartupOptions, run_startup_bench
+    from services.planner.settings import get_settings
+
+    opts = StartupOptions(kg_url=args.kg_url or get_settings().kg_api_url, runs=args.runs, limit_s=args.limit_s)
+    result = run_startup_bench(opts)
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        for i, run in enumerate(result["runs"], 1):
+            print(f"run {i}: {run['seconds']:.1f} s to /readyz 200 (load average {run['load_average_before']} -> "
+                  f"{run['load_average_after']}); plan model: {run['plan_model']}")
+        verdict = "within" if result["within_limit"] else "OVER"
+        print(f"worst {result['worst_s']:.1f} s, median {result['median_s']:.1f} s: {verdict} the "
+              f"{result['limit_s']:.0f} s limit")
+    return 0 if result["within_limit"] else 1
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="benchmarks (build, retrieval, planner)")
     benches = p.add_subparsers(dest="bench_command", required=True)
@@ -143,3 +161,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     pl.add_argument("--mode", default="planS", choices=["planD", "planS", "planF"])
     pl.add_argument("--json", action="store_true")
     pl.set_defaults(handler=_planner)
+
+    ps = benches.add_parser("planner-startup", help="seconds from starting the planner to /readyz with its "
+                            "plan model built from the graph, against a limit")
+    ps.add_argument("--kg-url", help="a running kg_api over the graph (default EVENTKG_KG_API_URL)")
+    ps.add_argument("--runs", type=int, default=3, help="fresh planner processes, one after the other")
+    ps.add_argument("--limit-s", type=float, default=30.0, help="the start-up limit compared against (exit 1 over it)")
+    ps.add_argument("--json", action="store_true")
+    ps.set_defaults(handler=_planner_startup)

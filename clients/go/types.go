@@ -149,6 +149,23 @@ type TaskPage struct {
 	Load  *LoadRef    `json:"load"`
 }
 
+// TaskPlan is a task as a plan model counts it (GET /v1/plans): each step's subgoal as
+// [action, arg, ...], in step order.
+type TaskPlan struct {
+	UID      string     `json:"uid"`
+	Text     string     `json:"text"`
+	TaskType *string    `json:"task_type"`
+	Scene    *string    `json:"scene"`
+	Plan     [][]string `json:"plan"`
+}
+
+// PlanPage is one page of GET /v1/plans: pass Next as `after` for the next one (nil on the last).
+type PlanPage struct {
+	Plans []TaskPlan `json:"plans"`
+	Next  *string    `json:"next"`
+	Load  *LoadRef   `json:"load"`
+}
+
 type StartResponse struct {
 	Hits []StartHit `json:"hits"`
 }

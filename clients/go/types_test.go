@@ -48,7 +48,7 @@ var kgTypes = map[string]any{
 	"TaskStep": TaskStep{}, "StartHit": StartHit{}, "StartResponse": StartResponse{}, "EventResponse": EventResponse{},
 	"TaskResponse": TaskResponse{}, "ConceptRef": ConceptRef{}, "ConceptTransition": ConceptTransition{},
 	"ConceptNextResponse": ConceptNextResponse{}, "ModelInfo": ModelInfo{}, "DatasetStats": DatasetStats{},
-	"StatsResponse": StatsResponse{}, "LoadRef": LoadRef{}, "ChainStep": ChainStep{}, "TaskChain": TaskChain{}, "TaskPage": TaskPage{}, "Readiness": Readiness{}, "Health": Health{},
+	"StatsResponse": StatsResponse{}, "LoadRef": LoadRef{}, "ChainStep": ChainStep{}, "TaskChain": TaskChain{}, "TaskPage": TaskPage{}, "TaskPlan": TaskPlan{}, "PlanPage": PlanPage{}, "Readiness": Readiness{}, "Health": Health{},
 	"ErrorDetail": ErrorDetail{}, "ErrorResponse": ErrorResponse{},
 	"Dataset": Dataset(""), "Mode": Mode(""),
 }

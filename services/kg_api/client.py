@@ -29,6 +29,7 @@ from services.kg_api.schemas import (
     BatchRetrieveResponse,
     ConceptNextResponse,
     EventResponse,
+    PlanPage,
     RetrieveRequest,
     RetrieveResponse,
     StartResponse,
@@ -157,6 +158,13 @@ class _Requests:
         return _Call("GET", "/v1/tasks", TaskPage, params=params)
 
     @staticmethod
+    def plans(dataset: str, split: str, after: str | None, limit: int) -> _Call[PlanPage]:
+        params: dict[str, Any] = {"dataset": dataset, "split": split, "limit": limit}
+        if after is not None:
+            params["after"] = after
+        return _Call("GET", "/v1/plans", PlanPage, params=params)
+
+    @staticmethod
     def event(uid: str, limit: int) -> _Call[EventResponse]:
         return _Call("GET", f"/v1/events/{_quote(uid)}", EventResponse, params={"limit": limit})
 
@@ -249,6 +257,10 @@ class KgApiClient:
         """One page of GET /v1/tasks; pass the page's `next` as `after` for the next one."""
         return self._send(_Requests.tasks(dataset, split, after, limit))
 
+    def plans(self, dataset: str, split: str, *, after: str | None = None, limit: int = 5000) -> PlanPage:
+        """One page of GET /v1/plans (the tasks as plans); pass the page's `next` as `after`."""
+        return self._send(_Requests.plans(dataset, split, after, limit))
+
     def event(self, uid: str, *, limit: int = 20) -> EventResponse:
         return self._send(_Requests.event(uid, limit))
 
@@ -320,6 +332,10 @@ class AsyncKgApiClient:
     async def tasks(self, dataset: str, split: str, *, after: str | None = None, limit: int = 1000) -> TaskPage:
         """One page of GET /v1/tasks; pass the page's `next` as `after` for the next one."""
         return await self._send(_Requests.tasks(dataset, split, after, limit))
+
+    async def plans(self, dataset: str, split: str, *, after: str | None = None, limit: int = 5000) -> PlanPage:
+        """One page of GET /v1/plans (the tasks as plans); pass the page's `next` as `after`."""
+        return await self._send(_Requests.plans(dataset, split, after, limit))
 
     async def event(self, uid: str, *, limit: int = 20) -> EventResponse:
         return await self._send(_Requests.event(uid, limit))

@@ -97,6 +97,24 @@ RETURN t {{.uid, .dataset, .split, .source_id, .text, .n_steps, .scan, .task_typ
 ORDER BY task.uid
 """
 
+# The same page, light: each task's goal, type, scene and its steps' subgoals only (what a plan model
+# counts), in step order, each as [action, arg, ...] (lists decode faster than maps, in the driver and
+# the clients); steps without a subgoal (R2R, REVERIE) are left out.
+PLAN_PAGE = """
+MATCH (t:Task) WHERE t.uid STARTS WITH $prefix AND t.uid > $after
+WITH t ORDER BY t.uid LIMIT $limit
+CALL (t) {
+  MATCH (t)-[s:STEP]->(e:Event)
+  WITH s, e ORDER BY s.i
+  WITH CASE WHEN s.action IS NULL THEN e.action ELSE s.action END AS action,
+       CASE WHEN s.action IS NULL THEN e.args ELSE s.args END AS args
+  WHERE action IS NOT NULL
+  RETURN collect([action] + coalesce(args, [])) AS plan
+}
+RETURN t.uid AS uid, t.text AS text, t.task_type AS task_type, t.scene AS scene, plan
+ORDER BY uid
+"""
+
 # The load that last changed the graph: a running one counts (the graph is changing under it).
 LATEST_LOAD = """
 MATCH (l:Load) WITH l ORDER BY l.started_at DESC, l.uid LIMIT 1

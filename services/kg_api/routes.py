@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import json
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, Path, Query
+from fastapi import APIRouter, Depends, Path, Query, Response
 
 from kg_schema.errors import NotFound
 from kg_schema.graph import Dataset, concept_uid
@@ -14,6 +15,7 @@ from services.kg_api.schemas import (
     BatchRetrieveResponse,
     ConceptNextResponse,
     EventResponse,
+    PlanPage,
     RetrieveRequest,
     RetrieveResponse,
     StartRequest,
@@ -41,6 +43,7 @@ router = APIRouter(prefix="/v1", responses=_ERRORS, dependencies=[Depends(requir
 _TASK_UID = "alfred:train:pick_and_place_simple-Apple-None-Fridge-1/trial_T20190908_000000_000000/ann0"
 Limit = Annotated[int, Query(ge=1, le=1000, description="most neighbours returned per direction, by count")]
 MAX_TASK_PAGE = 5000
+MAX_PLAN_PAGE = 25000
 Split = Annotated[str, Query(min_length=1, max_length=40, pattern=r"^[A-Za-z0-9_]+$",
                              description="the split the tasks were loaded from", examples=["train"])]
 
@@ -82,22 +85,32 @@ async def get_event(
     return EventResponse.model_validate(row)
 
 
+After = Annotated[str | None, Query(max_length=2000, description="the `next` of the previous page; "
+                                    "omit for the first page")]
+
+
+def _split_prefix(dataset: Dataset, split: str, after: str | None) -> str:
+    """The uid prefix of a dataset's split (uids are `<dataset>:<split>:<source id>`); `after` must
+    carry it."""
+    prefix = f"{dataset.value}:{split}:"
+    if after is not None and not after.startswith(prefix):
+        raise InvalidField(("query", "after"), f"not a task uid of {dataset.value} {split} (they start {prefix!r})")
+    return prefix
+
+
 @router.get("/tasks", response_model=TaskPage, responses=_NOT_FOUND, tags=["graph"],
             summary="A dataset's tasks, each with its whole chain of steps (paged)")
 async def list_tasks(
     dataset: Annotated[Dataset, Query(description="the tasks' dataset")],
-    split: Split, rt: RuntimeDep,
-    after: Annotated[str | None, Query(max_length=2000, description="the `next` of the previous page; "
-                                       "omit for the first page")] = None,
+    split: Split, rt: RuntimeDep, after: After = None,
     limit: Annotated[int, Query(ge=1, le=MAX_TASK_PAGE, description="tasks per page")] = 1000,
 ) -> TaskPage:
     """Every task of a dataset's split in uid order, each with its task type, scene and ordered steps,
     every step with its own subgoal (action, args): the examples a planner learns from. Page with
     `after` = the previous page's `next` (null on the last page). `load` is the latest `(:Load)`:
-    a consumer that sees it change knows the graph changed. 404 when the split holds no task."""
-    prefix = f"{dataset.value}:{split}:"
-    if after is not None and not after.startswith(prefix):
-        raise InvalidField(("query", "after"), f"not a task uid of {dataset.value} {split} (they start {prefix!r})")
+    a consumer that sees it change knows the graph changed. 404 when the split holds no task.
+    (GET /v1/plans is the same tasks with only what a plan model counts, and larger pages.)"""
+    prefix = _split_prefix(dataset, split, after)
     rows = await rt.store.task_page(prefix, after or prefix, limit + 1)  # one more: is there a next page?
     if not rows and after is None:
         raise NotFound(f"no {dataset.value} tasks in split {split!r}")
@@ -105,6 +118,29 @@ async def list_tasks(
     tasks = [{**row["task"], "steps": row["chain"]} for row in rows[:limit]]
     return TaskPage.model_validate({"tasks": tasks, "next": tasks[-1]["uid"] if len(rows) > limit else None,
                                     "load": load})
+
+
+@router.get("/plans", response_model=PlanPage, responses=_NOT_FOUND, tags=["graph"],
+            summary="A dataset's tasks as plans: goal, type, scene and the steps' subgoals (paged)")
+async def list_plans(
+    dataset: Annotated[Dataset, Query(description="the tasks' dataset")],
+    split: Split, rt: RuntimeDep, after: After = None,
+    limit: Annotated[int, Query(ge=1, le=MAX_PLAN_PAGE, description="tasks per page")] = 5000,
+) -> Response:
+    """The tasks of GET /v1/tasks (same order, paging, `load` and 404) with only what a plan model
+    counts: each task's uid, goal, task type, scene and its steps' subgoals (action, args), in step
+    order; steps without a subgoal (R2R, REVERIE) are left out. A planner reads the whole train split
+    at start-up, so the page is light: no step texts or event uids, and it is written straight
+    from the graph's rows (its schema is PlanPage; the rows are already of that shape)."""
+    prefix = _split_prefix(dataset, split, after)
+    rows = await rt.store.plan_page(prefix, after or prefix, limit + 1)
+    if not rows and after is None:
+        raise NotFound(f"no {dataset.value} tasks in split {split!r}")
+    page = {"plans": rows[:limit], "next": rows[limit - 1]["uid"] if len(rows) > limit else None,
+            "load": await rt.store.latest_load()}
+    # Skipping the response model's validation pass is most of this endpoint's saving (measured,
+    # docs/planner.md); the fields are the query's own, so the schema holds by construction.
+    return Response(json.dumps(page, separators=(",", ":")), media_type="application/json")
 
 
 @router.get("/tasks/{uid:path}", response_model=TaskResponse, responses=_NOT_FOUND, tags=["graph"],

@@ -214,6 +214,24 @@ class TaskPage(BaseModel):
     load: LoadRef | None = Field(description="the latest load of the graph (null in a graph without Load records)")
 
 
+class TaskPlan(BaseModel):
+    """A task as a plan model counts it: the goal, its type and scene, the steps' subgoals in order."""
+
+    uid: str = Field(description="the task's id")
+    text: str = Field(description="the coarse instruction")
+    task_type: str | None = Field(default=None, description="ALFRED task type")
+    scene: str | None = Field(default=None, description="ALFRED scene, FloorPlan<n>")
+    plan: list[list[str]] = Field(description="each step's own subgoal as [action, arg, ...], in step order "
+                                  "(steps without one left out)",
+                                  examples=[[["GotoLocation", "countertop"], ["PickupObject", "apple"]]])
+
+
+class PlanPage(BaseModel):
+    plans: list[TaskPlan] = Field(description="tasks of the dataset and split in uid order")
+    next: str | None = Field(description="pass as `after` for the next page; null on the last page")
+    load: LoadRef | None = Field(description="the latest load of the graph (null in a graph without Load records)")
+
+
 class ConceptNextResponse(BaseModel):
     concept: ConceptRef
     out_count: int = Field(description="sum of the counts of all NEXT out of the concept")

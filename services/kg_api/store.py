@@ -103,6 +103,9 @@ class GraphStore:
     async def task_page(self, prefix: str, after: str, limit: int) -> list[dict[str, Any]]:
         return await self.read(queries.TASK_PAGE, prefix=prefix, after=after, limit=limit)
 
+    async def plan_page(self, prefix: str, after: str, limit: int) -> list[dict[str, Any]]:
+        return await self.read(queries.PLAN_PAGE, prefix=prefix, after=after, limit=limit)
+
     async def latest_load(self) -> dict[str, Any] | None:
         rows = await self.read(queries.LATEST_LOAD)
         return rows[0] if rows else None

@@ -1,5 +1,5 @@
 """The train plans the plan model learns from: the graph's own Task -[STEP]-> Event chains, read from
-kg_api over HTTP (`GET /v1/tasks`), never from dataset files.
+kg_api over HTTP (`GET /v1/plans`, the light form of `GET /v1/tasks`), never from dataset files.
 
 Each task of the split gives one `PlanExample`: its goal, task type and scene (written on the Task by
 ingest) and the subgoal of each of its steps (written on the STEP), NoOp excluded. The answer names
@@ -16,15 +16,15 @@ from dataclasses import dataclass
 
 from kg_schema.graph import Dataset
 from services.kg_api.client import AsyncKgApiClient
-from services.kg_api.schemas import LoadRef, TaskChain
+from services.kg_api.schemas import LoadRef, TaskPlan
 from services.planner.alfred.plan_model import AlfredPlanModel, PlanExample
 
 log = logging.getLogger(__name__)
-PAGE_SIZE = 2000
+PAGE_SIZE = 5000  # 5 pages for the 21,025 train tasks; docs/planner.md says why
 
 
-def example_of(task: TaskChain) -> PlanExample:
-    return PlanExample.of(task.text, task.task_type, ((s.action, s.args) for s in task.steps), task.scene)
+def example_of(task: TaskPlan) -> PlanExample:
+    return PlanExample.of(task.text, task.task_type, ((s[0], s[1:]) for s in task.plan if s), task.scene)
 
 
 @dataclass(frozen=True)
@@ -53,13 +53,13 @@ async def fetch_examples(client: AsyncKgApiClient, split: str = "train",
     load: LoadRef | None = None
     first = True
     while True:
-        page = await client.tasks(Dataset.ALFRED.value, split, after=after, limit=page_size)
+        page = await client.plans(Dataset.ALFRED.value, split, after=after, limit=page_size)
         if first:
             load, first = page.load, False
         elif page.load != load:
             raise GraphChanged(f"the graph changed while its {split} tasks were read "
                                f"({load.uid if load else None} -> {page.load.uid if page.load else None})")
-        examples.extend(example_of(t) for t in page.tasks)
+        examples.extend(example_of(t) for t in page.plans)
         if page.next is None:
             return examples, load
         after = page.next
@@ -85,5 +85,5 @@ async def load_plan_model(client: AsyncKgApiClient, split: str = "train", page_s
 
 
 async def current_load(client: AsyncKgApiClient, split: str = "train") -> LoadRef | None:
-    """The graph's latest load, as the tasks endpoint names it (one task read)."""
-    return (await client.tasks(Dataset.ALFRED.value, split, limit=1)).load
+    """The graph's latest load, as the plans endpoint names it (one task read)."""
+    return (await client.plans(Dataset.ALFRED.value, split, limit=1)).load

@@ -1,4 +1,4 @@
-"""The plan model from kg_api's GET /v1/tasks (a fake kg_api over HTTP): the same model as from the
+"""The plan model from kg_api's GET /v1/plans (a fake kg_api over HTTP): the same model as from the
 examples themselves, rebuilt when the graph's latest load changes and only then, kept when kg_api is
 down, and read again when a load ran while the pages were read; /readyz names the load."""
 
@@ -27,14 +27,12 @@ def _load(uid: str) -> dict[str, Any]:
 def _chain(n: int, ex: PlanExample) -> dict[str, Any]:
     uid = f"alfred:train:task-{n:03d}/trial/ann0"
     # A NoOp step is not part of a plan; the example has none.
-    steps = [*({"action": a, "args": list(args)} for a, args in ex.plan), {"action": "NoOp", "args": []}]
-    return {"uid": uid, "dataset": "alfred", "split": "train", "source_id": uid.split(":", 2)[2], "text": ex.text,
-            "n_steps": len(steps), "task_type": ex.task_type, "scene": ex.scene,
-            "steps": [{"i": i, "text": f"step {i}", "event": f"alfred:e:{i}", **s} for i, s in enumerate(steps)]}
+    return {"uid": uid, "text": ex.text, "task_type": ex.task_type, "scene": ex.scene,
+            "plan": [*([a, *args] for a, args in ex.plan), ["NoOp"]]}
 
 
 class FakeKgApi:
-    """GET /v1/tasks over the given examples, paged; `load` is what the latest Load is."""
+    """GET /v1/plans over the given examples, paged; `load` is what the latest Load is."""
 
     def __init__(self, examples: list[PlanExample], load: str = "load-1") -> None:
         self.examples, self.load = examples, load
@@ -47,14 +45,14 @@ class FakeKgApi:
             raise httpx.ConnectError("down", request=request)
         if request.url.path == "/readyz":
             return httpx.Response(200, json={"status": "ready", "checks": {}})
-        assert request.url.path == "/v1/tasks", request.url.path
+        assert request.url.path == "/v1/plans", request.url.path
         params = request.url.params
         rows = [_chain(n, ex) for n, ex in enumerate(self.examples)]
         after, limit = params.get("after"), int(params["limit"])
         rows = [r for r in rows if after is None or r["uid"] > after][:limit]
         more = len([r for r in (_chain(n, ex) for n, ex in enumerate(self.examples))
                     if after is None or r["uid"] > after]) > limit
-        body = {"tasks": rows, "next": rows[-1]["uid"] if more else None, "load": _load(self.load)}
+        body = {"plans": rows, "next": rows[-1]["uid"] if more else None, "load": _load(self.load)}
         self.pages += 1
         if self.change_after_first_page:  # a load finishes right after this page
             self.load, self.change_after_first_page = self.change_after_first_page, None

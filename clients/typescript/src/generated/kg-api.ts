@@ -152,8 +152,33 @@ export interface paths {
          *     every step with its own subgoal (action, args): the examples a planner learns from. Page with
          *     `after` = the previous page's `next` (null on the last page). `load` is the latest `(:Load)`:
          *     a consumer that sees it change knows the graph changed. 404 when the split holds no task.
+         *     (GET /v1/plans is the same tasks with only what a plan model counts, and larger pages.)
          */
         get: operations["list_tasks_v1_tasks_get"];
+        put?: never;
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
+    "/v1/plans": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /**
+         * A dataset's tasks as plans: goal, type, scene and the steps' subgoals (paged)
+         * @description The tasks of GET /v1/tasks (same order, paging, `load` and 404) with only what a plan model
+         *     counts: each task's uid, goal, task type, scene and its steps' subgoals (action, args), in step
+         *     order; steps without a subgoal (R2R, REVERIE) are left out. A planner reads the whole train split
+         *     at start-up, so the page is light: no step texts or event uids, and it is written straight
+         *     from the graph's rows (its schema is PlanPage; the rows are already of that shape).
+         */
+        get: operations["list_plans_v1_plans_get"];
         put?: never;
         post?: never;
         delete?: never;
@@ -569,6 +594,21 @@ export interface components {
              */
             graph_model?: string | null;
         };
+        /** PlanPage */
+        PlanPage: {
+            /**
+             * Plans
+             * @description tasks of the dataset and split in uid order
+             */
+            plans: components["schemas"]["TaskPlan"][];
+            /**
+             * Next
+             * @description pass as `after` for the next page; null on the last page
+             */
+            next: string | null;
+            /** @description the latest load of the graph (null in a graph without Load records) */
+            load: components["schemas"]["LoadRef"] | null;
+        };
         /** Readiness */
         Readiness: {
             /**
@@ -840,6 +880,47 @@ export interface components {
             next: string | null;
             /** @description the latest load of the graph (null in a graph without Load records) */
             load: components["schemas"]["LoadRef"] | null;
+        };
+        /**
+         * TaskPlan
+         * @description A task as a plan model counts it: the goal, its type and scene, the steps' subgoals in order.
+         */
+        TaskPlan: {
+            /**
+             * Uid
+             * @description the task's id
+             */
+            uid: string;
+            /**
+             * Text
+             * @description the coarse instruction
+             */
+            text: string;
+            /**
+             * Task Type
+             * @description ALFRED task type
+             */
+            task_type?: string | null;
+            /**
+             * Scene
+             * @description ALFRED scene, FloorPlan<n>
+             */
+            scene?: string | null;
+            /**
+             * Plan
+             * @description each step's own subgoal as [action, arg, ...], in step order (steps without one left out)
+             * @example [
+             *       [
+             *         "GotoLocation",
+             *         "countertop"
+             *       ],
+             *       [
+             *         "PickupObject",
+             *         "apple"
+             *       ]
+             *     ]
+             */
+            plan: string[][];
         };
         /** TaskRef */
         TaskRef: {
@@ -1240,6 +1321,73 @@ export interface operations {
                 };
                 content: {
                     "application/json": components["schemas"]["TaskPage"];
+                };
+            };
+            /** @description API key required (when EVENTKG_API_KEY is set) */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorResponse"];
+                };
+            };
+            /** @description no such node */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorResponse"];
+                };
+            };
+            /** @description invalid input; `error.fields` names each field */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorResponse"];
+                };
+            };
+            /** @description Neo4j unavailable; retry after the Retry-After seconds */
+            503: {
+                headers: {
+                    /** @description seconds to wait before retrying */
+                    "Retry-After"?: number;
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorResponse"];
+                };
+            };
+        };
+    };
+    list_plans_v1_plans_get: {
+        parameters: {
+            query: {
+                /** @description the tasks' dataset */
+                dataset: components["schemas"]["Dataset"];
+                /** @description the split the tasks were loaded from */
+                split: string;
+                /** @description the `next` of the previous page; omit for the first page */
+                after?: string | null;
+                /** @description tasks per page */
+                limit?: number;
+            };
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["PlanPage"];
                 };
             };
             /** @description API key required (when EVENTKG_API_KEY is set) */
