@@ -64,7 +64,7 @@ def _plan(args: argparse.Namespace) -> int:
                        oracle_grounding=args.oracle_grounding, graph_weight=args.graph_weight,
                        signal_noise=SignalNoise(s_flip, r_std), signal_seed=args.signal_seed,
                        named_source=not args.no_named_source,
-                       chain_weight=args.chain_weight, chain_k=args.chain_k)
+                       chain_weight=args.chain_weight, chain_k=args.chain_k, goal_k=args.goal_k)
     result = asyncio.run(run_evaluation(opts, settings))
     print(json.dumps(result, indent=2) if args.json else _plan_table(result))
     return 0
@@ -129,7 +129,7 @@ def _calibration(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     from evaluation.plan_baselines import NEAREST_GOAL, ORACLE_MODE_PLAN
-    from services.planner.settings import CHAIN_K, CHAIN_WEIGHT, GRAPH_WEIGHT
+    from services.planner.settings import CHAIN_K, CHAIN_WEIGHT, GOAL_K, GRAPH_WEIGHT
 
     p = sub.add_parser("eval", help="evaluations (subtask extraction, ALFRED plans and goal grounding, "
                        "R2R/REVERIE navigation)")
@@ -159,8 +159,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "(1-w-v) P_model + w P_graph + v P_chains")
     pl.add_argument("--chain-weight", type=float, default=CHAIN_WEIGHT,
                     help="ablation: weight v of the similar train tasks' chains (kNN plan transfer); "
-                    "--graph-weight 0 --chain-weight 0 is the planner with retrieval off")
-    pl.add_argument("--chain-k", type=int, default=CHAIN_K, help="similar train tasks whose chains vote")
+                    "--graph-weight 0 --chain-weight 0 --goal-k 0 is the planner with retrieval off")
+    pl.add_argument("--chain-k", type=int, default=CHAIN_K,
+                    help="similar train tasks retrieved with their chains (for --goal-k and the chain vote)")
+    pl.add_argument("--goal-k", type=int, default=GOAL_K,
+                    help="ablation: the similar train tasks of the goal's type whose subgoal args read the "
+                    "goal's ambiguous words and unsaid roles (0: off)")
     pl.add_argument("--oracle-grounding", action="store_true",
                     help="ORACLE ablation: the kg policy gets the gold pddl_params instead of reading the goal")
     pl.add_argument("--no-named-source", action="store_true",

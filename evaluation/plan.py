@@ -69,7 +69,7 @@ from services.planner.policies.kg import GRAPH_WEIGHT, KgPolicy
 from services.planner.policies.llm import LlmPolicy
 from services.planner.policies.llm_client import ChatClient
 from services.planner.schemas import PlanMode, PlanRequest, PlanResponse, ReplanRequest
-from services.planner.settings import CHAIN_K, CHAIN_WEIGHT, PlannerSettings, PolicyName
+from services.planner.settings import CHAIN_K, CHAIN_WEIGHT, GOAL_K, PlannerSettings, PolicyName
 
 EXTRA_STEPS = 10               # a rollout may run this many steps past the expert's length
 EVAL_CACHE_SIZE = 200_000      # retrieval answers kept during one evaluation (see Knowledge)
@@ -100,7 +100,8 @@ class EvalOptions:
     oracle_grounding: bool = False  # ablation: the kg policy is given the gold pddl_params as its frame
     graph_weight: float = GRAPH_WEIGHT  # ablation: the kg policy's weight of the retrieved L
     chain_weight: float = CHAIN_WEIGHT  # ablation: the kg policy's weight of the similar tasks' chains
-    chain_k: int = CHAIN_K              # similar tasks whose chains vote
+    chain_k: int = CHAIN_K              # similar tasks retrieved with their chains
+    goal_k: int = GOAL_K                # ablation: of them, those whose arguments read the goal (0: off)
     concurrency: int = 16
     progress: bool = True
     named_source: bool = True       # ablation: False, the kg policy ignores a source the goal names
@@ -368,6 +369,7 @@ def summarise(opts: EvalOptions, episodes: Sequence[Episode], measured: Sequence
         "split": opts.split, "train_split": opts.train_split, "policy": opts.policy, "mode": opts.mode.value,
         "backtrack": opts.backtrack, "oracle_grounding": opts.oracle_grounding, "graph_weight": opts.graph_weight,
         "named_source": opts.named_source, "chain_weight": opts.chain_weight, "chain_k": opts.chain_k,
+        "goal_k": opts.goal_k,
         "scene_priors": opts.use_scene, "k": opts.k, "episodes": len(episodes),
         **raw, "hlp_gold": HLP_GOLD,
         "hlp_accuracy_aligned": aligned["hlp_accuracy"],
@@ -389,24 +391,22 @@ def build_core(opts: EvalOptions, settings: PlannerSettings, client: AsyncKgApiC
                plan_model: AlfredPlanModel | None, chat: ChatClient | None,
                frames: dict[str, Any] | None = None) -> tuple[PlannerCore, Policy]:
     frames = frames or {}
-    kg = KgPolicy(plan_model, max_steps=settings.max_plan_steps, graph_weight=opts.graph_weight,
-                  chain_weight=opts.chain_weight)
+    weights = {"graph_weight": opts.graph_weight, "chain_weight": opts.chain_weight, "goal_k": opts.goal_k}
+    kg = KgPolicy(plan_model, max_steps=settings.max_plan_steps, **weights)
     policies: dict[PolicyName, Policy] = {PolicyName.KG: kg}
     if chat is not None:
         vocabulary = plan_model.vocabulary.names if plan_model is not None else None
         policies[PolicyName.LLM] = LlmPolicy(chat, kg, vocabulary)
     core = PlannerCore(Knowledge(client, cache_size=EVAL_CACHE_SIZE), policies, PolicyName.KG,
-                       chain_k=opts.chain_k if opts.chain_weight > 0 else 0)
+                       chain_k=opts.chain_k if opts.chain_weight > 0 or opts.goal_k > 0 else 0)
     if opts.policy == NEAREST_GOAL:
         return core, NearestGoalCopy(client)
     if opts.policy == ORACLE_MODE_PLAN:
         return core, OracleModePlan(load_train_plans(opts), frames)
     if opts.oracle_grounding:
-        return core, OracleFrameKg(plan_model, frames, max_steps=settings.max_plan_steps,
-                                   graph_weight=opts.graph_weight, chain_weight=opts.chain_weight)
+        return core, OracleFrameKg(plan_model, frames, max_steps=settings.max_plan_steps, **weights)
     if not opts.named_source and opts.policy == PolicyName.KG.value:
-        return core, NoNamedSourceKg(plan_model, max_steps=settings.max_plan_steps, graph_weight=opts.graph_weight,
-                                     chain_weight=opts.chain_weight)
+        return core, NoNamedSourceKg(plan_model, max_steps=settings.max_plan_steps, **weights)
     return core, core.policy(PolicyName(opts.policy))
 
 

@@ -84,8 +84,10 @@ class OracleModePlan:
 
 class OracleFrameKg(KgPolicy):
     def __init__(self, plan_model: AlfredPlanModel | None, frames: dict[str, TaskFrame], max_steps: int = 30,
-                 graph_weight: float = GRAPH_WEIGHT, chain_weight: float = CHAIN_WEIGHT) -> None:
-        super().__init__(plan_model, max_steps=max_steps, graph_weight=graph_weight, chain_weight=chain_weight)
+                 graph_weight: float = GRAPH_WEIGHT, chain_weight: float = CHAIN_WEIGHT, goal_k: int = 0) -> None:
+        # goal_k is taken and unused: the gold frame replaces the goal's reading, neighbours included.
+        super().__init__(plan_model, max_steps=max_steps, graph_weight=graph_weight, chain_weight=chain_weight,
+                         goal_k=goal_k)
         self.frames = frames
 
     def frame(self, ctx: PlanContext, model: AlfredPlanModel) -> TaskFrame:
@@ -94,7 +96,7 @@ class OracleFrameKg(KgPolicy):
 
 class NoNamedSourceKg(KgPolicy):
     def frame(self, ctx: PlanContext, model: AlfredPlanModel) -> TaskFrame:
-        return replace(model.ground(ctx.task, ctx.scene), source=None)
+        return replace(super().frame(ctx, model), source=None)
 
 
 def _next_of(plan: Sequence[Subtask], ctx: PlanContext) -> Decision:

@@ -30,10 +30,17 @@ TABLES: dict[str, list[tuple[str, str]]] = {
         ("kg, planF + scene + backtrack", "--policy kg --mode planF --scene --backtrack"),
     ],
     "graph-weight": [
-        ("w = 0", "--policy kg --mode planS --graph-weight 0"),
-        ("w = 0.2 (default)", "--policy kg --mode planS"),
+        ("retrieval off (w = 0, goal_k = 0)", "--policy kg --mode planS --goal-k 0"),
+        ("before issue 11's retrieval work (w = 0.2, goal_k = 0)", "--policy kg --mode planS --graph-weight 0.2 --goal-k 0"),
+        ("default (w = 0, goal_k = 5)", "--policy kg --mode planS"),
+        ("w = 0.2", "--policy kg --mode planS --graph-weight 0.2"),
         ("w = 0.5", "--policy kg --mode planS --graph-weight 0.5"),
         ("w = 1", "--policy kg --mode planS --graph-weight 1"),
+    ],
+    "goal-k": [
+        ("goal_k = 3", "--policy kg --mode planS --goal-k 3"),
+        ("goal_k = 10", "--policy kg --mode planS --goal-k 10"),
+        ("goal_k = 5, chain vote v = 0.3", "--policy kg --mode planS --chain-weight 0.3"),
     ],
     "calibration": [
         ("nearest train goal, plan copied", "--policy nearest-goal --mode planS"),
@@ -81,10 +88,14 @@ def main() -> int:
     p.add_argument("--out", type=Path, default=Path("eval_table.jsonl"), help="JSON lines of every run")
     p.add_argument("--rows", help="only the rows whose name contains one of these comma-separated words")
     args = p.parse_args()
+    done_runs: dict[str, dict] = {}  # flags -> result: a row repeated in several tables runs once
     for table in args.tables:
         print(f"\n{table} ({args.split})\n\n{HEADER}", flush=True)
         for name, flags in TABLES[table]:
             if args.rows and not any(w in name for w in args.rows.split(",")):
+                continue
+            if flags in done_runs:
+                print(row(name, flags, done_runs[flags]), flush=True)
                 continue
             cmd = [sys.executable, "-m", "cli", "eval", "plan", "--alfred", args.alfred, "--split", args.split,
                    "--train-split", args.train_split, "--kg-url", args.kg_url, "--json", "--quiet",
@@ -94,7 +105,7 @@ def main() -> int:
             if done.returncode != 0:
                 print(f"| {name} | `{flags}` | failed: {done.stderr.strip().splitlines()[-1:]} |", flush=True)
                 continue
-            result = json.loads(done.stdout)
+            result = done_runs[flags] = json.loads(done.stdout)
             with args.out.open("a") as fh:
                 fh.write(json.dumps({"table": table, "row": name, "flags": flags, **result}) + "\n")
             print(row(name, flags, result), flush=True)

@@ -48,7 +48,7 @@ def chat_client(settings: PlannerSettings) -> ChatClient:
 def build_policies(settings: PlannerSettings, plan_model: AlfredPlanModel | None,
                    chat: ChatClient) -> dict[PolicyName, Policy]:
     kg = KgPolicy(plan_model, max_steps=settings.max_plan_steps, graph_weight=settings.graph_weight,
-                  chain_weight=settings.chain_weight)
+                  chain_weight=settings.chain_weight, goal_k=settings.goal_k)
     vocabulary = plan_model.vocabulary.names if plan_model is not None else None
     return {PolicyName.KG: kg, PolicyName.LLM: LlmPolicy(chat, kg, vocabulary)}
 
@@ -65,8 +65,9 @@ class PlanKnowledge:
     def use(self, model: AlfredPlanModel | None) -> None:
         policies = build_policies(self.settings, model, self.chat)
         if self.core is None:
-            # No chain weight: the similar tasks' chains are not asked for at all.
-            chain_k = self.settings.chain_k if self.settings.chain_weight > 0 else 0
+            # Neither the chain vote nor the goal's neighbours: the similar tasks are not asked for at all.
+            uses = self.settings.chain_weight > 0 or self.settings.goal_k > 0
+            chain_k = self.settings.chain_k if uses else 0
             self.core = PlannerCore(Knowledge(self.client), policies, self.settings.default_policy, chain_k=chain_k)
         else:
             self.core.policies = policies  # one assignment: a request sees the old or the new model

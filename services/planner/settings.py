@@ -12,9 +12,10 @@ from kg_schema.paths import LOCAL_ENV_FILE
 from services.local_llm import LOCAL_LLM_URL, MODEL_ALIAS
 
 # The kg policy's mixing defaults (chosen on ALFRED valid_seen, docs/evaluation.md).
-GRAPH_WEIGHT = 0.2
+GRAPH_WEIGHT = 0.0  # measured: L's successors lower HLP at every weight tried with goal_k (docs/evaluation.md)
 CHAIN_WEIGHT = 0.0  # measured: the chain vote did not improve HLP at any weight tried (docs/evaluation.md)
-CHAIN_K = 10
+CHAIN_K = 20  # similar train tasks retrieved with their chains (for the goal's arguments and the chain vote)
+GOAL_K = 5    # of them, the most similar of the goal's task type whose arguments read the goal
 
 
 class PolicyName(StrEnum):
@@ -53,7 +54,11 @@ class PlannerSettings(BaseSettings):
     chain_weight: float = Field(default=CHAIN_WEIGHT, ge=0, le=1,
                                 description="kg policy: weight of the similar train tasks' chains (kNN transfer)")
     chain_k: int = Field(default=CHAIN_K, ge=1, le=50,
-                         description="kg policy: similar train tasks whose chains vote for the next step")
+                         description="kg policy: similar train tasks retrieved with their chains (read by "
+                         "goal_k and the chain vote)")
+    goal_k: int = Field(default=GOAL_K, ge=0, le=50,
+                        description="kg policy: similar train tasks (of the goal's task type) whose subgoal args "
+                        "disambiguate the goal's words and fill the roles it leaves unsaid (0: off)")
     retry_after_s: int = Field(default=5, ge=1, description="Retry-After seconds of a 503 answer")
     max_plan_steps: int = Field(default=30, ge=1, description="a plan this long is done, whatever the policy says")
 

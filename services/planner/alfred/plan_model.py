@@ -14,7 +14,7 @@ scene is passed in, so every number can be reported with and without them.
 from __future__ import annotations
 
 from collections import Counter, defaultdict
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
 
 from kg_schema.records import NOOP, Subgoal
@@ -166,8 +166,8 @@ class AlfredPlanModel:
 
     # --- using ---
 
-    def ground(self, text: str, scene: str | None = None) -> TaskFrame:
-        return ground(text, self.vocabulary, self.grounding, scene)
+    def ground(self, text: str, scene: str | None = None, hints: Mapping[str, float] | None = None) -> TaskFrame:
+        return ground(text, self.vocabulary, self.grounding, scene, hints)
 
     def roles_for(self, frame: TaskFrame, history: Sequence[Subgoal] = (), scene: str | None = None) -> Roles:
         """The frame's roles, completed from the history (what was actually done is evidence) and

@@ -24,6 +24,7 @@ from kg_schema.graph import Dataset
 from kg_schema.instructions import RuleExtractor
 from kg_schema.records import Subgoal, Subtask
 from services.planner.alfred.grounding import TaskFrame, ground
+from services.planner.alfred.neighbours import fill_roles, same_type, word_hints
 from services.planner.alfred.plan_model import AlfredPlanModel
 from services.planner.alfred.recipe import next_from_recipe
 from services.planner.alfred.roles import GOTO, Roles, abstract, abstract_plan, instantiate, roles_of_plan
@@ -31,9 +32,9 @@ from services.planner.alfred.templates import describe
 from services.planner.alfred.vocabulary import Vocabulary
 from services.planner.policies.base import Decision, PlanContext, SimilarPlan, candidate_step
 from services.planner.schemas import Candidate, PlanMode
-from services.planner.settings import CHAIN_WEIGHT, GRAPH_WEIGHT
+from services.planner.settings import CHAIN_WEIGHT, GOAL_K, GRAPH_WEIGHT
 
-__all__ = ["CHAIN_WEIGHT", "GRAPH_WEIGHT", "KgPolicy", "chain_votes"]
+__all__ = ["CHAIN_WEIGHT", "GOAL_K", "GRAPH_WEIGHT", "KgPolicy", "chain_votes"]
 MAX_REPEATS = 3
 
 
@@ -41,13 +42,15 @@ class KgPolicy:
     name = "kg"
 
     def __init__(self, plan_model: AlfredPlanModel | None = None, max_steps: int = 30,
-                 graph_weight: float = GRAPH_WEIGHT, chain_weight: float = CHAIN_WEIGHT) -> None:
+                 graph_weight: float = GRAPH_WEIGHT, chain_weight: float = CHAIN_WEIGHT,
+                 goal_k: int = GOAL_K) -> None:
         if graph_weight + chain_weight > 1:
             raise ValueError(f"graph_weight + chain_weight must be at most 1 (got {graph_weight} + {chain_weight})")
         self.plan_model = plan_model
         self.max_steps = max_steps
         self.graph_weight = graph_weight
         self.chain_weight = chain_weight
+        self.goal_k = goal_k
         self._default_vocabulary = Vocabulary.default()
 
     async def decide(self, ctx: PlanContext, candidates: Sequence[Candidate]) -> Decision:
@@ -67,8 +70,16 @@ class KgPolicy:
         return self._by_counts(ctx, candidates)
 
     def frame(self, ctx: PlanContext, model: AlfredPlanModel) -> TaskFrame:
-        """The goal read in ALFRED's terms (the evaluation's oracle-grounding ablation overrides it)."""
-        return model.ground(ctx.task, ctx.scene)
+        """The goal read in ALFRED's terms, with what its `goal_k` most similar train tasks of the same
+        type used (`alfred/neighbours.py`); the evaluation's oracle-grounding ablation overrides it."""
+        frame = model.ground(ctx.task, ctx.scene)
+        if self.goal_k <= 0 or not ctx.similar:
+            return frame
+        # The task type comes from the goal's words alone, so the first reading fixes it.
+        neighbours = same_type(ctx.similar, frame.task_type, self.goal_k)
+        if not neighbours:
+            return frame
+        return fill_roles(model.ground(ctx.task, ctx.scene, word_hints(neighbours)), neighbours)
 
     def _recipe(self, ctx: PlanContext) -> Decision:
         frame = ground(ctx.task, self._default_vocabulary)

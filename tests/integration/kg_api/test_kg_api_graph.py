@@ -10,6 +10,7 @@ import pytest
 
 from kg_schema.graph import Dataset, event_label, task_label, vector_index_names
 from services.ingest.readers import read_all
+from services.kg_api.schemas import PlanPage
 from tests.conftest import DATA_DIR, EMBEDDING_DIM
 from tests.integration.kg_api.kg_api_harness import LIMIT
 
@@ -187,6 +188,47 @@ def test_task_pages_refuse_bad_queries_and_an_empty_split_is_404(base_url: str, 
     assert get(base_url, "/v1/tasks", dataset="alfred", split="valid_unseen").status_code == 404
     assert get(base_url, "/v1/tasks", dataset="alfred", split="train", limit=5001).status_code == 422
     assert get(base_url, "/v1/tasks", dataset="alfred", split="train", after="r2r:train:x").status_code == 422
+
+
+# --- GET /v1/plans: the same tasks, light (what a plan model counts) ---
+
+def _all_plan_pages(base_url: str, dataset: str, limit: int) -> tuple[list[dict], int]:
+    plans: list[dict] = []
+    pages = 0
+    params: dict[str, str | int] = {"dataset": dataset, "split": "train", "limit": limit}
+    while True:
+        r = get(base_url, "/v1/plans", **params)
+        assert r.status_code == 200, r.text
+        body = PlanPage.model_validate(r.json()).model_dump()  # the served JSON holds its schema
+        plans += body["plans"]
+        pages += 1
+        if body["next"] is None:
+            return plans, pages
+        params["after"] = body["next"]
+
+
+@pytest.mark.parametrize("dataset", [d.value for d in Dataset])
+def test_plan_pages_are_the_task_pages_subgoals(base_url: str, kg_graph: GraphTruth, dataset: str) -> None:
+    tasks, _, _ = _all_pages(base_url, dataset, limit=1000)
+    plans, pages = _all_plan_pages(base_url, dataset, limit=7)
+    assert [p["uid"] for p in plans] == [t["uid"] for t in tasks]
+    assert pages == -(-len(plans) // 7)
+    for plan, task in zip(plans, tasks, strict=True):
+        assert (plan["text"], plan["task_type"], plan["scene"]) == (task["text"], task["task_type"], task["scene"])
+        # Steps without a subgoal (R2R, REVERIE) are left out; ALFRED's NoOp is a subgoal like another.
+        assert plan["plan"] == [[s["action"], *(s["args"] or [])] for s in task["steps"] if s["action"]]
+    if dataset == "alfred":
+        assert all(p["plan"] for p in plans)
+    else:
+        assert not any(p["plan"] for p in plans)
+
+
+def test_plan_pages_refuse_bad_queries_and_an_empty_split_is_404(base_url: str, kg_graph: GraphTruth) -> None:
+    assert get(base_url, "/v1/plans", dataset="alfred", split="valid_unseen").status_code == 404
+    assert get(base_url, "/v1/plans", dataset="alfred", split="train", limit=25001).status_code == 422
+    assert get(base_url, "/v1/plans", dataset="alfred", split="train", after="r2r:train:x").status_code == 422
+    r = get(base_url, "/v1/plans", dataset="alfred", split="train", limit=25000)
+    assert r.status_code == 200 and r.json()["next"] is None
 
 
 def test_start_retrieval_with_chains_returns_each_similar_tasks_whole_chain(

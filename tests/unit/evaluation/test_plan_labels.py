@@ -182,7 +182,7 @@ def test_the_named_source_ablation_drops_only_the_source() -> None:
             return TaskFrame("pick_and_place_simple", obj="pillow", recep="armchair", source="sofa")
 
     class Ctx:
-        task, scene = "put the pillow from the sofa on the armchair", None
+        task, scene, similar = "put the pillow from the sofa on the armchair", None, ()
 
     frame = NoNamedSourceKg(None).frame(Ctx(), Model())  # type: ignore[arg-type]
     assert frame == TaskFrame("pick_and_place_simple", obj="pillow", recep="armchair", source=None)

@@ -31,7 +31,7 @@ def test_every_route_and_field_is_documented() -> None:
     schema = create_app(KgApiSettings(_env_file=None)).openapi()  # type: ignore[call-arg]
     assert set(schema["paths"]) == {
         "/healthz", "/readyz", "/metrics", "/v1/retrieve", "/v1/retrieve/batch", "/v1/retrieve/start",
-        "/v1/events/{uid}", "/v1/tasks", "/v1/tasks/{uid}", "/v1/concepts/{key}/next", "/v1/stats"}
+        "/v1/events/{uid}", "/v1/tasks", "/v1/tasks/{uid}", "/v1/plans", "/v1/concepts/{key}/next", "/v1/stats"}
     for name in ("RetrieveRequest", "BatchRetrieveRequest", "StartRequest"):
         model = schema["components"]["schemas"][name]
         assert model.get("examples"), name

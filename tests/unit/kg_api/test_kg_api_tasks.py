@@ -1,5 +1,6 @@
-"""GET /v1/tasks (a dataset's tasks with their chains, paged) against a fake store: the contract, its
-422s and 404, and paging that visits every task once. (Real Neo4j: tests/integration/kg_api.)"""
+"""GET /v1/tasks (a dataset's tasks with their chains, paged) and GET /v1/plans (the same tasks as
+plans) against a fake store: the contract, its 422s and 404, paging limits, and paging that visits
+every task once. (Real Neo4j: tests/integration/kg_api.)"""
 
 from __future__ import annotations
 
@@ -11,8 +12,8 @@ from fastapi.testclient import TestClient
 
 from services.kg_api.app import create_app
 from services.kg_api.deps import Runtime, get_runtime
-from services.kg_api.routes import MAX_TASK_PAGE
-from services.kg_api.schemas import TaskPage
+from services.kg_api.routes import MAX_PLAN_PAGE, MAX_TASK_PAGE
+from services.kg_api.schemas import PlanPage, TaskPage
 from services.kg_api.settings import KgApiSettings
 
 LOAD = {"uid": "load-1", "dataset": "alfred", "split": "train", "status": "complete",
@@ -40,6 +41,13 @@ class FakeStore:
     async def task_page(self, prefix: str, after: str, limit: int) -> list[dict[str, Any]]:
         self.asked.append((prefix, after, limit))
         return [r for r in self.rows if r["task"]["uid"].startswith(prefix) and r["task"]["uid"] > after][:limit]
+
+    async def plan_page(self, prefix: str, after: str, limit: int) -> list[dict[str, Any]]:
+        """The rows PLAN_PAGE returns: the tasks' fields the plans carry, subgoals as [action, arg...]."""
+        self.asked.append((prefix, after, limit))
+        return [{"uid": r["task"]["uid"], "text": r["task"]["text"], "task_type": r["task"]["task_type"],
+                 "scene": r["task"]["scene"], "plan": [[s["action"], *s["args"]] for s in r["chain"]]}
+                for r in self.rows if r["task"]["uid"].startswith(prefix) and r["task"]["uid"] > after][:limit]
 
     async def latest_load(self) -> dict[str, Any] | None:
         return LOAD
@@ -100,12 +108,15 @@ def test_a_task_carries_its_type_scene_and_each_steps_own_subgoal(client: TestCl
     ({"dataset": "alfred"}, "split"),
     ({"dataset": "alfred", "split": "train; MATCH (n) DETACH DELETE n"}, "split"),
     ({"dataset": "alfred", "split": "train", "limit": 0}, "limit"),
-    ({"dataset": "alfred", "split": "train", "limit": MAX_TASK_PAGE + 1}, "limit"),
+    ({"dataset": "alfred", "split": "train", "limit": "max+1"}, "limit"),
     ({"dataset": "alfred", "split": "train", "after": "r2r:train:x"}, "after"),
 ])
+@pytest.mark.parametrize(("path", "largest"), [("/v1/tasks", MAX_TASK_PAGE), ("/v1/plans", MAX_PLAN_PAGE)])
 def test_bad_queries_are_422_naming_the_field(client: TestClient, store: FakeStore, params: dict[str, Any],
-                                              field: str) -> None:
-    r = client.get("/v1/tasks", params=params)
+                                              field: str, path: str, largest: int) -> None:
+    if params.get("limit") == "max+1":
+        params = {**params, "limit": largest + 1}
+    r = client.get(path, params=params)
     assert r.status_code == 422, r.text
     error = r.json()["error"]
     named = [f["loc"][-1] for f in error.get("fields", [])] or [error["message"].split(":")[0].split(".")[-1]]
@@ -125,3 +136,34 @@ def test_a_split_without_tasks_is_404_but_a_page_past_the_end_is_empty(client: T
     assert "valid_unseen" in r.json()["error"]["message"]
     last = client.get("/v1/tasks", params={"dataset": "alfred", "split": "train", "after": "alfred:train:~"})
     assert last.status_code == 200 and last.json()["tasks"] == [] and last.json()["next"] is None
+
+
+# --- GET /v1/plans ---
+
+def test_plan_pages_visit_every_task_once_with_its_subgoals(client: TestClient, store: FakeStore) -> None:
+    seen: list[str] = []
+    after: str | None = None
+    while True:
+        params: dict[str, Any] = {"dataset": "alfred", "split": "train", "limit": 3}
+        if after is not None:
+            params["after"] = after
+        r = client.get("/v1/plans", params=params)
+        assert r.status_code == 200 and r.headers["content-type"] == "application/json", r.text
+        page = PlanPage.model_validate(r.json())  # written without the response model: still its schema
+        assert page.load is not None and page.load.uid == "load-1"
+        seen += [p.uid for p in page.plans]
+        assert all(p.plan == [["GotoLocation", "countertop"], ["PickupObject", "apple"]] for p in page.plans)
+        if page.next is None:
+            break
+        after = page.next
+    assert seen == [r["task"]["uid"] for r in store.rows if ":train:" in r["task"]["uid"]]
+
+
+def test_the_largest_plan_page_is_accepted_and_an_empty_split_is_404(client: TestClient, store: FakeStore) -> None:
+    r = client.get("/v1/plans", params={"dataset": "alfred", "split": "train", "limit": MAX_PLAN_PAGE})
+    assert r.status_code == 200 and len(r.json()["plans"]) == 7 and r.json()["next"] is None
+    assert store.asked[-1][2] == MAX_PLAN_PAGE + 1
+    missing = client.get("/v1/plans", params={"dataset": "alfred", "split": "valid_unseen"})
+    assert missing.status_code == 404 and "valid_unseen" in missing.json()["error"]["message"]
+    (only,) = client.get("/v1/plans", params={"dataset": "alfred", "split": "valid_seen"}).json()["plans"]
+    assert (only["task_type"], only["scene"]) == ("pick_and_place_simple", "FloorPlan99")
