@@ -391,7 +391,8 @@ def build_core(opts: EvalOptions, settings: PlannerSettings, client: AsyncKgApiC
                plan_model: AlfredPlanModel | None, chat: ChatClient | None,
                frames: dict[str, Any] | None = None) -> tuple[PlannerCore, Policy]:
     frames = frames or {}
-    weights = {"graph_weight": opts.graph_weight, "chain_weight": opts.chain_weight, "goal_k": opts.goal_k}
+    weights: dict[str, Any] = {"graph_weight": opts.graph_weight, "chain_weight": opts.chain_weight,
+                               "goal_k": opts.goal_k}
     kg = KgPolicy(plan_model, max_steps=settings.max_plan_steps, **weights)
     policies: dict[PolicyName, Policy] = {PolicyName.KG: kg}
     if chat is not None:

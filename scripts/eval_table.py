@@ -31,7 +31,8 @@ TABLES: dict[str, list[tuple[str, str]]] = {
     ],
     "graph-weight": [
         ("retrieval off (w = 0, goal_k = 0)", "--policy kg --mode planS --goal-k 0"),
-        ("before issue 11's retrieval work (w = 0.2, goal_k = 0)", "--policy kg --mode planS --graph-weight 0.2 --goal-k 0"),
+        ("before issue 11's retrieval work (w = 0.2, goal_k = 0)",
+         "--policy kg --mode planS --graph-weight 0.2 --goal-k 0"),
         ("default (w = 0, goal_k = 5)", "--policy kg --mode planS"),
         ("w = 0.2", "--policy kg --mode planS --graph-weight 0.2"),
         ("w = 0.5", "--policy kg --mode planS --graph-weight 0.5"),

@@ -124,6 +124,13 @@ def _query_body(query: RetrieveRequest | dict[str, Any]) -> dict[str, Any]:
     return dict(query)
 
 
+def _page_params(dataset: str, split: str, after: str | None, limit: int) -> dict[str, Any]:
+    params: dict[str, Any] = {"dataset": dataset, "split": split, "limit": limit}
+    if after is not None:
+        params["after"] = after
+    return params
+
+
 class _Requests:
     """The calls of the API; the two clients only differ in how they send them."""
 
@@ -152,17 +159,11 @@ class _Requests:
 
     @staticmethod
     def tasks(dataset: str, split: str, after: str | None, limit: int) -> _Call[TaskPage]:
-        params: dict[str, Any] = {"dataset": dataset, "split": split, "limit": limit}
-        if after is not None:
-            params["after"] = after
-        return _Call("GET", "/v1/tasks", TaskPage, params=params)
+        return _Call("GET", "/v1/tasks", TaskPage, params=_page_params(dataset, split, after, limit))
 
     @staticmethod
     def plans(dataset: str, split: str, after: str | None, limit: int) -> _Call[PlanPage]:
-        params: dict[str, Any] = {"dataset": dataset, "split": split, "limit": limit}
-        if after is not None:
-            params["after"] = after
-        return _Call("GET", "/v1/plans", PlanPage, params=params)
+        return _Call("GET", "/v1/plans", PlanPage, params=_page_params(dataset, split, after, limit))
 
     @staticmethod
     def event(uid: str, limit: int) -> _Call[EventResponse]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Awaitable, Callable
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Path, Query, Response
@@ -89,13 +90,18 @@ After = Annotated[str | None, Query(max_length=2000, description="the `next` of 
                                     "omit for the first page")]
 
 
-def _split_prefix(dataset: Dataset, split: str, after: str | None) -> str:
-    """The uid prefix of a dataset's split (uids are `<dataset>:<split>:<source id>`); `after` must
-    carry it."""
+async def _page_rows(read: Callable[[str, str, int], Awaitable[list[dict[str, Any]]]], dataset: Dataset,
+                     split: str, after: str | None, limit: int) -> list[dict[str, Any]]:
+    """Up to `limit` + 1 rows of a dataset's split after `after` (one more: is there a next page?).
+    The uid prefix selects the split (uids are `<dataset>:<split>:<source id>`); `after` must carry
+    it; 404 when the split holds no task at all."""
     prefix = f"{dataset.value}:{split}:"
     if after is not None and not after.startswith(prefix):
         raise InvalidField(("query", "after"), f"not a task uid of {dataset.value} {split} (they start {prefix!r})")
-    return prefix
+    rows = await read(prefix, after or prefix, limit + 1)
+    if not rows and after is None:
+        raise NotFound(f"no {dataset.value} tasks in split {split!r}")
+    return rows
 
 
 @router.get("/tasks", response_model=TaskPage, responses=_NOT_FOUND, tags=["graph"],
@@ -110,10 +116,7 @@ async def list_tasks(
     `after` = the previous page's `next` (null on the last page). `load` is the latest `(:Load)`:
     a consumer that sees it change knows the graph changed. 404 when the split holds no task.
     (GET /v1/plans is the same tasks with only what a plan model counts, and larger pages.)"""
-    prefix = _split_prefix(dataset, split, after)
-    rows = await rt.store.task_page(prefix, after or prefix, limit + 1)  # one more: is there a next page?
-    if not rows and after is None:
-        raise NotFound(f"no {dataset.value} tasks in split {split!r}")
+    rows = await _page_rows(rt.store.task_page, dataset, split, after, limit)
     load = await rt.store.latest_load()
     tasks = [{**row["task"], "steps": row["chain"]} for row in rows[:limit]]
     return TaskPage.model_validate({"tasks": tasks, "next": tasks[-1]["uid"] if len(rows) > limit else None,
@@ -132,10 +135,7 @@ async def list_plans(
     order; steps without a subgoal (R2R, REVERIE) are left out. A planner reads the whole train split
     at start-up, so the page is light: no step texts or event uids, and it is written straight
     from the graph's rows (its schema is PlanPage; the rows are already of that shape)."""
-    prefix = _split_prefix(dataset, split, after)
-    rows = await rt.store.plan_page(prefix, after or prefix, limit + 1)
-    if not rows and after is None:
-        raise NotFound(f"no {dataset.value} tasks in split {split!r}")
+    rows = await _page_rows(rt.store.plan_page, dataset, split, after, limit)
     page = {"plans": rows[:limit], "next": rows[limit - 1]["uid"] if len(rows) > limit else None,
             "load": await rt.store.latest_load()}
     # Skipping the response model's validation pass is most of this endpoint's saving (measured,

@@ -13,7 +13,7 @@ most, and what similar goals were annotated with is evidence the priors average 
 
 from __future__ import annotations
 
-from collections import Counter
+from collections import defaultdict
 from collections.abc import Sequence
 from dataclasses import replace
 
@@ -29,7 +29,7 @@ def same_type(similar: Sequence[SimilarPlan], task_type: str, k: int) -> list[Si
 
 def word_hints(neighbours: Sequence[SimilarPlan]) -> dict[str, float]:
     """Similarity mass per class among the neighbours' subgoal args (each neighbour counts once per class)."""
-    hints: Counter[str] = Counter()
+    hints: defaultdict[str, float] = defaultdict(float)
     for plan in neighbours:
         for name in {a for _, args in plan.plan for a in args}:
             hints[name] += plan.score
@@ -40,8 +40,8 @@ def fill_roles(frame: TaskFrame, neighbours: Sequence[SimilarPlan]) -> TaskFrame
     """The frame with a missing object or receptacle taken from the neighbours (most similarity mass)."""
     if frame.obj is not None and frame.recep is not None:
         return frame
-    objs: Counter[str] = Counter()
-    receps: Counter[str] = Counter()
+    objs: defaultdict[str, float] = defaultdict(float)
+    receps: defaultdict[str, float] = defaultdict(float)
     for plan in neighbours:
         roles = roles_of_plan(plan.task_type, plan.plan)
         if frame.obj is None and roles.obj:
@@ -55,5 +55,5 @@ def fill_roles(frame: TaskFrame, neighbours: Sequence[SimilarPlan]) -> TaskFrame
     return frame
 
 
-def _best(votes: Counter[str]) -> str:
+def _best(votes: dict[str, float]) -> str:
     return max(votes.items(), key=lambda kv: (kv[1], kv[0]))[0]

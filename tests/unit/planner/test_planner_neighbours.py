@@ -1,0 +1,59 @@
+"""The goal's similar train tasks read its arguments (`alfred/neighbours.py`, KgPolicy.frame): an
+ambiguous word is the class they used, an unsaid object or receptacle theirs; only tasks of the
+goal's type count, and goal_k = 0 turns it off."""
+
+from __future__ import annotations
+
+import pytest
+
+from kg_schema.graph import Dataset
+from services.planner.alfred.grounding import TaskFrame
+from services.planner.alfred.neighbours import fill_roles, same_type, word_hints
+from services.planner.alfred.plan_model import AlfredPlanModel
+from services.planner.policies.base import PlanContext, SimilarPlan
+from services.planner.policies.kg import KgPolicy
+from services.planner.schemas import PlanMode
+
+LOOK = "look_at_obj_in_light"
+HEAT = "pick_heat_then_place_in_recep"
+LOOK_DESK = (("GotoLocation", ("desk",)), ("PickupObject", ("book",)), ("GotoLocation", ("desklamp",)),
+             ("ToggleObject", ("desklamp",)))
+HEAT_TO_SINK = (("GotoLocation", ("countertop",)), ("PickupObject", ("apple",)), ("GotoLocation", ("microwave",)),
+                ("HeatObject", ("apple",)), ("GotoLocation", ("sinkbasin",)), ("PutObject", ("apple", "sinkbasin")))
+PLACE = "pick_and_place_simple"
+PLACE_MUG_DESK = (("GotoLocation", ("cabinet",)), ("PickupObject", ("mug",)), ("GotoLocation", ("desk",)),
+                  ("PutObject", ("mug", "desk")))
+HEAT_MUG = tuple((a, tuple("mug" if x == "apple" else x for x in args)) for a, args in HEAT_TO_SINK)
+
+
+def _ctx(task: str, similar: tuple[SimilarPlan, ...]) -> PlanContext:
+    return PlanContext(task=task, caption=None, history=(), dataset=Dataset.ALFRED, mode=PlanMode.PLAN_S,
+                       similar=similar)
+
+
+def test_hints_are_the_similarity_mass_of_each_class_once_per_task() -> None:
+    similar = [SimilarPlan("a", 0.9, LOOK, LOOK_DESK), SimilarPlan("b", 0.5, HEAT, HEAT_TO_SINK)]
+    hints = word_hints(similar)
+    assert hints["desklamp"] == pytest.approx(0.9)  # twice in its plan, counted once
+    assert hints["apple"] == pytest.approx(0.5) and "floorlamp" not in hints
+    assert same_type(similar, HEAT, 5) == similar[1:] and same_type(similar, LOOK, 0) == []
+
+
+def test_an_unsaid_receptacle_comes_from_the_neighbours_with_the_same_object() -> None:
+    similar = [SimilarPlan("mug", 0.95, HEAT, HEAT_MUG), SimilarPlan("apple", 0.6, HEAT, HEAT_TO_SINK)]
+    frame = TaskFrame(HEAT, obj="apple")
+    assert fill_roles(frame, similar) == TaskFrame(HEAT, obj="apple", recep="sinkbasin")
+    said = TaskFrame(HEAT, obj="apple", recep="fridge")
+    assert fill_roles(said, similar) is said  # what the goal says is kept
+    assert fill_roles(TaskFrame(HEAT), similar) == TaskFrame(HEAT, obj="mug", recep="sinkbasin")
+
+
+def test_the_policy_reads_an_ambiguous_word_as_its_neighbours_did(plan_model: AlfredPlanModel) -> None:
+    goal = "Put a mug on the table."  # "table": diningtable, desk or countertop in the model's vocabulary
+    alone = KgPolicy(plan_model).frame(_ctx(goal, ()), plan_model)
+    assert alone.recep == "diningtable"
+    desk = (SimilarPlan("Put a mug on the desk.", 0.9, PLACE, PLACE_MUG_DESK),)
+    assert KgPolicy(plan_model, goal_k=5).frame(_ctx(goal, desk), plan_model).recep == "desk"
+    assert KgPolicy(plan_model, goal_k=0).frame(_ctx(goal, desk), plan_model) == alone
+    other_type = (SimilarPlan("Put a heated mug on the desk.", 0.9, HEAT, PLACE_MUG_DESK),)
+    assert KgPolicy(plan_model, goal_k=5).frame(_ctx(goal, other_type), plan_model) == alone
