@@ -131,8 +131,8 @@ async def list_plans(
     limit: Annotated[int, Query(ge=1, le=MAX_PLAN_PAGE, description="tasks per page")] = 5000,
 ) -> Response:
     """The tasks of GET /v1/tasks (same order, paging, `load` and 404) with only what a plan model
-    counts: each task's uid, goal, task type, scene and its steps' subgoals (action, args), in step
-    order; steps without a subgoal (R2R, REVERIE) are left out. A planner reads the whole train split
+    counts: each task's uid, goal, task type, scene and its steps' subgoals, each `[action, arg, ...]`,
+    in step order; steps without a subgoal (R2R, REVERIE) are left out. A planner reads the whole train split
     at start-up, so the page is light: no step texts or event uids, and it is written straight
     from the graph's rows (its schema is PlanPage; the rows are already of that shape)."""
     rows = await _page_rows(rt.store.plan_page, dataset, split, after, limit)
