@@ -84,7 +84,7 @@ def start_candidates(response: StartResponse) -> list[Candidate]:
 def similar_plan(hit: StartHit) -> SimilarPlan | None:
     """A similar task with its chain as subgoals; None when its steps carry none (R2R, REVERIE)."""
     plan = tuple((s.action, tuple(s.args or ())) for s in hit.chain or () if s.action and s.action != NOOP)
-    return SimilarPlan(hit.task.text, hit.score, hit.task_type, plan) if plan else None
+    return SimilarPlan(hit.task.text, hit.score, hit.task_type, plan, hit.scene) if plan else None
 
 
 class Knowledge:

@@ -19,6 +19,7 @@ class SimilarPlan:
     score: float
     task_type: str | None
     plan: tuple[Subgoal, ...]
+    scene: str | None = None  # ALFRED's FloorPlan<n>
 
 
 @dataclass(frozen=True)

@@ -75,8 +75,10 @@ class KgPolicy:
         frame = model.ground(ctx.task, ctx.scene)
         if self.goal_k <= 0 or not ctx.similar:
             return frame
-        # The task type comes from the goal's words alone, so the first reading fixes it.
-        neighbours = same_type(ctx.similar, frame.task_type, self.goal_k)
+        # The task type comes from the goal's words alone, so the first reading fixes it. With the
+        # scene known, only its tasks read the goal: the scene's own word priors beat other scenes' usage.
+        similar = [p for p in ctx.similar if p.scene == ctx.scene] if ctx.scene is not None else ctx.similar
+        neighbours = same_type(similar, frame.task_type, self.goal_k)
         if not neighbours:
             return frame
         return fill_roles(model.ground(ctx.task, ctx.scene, word_hints(neighbours)), neighbours)

@@ -26,9 +26,9 @@ PLACE_MUG_DESK = (("GotoLocation", ("cabinet",)), ("PickupObject", ("mug",)), ("
 HEAT_MUG = tuple((a, tuple("mug" if x == "apple" else x for x in args)) for a, args in HEAT_TO_SINK)
 
 
-def _ctx(task: str, similar: tuple[SimilarPlan, ...]) -> PlanContext:
+def _ctx(task: str, similar: tuple[SimilarPlan, ...], scene: str | None = None) -> PlanContext:
     return PlanContext(task=task, caption=None, history=(), dataset=Dataset.ALFRED, mode=PlanMode.PLAN_S,
-                       similar=similar)
+                       similar=similar, scene=scene)
 
 
 def test_hints_are_the_similarity_mass_of_each_class_once_per_task() -> None:
@@ -57,3 +57,12 @@ def test_the_policy_reads_an_ambiguous_word_as_its_neighbours_did(plan_model: Al
     assert KgPolicy(plan_model, goal_k=0).frame(_ctx(goal, desk), plan_model) == alone
     other_type = (SimilarPlan("Put a heated mug on the desk.", 0.9, HEAT, PLACE_MUG_DESK),)
     assert KgPolicy(plan_model, goal_k=5).frame(_ctx(goal, other_type), plan_model) == alone
+
+
+def test_with_the_scene_known_only_its_tasks_read_the_goal(plan_model: AlfredPlanModel) -> None:
+    goal = "Put a mug on the table."
+    desk = (SimilarPlan("Put a mug on the desk.", 0.9, PLACE, PLACE_MUG_DESK, "FloorPlan301"),)
+    policy = KgPolicy(plan_model, goal_k=5)
+    assert policy.frame(_ctx(goal, desk, scene="FloorPlan301"), plan_model).recep == "desk"
+    elsewhere = policy.frame(_ctx(goal, desk, scene="FloorPlan1"), plan_model)
+    assert elsewhere == KgPolicy(plan_model, goal_k=0).frame(_ctx(goal, (), scene="FloorPlan1"), plan_model)
