@@ -89,7 +89,8 @@ def test_api_key_guards_every_v1_route(start_app: AppFactory, kg_graph: GraphTru
         calls = [("POST", "/v1/retrieve", {"text": "turn left"}),
                  ("POST", "/v1/retrieve/batch", {"queries": [{"text": "turn left"}]}),
                  ("POST", "/v1/retrieve/start", {"task": "go to the kitchen"}),
-                 ("GET", f"/v1/tasks/{task}", None), ("GET", "/v1/stats", None)]
+                 ("GET", f"/v1/tasks/{task}", None), ("GET", "/v1/plans?dataset=r2r&split=train", None),
+                 ("GET", "/v1/stats", None)]
         for method, path, body in calls:
             assert httpx.request(method, url + path, json=body, timeout=30).status_code == 401, path
             wrong = httpx.request(method, url + path, json=body, headers={"X-API-Key": "nope"}, timeout=30)
