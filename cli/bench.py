@@ -19,6 +19,13 @@ def _methods(value: str) -> tuple[str, ...]:
     return tuple("import" if m == "import" else "cypher" for m in methods)
 
 
+def _backends(value: str) -> tuple[str, ...]:
+    backends = tuple(b.strip() for b in value.split(",") if b.strip())
+    if not backends or set(backends) - {"torch", "onnx"}:
+        raise argparse.ArgumentTypeError(f"a comma list of torch, onnx: {value!r}")
+    return backends
+
+
 def _share(value: str) -> float:
     try:
         share = float(value)
@@ -27,6 +34,16 @@ def _share(value: str) -> float:
     if not 0.0 <= share <= 1.0:
         raise argparse.ArgumentTypeError(f"a number in [0, 1], got {value!r}")
     return share
+
+
+def _positive_float(value: str) -> float:
+    try:
+        number = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a number > 0, got {value!r}") from None
+    if number <= 0:
+        raise argparse.ArgumentTypeError(f"a number > 0, got {value!r}")
+    return number
 
 
 def _build(args: argparse.Namespace) -> int:
@@ -100,8 +117,29 @@ def _planner_startup(args: argparse.Namespace) -> int:
     return 0 if result["within_limit"] else 1
 
 
+def _embed(args: argparse.Namespace) -> int:
+    from bench.embed import EmbedBenchOptions, run_embed_bench
+
+    result = run_embed_bench(EmbedBenchOptions(args.data, tuple(args.datasets), args.split, args.texts,
+                                               args.backends, args.rounds))
+    print(json.dumps(result, indent=2))
+    return 0
+
+
+def _load(args: argparse.Namespace) -> int:
+    from bench.load import LoadOptions, format_table, run_load
+
+    opts = LoadOptions(url=args.url, clients=args.clients, seconds=args.seconds, mix=args.mix, data_dir=args.data,
+                       split=args.split, datasets=tuple(args.datasets or Dataset), max_requests=args.max_requests,
+                       warmup=args.warmup, timeout_s=args.timeout, api_key=args.api_key, seed=args.seed,
+                       honour_retry_after=not args.no_retry_after)
+    result = run_load(opts)
+    print(json.dumps(result, indent=2) if args.json else format_table(result))
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("bench", help="benchmarks (build, retrieval, planner)")
+    p = sub.add_parser("bench", help="benchmarks (build, retrieval, planner, load)")
     benches = p.add_subparsers(dest="bench_command", required=True)
 
     bd = benches.add_parser("build", help="the full graph build by phase, into scratch local Neo4j servers")
@@ -115,6 +153,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     bd.add_argument("--quiet", action="store_true", help="no progress bars")
     bd.add_argument("--json", action="store_true")
     bd.set_defaults(handler=_build)
+
+    em = benches.add_parser("embed", help="ingest's embedding phase alone, torch against onnx in one run")
+    em.add_argument("--data", type=Path, default=DEFAULT_DATA_DIR, help="folder holding alfred/, r2r/, reverie/")
+    em.add_argument("--datasets", type=datasets, default=list(Dataset), help="comma list (default all)")
+    em.add_argument("--split", default="train")
+    em.add_argument("--texts", type=int, default=4000, help="texts sampled (subtasks and coarse instructions)")
+    em.add_argument("--backends", type=_backends, default=("torch", "onnx"), help="comma list, alternated each round")
+    em.add_argument("--rounds", type=int, default=2)
+    em.set_defaults(handler=_embed)
 
     rt = benches.add_parser(
         "retrieval", help="kg_api /v1/retrieve latency, throughput and recall vs neo4j-graphrag and exact search")
@@ -169,3 +216,24 @@ def register(sub: argparse._SubParsersAction) -> None:
     ps.add_argument("--limit-s", type=float, default=30.0, help="the start-up limit compared against (exit 1 over it)")
     ps.add_argument("--json", action="store_true")
     ps.set_defaults(handler=_planner_startup)
+
+    ld = benches.add_parser("load", help="closed-loop load on a running kg_api or planner: q/s, latency, status codes")
+    ld.add_argument("--url", required=True, help="the running service (kg_api or planner)")
+    ld.add_argument("--clients", type=positive_ints, default=(50,),
+                    help="concurrent clients; a comma list runs one level after the other (default 50)")
+    ld.add_argument("--seconds", type=_positive_float, default=60.0, help="seconds per level (default 60)")
+    ld.add_argument("--mix", choices=["retrieve", "start", "plan"],
+                    help="what is sent (default: retrieve with novel texts to kg_api, plan/next to the planner)")
+    ld.add_argument("--data", type=Path, default=DEFAULT_DATA_DIR, help="data root the request texts come from")
+    ld.add_argument("--split", default="valid_seen", help="held-out split of the request texts")
+    ld.add_argument("--datasets", type=datasets, help="comma list for the retrieve and start mixes (default all)")
+    ld.add_argument("--max-requests", type=int, default=10_000_000, help="most requests per level")
+    ld.add_argument("--warmup", type=int, default=50, help="untimed requests before the first level")
+    ld.add_argument("--timeout", type=_positive_float, default=30.0, help="seconds per request before it is an error")
+    ld.add_argument("--api-key", help="the service's API key, when it has one")
+    ld.add_argument("--no-retry-after", action="store_true",
+                    help="a client answered 503/429 sends its next request at once (default: it waits its Retry-After)")
+    ld.add_argument("--seed", type=int, help="order of the requests (default: a new one each run, so that a "
+                    "service's query cache has not seen them)")
+    ld.add_argument("--json", action="store_true")
+    ld.set_defaults(handler=_load)

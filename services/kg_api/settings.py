@@ -3,15 +3,17 @@
 from __future__ import annotations
 
 from functools import lru_cache
-from typing import Annotated, Literal
+from typing import Annotated
 
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import NoDecode
 
 from kg_schema.settings import EmbeddingConfig, Neo4jConfig
+from services.kg_api.schemas import DEFAULT_MAX_TEXT_LENGTH
+from services.web.admission import AdmissionConfig
 
 
-class KgApiSettings(Neo4jConfig, EmbeddingConfig):
+class KgApiSettings(Neo4jConfig, EmbeddingConfig, AdmissionConfig):
     kg_api_host: str = Field(default="127.0.0.1", description="interface `eventkg serve kg-api` binds")
     kg_api_port: int = Field(default=8100, ge=1, le=65535, description="port `eventkg serve kg-api` binds")
     api_key: SecretStr | None = Field(
@@ -19,15 +21,12 @@ class KgApiSettings(Neo4jConfig, EmbeddingConfig):
     # NoDecode: a comma-separated list reads more naturally in an env file than JSON.
     cors_origins: Annotated[list[str], NoDecode] = Field(
         default_factory=list, description="comma-separated origins allowed by CORS; empty = CORS closed")
-    max_text_length: int = Field(default=1000, ge=1, description="longest query text (characters) accepted")
+    max_text_length: int = Field(default=DEFAULT_MAX_TEXT_LENGTH, ge=1,
+                                 description="longest query text (characters) accepted")
     embedding_cache_size: int = Field(default=10_000, ge=0, description="query embeddings kept in the LRU cache")
     embedding_max_batch: int = Field(default=256, ge=1, description="most texts embedded in one model call")
     embedding_batch_window_ms: float = Field(
         default=0.0, ge=0, description="extra wait for more texts before a model call (0: only what is queued)")
-    embedding_backend: Literal["auto", "onnx", "torch"] = Field(
-        default="auto", description="what runs the query model: onnx (its transformer exported once to ONNX "
-        "Runtime: the same vectors, a single query ~2.5x faster), torch (sentence-transformers as is), or auto "
-        "(onnx, else torch with a warning when onnxruntime is missing or the export fails)")
     embedding_forward_batch: int = Field(
         default=8, ge=1, description="texts per forward pass within one model call (length-sorted; smaller "
         "passes pad short queries less: 32 mixed queries embed ~1.5x faster in passes of 8 than in one)")

@@ -13,6 +13,7 @@ import pytest
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
 
+from kg_schema import embedding
 from services.kg_api import app as kg_api_module
 from services.kg_api.app import create_app as create_kg_api
 from services.kg_api.settings import KgApiSettings
@@ -49,7 +50,7 @@ def service(request: pytest.FixtureRequest) -> Iterator[tuple[str, TestClient]]:
 @pytest.fixture(params=sorted(SERVICES))
 def started(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> Iterator[tuple[str, TestClient]]:
     monkeypatch.setattr(kg_api_module, "model_dimension", lambda *_: 4)
-    monkeypatch.setattr(kg_api_module, "embed",
+    monkeypatch.setattr(embedding, "embed",
                         lambda texts, **_: np.ones((len(texts), 4), dtype=np.float32) / 2)
     with TestClient(_app(request.param)) as client:
         yield request.param, client
@@ -80,6 +81,17 @@ def test_bad_body_is_422_naming_the_field(started: tuple[str, TestClient]) -> No
     error = _error(r)
     assert r.status_code == 422 and error["code"] == "bad_input"
     assert any(f["loc"][:1] == ["body"] for f in error["fields"]), error
+
+
+@pytest.mark.parametrize("body", [b"\xa7\xdd\xb5\x1b>", b"{\"text\": ", b"not json"],
+                         ids=["not-utf8", "truncated", "text"])
+def test_a_body_that_is_not_json_is_422_at_the_body(started: tuple[str, TestClient], body: bytes) -> None:
+    # Not UTF-8 is FastAPI's 400 otherwise, which no operation documents; malformed JSON was a 422.
+    name, client = started
+    r = client.post(SERVICES[name][0], content=body, headers={"Content-Type": "application/json"})
+    error = _error(r)
+    assert r.status_code == 422 and error["code"] == "bad_input", error
+    assert [f["loc"][:1] for f in error["fields"]] == [["body"]], error
 
 
 def test_a_starting_service_is_503_with_retry_after(service: tuple[str, TestClient]) -> None:
