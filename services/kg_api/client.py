@@ -29,6 +29,7 @@ from services.kg_api.schemas import (
     BatchRetrieveResponse,
     ConceptNextResponse,
     EventResponse,
+    PlanPage,
     RetrieveRequest,
     RetrieveResponse,
     StartResponse,
@@ -123,6 +124,13 @@ def _query_body(query: RetrieveRequest | dict[str, Any]) -> dict[str, Any]:
     return dict(query)
 
 
+def _page_params(dataset: str, split: str, after: str | None, limit: int) -> dict[str, Any]:
+    params: dict[str, Any] = {"dataset": dataset, "split": split, "limit": limit}
+    if after is not None:
+        params["after"] = after
+    return params
+
+
 class _Requests:
     """The calls of the API; the two clients only differ in how they send them."""
 
@@ -151,10 +159,11 @@ class _Requests:
 
     @staticmethod
     def tasks(dataset: str, split: str, after: str | None, limit: int) -> _Call[TaskPage]:
-        params: dict[str, Any] = {"dataset": dataset, "split": split, "limit": limit}
-        if after is not None:
-            params["after"] = after
-        return _Call("GET", "/v1/tasks", TaskPage, params=params)
+        return _Call("GET", "/v1/tasks", TaskPage, params=_page_params(dataset, split, after, limit))
+
+    @staticmethod
+    def plans(dataset: str, split: str, after: str | None, limit: int) -> _Call[PlanPage]:
+        return _Call("GET", "/v1/plans", PlanPage, params=_page_params(dataset, split, after, limit))
 
     @staticmethod
     def event(uid: str, limit: int) -> _Call[EventResponse]:
@@ -249,6 +258,10 @@ class KgApiClient:
         """One page of GET /v1/tasks; pass the page's `next` as `after` for the next one."""
         return self._send(_Requests.tasks(dataset, split, after, limit))
 
+    def plans(self, dataset: str, split: str, *, after: str | None = None, limit: int = 5000) -> PlanPage:
+        """One page of GET /v1/plans (the tasks as plans); pass the page's `next` as `after`."""
+        return self._send(_Requests.plans(dataset, split, after, limit))
+
     def event(self, uid: str, *, limit: int = 20) -> EventResponse:
         return self._send(_Requests.event(uid, limit))
 
@@ -320,6 +333,10 @@ class AsyncKgApiClient:
     async def tasks(self, dataset: str, split: str, *, after: str | None = None, limit: int = 1000) -> TaskPage:
         """One page of GET /v1/tasks; pass the page's `next` as `after` for the next one."""
         return await self._send(_Requests.tasks(dataset, split, after, limit))
+
+    async def plans(self, dataset: str, split: str, *, after: str | None = None, limit: int = 5000) -> PlanPage:
+        """One page of GET /v1/plans (the tasks as plans); pass the page's `next` as `after`."""
+        return await self._send(_Requests.plans(dataset, split, after, limit))
 
     async def event(self, uid: str, *, limit: int = 20) -> EventResponse:
         return await self._send(_Requests.event(uid, limit))
