@@ -62,10 +62,13 @@ class AdmissionQueue:
 
     async def acquire(self) -> bool:
         """True once the request may run; False when it must be turned away (queue full, or waited too long)."""
-        if self.active < self.limit and not self._waiters:
+        # Slots of waiters that timed out stay in the deque until release() passes them: they must
+        # neither hold a free place back nor count against the queue's length.
+        waiting = self.waiting
+        if self.active < self.limit and not waiting:
             self.active += 1
             return True
-        if len(self._waiters) >= self.queue or self.max_wait_s <= 0:
+        if waiting >= self.queue or self.max_wait_s <= 0:
             self.rejected += 1
             return False
         slot: asyncio.Future[None] = asyncio.get_running_loop().create_future()

@@ -90,6 +90,20 @@ def test_a_request_that_waits_longer_than_the_max_wait_is_turned_away() -> None:
     assert asyncio.run(scenario()) == [False, True, True, True, True]
 
 
+def test_a_timed_out_waiter_does_not_take_up_the_queue() -> None:
+    async def scenario() -> list[bool]:
+        q = AdmissionQueue(limit=1, queue=1, max_wait_s=0.01)
+        assert await q.acquire()
+        timed_out = await q.acquire()  # its slot stays in the deque until a release passes it
+        q.max_wait_s = 60
+        later = asyncio.ensure_future(q.acquire())  # the queue is empty again: it may wait
+        await asyncio.sleep(0)
+        q.release()
+        return [timed_out, await later, q.active == 1, q.rejected == 1]
+
+    assert asyncio.run(scenario()) == [False, True, True, True]
+
+
 def test_a_waiter_cancelled_while_queued_does_not_leak_its_place() -> None:
     async def scenario() -> tuple[int, int]:
         q = AdmissionQueue(limit=1, queue=5, max_wait_s=60)
