@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import asyncio
 import logging
-from collections import OrderedDict
 from collections.abc import Awaitable, Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
@@ -18,34 +17,12 @@ from typing import Any
 import numpy as np
 
 from kg_schema.embedding import Encode
+from kg_schema.lru import LruCache
 from services.kg_api.metrics import Metrics
 
 log = logging.getLogger(__name__)
 
 StoredLookup = Callable[[Sequence[str]], Awaitable[Mapping[str, Sequence[float]]]]
-
-
-class LruCache:
-    def __init__(self, size: int) -> None:
-        self.size = size
-        self._items: OrderedDict[str, np.ndarray] = OrderedDict()
-
-    def get(self, key: str) -> np.ndarray | None:
-        value = self._items.get(key)
-        if value is not None:
-            self._items.move_to_end(key)
-        return value
-
-    def put(self, key: str, value: np.ndarray) -> None:
-        if self.size <= 0:
-            return
-        self._items[key] = value
-        self._items.move_to_end(key)
-        while len(self._items) > self.size:
-            self._items.popitem(last=False)
-
-    def __len__(self) -> int:
-        return len(self._items)
 
 
 class MicroBatcher:

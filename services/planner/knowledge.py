@@ -7,11 +7,11 @@ sum_j sim_j x count_j over the retrieved events j it followed, and normalised in
 
 from __future__ import annotations
 
-from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 from kg_schema.graph import Dataset
+from kg_schema.lru import LruCache
 from services.kg_api.client import AsyncKgApiClient
 from services.kg_api.schemas import EventRef, RetrieveResponse, StartHit, StartResponse
 from services.planner.policies.base import SimilarPlan
@@ -98,8 +98,8 @@ class Knowledge:
         self.client = client
         self.successors = successors
         self.cache_size = cache_size
-        self._cache: OrderedDict[RetrievalQuery, list[Candidate]] = OrderedDict()
-        self._similar: OrderedDict[RetrievalQuery, tuple[SimilarPlan, ...]] = OrderedDict()
+        self._cache: LruCache[RetrievalQuery, list[Candidate]] = LruCache(cache_size)
+        self._similar: LruCache[RetrievalQuery, tuple[SimilarPlan, ...]] = LruCache(cache_size)
 
     async def similar(self, task: str, k: int, mode: PlanMode, dataset: Dataset) -> tuple[SimilarPlan, ...]:
         """The k tasks whose goals are closest to `task` (the task index of the mode), each with its whole
@@ -109,15 +109,11 @@ class Knowledge:
         query = RetrievalQuery(text=task, start=True, k=k, mode=mode, dataset=dataset)
         cached = self._similar.get(query)
         if cached is not None:
-            self._similar.move_to_end(query)
             return cached
         kg_mode, kg_dataset = query.kg_mode()
         response = await self.client.retrieve_start(task, k=k, mode=kg_mode, dataset=kg_dataset, chains=True)
         found = tuple(p for p in (similar_plan(h) for h in response.hits) if p is not None)
-        if self.cache_size > 0:
-            self._similar[query] = found
-            while len(self._similar) > self.cache_size:
-                self._similar.popitem(last=False)
+        self._similar.put(query, found)
         return found
 
     async def candidates(self, query: RetrievalQuery) -> list[Candidate]:
@@ -125,18 +121,10 @@ class Knowledge:
             return []
         cached = self._cache.get(query)
         if cached is not None:
-            self._cache.move_to_end(query)
             return cached
         found = await self._retrieve(query)
-        self._remember(query, found)
+        self._cache.put(query, found)
         return found
-
-    def _remember(self, query: RetrievalQuery, found: list[Candidate]) -> None:
-        if self.cache_size <= 0:
-            return
-        self._cache[query] = found
-        while len(self._cache) > self.cache_size:
-            self._cache.popitem(last=False)
 
     async def prefetch(self, queries: Sequence[RetrievalQuery]) -> None:
         """Fill the cache for many subtask queries with batched retrievals (the evaluation knows its
@@ -146,7 +134,7 @@ class Knowledge:
         todo = list(dict.fromkeys(q for q in queries if q.mode is not PlanMode.PLAN_D and not q.start
                                   and q not in self._cache))
         for query, found in zip(todo, await self.batch(todo), strict=True):
-            self._remember(query, found)
+            self._cache.put(query, found)
 
     async def _retrieve(self, query: RetrievalQuery) -> list[Candidate]:
         mode, dataset = query.kg_mode()

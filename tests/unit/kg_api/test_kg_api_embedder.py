@@ -9,7 +9,7 @@ from collections.abc import Sequence
 import numpy as np
 import pytest
 
-from services.kg_api.embedder import Embedder, LruCache, MicroBatcher
+from services.kg_api.embedder import Embedder, MicroBatcher
 from services.kg_api.metrics import Metrics
 from tests.unit.kg_api.async_helpers import until
 
@@ -141,20 +141,6 @@ async def test_stored_embeddings_are_reused_and_cached() -> None:
     await embedder.embed(["pick up the apple"])
     assert lookups == [["pick up the apple", "go left"]], "a cached text needs no lookup"
     await embedder.close()
-
-
-def test_lru_cache_evicts_the_least_recently_used() -> None:
-    cache = LruCache(2)
-    cache.put("a", vector_of("a"))
-    cache.put("b", vector_of("b"))
-    assert cache.get("a") is not None  # a is now the most recent
-    cache.put("c", vector_of("c"))
-    assert cache.get("b") is None
-    assert cache.get("a") is not None and cache.get("c") is not None
-    assert len(cache) == 2
-    off = LruCache(0)
-    off.put("a", vector_of("a"))
-    assert off.get("a") is None
 
 
 async def test_an_idle_model_starts_during_the_lookup_and_a_busy_one_does_not() -> None:
