@@ -16,6 +16,11 @@ the 2xx answers; every answer is counted by status in `codes` (an early 503/429 
 queue is an answer, not a hang), and a client told to back off waits its Retry-After before it sends
 again, as a well-behaved client does (`--no-retry-after`: at once). The machine's load average is
 printed beside each level: on a shared machine it says what the figures are worth.
+
+When the service sends `Server-Timing` (kg_api with `EVENTKG_SERVER_TIMING=true`), each level also
+has `stages_ms`: per stage, the distribution of its milliseconds over the 2xx answers, with `client`
+(the whole request as this client saw it) and `outside_app` (client minus the app's own time: HTTP,
+uvicorn, the client itself) beside the service's stages.
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ from typing import Any, Literal
 import httpx
 
 from bench import harness
+from services.web.timing import parse_header
 from kg_schema.graph import Dataset
 from kg_schema.paths import DEFAULT_DATA_DIR
 
@@ -124,11 +130,26 @@ def load_average() -> list[float]:
     return [round(x, 2) for x in os.getloadavg()]
 
 
-def level_report(result: harness.LoadResult, load_before: list[float]) -> dict[str, Any]:
+def stage_summary(timings: list[tuple[float, dict[str, float]]]) -> dict[str, Any]:
+    """[(client ms, {stage: ms})] -> per stage its summary; a stage missing from an answer counts 0 there."""
+    if not timings:
+        return {}
+    names = ["client", "outside_app"] + list(dict.fromkeys(name for _, spans in timings for name in spans))
+    columns: dict[str, list[float]] = {name: [] for name in names}
+    for client_ms, spans in timings:
+        row = {"client": client_ms, "outside_app": client_ms - spans.get("app", 0.0), **spans}
+        for name in names:
+            columns[name].append(row.get(name, 0.0))
+    return {name: harness.summary_ms(values) for name, values in columns.items()}
+
+
+def level_report(result: harness.LoadResult, load_before: list[float],
+                 timings: list[tuple[float, dict[str, float]]] | None = None) -> dict[str, Any]:
     """The keys of one level: requests (answered or failed), errors (non-2xx or no answer), qps (2xx
     per second), latency_ms over the 2xx, codes by status, and the load average around it."""
     latency = harness.summary_ms(result.latencies_ms)
     rejected = harness.summary_ms(result.error_latencies_ms)
+    stages = {"stages_ms": stage_summary(timings)} if timings else {}
     return {
         "clients": result.concurrency,
         "seconds": round(result.seconds, 2),
@@ -139,6 +160,7 @@ def level_report(result: harness.LoadResult, load_before: list[float]) -> dict[s
         "error_latency_ms": rejected,
         "codes": dict(sorted(result.codes.items())),
         "load_average": {"before": load_before, "after": load_average()},
+        **stages,
     }
 
 
@@ -149,8 +171,14 @@ async def _run(opts: LoadOptions, mix: Mix, bodies: list[dict[str, Any]]) -> lis
     async with httpx.AsyncClient(base_url=opts.url.rstrip("/"), timeout=opts.timeout_s, limits=limits,
                                  headers=_headers(opts.api_key)) as client:
 
+        timings: list[tuple[float, dict[str, float]]] = []
+
         async def one(body: dict[str, Any]) -> tuple[int, float]:
+            start = time.perf_counter()
             response = await client.post(path, json=body)
+            header = response.headers.get("server-timing")
+            if header and response.is_success:
+                timings.append(((time.perf_counter() - start) * 1000, parse_header(header)))
             return response.status_code, _pause(response) if opts.honour_retry_after else 0.0
 
         warm = bodies[-opts.warmup:] if opts.warmup else []
@@ -162,8 +190,9 @@ async def _run(opts: LoadOptions, mix: Mix, bodies: list[dict[str, Any]]) -> lis
             # come from its query cache, not the model.
             rotated = bodies[offset:] + bodies[:offset]
             before = load_average()
+            timings.clear()
             result = await harness.closed_loop_async(one, rotated, clients, opts.max_requests, opts.seconds)
-            reports.append(level_report(result, before))
+            reports.append(level_report(result, before, list(timings)))
             offset = (offset + result.completed + result.errors) % len(bodies)
     return reports
 
@@ -198,4 +227,10 @@ def format_table(result: dict[str, Any]) -> str:
         lines.append(f"| {level['clients']} | {level['requests']:,} | {level['errors']:,} | {level['qps']} | "
                      f"{lat.get('p50', '-')} | {lat.get('p99', '-')} | {lat.get('max', '-')} | {codes} | "
                      f"{load['before'][0]} / {load['after'][0]} |")
+    for level in result["levels"]:
+        if level.get("stages_ms"):
+            lines += ["", f"stages at {level['clients']} clients (Server-Timing), ms:", "",
+                      "| stage | p50 | p90 | p99 | mean |", "|---|---|---|---|---|"]
+            lines += [f"| {name} | {s['p50']} | {s['p90']} | {s['p99']} | {s['mean']} |"
+                      for name, s in level["stages_ms"].items()]
     return "\n".join(lines)

@@ -22,6 +22,7 @@ from services.kg_api.settings import KgApiSettings, get_settings
 from services.kg_api.store import GraphStore, StoredVectors, open_service_driver
 from services.web.admission import install_admission
 from services.web.errors import install_error_handlers
+from services.web.timing import ServerTimingMiddleware
 
 log = logging.getLogger("services.kg_api")
 
@@ -122,6 +123,8 @@ def create_app(settings: KgApiSettings | None = None) -> FastAPI:
     # Inside the metrics middleware, so an `overloaded` 503 is counted and timed like any answer.
     install_admission(app, settings, on_reject=app.state.metrics.overloaded.inc)
     app.add_middleware(MetricsMiddleware, metrics=app.state.metrics)
+    if settings.server_timing:  # outermost, so its `app` stage is the whole request
+        app.add_middleware(ServerTimingMiddleware)
     if settings.cors_origins:  # closed unless configured
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["GET", "POST"],
                            allow_headers=["Content-Type", "Authorization", "X-API-Key"])

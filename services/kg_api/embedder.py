@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import time
 from collections.abc import Awaitable, Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
@@ -19,6 +20,7 @@ import numpy as np
 from kg_schema.embedding import Encode
 from kg_schema.lru import LruCache
 from services.kg_api.metrics import Metrics
+from services.web import timing
 
 log = logging.getLogger(__name__)
 
@@ -36,7 +38,8 @@ class MicroBatcher:
         self._window_s = window_s
         self._on_batch = on_batch
         self._queue: list[str] = []
-        self._waiting: dict[str, asyncio.Future[np.ndarray]] = {}  # one future per distinct text
+        # one future per distinct text: its vector and the milliseconds of the model call it was in
+        self._waiting: dict[str, asyncio.Future[tuple[np.ndarray, float]]] = {}
         self._wakeup: asyncio.Event | None = None
         self._worker: asyncio.Task[None] | None = None
         self._busy = False
@@ -67,7 +70,9 @@ class MicroBatcher:
         assert self._wakeup is not None
         self._wakeup.set()
         # shield: a cancelled request must not cancel a future other requests share.
-        return list(await asyncio.gather(*(asyncio.shield(f) for f in futures)))
+        done = await asyncio.gather(*(asyncio.shield(f) for f in futures))
+        timing.add("model", max((ms for _, ms in done), default=0.0))
+        return [vector for vector, _ in done]
 
     def _ensure_worker(self) -> None:
         if self._worker is None or self._worker.done():
@@ -86,7 +91,7 @@ class MicroBatcher:
                 batch, self._queue = self._queue[: self._max_batch], self._queue[self._max_batch:]
                 self._busy = True
                 try:
-                    vectors = await loop.run_in_executor(self._executor, self._encode, batch)
+                    vectors, model_ms = await loop.run_in_executor(self._executor, self._timed_encode, batch)
                     rows = np.asarray(vectors, dtype=np.float32)
                     if rows.shape[0] != len(batch):
                         raise RuntimeError(f"model returned {rows.shape[0]} vectors for {len(batch)} texts")
@@ -99,9 +104,14 @@ class MicroBatcher:
                 if self._on_batch is not None:
                     self._on_batch(len(batch))
                 for text, row in zip(batch, rows, strict=True):
-                    self._settle(text, row)
+                    self._settle(text, (row, model_ms))
 
-    def _settle(self, text: str, outcome: np.ndarray | BaseException) -> None:
+    def _timed_encode(self, batch: list[str]) -> tuple[Any, float]:
+        start = time.perf_counter()
+        vectors = self._encode(batch)
+        return vectors, (time.perf_counter() - start) * 1000
+
+    def _settle(self, text: str, outcome: tuple[np.ndarray, float] | BaseException) -> None:
         future = self._waiting.pop(text, None)
         if future is None or future.done():
             return

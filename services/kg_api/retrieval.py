@@ -14,12 +14,14 @@ from services.kg_api.embedder import Embedder
 from services.kg_api.schemas import (
     Mode,
     RetrieveRequest,
-    RetrieveResponse,
     StartRequest,
     StartResponse,
 )
 from services.kg_api.store import GraphStore, StoredVectors
+from services.web import timing
 from services.web.errors import InvalidField
+
+Hits = list[dict[str, Any]]  # one retrieval's hits, each {event, score, successors}
 
 
 class Retriever:
@@ -46,8 +48,10 @@ class Retriever:
         if len(text) > self.max_text_length:
             raise InvalidField(loc, f"text is {len(text)} characters; at most {self.max_text_length} allowed")
 
-    async def retrieve(self, requests: Sequence[RetrieveRequest],
-                       batched: bool = False) -> list[RetrieveResponse]:
+    async def retrieve(self, requests: Sequence[RetrieveRequest], batched: bool = False) -> list[Hits]:
+        """Per request its hits, as the graph's rows: already of the shape of `RetrieveResponse.hits`
+        (the query's map projections are its fields), so the routes write them out without a
+        validation pass."""
         for n, request in enumerate(requests):
             self._check_length(request.text, ("queries", n, "text") if batched else ("text",))
         # An event's text goes to the graph as text (its stored embedding is searched with, in the
@@ -55,7 +59,8 @@ class Retriever:
         by_text = [self.stored is not None and self.embedder.cache.get(r.text) is None
                    and self.stored.is_event_text(r.text) for r in requests]
         to_embed = [r.text for r, t in zip(requests, by_text, strict=True) if not t]
-        vectors = dict(zip(to_embed, await self.embedder.embed(to_embed), strict=True))
+        with timing.span("embed"):
+            vectors = dict(zip(to_embed, await self.embedder.embed(to_embed), strict=True))
         hits = await self._search([self._query(r, None if t else vectors[r.text])
                                    for r, t in zip(requests, by_text, strict=True)])
         missed = [n for n, h in enumerate(hits) if h is None]
@@ -65,7 +70,7 @@ class Retriever:
             for n, h in zip(missed, retried, strict=True):
                 hits[n] = h
         self.embedder.count_source("stored", sum(by_text) - len(missed))
-        return [RetrieveResponse.model_validate({"hits": h or []}) for h in hits]
+        return [h or [] for h in hits]
 
     def _query(self, request: RetrieveRequest, vector: np.ndarray | None) -> dict[str, Any]:
         return {"index": event_index(request.dataset if request.mode == Mode.SEPARATE else None), "k": request.k,
@@ -74,7 +79,8 @@ class Retriever:
                 "successors": request.successors}
 
     async def _search(self, batch: list[dict[str, Any]]) -> list[list[dict[str, Any]] | None]:
-        return await (self._events.submit(batch) if self._events is not None else self.store.retrieve_events(batch))
+        with timing.span("graph"):
+            return await (self._events.submit(batch) if self._events is not None else self.store.retrieve_events(batch))
 
     async def start(self, request: StartRequest) -> StartResponse:
         self._check_length(request.task, ("task",))

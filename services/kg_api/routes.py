@@ -27,6 +27,7 @@ from services.kg_api.schemas import (
     TaskResponse,
 )
 from services.kg_api.stats import stats_response
+from services.web import timing
 from services.web.errors import ErrorResponse, InvalidField
 
 _ERRORS: dict[int | str, dict[str, Any]] = {
@@ -51,21 +52,32 @@ Split = Annotated[str, Query(min_length=1, max_length=40, pattern=r"^[A-Za-z0-9_
                              description="the split the tasks were loaded from", examples=["train"])]
 
 
+def _json(content: dict[str, Any]) -> Response:
+    """A body written straight from the graph's rows, for the routes whose rows are already of their
+    response model's shape (the query's own fields): FastAPI would otherwise turn the value into the
+    model, validate it again and serialise it, three passes that cost most of /v1/plans (docs/planner.md)
+    and a tenth of a millisecond per retrieval. The schema still documents the answer and the contract
+    tests check every answer against it."""
+    return Response(json.dumps(content, separators=(",", ":")), media_type="application/json")
+
+
 @router.post("/retrieve", response_model=RetrieveResponse, tags=["retrieval"],
              summary="Top-k similar events and what followed them")
-async def retrieve(request: RetrieveRequest, rt: RuntimeDep) -> RetrieveResponse:
+async def retrieve(request: RetrieveRequest, rt: RuntimeDep) -> Response:
     """The paper's L for the subtask just done: the k events most similar to `text` (the fused index,
     or with mode=separate the dataset's own index, so no other dataset's event is returned), each with
     its NEXT successors ordered by count."""
-    (result,) = await rt.retriever.retrieve([request])
-    return result
+    with timing.span("handler"):
+        (hits,) = await rt.retriever.retrieve([request])
+    with timing.span("respond"):
+        return _json({"hits": hits})
 
 
 @router.post("/retrieve/batch", response_model=BatchRetrieveResponse, tags=["retrieval"],
              summary="Many retrievals in one request (one graph round trip)")
-async def retrieve_batch(request: BatchRetrieveRequest, rt: RuntimeDep) -> BatchRetrieveResponse:
+async def retrieve_batch(request: BatchRetrieveRequest, rt: RuntimeDep) -> Response:
     """Each query as in /v1/retrieve (each with its own k, mode, dataset); results in the same order."""
-    return BatchRetrieveResponse(results=await rt.retriever.retrieve(request.queries, batched=True))
+    return _json({"results": [{"hits": hits} for hits in await rt.retriever.retrieve(request.queries, batched=True)]})
 
 
 @router.post("/retrieve/start", response_model=StartResponse, tags=["retrieval"],
@@ -140,9 +152,7 @@ async def list_plans(
     rows = await _page_rows(rt.store.plan_page, dataset, split, after, limit)
     page = {"plans": rows[:limit], "next": rows[limit - 1]["uid"] if len(rows) > limit else None,
             "load": await rt.store.latest_load()}
-    # Skipping the response model's validation pass is most of this endpoint's saving (measured,
-    # docs/planner.md); the fields are the query's own, so the schema holds by construction.
-    return Response(json.dumps(page, separators=(",", ":")), media_type="application/json")
+    return _json(page)
 
 
 @router.get("/tasks/{uid:path}", response_model=TaskResponse, responses=_NOT_FOUND, tags=["graph"],

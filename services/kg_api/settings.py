@@ -60,6 +60,9 @@ class KgApiSettings(Neo4jConfig, EmbeddingConfig, AdmissionConfig):
     neo4j_query_timeout: float = Field(default=10.0, gt=0, description="seconds a read may take before it is a 503")
     neo4j_pool_size: int = Field(default=50, ge=1, description="Bolt connections per process")
     retry_after_s: int = Field(default=5, ge=1, description="Retry-After seconds sent with 503 answers")
+    server_timing: bool = Field(
+        default=False, description="debug: each answer carries a `Server-Timing` header with its stages (admission, "
+        "embed, model, graph, neo4j, ...) in ms, which `eventkg bench load` sums into a breakdown")
 
     @field_validator("api_key", mode="before")
     @classmethod

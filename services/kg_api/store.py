@@ -14,6 +14,7 @@ from kg_schema.errors import StoreUnavailable
 from services.kg_api import queries
 from services.kg_api.coalesce import Coalescer
 from services.kg_api.settings import KgApiSettings
+from services.web import timing
 
 _RECONNECTABLE = (nx.SessionExpired, nx.ServiceUnavailable)
 # Driver failures that mean "the store cannot answer now", as opposed to a bug in a query.
@@ -71,10 +72,21 @@ class GraphStore:
             raise StoreUnavailable(f"Neo4j is unavailable: {exc}") from exc
 
     async def _execute(self, query: LiteralString, params: dict[str, Any], timeout_s: float) -> list[dict[str, Any]]:
-        async with asyncio.timeout(timeout_s):
-            result = await self.driver.execute_query(
-                query, params, routing_=neo4j.RoutingControl.READ, database_=self.database)
-        return [record.data() for record in result.records]
+        # An auto-commit read in a session of its own, every row in one PULL: RUN and PULL go in one
+        # round trip, where execute_query's managed transaction adds a COMMIT trip and sends the
+        # causal bookmarks (which a read-only service never needs) — 20% of a retrieval's Bolt
+        # time (docs/benchmarks.md, "One client").
+        with timing.span("bolt"):
+            async with asyncio.timeout(timeout_s):
+                async with self.driver.session(database=self.database, default_access_mode=neo4j.READ_ACCESS,
+                                               fetch_size=-1) as session:
+                    result = await session.run(query, params)
+                    records = [record async for record in result]
+                    summary = await result.consume()
+        # Neo4j's own time (planning + running, then streaming the rows) of the round trip above.
+        timing.add("neo4j", (summary.result_available_after or 0) + (summary.result_consumed_after or 0))
+        with timing.span("rows"):
+            return [record.data() for record in records]
 
     async def verify(self) -> None:
         await self.read(queries.PING)

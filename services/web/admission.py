@@ -24,6 +24,7 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 from kg_schema.paths import LOCAL_ENV_FILE
+from services.web import timing
 from services.web.errors import error_body
 
 
@@ -118,7 +119,9 @@ class AdmissionMiddleware:
         if scope["type"] != "http" or not scope["path"].startswith(self.prefix):
             await self.app(scope, receive, send)
             return
-        if not await self.admission.acquire():
+        with timing.span("admission"):
+            admitted = await self.admission.acquire()
+        if not admitted:
             if self.on_reject is not None:
                 self.on_reject()
             await send({"type": "http.response.start", "status": 503, "headers": self._headers})

@@ -62,7 +62,7 @@ async def test_an_event_text_is_searched_by_text_in_one_round_trip() -> None:
     store, model, metrics = FakeStore(), FakeModel(), Metrics()
     retriever, _ = await _retriever(store, model, metrics)
     [answer] = await retriever.retrieve([RetrieveRequest(text="pick up the apple")])
-    assert answer.hits[0].event.uid == "pick up the apple"
+    assert answer[0]["event"]["uid"] == "pick up the apple"
     assert model.calls == [] and store.lookups == []
     assert len(store.searches) == 1 and store.searches[0][0]["vector"] is None
     assert metrics.embedding_source.labels(source="stored")._value.get() == 1
@@ -83,7 +83,7 @@ async def test_a_text_gone_from_the_graph_is_embedded_after_all() -> None:
     store, model, metrics = FakeStore(), FakeModel(), Metrics()
     retriever, _ = await _retriever(store, model, metrics)
     answers = await retriever.retrieve([RetrieveRequest(text="go left"), RetrieveRequest(text="pick up the apple")])
-    assert [a.hits[0].event.uid for a in answers] == ["go left", "pick up the apple"]
+    assert [a[0]["event"]["uid"] for a in answers] == ["go left", "pick up the apple"]
     assert model.calls == [["go left"]]
     assert len(store.searches) == 2 and store.searches[1][0]["vector"] is not None
     assert metrics.embedding_source.labels(source="stored")._value.get() == 1
