@@ -74,6 +74,7 @@ class OnnxEncoder:
             options.inter_op_num_threads = 1
         self.session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
         self._inputs = [i.name for i in self.session.get_inputs()]
+        self._mean_normalize = _is_mean_normalize(self._modules[1:])
 
     def _features(self, texts: list[str]) -> dict[str, Any]:
         return dict(self._preprocess(texts))
@@ -117,6 +118,8 @@ class OnnxEncoder:
         features = self._features(texts)
         feeds = {n: features[n].numpy().astype(np.int64) for n in self._inputs}
         (tokens,) = self.session.run(["token_embeddings"], feeds)
+        if self._mean_normalize:
+            return _mean_normalize(tokens, feeds["attention_mask"])
         features["token_embeddings"] = torch.from_numpy(tokens)
         with torch.inference_mode():
             for module in self._modules[1:]:
@@ -134,3 +137,19 @@ class OnnxEncoder:
             chunk = order[start:start + self.batch_size]
             out[chunk] = self._encode_chunk([texts[i] for i in chunk])
         return out
+
+
+def _is_mean_normalize(modules: list[Any]) -> bool:
+    """The usual head (all-MiniLM-L6-v2's): mean pooling over the tokens, then L2 normalisation."""
+    if len(modules) != 2 or type(modules[0]).__name__ != "Pooling" or type(modules[1]).__name__ != "Normalize":
+        return False
+    pooling = modules[0]
+    return getattr(pooling, "pooling_mode", None) == "mean" and getattr(pooling, "include_prompt", True) is True
+
+
+def _mean_normalize(tokens: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """That head in numpy: for one short query, torch's per-operator cost (~0.5 ms, 1 ms and more on
+    busy cores) was a tenth of the model call (docs/benchmarks.md, "One client"); same vectors within 1e-6."""
+    weights = mask[:, :, None].astype(np.float32)
+    pooled = (tokens * weights).sum(axis=1) / np.maximum(weights.sum(axis=1), 1e-9)
+    return (pooled / np.maximum(np.linalg.norm(pooled, axis=1, keepdims=True), 1e-12)).astype(np.float32)

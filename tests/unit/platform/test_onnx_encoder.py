@@ -49,3 +49,11 @@ def test_auto_falls_back_to_torch_and_onnx_does_not(monkeypatch: pytest.MonkeyPa
     assert getattr(app_module._encoder(_settings("torch")), "func", None) is embedding.embed
     with pytest.raises(RuntimeError, match="no onnxruntime"):
         app_module._encoder(_settings("onnx"))
+
+
+def test_the_numpy_head_equals_the_models_own_modules(tmp_path: Path) -> None:
+    encoder = OnnxEncoder(MODEL, tmp_path, threads=1, batch_size=4)
+    assert encoder._mean_normalize, "all-MiniLM-L6-v2 is mean pooling + Normalize: the numpy head applies"
+    fast = encoder(TEXTS)
+    encoder._mean_normalize = False  # the sentence-transformers modules on torch
+    np.testing.assert_allclose(fast, encoder(TEXTS), atol=1e-6)
