@@ -37,9 +37,9 @@ from typing import Any, Literal
 import httpx
 
 from bench import harness
-from services.web.timing import parse_header
 from kg_schema.graph import Dataset
 from kg_schema.paths import DEFAULT_DATA_DIR
+from services.web.timing import parse_header
 
 Mix = Literal["retrieve", "start", "plan"]
 MIXES: dict[str, str] = {"retrieve": "/v1/retrieve", "start": "/v1/retrieve/start", "plan": "/v1/plan/next"}
@@ -134,7 +134,7 @@ def stage_summary(timings: list[tuple[float, dict[str, float]]]) -> dict[str, An
     """[(client ms, {stage: ms})] -> per stage its summary; a stage missing from an answer counts 0 there."""
     if not timings:
         return {}
-    names = ["client", "outside_app"] + list(dict.fromkeys(name for _, spans in timings for name in spans))
+    names = ["client", "outside_app", *list(dict.fromkeys(name for _, spans in timings for name in spans))]
     columns: dict[str, list[float]] = {name: [] for name in names}
     for client_ms, spans in timings:
         row = {"client": client_ms, "outside_app": client_ms - spans.get("app", 0.0), **spans}

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from contextvars import ContextVar
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
@@ -52,10 +52,8 @@ def parse_header(value: str) -> dict[str, float]:
         for param in params.split(";"):
             key, _, number = param.strip().partition("=")
             if key == "dur" and name:
-                try:
+                with suppress(ValueError):
                     out[name] = float(number)
-                except ValueError:
-                    pass
     return out
 
 
