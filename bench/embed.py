@@ -4,7 +4,8 @@ The same sample of train texts (subtasks and coarse instructions, as ingest embe
 each backend's encoder the way ingest calls it (`kg_schema.embedding.make_encoder` with every core,
 `encode_all` length-sorted in chunks), the backends alternating for `rounds` rounds so that a shared
 machine's load falls on each alike. Reports texts/s per round and the largest difference between
-the backends' vectors (they must agree within float tolerance).
+the backends' vectors (they must agree within float tolerance). With `batch_sizes`, each backend at
+each of them (texts per forward pass, `EVENTKG_EMBEDDING_BATCH_SIZE`), keyed `backend@size`.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ class EmbedBenchOptions:
     backends: tuple[str, ...] = ("torch", "onnx")
     rounds: int = 2
     seed: int = 0
+    batch_sizes: tuple[int, ...] = ()  # () : the configured EVENTKG_EMBEDDING_BATCH_SIZE only
 
 
 def sample_texts(opts: EmbedBenchOptions) -> list[str]:
@@ -50,9 +52,11 @@ def sample_texts(opts: EmbedBenchOptions) -> list[str]:
 def run_embed_bench(opts: EmbedBenchOptions) -> dict[str, Any]:
     emb = EmbeddingConfig()
     texts = sample_texts(opts)
-    encoders = {b: make_encoder(emb.embedding_model, emb.embedding_device, b, threads=0,
-                                batch_size=emb.embedding_batch_size, precision="float32") for b in opts.backends}
-    rates: dict[str, list[float]] = {b: [] for b in opts.backends}
+    sizes = opts.batch_sizes or (emb.embedding_batch_size,)
+    variants = {(f"{b}@{n}" if opts.batch_sizes else b): (b, n) for b in opts.backends for n in sizes}
+    encoders = {name: make_encoder(emb.embedding_model, emb.embedding_device, backend, threads=0, batch_size=n,
+                                   precision="float32") for name, (backend, n) in variants.items()}
+    rates: dict[str, list[float]] = {name: [] for name in variants}
     vectors: dict[str, np.ndarray] = {}
     loads: list[list[float]] = []
     for _ in range(opts.rounds):
@@ -61,11 +65,13 @@ def run_embed_bench(opts: EmbedBenchOptions) -> dict[str, Any]:
             t0 = time.perf_counter()
             vectors[backend] = encode_all(encode, texts)
             rates[backend].append(round(len(texts) / (time.perf_counter() - t0), 1))
-    first = vectors[opts.backends[0]]
+    reference = next(iter(variants))
+    first = vectors[reference]
     return {
-        "texts": len(texts), "model": emb.embedding_model, "batch_size": emb.embedding_batch_size,
+        "texts": len(texts), "model": emb.embedding_model, "batch_size": list(sizes) if opts.batch_sizes
+        else emb.embedding_batch_size,
         "rounds": opts.rounds, "cpu_count": os.cpu_count(), "load_average_1min": [x[0] for x in loads],
         "texts_per_s": rates,
-        "max_abs_diff_vs_" + opts.backends[0]: {b: float(np.abs(v - first).max()) for b, v in vectors.items()},
-        "min_cosine_vs_" + opts.backends[0]: {b: float((v * first).sum(axis=1).min()) for b, v in vectors.items()},
+        "max_abs_diff_vs_" + reference: {b: float(np.abs(v - first).max()) for b, v in vectors.items()},
+        "min_cosine_vs_" + reference: {b: float((v * first).sum(axis=1).min()) for b, v in vectors.items()},
     }

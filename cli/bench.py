@@ -121,7 +121,7 @@ def _embed(args: argparse.Namespace) -> int:
     from bench.embed import EmbedBenchOptions, run_embed_bench
 
     result = run_embed_bench(EmbedBenchOptions(args.data, tuple(args.datasets), args.split, args.texts,
-                                               args.backends, args.rounds))
+                                               args.backends, args.rounds, batch_sizes=tuple(args.batch_sizes)))
     print(json.dumps(result, indent=2))
     return 0
 
@@ -161,6 +161,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     em.add_argument("--texts", type=int, default=4000, help="texts sampled (subtasks and coarse instructions)")
     em.add_argument("--backends", type=_backends, default=("torch", "onnx"), help="comma list, alternated each round")
     em.add_argument("--rounds", type=int, default=2)
+    em.add_argument("--batch-sizes", type=lambda v: [int(x) for x in v.split(",") if x], default=[],
+                    help="comma list of texts per forward pass, each backend at each (default: the configured one)")
     em.set_defaults(handler=_embed)
 
     rt = benches.add_parser(
