@@ -11,6 +11,7 @@ import pytest
 
 from bench.load import LoadOptions, run_load
 from kg_schema.graph import Dataset
+from services.web.timing import parse_header
 from tests.conftest import DATA_DIR
 from tests.integration.kg_api.conftest import AppFactory
 from tests.integration.kg_api.kg_api_harness import GraphTruth
@@ -53,3 +54,23 @@ def test_a_flood_beyond_the_admission_queue_gets_early_503s_and_the_rest_is_serv
             assert len(r.json()["hits"]) == 3
     assert f"kg_api_overloaded_total {float(codes.count(503))}" in metrics
     assert after.status_code == 200  # the places were given back
+
+
+def test_server_timing_gives_each_stage_and_bench_load_sums_them(kg_graph: GraphTruth, start_app: AppFactory) -> None:
+    with start_app(server_timing=True) as url:
+        answer = httpx.post(url + "/v1/retrieve", json={"text": "then pick up the apple", "k": 3}, timeout=30)
+        result = run_load(LoadOptions(url=url, clients=(1,), seconds=60.0, max_requests=8, warmup=1,
+                                      data_dir=DATA_DIR, datasets=(Dataset.ALFRED,)))
+    assert answer.status_code == 200 and len(answer.json()["hits"]) == 3
+    stages = parse_header(answer.headers["Server-Timing"])
+    for stage in ("app", "admission", "handler", "embed", "model", "graph", "bolt", "neo4j", "rows", "respond"):
+        assert stage in stages and stages[stage] >= 0, stage
+    # (bolt may also hold a stored-embedding lookup made inside embed, before the event texts are read)
+    assert stages["app"] >= stages["handler"] >= max(stages["embed"], stages["graph"]) and stages["model"] > 0
+    summary = result["levels"][0]["stages_ms"]
+    assert summary["client"]["n"] == 8 and summary["graph"]["n"] == 8 and "outside_app" in summary
+
+
+def test_without_the_setting_there_is_no_server_timing(kg_graph: GraphTruth, base_url: str) -> None:
+    answer = httpx.post(base_url + "/v1/retrieve", json={"text": "then pick up the apple", "k": 3}, timeout=30)
+    assert answer.status_code == 200 and "server-timing" not in answer.headers
