@@ -141,7 +141,7 @@ class Embedder:
                  window_s: float = 0.0, stored: StoredLookup | None = None,
                  metrics: Metrics | None = None, thread_init: Callable[[], None] | None = None,
                  speculate: bool = False) -> None:
-        self.cache = LruCache(cache_size)
+        self.cache: LruCache[str, np.ndarray] = LruCache(cache_size)
         self.stored = stored
         self.speculate = speculate
         self._metrics = metrics
