@@ -10,23 +10,18 @@ from pydantic_settings import NoDecode
 
 from kg_schema.settings import EmbeddingConfig, Neo4jConfig
 from services.kg_api.schemas import DEFAULT_MAX_TEXT_LENGTH
-from services.web.admission import AdmissionConfig
+from services.web.admission import AdmissionConfig, limit_field, max_wait_field, queue_field
 
 
 class KgApiSettings(Neo4jConfig, EmbeddingConfig, AdmissionConfig):
     # Tighter than the planner's (AdmissionConfig): a retrieval is CPU on this machine's cores, so a
     # request beyond the 16 in the system only waits; answering it 503 at once keeps the p99 of the
-    # rest bounded while the service stays saturated (docs/benchmarks.md, "Admission for the p99").
-    admission_limit: int = Field(
-        default=8, ge=0, description="/v1 requests served at once; more wait in the admission queue "
-        "(0: no limit, every request is taken in at once). kg_api's default; the planner's is 16 (the three "
-        "admission variables set both services)")
-    admission_queue: int = Field(
-        default=8, ge=0, description="/v1 requests that may wait for a place; one more is answered 503 "
-        "`overloaded` at once, with Retry-After. kg_api's default; the planner's is 64")
-    admission_max_wait_ms: float = Field(
-        default=150.0, ge=0, description="longest wait in the admission queue before a 503 `overloaded` "
-        "(bounds the latency a client sees under overload). kg_api's default; the planner's is 500")
+    # rest bounded while the service stays saturated (docs/benchmarks.md, "kg_api: one client stage
+    # by stage, and admission for the p99").
+    admission_limit: int = limit_field(8, ". kg_api's default; the planner's is 16 (the three admission "
+                                       "variables set both services)")
+    admission_queue: int = queue_field(8, ". kg_api's default; the planner's is 64")
+    admission_max_wait_ms: float = max_wait_field(150.0, ". kg_api's default; the planner's is 500")
     kg_api_host: str = Field(default="127.0.0.1", description="interface `eventkg serve kg-api` binds")
     kg_api_port: int = Field(default=8100, ge=1, le=65535, description="port `eventkg serve kg-api` binds")
     api_key: SecretStr | None = Field(

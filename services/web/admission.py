@@ -17,6 +17,7 @@ import asyncio
 import json
 from collections import deque
 from collections.abc import Callable
+from typing import Any
 
 from fastapi import FastAPI
 from pydantic import Field
@@ -28,21 +29,31 @@ from services.web import timing
 from services.web.errors import error_body
 
 
+def limit_field(default: int, note: str = "") -> Any:
+    return Field(default=default, ge=0, description="/v1 requests served at once; more wait in the admission "
+                 "queue (0: no limit, every request is taken in at once)" + note)
+
+
+def queue_field(default: int, note: str = "") -> Any:
+    return Field(default=default, ge=0, description="/v1 requests that may wait for a place; one more is "
+                 "answered 503 `overloaded` at once, with Retry-After" + note)
+
+
+def max_wait_field(default: float, note: str = "") -> Any:
+    return Field(default=default, ge=0, description="longest wait in the admission queue before a 503 "
+                 "`overloaded` (bounds the latency a client sees under overload)" + note)
+
+
 class AdmissionConfig(BaseSettings):
-    """The admission settings both services share (mixed into their settings classes)."""
+    """The admission settings both services share (mixed into their settings classes; a service may
+    give them other defaults with the field functions above)."""
 
     model_config = SettingsConfigDict(env_prefix="EVENTKG_", env_file=str(LOCAL_ENV_FILE),
                                       env_file_encoding="utf-8", extra="ignore")
 
-    admission_limit: int = Field(
-        default=16, ge=0, description="/v1 requests served at once; more wait in the admission queue "
-        "(0: no limit, every request is taken in at once)")
-    admission_queue: int = Field(
-        default=64, ge=0, description="/v1 requests that may wait for a place; one more is answered 503 "
-        "`overloaded` at once, with Retry-After")
-    admission_max_wait_ms: float = Field(
-        default=500.0, ge=0, description="longest wait in the admission queue before a 503 `overloaded` "
-        "(bounds the latency a client sees under overload)")
+    admission_limit: int = limit_field(16)
+    admission_queue: int = queue_field(64)
+    admission_max_wait_ms: float = max_wait_field(500.0)
     overload_retry_after_s: int = Field(default=1, ge=1, description="Retry-After seconds of a 503 `overloaded`")
 
 
