@@ -205,7 +205,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="base: no planner (the whole instruction is the one subtask); plan*: the planner service")
     nv.add_argument("--policy", default="kg", choices=["kg", "llm"], help="the planner's policy (plan modes)")
     nv.add_argument("--model", help="the action model: heuristic, or a checkpoint written by "
-                    "eventkg train action-model (default EVENTKG_ACTION_MODEL, heuristic)")
+                    "eventkg train action-model, or several comma-separated (an ensemble: outputs averaged; "
+                    "default EVENTKG_ACTION_MODEL, heuristic)")
     nv.add_argument("--threshold", type=float,
                     help="backtracking threshold x (default EVENTKG_BACKTRACK_THRESHOLD, 0.25)")
     nv.add_argument("--backtrack", action="store_true", help="enable the backtracking controller's priority 2")

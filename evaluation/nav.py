@@ -181,9 +181,14 @@ def _summary(rows: list[dict[str, Any]], backtracks: int = 0, replans: int = 0) 
 
 
 def make_model(name: str, moves_per_clause: float, dataset: str = "r2r") -> ActionModel:
-    """`heuristic`, or the path of a learned checkpoint (`eventkg train action-model --out PATH`)."""
+    """`heuristic`, the path of a learned checkpoint (`eventkg train action-model --out PATH`), or
+    several comma-separated paths (an ensemble: their outputs averaged)."""
     if name == "heuristic":
         return HeuristicActionModel(moves_per_clause=moves_per_clause)
+    if "," in name:
+        from services.agent.nav_model.model import EnsembleActionModel
+
+        return EnsembleActionModel.load([Path(p.strip()) for p in name.split(",") if p.strip()], dataset)
     if name.endswith(".pt") or Path(name).exists():
         from services.agent.nav_model.model import LearnedActionModel
 

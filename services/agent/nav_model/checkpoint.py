@@ -12,7 +12,7 @@ from typing import Any
 from kg_schema.errors import ConfigError
 
 FORMAT = "eventkg-nav-action-model"
-VERSION = 2   # 2: word attention, progress scalars, the learned vocabulary (text_kind, vocab)
+VERSION = 3   # 2: word attention, progress scalars, the learned vocabulary; 3: target / room / exploration features
 
 
 class CheckpointError(ConfigError):

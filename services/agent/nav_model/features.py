@@ -8,13 +8,16 @@ Per step:
   `GEOM` numbers: sin/cos of its relative heading, elevation, distance, visited, how many objects,
   the share of the subtask's / instruction's landmark words among its objects, whether it turns
   back, whether it is an avoided first move, and the heuristic model's direction / elevation /
-  landmark / next-landmark / leave agreements for this step (services.agent.heuristic_model);
+  landmark / next-landmark / leave agreements for this step (services.agent.heuristic_model), and
+  whether its objects name the instruction's target object (head word; any word of its phrase) or
+  its room (`target_words.py`: REVERIE's goal names the object after the verb, not at the end);
 - history (the trajectory so far in this subtask): the object vectors of the last `HISTORY` chosen
   candidates, and numbers: dataset, step index (one-hot, capped), moves made in the episode, the
   last move's relative heading, and progress: moves made in the subtask over the moves it is
   expected to take (the heuristic's E, from the number of clauses); for STOP: whether the objects
   around name the subtask's goal phrase, its landmarks, the current clause's, and whether the
-  subtask says to stop.
+  subtask says to stop; whether the objects around name the instruction's target (head; phrase) or
+  its room ("the target is visible here"), and the share of candidates already visited (exploration).
 Object-name sets and texts are kept as ids into growing tables (`Featurizer.texts`, `.sets`) so that
 a training set stores ints, not vectors.
 """
@@ -29,15 +32,16 @@ import numpy as np
 
 from services.agent.environments.mp3d_graph import NavCandidate, NavObservation
 from services.agent.heuristic_model import HeuristicActionModel, landmark_match, read_subtask
+from services.agent.nav_model.target_words import read_target
 from services.agent.nav_model.text import TextVectors, Vocabulary
 
 MAX_CANDIDATES = 14          # the graphs' largest degree is 13
 STOP = MAX_CANDIDATES        # the STOP slot of the outputs
 HISTORY = 4
 STEP_BINS = 8
-GEOM = 18
+GEOM = 21
 DATASETS = ("r2r", "reverie")
-SCALARS = len(DATASETS) + STEP_BINS + 10
+SCALARS = len(DATASETS) + STEP_BINS + 14
 MAX_MOVES_SCALE = 15.0
 
 
@@ -114,6 +118,7 @@ class Featurizer:
         n_step = len(history)
         reading = read_subtask(subtask)
         whole = read_subtask(instruction)
+        target = read_target(instruction)
         heuristic = self._heuristics.get(dataset) or HeuristicActionModel()
         plan = heuristic._plan(reading, heuristic.expected_moves(reading))
         at = plan[min(n_step, len(plan) - 1)]
@@ -132,6 +137,8 @@ class Featurizer:
                 d, e, landmark_match(clause.landmarks, c.objects), landmark_match(nxt, c.objects),
                 landmark_match(clause.away, c.objects), float(cue is not None and cue.kind == "turn" and first),
                 landmark_match(reading.goal, c.objects),
+                landmark_match((target.head,), c.objects) if target.head else 0.0,
+                landmark_match(target.phrase, c.objects), landmark_match(target.rooms, c.objects),
             )
             cands.append(self.set_id(c.objects))
         scalars = np.zeros(SCALARS, dtype=np.float32)
@@ -146,6 +153,10 @@ class Featurizer:
         scalars[base + 7] = landmark_match(reading.landmarks, obs.around)
         scalars[base + 8] = landmark_match(clause.landmarks, obs.around)
         scalars[base + 9] = float(reading.says_stop)
+        scalars[base + 10] = landmark_match((target.head,), obs.around) if target.head else 0.0
+        scalars[base + 11] = landmark_match(target.phrase, obs.around)
+        scalars[base + 12] = landmark_match(target.rooms, obs.around)
+        scalars[base + 13] = sum(c.visited for c in obs.candidates) / max(1, len(obs.candidates))
         if history:
             scalars[base + 1] = 1.0
             scalars[base + 2] = math.sin(history[-1].heading)

@@ -7,6 +7,9 @@ Per call it encodes the step (features.py), runs the network once, and answers:
 - a move reports S = 1 when sigmoid(S logit) of the chosen candidate is >= `s_threshold` (0.5), and
   R = sigmoid(R logit) of the chosen candidate.
 With no candidate at all it stops the episode (S = 1, R = 0).
+
+`EnsembleActionModel`: several checkpoints (other seeds) run on the same step; their action
+probabilities, S and R are averaged before the same choice (`eval nav --model a.pt,b.pt,c.pt`).
 """
 
 from __future__ import annotations
@@ -85,13 +88,53 @@ class LearnedActionModel:
             history: Sequence[StepRecord], avoid: frozenset[int] = frozenset()) -> ActionChoice:
         if not observation.candidates:
             return ActionChoice(None, 1, 0.0, stop=True)
-        probs, s, r = self.outputs(observation, subtask, instruction, history, avoid)
-        if not history:
-            for i in avoid:
-                if 0 <= i < len(observation.candidates):
-                    probs[i] = -1.0
-        best = int(np.argmax(probs))
-        r_value = float(min(1.0, max(0.0, r[best])))
-        if best == STOP:
-            return ActionChoice(None, 1, r_value)
-        return ActionChoice(best, int(s[best] >= self.s_threshold), r_value)
+        return choose(*self.outputs(observation, subtask, instruction, history, avoid), observation, history,
+                      avoid, self.s_threshold)
+
+
+def choose(probs: np.ndarray, s: np.ndarray, r: np.ndarray, observation: NavObservation,
+           history: Sequence[StepRecord], avoid: frozenset[int], s_threshold: float) -> ActionChoice:
+    """The argmax over candidates + STOP (never an avoided first move), with S and R at it."""
+    probs = probs.copy()
+    if not history:
+        for i in avoid:
+            if 0 <= i < len(observation.candidates):
+                probs[i] = -1.0
+    best = int(np.argmax(probs))
+    r_value = float(min(1.0, max(0.0, r[best])))
+    if best == STOP:
+        return ActionChoice(None, 1, r_value)
+    return ActionChoice(best, int(s[best] >= s_threshold), r_value)
+
+
+class EnsembleActionModel:
+    """The mean of several learned models' outputs (seeds of one recipe), then the same choice."""
+
+    name = "learned-ensemble"
+
+    def __init__(self, members: Sequence[LearnedActionModel], s_threshold: float = 0.5) -> None:
+        if not members:
+            raise CheckpointError("an ensemble needs at least one checkpoint")
+        self.members = list(members)
+        self.s_threshold = s_threshold
+
+    @classmethod
+    def load(cls, paths: Sequence[Path], dataset: str) -> EnsembleActionModel:
+        return cls([LearnedActionModel.load(Path(p), dataset) for p in paths])
+
+    def warm(self, texts: Sequence[str]) -> None:
+        for m in self.members:
+            m.warm(texts)
+
+    def outputs(self, observation: NavObservation, subtask: str, instruction: str,
+                history: Sequence[StepRecord], avoid: frozenset[int] = frozenset()
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        each = [m.outputs(observation, subtask, instruction, history, avoid) for m in self.members]
+        return tuple(np.mean([e[k] for e in each], axis=0) for k in range(3))  # type: ignore[return-value]
+
+    def act(self, observation: NavObservation, subtask: str, instruction: str,
+            history: Sequence[StepRecord], avoid: frozenset[int] = frozenset()) -> ActionChoice:
+        if not observation.candidates:
+            return ActionChoice(None, 1, 0.0, stop=True)
+        return choose(*self.outputs(observation, subtask, instruction, history, avoid), observation, history,
+                      avoid, self.s_threshold)

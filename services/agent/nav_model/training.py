@@ -181,6 +181,30 @@ def next_hop(env: Mp3dGraphEnvironment, target: str) -> int:
     return best
 
 
+def success_viewpoints(world: Mp3dWorld, ep: NavEpisode, unit: Unit) -> frozenset[str]:
+    """Where the unit is done: its sub-path's end; for REVERIE's whole goal, every viewpoint from
+    which the target object is visible (the benchmark's success test), so DAgger teaches "stop where
+    the target is seen", not "walk to the annotator's last viewpoint"."""
+    end = ep.path[unit.end]
+    if ep.dataset != "reverie" or ep.obj_id is None or unit.start != 0 or unit.end != len(ep.path) - 1:
+        return frozenset({end})
+    graph = world.graph(ep.scan)
+    seen = {vp for vp in graph.positions if world.target_visible(ep.scan, vp, ep.obj_id)}
+    return frozenset(seen | {end})
+
+
+def next_hop_any(env: Mp3dGraphEnvironment, targets: frozenset[str]) -> int:
+    """`next_hop` toward the nearest of several targets (by shortest-path length)."""
+    if len(targets) == 1:
+        return next_hop(env, next(iter(targets)))
+    st = env.state
+    if st.trajectory[-1] in targets:
+        return STOP
+    here = st.trajectory[-1]
+    nearest = min(targets, key=lambda t: st.graph.distances_to(t).get(here, math.inf))
+    return next_hop(env, nearest)
+
+
 def _walk_to(env: Mp3dGraphEnvironment, ep: NavEpisode, upto: int) -> Any:
     obs = env.reset(ep)
     for j in range(upto):
@@ -381,7 +405,8 @@ def dagger_rollouts(net: Any, feat: Featurizer, env: Mp3dGraphEnvironment, units
                     rng: random.Random, out: Samples, progress: bool, windows: dict[str, int],
                     greedy: bool = False) -> int:
     """Roll out sampled actions of the model (its argmax with `greedy`, as the agent acts) from each
-    unit's start; relabel every state with the shortest-path next hop toward the unit's end, and R
+    unit's start; relabel every state with the shortest-path next hop toward the unit's end (for
+    REVERIE's whole goal the nearest viewpoint seeing the target, `success_viewpoints`), and R
     by the paper's rule on the model's own moves (advancing along the sub-path, or the i-th move off
     it). Returns the rows added."""
     import torch
@@ -395,7 +420,7 @@ def dagger_rollouts(net: Any, feat: Featurizer, env: Mp3dGraphEnvironment, units
         bar = tqdm(units, desc="dagger rollouts", unit="unit")
     for ep, u in bar:
         o = _walk_to(env, ep, u.start)
-        target = ep.path[u.end]
+        targets = success_viewpoints(env.world, ep, u)
         along = {vp: k for k, vp in enumerate(ep.path[u.start:u.end + 1])}
         pos, neg = r_labels(windows[ep.dataset], True), r_labels(windows[ep.dataset], False)
         progress_at, off = 0, 0
@@ -409,7 +434,7 @@ def dagger_rollouts(net: Any, feat: Featurizer, env: Mp3dGraphEnvironment, units
                 logits, _, _ = net(**tensors(pack([row]), np.array([0]), texts, sets))
             probs = torch.softmax(logits, dim=-1)[0].numpy().astype(np.float64)
             taken = int(probs.argmax()) if greedy else rng.choices(range(len(probs)), weights=probs.tolist())[0]
-            label = next_hop(env, target)
+            label = next_hop_any(env, targets)
             if taken == STOP:
                 out.add(row, label, STOP, float(label == STOP), NONE, 2)
                 break
@@ -420,7 +445,7 @@ def dagger_rollouts(net: Any, feat: Featurizer, env: Mp3dGraphEnvironment, units
             else:
                 off += 1
                 r = _r_label(neg, off, False)
-            out.add(row, label, taken, float(dest == target), r, 2)
+            out.add(row, label, taken, float(dest in targets), r, 2)
             hist.append(chosen_of(o.candidates[taken]))
             o = env.move(taken)
     return len(out) - before

@@ -314,3 +314,66 @@ def test_dagger_rows_label_r_by_the_models_own_moves(world: Mp3dWorld, tiny: tup
                 seen_off += 1
             env.move(taken)
     assert seen_on and seen_off
+
+
+# --- the target / room features and REVERIE's relabelling ---
+
+def test_the_target_is_the_object_after_the_verb_not_the_last_words() -> None:
+    from services.agent.nav_model.target_words import read_target
+
+    cases = {
+        "Go to the laundry room and open the cabinet above the washing machine": "cabinet",
+        "Go to the bathroom on level 1 past the living room and bring me the plate on the counter": "plate",
+        "Go to the dining room and pull out the first chair on the side with the giant mirror": "chair",
+        "Go to the bathroom on first level and wipe and clean the circular mirror": "mirror",
+        "go into the walk in closet and bring the stack of clothes from the top shelf": "clothe",
+        "Go to the office on level 3 and bring me the pillow on the chair": "pillow",
+    }
+    for text, head in cases.items():
+        t = read_target(text)
+        assert t.head == frozenset({head}), text
+    rooms = read_target("Go to the laundry room and open the cabinet").rooms
+    assert rooms and "washer" in rooms[0]        # a room word also matches its typical objects
+
+
+def test_reverie_dagger_relabels_toward_any_viewpoint_that_sees_the_target(world: Mp3dWorld) -> None:
+    from services.agent.nav_model.training import Unit, next_hop_any, success_viewpoints
+
+    episodes = read_split(DATA_DIR, "reverie", "train")[:30]
+    env = Mp3dGraphEnvironment(world)
+    wider = 0
+    for ep in episodes:
+        whole = Unit(ep.instruction, 0, len(ep.path) - 1)
+        done = success_viewpoints(world, ep, whole)
+        assert ep.path[-1] in done
+        assert all(world.target_visible(ep.scan, vp, ep.obj_id) for vp in done - {ep.path[-1]})
+        wider += len(done) > 1
+        # A piece's unit keeps its own end; an R2R unit too.
+        assert success_viewpoints(world, ep, Unit("x", 0, 1)) == frozenset({ep.path[1]})
+        env.reset(ep)
+        label = next_hop_any(env, done)
+        if ep.path[0] in done:
+            assert label == STOP
+        else:   # the next hop shortens the way to the nearest viewpoint that sees the target
+            here = ep.path[0]
+            g = env.state.graph
+            best = min(g.distance(here, t) for t in done)
+            nxt = env.state.neighbours[label]
+            assert min(g.distance(nxt, t) for t in done) + g.edge_length(here, nxt) == pytest.approx(best)
+    assert wider > 0
+
+
+def test_an_ensemble_averages_its_members(world: Mp3dWorld, tiny: tuple[Path, dict, list]) -> None:
+    from services.agent.nav_model.model import EnsembleActionModel
+
+    out, _, episodes = tiny
+    single = LearnedActionModel.load(out, "r2r")
+    pair = EnsembleActionModel.load([out, out], "r2r")
+    ep = episodes[1]
+    obs = Mp3dGraphEnvironment(world).reset(ep)
+    for x, y in zip(single.outputs(obs, ep.instruction, ep.instruction, []),
+                    pair.outputs(obs, ep.instruction, ep.instruction, []), strict=True):
+        assert np.allclose(x, y, atol=1e-6)
+    assert single.act(obs, ep.instruction, ep.instruction, []) == pair.act(obs, ep.instruction, ep.instruction, [])
+    with pytest.raises(CheckpointError):
+        EnsembleActionModel([])
