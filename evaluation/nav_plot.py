@@ -1,10 +1,11 @@
 """The figure of docs/navigation.md: SR of the ablation rows and of the backtracking threshold sweep,
 drawn from `eventkg eval nav --json` outputs (one file per row).
 
-    python -m evaluation.nav_plot ROWS_DIR docs/img/nav-learned-ablation.png
+    python -m evaluation.nav_plot ROWS_DIR docs/img/nav-learned-ablation.png [EXTRA_DIR LABEL]
 
 ROWS_DIR holds `<dataset>_<row>.json` files; rows: base, base_bt, planD, planS, planF, planF_bt,
-bt_x015, base_bt (x = 0.25), bt_x035. Missing files are left out of the figure.
+bt_x015, base_bt (x = 0.25), bt_x035. Missing files are left out of the figure. EXTRA_DIR (another
+model's rows, e.g. a seed ensemble's base and sweep rows) is drawn in the sweep panel as LABEL.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ def _row(rows: Path, dataset: str, name: str) -> dict[str, Any] | None:
     return json.loads(file.read_text()) if file.is_file() and file.stat().st_size else None
 
 
-def plot(rows: Path, out: Path) -> None:
+def plot(rows: Path, out: Path, extra: Path | None = None, extra_label: str = "") -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -55,6 +56,16 @@ def plot(rows: Path, out: Path) -> None:
             axes[1].plot(*zip(*points, strict=True), marker="o", color=f"C{k}", label=f"{label} base +backtrack")
         if base is not None:
             axes[1].axhline(100 * base["sr"], color=f"C{k}", ls="--", lw=0.8, label=f"{label} base (no backtrack)")
+        if extra is not None:
+            more = [(x, _row(extra, ds, name)) for name, x in SWEEP]
+            points = [(x, 100 * r["sr"]) for x, r in more if r is not None]
+            if points:
+                axes[1].plot(*zip(*points, strict=True), marker="s", ls="-.", color=f"C{k}",
+                             label=f"{label} {extra_label} +backtrack")
+            extra_base = _row(extra, ds, "base")
+            if extra_base is not None:
+                axes[1].axhline(100 * extra_base["sr"], color=f"C{k}", ls=":", lw=0.8,
+                                label=f"{label} {extra_label} base")
     axes[0].set_xticks(range(len(ABLATION)), [t for _, t in ABLATION], fontsize=8)
     axes[0].set_ylabel("SR (%) val_seen")
     axes[0].set_title("Ablation (text-only Matterport3D graphs)")
@@ -70,4 +81,5 @@ def plot(rows: Path, out: Path) -> None:
 
 
 if __name__ == "__main__":
-    plot(Path(sys.argv[1]), Path(sys.argv[2]))
+    plot(Path(sys.argv[1]), Path(sys.argv[2]), Path(sys.argv[3]) if len(sys.argv) > 3 else None,
+         sys.argv[4] if len(sys.argv) > 4 else "")
