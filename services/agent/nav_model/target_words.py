@@ -3,13 +3,15 @@
 REVERIE's coarse goals say where to go, then what to do with which object ("Go to the laundry room
 and open the cabinet above the washing machine"): the target is the first noun phrase after the
 action's verb, not the last words (the heuristic's goal phrase, `read_subtask(...).goal`, names
-the target in 23% of REVERIE train goals; this rule in 78%, measured on the train hold-out, see
-docs/navigation.md). R2R routes end in "... and stop at the X": the same rule on the last clause.
+the target in 23% of REVERIE train goals; this rule's head word in 68%, any word of its phrase in
+78%, measured on the train hold-out, see docs/navigation.md). R2R routes end in "... and stop at
+the X": the same rule reads the last clause.
 
-- The action part: the text after the first " and " (REVERIE's "go to ... and <action>"), else the
-  whole text.
-- Its first noun phrase: the words after the first determiner up to a preposition, relative word or
-  punctuation; the head is its last word ("the two person chair" -> chair), its modifiers the rest.
+- The action part: the text after the last " and " (REVERIE's "go to ... and <action>"; "wipe and
+  clean the mirror" keeps its object), else the whole text.
+- Its first noun phrase: the words after a determiner within its first four words (else after the
+  verb) up to a preposition, relative word or punctuation, leading modifiers ("first", "small")
+  skipped, "the stack of X" read as X; the head is its last word ("the two person chair" -> chair).
 - The room: room words of the text (the heuristic's `ROOM_OBJECTS` keys, which also match the
   objects typical of the room).
 """
