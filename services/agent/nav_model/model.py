@@ -26,7 +26,25 @@ from services.agent.nav_model.features import STOP, Featurizer, chosen_of, pack
 from services.agent.nav_model.text import DEFAULT_CACHE, TextVectors, Vocabulary
 
 
-class LearnedActionModel:
+class _ChoosesFromOutputs:
+    """`act` from `outputs` (action probabilities, S, R per slot): shared by one model and an ensemble."""
+
+    s_threshold: float
+
+    def outputs(self, observation: NavObservation, subtask: str, instruction: str,
+                history: Sequence[StepRecord], avoid: frozenset[int] = frozenset()
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def act(self, observation: NavObservation, subtask: str, instruction: str,
+            history: Sequence[StepRecord], avoid: frozenset[int] = frozenset()) -> ActionChoice:
+        if not observation.candidates:
+            return ActionChoice(None, 1, 0.0, stop=True)
+        return choose(*self.outputs(observation, subtask, instruction, history, avoid), observation, history,
+                      avoid, self.s_threshold)
+
+
+class LearnedActionModel(_ChoosesFromOutputs):
     name = "learned"
 
     def __init__(self, checkpoint: Checkpoint, dataset: str, vectors: TextVectors | None = None,
@@ -84,13 +102,6 @@ class LearnedActionModel:
         probs = torch.softmax(logits, dim=-1)[0].numpy()
         return probs, torch.sigmoid(s)[0].numpy(), torch.sigmoid(r)[0].numpy()
 
-    def act(self, observation: NavObservation, subtask: str, instruction: str,
-            history: Sequence[StepRecord], avoid: frozenset[int] = frozenset()) -> ActionChoice:
-        if not observation.candidates:
-            return ActionChoice(None, 1, 0.0, stop=True)
-        return choose(*self.outputs(observation, subtask, instruction, history, avoid), observation, history,
-                      avoid, self.s_threshold)
-
 
 def choose(probs: np.ndarray, s: np.ndarray, r: np.ndarray, observation: NavObservation,
            history: Sequence[StepRecord], avoid: frozenset[int], s_threshold: float) -> ActionChoice:
@@ -107,7 +118,7 @@ def choose(probs: np.ndarray, s: np.ndarray, r: np.ndarray, observation: NavObse
     return ActionChoice(best, int(s[best] >= s_threshold), r_value)
 
 
-class EnsembleActionModel:
+class EnsembleActionModel(_ChoosesFromOutputs):
     """The mean of several learned models' outputs (seeds of one recipe), then the same choice."""
 
     name = "learned-ensemble"
@@ -130,11 +141,5 @@ class EnsembleActionModel:
                 history: Sequence[StepRecord], avoid: frozenset[int] = frozenset()
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         each = [m.outputs(observation, subtask, instruction, history, avoid) for m in self.members]
-        return tuple(np.mean([e[k] for e in each], axis=0) for k in range(3))  # type: ignore[return-value]
-
-    def act(self, observation: NavObservation, subtask: str, instruction: str,
-            history: Sequence[StepRecord], avoid: frozenset[int] = frozenset()) -> ActionChoice:
-        if not observation.candidates:
-            return ActionChoice(None, 1, 0.0, stop=True)
-        return choose(*self.outputs(observation, subtask, instruction, history, avoid), observation, history,
-                      avoid, self.s_threshold)
+        probs, s, r = (np.mean([e[k] for e in each], axis=0) for k in range(3))
+        return probs, s, r

@@ -25,15 +25,19 @@ from functools import lru_cache
 from services.agent.heuristic_model import ROOM_OBJECTS, _group, _stem
 
 _TOKEN = re.compile(r"[a-z]+|[,.;!?]")
-_DETERMINERS = frozenset("the a an my your that those these this all some both each every".split())
-_PHRASE_END = frozenset(
+_DETERMINERS_TEXT = "the a an my your that those these this all some both each every"
+_DETERMINERS = frozenset(_DETERMINERS_TEXT.split())
+_PHRASE_END_TEXT = (
     "on in at of to from by near next with that which who whose where closest nearest above below under "
     "behind beside besides between inside into onto off over across against along around beneath "
-    "underneath for and or so then while is are was it s you closer farthest furthest left right".split())
+    "underneath for and or so then while is are was it s you closer farthest furthest left right")
+_PHRASE_END = frozenset(_PHRASE_END_TEXT.split())
 # Words that open a phrase but are not the object ("the stack of clothes", "the top of the sink").
-_CONTAINERS = frozenset("stack pile photo top bottom side end front back set pair bunch couple row".split())
-_MODIFIERS = frozenset("lowest highest first second third fourth last top bottom middle small large big little "
-                       "hanging sitting standing located".split())
+_CONTAINERS_TEXT = "stack pile photo top bottom side end front back set pair bunch couple row"
+_CONTAINERS = frozenset(_CONTAINERS_TEXT.split())
+_MODIFIERS_TEXT = ("lowest highest first second third fourth last top bottom middle small large big little "
+                   "hanging sitting standing located")
+_MODIFIERS = frozenset(_MODIFIERS_TEXT.split())
 
 
 @dataclass(frozen=True)
