@@ -7,6 +7,9 @@ Per call it encodes the step (features.py), runs the network once, and answers:
 - a move reports S = 1 when sigmoid(S logit) of the chosen candidate is >= `s_threshold` (0.5), and
   R = sigmoid(R logit) of the chosen candidate.
 With no candidate at all it stops the episode (S = 1, R = 0).
+
+`EnsembleActionModel`: several checkpoints (other seeds) run on the same step; their action
+probabilities, S and R are averaged before the same choice (`eval nav --model a.pt,b.pt,c.pt`).
 """
 
 from __future__ import annotations
@@ -23,7 +26,25 @@ from services.agent.nav_model.features import STOP, Featurizer, chosen_of, pack
 from services.agent.nav_model.text import DEFAULT_CACHE, TextVectors, Vocabulary
 
 
-class LearnedActionModel:
+class _ChoosesFromOutputs:
+    """`act` from `outputs` (action probabilities, S, R per slot): shared by one model and an ensemble."""
+
+    s_threshold: float
+
+    def outputs(self, observation: NavObservation, subtask: str, instruction: str,
+                history: Sequence[StepRecord], avoid: frozenset[int] = frozenset()
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def act(self, observation: NavObservation, subtask: str, instruction: str,
+            history: Sequence[StepRecord], avoid: frozenset[int] = frozenset()) -> ActionChoice:
+        if not observation.candidates:
+            return ActionChoice(None, 1, 0.0, stop=True)
+        return choose(*self.outputs(observation, subtask, instruction, history, avoid), observation, history,
+                      avoid, self.s_threshold)
+
+
+class LearnedActionModel(_ChoosesFromOutputs):
     name = "learned"
 
     def __init__(self, checkpoint: Checkpoint, dataset: str, vectors: TextVectors | None = None,
@@ -81,17 +102,44 @@ class LearnedActionModel:
         probs = torch.softmax(logits, dim=-1)[0].numpy()
         return probs, torch.sigmoid(s)[0].numpy(), torch.sigmoid(r)[0].numpy()
 
-    def act(self, observation: NavObservation, subtask: str, instruction: str,
-            history: Sequence[StepRecord], avoid: frozenset[int] = frozenset()) -> ActionChoice:
-        if not observation.candidates:
-            return ActionChoice(None, 1, 0.0, stop=True)
-        probs, s, r = self.outputs(observation, subtask, instruction, history, avoid)
-        if not history:
-            for i in avoid:
-                if 0 <= i < len(observation.candidates):
-                    probs[i] = -1.0
-        best = int(np.argmax(probs))
-        r_value = float(min(1.0, max(0.0, r[best])))
-        if best == STOP:
-            return ActionChoice(None, 1, r_value)
-        return ActionChoice(best, int(s[best] >= self.s_threshold), r_value)
+
+def choose(probs: np.ndarray, s: np.ndarray, r: np.ndarray, observation: NavObservation,
+           history: Sequence[StepRecord], avoid: frozenset[int], s_threshold: float) -> ActionChoice:
+    """The argmax over candidates + STOP (never an avoided first move), with S and R at it."""
+    probs = probs.copy()
+    if not history:
+        for i in avoid:
+            if 0 <= i < len(observation.candidates):
+                probs[i] = -1.0
+    best = int(np.argmax(probs))
+    r_value = float(min(1.0, max(0.0, r[best])))
+    if best == STOP:
+        return ActionChoice(None, 1, r_value)
+    return ActionChoice(best, int(s[best] >= s_threshold), r_value)
+
+
+class EnsembleActionModel(_ChoosesFromOutputs):
+    """The mean of several learned models' outputs (seeds of one recipe), then the same choice."""
+
+    name = "learned-ensemble"
+
+    def __init__(self, members: Sequence[LearnedActionModel], s_threshold: float = 0.5) -> None:
+        if not members:
+            raise CheckpointError("an ensemble needs at least one checkpoint")
+        self.members = list(members)
+        self.s_threshold = s_threshold
+
+    @classmethod
+    def load(cls, paths: Sequence[Path], dataset: str) -> EnsembleActionModel:
+        return cls([LearnedActionModel.load(Path(p), dataset) for p in paths])
+
+    def warm(self, texts: Sequence[str]) -> None:
+        for m in self.members:
+            m.warm(texts)
+
+    def outputs(self, observation: NavObservation, subtask: str, instruction: str,
+                history: Sequence[StepRecord], avoid: frozenset[int] = frozenset()
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        each = [m.outputs(observation, subtask, instruction, history, avoid) for m in self.members]
+        probs, s, r = (np.mean([e[k] for e in each], axis=0) for k in range(3))
+        return probs, s, r
