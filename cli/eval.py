@@ -64,7 +64,8 @@ def _plan(args: argparse.Namespace) -> int:
                        oracle_grounding=args.oracle_grounding, graph_weight=args.graph_weight,
                        signal_noise=SignalNoise(s_flip, r_std), signal_seed=args.signal_seed,
                        named_source=not args.no_named_source,
-                       chain_weight=args.chain_weight, chain_k=args.chain_k, goal_k=args.goal_k)
+                       chain_weight=args.chain_weight, chain_k=args.chain_k, goal_k=args.goal_k,
+                       scene_k=args.scene_k, scene_vote=args.scene_vote)
     result = asyncio.run(run_evaluation(opts, settings))
     print(json.dumps(result, indent=2) if args.json else _plan_table(result))
     return 0
@@ -130,7 +131,7 @@ def _calibration(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     from evaluation.plan_baselines import NEAREST_GOAL, ORACLE_MODE_PLAN
-    from services.planner.settings import CHAIN_K, CHAIN_WEIGHT, GOAL_K, GRAPH_WEIGHT
+    from services.planner.settings import CHAIN_K, CHAIN_WEIGHT, GOAL_K, GRAPH_WEIGHT, SCENE_K, SCENE_VOTE
 
     p = sub.add_parser("eval", help="evaluations (subtask extraction, ALFRED plans and goal grounding, "
                        "R2R/REVERIE navigation)")
@@ -166,6 +167,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     pl.add_argument("--goal-k", type=int, default=GOAL_K,
                     help="ablation: the similar train tasks of the goal's type whose subgoal args read the "
                     "goal's ambiguous words and unsaid roles (0: off)")
+    pl.add_argument("--scene-k", type=int, default=SCENE_K,
+                    help="without --scene: the likeliest train scenes (from the goal's classes and, with --goal-k, "
+                    "the similar tasks' scenes) whose location priors are mixed (0: off)")
+    pl.add_argument("--scene-vote", type=float, default=SCENE_VOTE,
+                    help="weight of the similar tasks' scenes against the goal's classes in that guess")
     pl.add_argument("--oracle-grounding", action="store_true",
                     help="ORACLE ablation: the kg policy gets the gold pddl_params instead of reading the goal")
     pl.add_argument("--no-named-source", action="store_true",

@@ -25,7 +25,7 @@ from services.planner.alfred.grounding import TaskFrame
 from services.planner.alfred.plan_model import AlfredPlanModel
 from services.planner.alfred.templates import describe
 from services.planner.policies.base import Decision, PlanContext
-from services.planner.policies.kg import CHAIN_WEIGHT, GRAPH_WEIGHT, KgPolicy
+from services.planner.policies.kg import KgPolicy
 from services.planner.schemas import Candidate
 
 NEAREST_GOAL = "nearest-goal"
@@ -84,10 +84,9 @@ class OracleModePlan:
 
 class OracleFrameKg(KgPolicy):
     def __init__(self, plan_model: AlfredPlanModel | None, frames: dict[str, TaskFrame], max_steps: int = 30,
-                 graph_weight: float = GRAPH_WEIGHT, chain_weight: float = CHAIN_WEIGHT, goal_k: int = 0) -> None:
-        # goal_k is taken and unused: the gold frame replaces the goal's reading, neighbours included.
-        super().__init__(plan_model, max_steps=max_steps, graph_weight=graph_weight, chain_weight=chain_weight,
-                         goal_k=goal_k)
+                 **weights: Any) -> None:
+        # goal_k is taken and unused for the frame: the gold frame replaces the goal's reading.
+        super().__init__(plan_model, max_steps=max_steps, **weights)
         self.frames = frames
 
     def frame(self, ctx: PlanContext, model: AlfredPlanModel) -> TaskFrame:

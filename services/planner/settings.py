@@ -17,6 +17,8 @@ GRAPH_WEIGHT = 0.0  # measured: L's successors lower HLP at every weight tried w
 CHAIN_WEIGHT = 0.0  # measured: the chain vote did not improve HLP at any weight tried (docs/evaluation.md)
 CHAIN_K = 20  # similar train tasks retrieved with their chains (for the goal's arguments and the chain vote)
 GOAL_K = 5    # of them, the most similar of the goal's task type whose arguments read the goal
+SCENE_K = 0   # likeliest train scenes whose location priors are mixed when the scene is not given (0: off)
+SCENE_VOTE = 1.0  # how much the similar tasks' scenes weigh against the goal's classes in that guess
 
 
 class PolicyName(StrEnum):
@@ -60,6 +62,11 @@ class PlannerSettings(AdmissionConfig):
     goal_k: int = Field(default=GOAL_K, ge=0, le=50,
                         description="kg policy: similar train tasks (of the goal's task type) whose subgoal args "
                         "disambiguate the goal's words and fill the roles it leaves unsaid (0: off)")
+    scene_k: int = Field(default=SCENE_K, ge=0, le=200,
+                         description="kg policy without a scene: the likeliest train scenes (from the goal's classes "
+                         "and the similar tasks' scenes) whose location priors are mixed (0: off)")
+    scene_vote: float = Field(default=SCENE_VOTE, ge=0,
+                              description="kg policy: weight of the similar tasks' scenes in that guess")
     retry_after_s: int = Field(default=5, ge=1, description="Retry-After seconds of a 503 answer")
     max_plan_steps: int = Field(default=30, ge=1, description="a plan this long is done, whatever the policy says")
 

@@ -29,6 +29,7 @@ from services.planner.alfred.roles import (
     instantiate,
     roles_of_plan,
 )
+from services.planner.alfred.scenes import ScenePrior
 from services.planner.alfred.vocabulary import KNIVES, Vocabulary
 
 MAX_LOOKAHEAD = 4
@@ -77,6 +78,7 @@ class AlfredPlanModel:
         self.fillers: dict[tuple, Counter] = defaultdict(Counter)
         self.grounding = GroundingPriors(defaultdict(Counter), defaultdict(Counter))
         self.source_hits: Counter[bool] = Counter()
+        self.scenes = ScenePrior()
         self.examples = 0
 
     # --- building ---
@@ -127,6 +129,7 @@ class AlfredPlanModel:
             self.fillers[("toggle", ex.scene)][roles.toggle] += 1
         self._add_source(ex, roles)
         self._add_grounding(ex, roles)
+        self.scenes.add(ex.scene, ex.plan)
 
     def _add_source(self, ex: PlanExample, roles: Roles) -> None:
         """How often the place a goal says the object comes from is where the agent went to fetch it."""
@@ -216,8 +219,10 @@ class AlfredPlanModel:
         return []
 
     def propose(self, frame: TaskFrame, history: Sequence[Subgoal], scene: str | None = None,
-                n: int = 5) -> list[Proposal]:
-        """The most likely next steps after `history`, best first (END = the task is done)."""
+                n: int = 5, scenes: Sequence[tuple[str, float]] = ()) -> list[Proposal]:
+        """The most likely next steps after `history`, best first (END = the task is done). Without
+        `scene`, `scenes` (a distribution over likely scenes, `ScenePrior.posterior`) mixes the
+        scene-conditioned location priors."""
         roles = self.roles_for(frame, history, scene)
         tokens = tuple(abstract(s, roles) for s in history)
         out: list[Proposal] = []
@@ -226,7 +231,7 @@ class AlfredPlanModel:
                 out.append(Proposal(None, p, END))
             elif token == f"{GOTO} {ANYWHERE}":
                 following, following_token = self._following(frame, (*tokens, token), roles)
-                locations = self.location_distribution(following, following_token, frame, roles, scene)
+                locations = self._locations(following, following_token, frame, roles, scene, scenes)
                 if frame.source and following == ("PickupObject", (roles.obj,)) and (following not in history):
                     locations = self._with_source(locations, frame.source)
                 for loc, q in locations[:n]:
@@ -237,6 +242,16 @@ class AlfredPlanModel:
                     out.append(Proposal(subgoal, p, token))
         out.sort(key=lambda pr: -pr.probability)
         return out[:n]
+
+    def _locations(self, following: Subgoal | None, token: str, frame: TaskFrame, roles: Roles,
+                   scene: str | None, scenes: Sequence[tuple[str, float]]) -> list[tuple[str, float]]:
+        if scene is not None or not scenes:
+            return self.location_distribution(following, token, frame, roles, scene)
+        mixed: defaultdict[str, float] = defaultdict(float)
+        for guess, weight in scenes:
+            for loc, q in self.location_distribution(following, token, frame, roles, guess):
+                mixed[loc] += weight * q
+        return sorted(mixed.items(), key=lambda kv: (-kv[1], kv[0]))
 
     def _with_source(self, locations: list[tuple[str, float]], source: str) -> list[tuple[str, float]]:
         """Mix the named source in with its train hit rate: P = r [loc = source] + (1 - r) P_prior."""

@@ -32,9 +32,9 @@ from services.planner.alfred.templates import describe
 from services.planner.alfred.vocabulary import Vocabulary
 from services.planner.policies.base import Decision, PlanContext, SimilarPlan, candidate_step
 from services.planner.schemas import Candidate, PlanMode
-from services.planner.settings import CHAIN_WEIGHT, GOAL_K, GRAPH_WEIGHT
+from services.planner.settings import CHAIN_WEIGHT, GOAL_K, GRAPH_WEIGHT, SCENE_K, SCENE_VOTE
 
-__all__ = ["CHAIN_WEIGHT", "GOAL_K", "GRAPH_WEIGHT", "KgPolicy", "chain_votes"]
+__all__ = ["CHAIN_WEIGHT", "GOAL_K", "GRAPH_WEIGHT", "SCENE_K", "SCENE_VOTE", "KgPolicy", "chain_votes"]
 MAX_REPEATS = 3
 
 
@@ -43,7 +43,7 @@ class KgPolicy:
 
     def __init__(self, plan_model: AlfredPlanModel | None = None, max_steps: int = 30,
                  graph_weight: float = GRAPH_WEIGHT, chain_weight: float = CHAIN_WEIGHT,
-                 goal_k: int = GOAL_K) -> None:
+                 goal_k: int = GOAL_K, scene_k: int = SCENE_K, scene_vote: float = SCENE_VOTE) -> None:
         if graph_weight + chain_weight > 1:
             raise ValueError(f"graph_weight + chain_weight must be at most 1 (got {graph_weight} + {chain_weight})")
         self.plan_model = plan_model
@@ -51,6 +51,8 @@ class KgPolicy:
         self.graph_weight = graph_weight
         self.chain_weight = chain_weight
         self.goal_k = goal_k
+        self.scene_k = scene_k
+        self.scene_vote = scene_vote
         self._default_vocabulary = Vocabulary.default()
 
     async def decide(self, ctx: PlanContext, candidates: Sequence[Candidate]) -> Decision:
@@ -83,6 +85,15 @@ class KgPolicy:
             return frame
         return fill_roles(model.ground(ctx.task, ctx.scene, word_hints(neighbours)), neighbours)
 
+    def scenes(self, ctx: PlanContext, model: AlfredPlanModel, frame: TaskFrame) -> list[tuple[str, float]]:
+        """Without a given scene, the `scene_k` likeliest train scenes (`alfred/scenes.py`): from the
+        goal's classes, and from the similar tasks' scenes when they read the goal (goal_k > 0)."""
+        if ctx.scene is not None or self.scene_k <= 0:
+            return []
+        classes = [c for c in (frame.obj, frame.recep, frame.mrecep, frame.toggle, frame.source) if c]
+        neighbours = ctx.similar if self.goal_k > 0 else ()
+        return model.scenes.posterior(classes, neighbours, self.scene_k, self.scene_vote)
+
     def _recipe(self, ctx: PlanContext) -> Decision:
         frame = ground(ctx.task, self._default_vocabulary)
         subgoal = next_from_recipe(frame, ctx.subgoals)
@@ -96,7 +107,8 @@ class KgPolicy:
         graph = {(c.action, tuple(c.args or ())): c for c in candidates if c.action}
         scores: dict[Subgoal | None, float] = {}
         w, v = self.graph_weight, self.chain_weight
-        for proposal in model.propose(frame, ctx.subgoals, ctx.scene, n=8):
+        scenes = self.scenes(ctx, model, frame)
+        for proposal in model.propose(frame, ctx.subgoals, ctx.scene, n=8, scenes=scenes):
             scores[proposal.subgoal] = (1 - w - v) * proposal.probability
         for key, c in graph.items():
             scores[key] = scores.get(key, 0.0) + w * c.score

@@ -1,0 +1,108 @@
+"""Sweep the kg policy's settings on goal-only plans (HLP, interaction) in one process.
+
+    python scripts/tune_plan.py --kg-url http://127.0.0.1:8120 --split train-holdout --train-split train-fit \
+        "goal_k=0" "scene_k=5" "scene_k=5,scene_vote=3" ...
+
+Each positional argument is one configuration: comma-separated KgPolicy settings (graph_weight,
+chain_weight, goal_k, scene_k, scene_vote) over the defaults. All configurations share one plan model
+and one retrieval cache, so a row costs the rollouts only; the replay and next-subtask metrics are
+not measured (use `eventkg eval plan` for a table row). The leak guard of `eventkg eval plan` applies.
+Prints a Markdown table; `--out` appends each row's JSON line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from evaluation.plan import (  # noqa: E402
+    EVAL_CACHE_SIZE,
+    EvalOptions,
+    Evaluator,
+    _run_all,
+    check_provenance,
+    check_splits,
+    hlp_scores,
+    load_episodes,
+)
+from services.kg_api.client import AsyncKgApiClient  # noqa: E402
+from services.planner.alfred.source import load_plan_model  # noqa: E402
+from services.planner.core import PlannerCore  # noqa: E402
+from services.planner.knowledge import Knowledge  # noqa: E402
+from services.planner.policies.kg import KgPolicy  # noqa: E402
+from services.planner.schemas import PlanMode  # noqa: E402
+from services.planner.settings import CHAIN_K, PolicyName  # noqa: E402
+
+FLOATS = {"graph_weight", "chain_weight", "scene_vote"}
+INTS = {"goal_k", "scene_k"}
+
+
+def parse_config(text: str) -> dict[str, float | int]:
+    out: dict[str, float | int] = {}
+    for part in filter(None, text.split(",")):
+        key, _, value = part.partition("=")
+        if key in FLOATS:
+            out[key] = float(value)
+        elif key in INTS:
+            out[key] = int(value)
+        else:
+            raise SystemExit(f"unknown setting {key!r} in {text!r}; known: {', '.join(sorted(FLOATS | INTS))}")
+    return out
+
+
+async def sweep(args: argparse.Namespace) -> int:
+    opts = EvalOptions(alfred_dir=args.alfred, split=args.split, train_split=args.train_split, kg_url=args.kg_url,
+                       limit=args.limit, use_scene=args.scene, mode=PlanMode(args.mode), progress=False)
+    check_splits(opts)
+    client = AsyncKgApiClient(opts.kg_url, timeout=60.0)
+    try:
+        await client.ready()
+        episodes = load_episodes(opts)
+        await check_provenance(client, opts, episodes)
+        model = (await load_plan_model(client, opts.train_split)).model
+        core = PlannerCore(Knowledge(client, cache_size=EVAL_CACHE_SIZE), {}, PolicyName.KG, chain_k=CHAIN_K)
+        print(f"{args.split} ({len(episodes)} episodes), plan model from {args.train_split}, mode {args.mode}"
+              f"{', scene given' if args.scene else ''}\n\n| config | HLP | interaction | seconds |\n|---|---|---|---|",
+              flush=True)
+        for text in args.configs:
+            config = parse_config(text)
+            policy = KgPolicy(model, **config)  # type: ignore[arg-type]
+            ev = Evaluator(core, policy, opts)
+            started = time.perf_counter()
+            await _run_all(episodes, ev.rollout, opts.concurrency, text, False)
+            scores = hlp_scores([(ep.predicted, ep.gold_raw) for ep in episodes])
+            seconds = round(time.perf_counter() - started, 1)
+            print(f"| `{text or 'defaults'}` | {100 * scores['hlp_accuracy']:.2f} | "
+                  f"{100 * scores['interaction_accuracy']:.2f} | {seconds} |", flush=True)
+            if args.out:
+                with args.out.open("a") as fh:
+                    fh.write(json.dumps({"split": args.split, "train_split": args.train_split, "mode": args.mode,
+                                         "scene": args.scene, "config": text, **config, **scores,
+                                         "episodes": len(episodes), "seconds": seconds}) + "\n")
+    finally:
+        await client.aclose()
+    return 0
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("configs", nargs="+", help='e.g. "" (the defaults), "goal_k=0", "scene_k=5,scene_vote=2"')
+    p.add_argument("--kg-url", required=True)
+    p.add_argument("--alfred", type=Path, default=Path(__file__).resolve().parents[1].parent / "shared" / "data")
+    p.add_argument("--split", default="train-holdout")
+    p.add_argument("--train-split", default="train-fit")
+    p.add_argument("--mode", default="planS", choices=["planS", "planF"])
+    p.add_argument("--scene", action="store_true", help="give the planner the scene id")
+    p.add_argument("--limit", type=int)
+    p.add_argument("--out", type=Path, help="append each row as a JSON line")
+    return asyncio.run(sweep(p.parse_args()))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
