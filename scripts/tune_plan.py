@@ -21,23 +21,26 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from evaluation.plan import (  # noqa: E402
+from evaluation.plan import (
     EVAL_CACHE_SIZE,
     EvalOptions,
     Evaluator,
     _run_all,
+    _scene_of,
     check_provenance,
     check_splits,
     hlp_scores,
     load_episodes,
 )
-from services.kg_api.client import AsyncKgApiClient  # noqa: E402
-from services.planner.alfred.source import load_plan_model  # noqa: E402
-from services.planner.core import PlannerCore  # noqa: E402
-from services.planner.knowledge import Knowledge  # noqa: E402
-from services.planner.policies.kg import KgPolicy  # noqa: E402
-from services.planner.schemas import PlanMode  # noqa: E402
-from services.planner.settings import CHAIN_K, PolicyName  # noqa: E402
+from kg_schema.graph import Dataset
+from services.kg_api.client import AsyncKgApiClient
+from services.planner.alfred.source import load_plan_model
+from services.planner.core import PlannerCore
+from services.planner.knowledge import Knowledge
+from services.planner.policies.base import PlanContext
+from services.planner.policies.kg import KgPolicy
+from services.planner.schemas import PlanMode
+from services.planner.settings import CHAIN_K, PolicyName
 
 FLOATS = {"graph_weight", "chain_weight", "scene_vote"}
 INTS = {"goal_k", "scene_k"}
@@ -56,6 +59,22 @@ def parse_config(text: str) -> dict[str, float | int]:
     return out
 
 
+async def scene_hits(core: PlannerCore, policy: KgPolicy, episodes: list, opts: EvalOptions) -> tuple[float, float]:
+    """How often the episode's own scene is the policy's first scene guess, and among its guesses."""
+    assert policy.plan_model is not None
+    cache: dict[str, str | None] = {}
+    first = among = 0
+    for ep in episodes:
+        similar = await core.knowledge.similar(ep.record.text, CHAIN_K, opts.mode, Dataset.ALFRED)
+        ctx = PlanContext(task=ep.record.text, caption=None, history=(), dataset=Dataset.ALFRED, mode=opts.mode,
+                          similar=similar)
+        guesses = [s for s, _ in policy.scenes(ctx, policy.plan_model, policy.frame(ctx, policy.plan_model))]
+        truth = _scene_of(ep.record, opts.alfred_dir, cache)
+        first += bool(guesses) and guesses[0] == truth
+        among += truth in guesses
+    return first / len(episodes), among / len(episodes)
+
+
 async def sweep(args: argparse.Namespace) -> int:
     opts = EvalOptions(alfred_dir=args.alfred, split=args.split, train_split=args.train_split, kg_url=args.kg_url,
                        limit=args.limit, use_scene=args.scene, mode=PlanMode(args.mode), progress=False)
@@ -68,7 +87,8 @@ async def sweep(args: argparse.Namespace) -> int:
         model = (await load_plan_model(client, opts.train_split)).model
         core = PlannerCore(Knowledge(client, cache_size=EVAL_CACHE_SIZE), {}, PolicyName.KG, chain_k=CHAIN_K)
         print(f"{args.split} ({len(episodes)} episodes), plan model from {args.train_split}, mode {args.mode}"
-              f"{', scene given' if args.scene else ''}\n\n| config | HLP | interaction | seconds |\n|---|---|---|---|",
+              f"{', scene given' if args.scene else ''}\n\n| config | HLP | interaction | scene first guess | "
+              "scene among guesses | seconds |\n|---|---|---|---|---|---|",
               flush=True)
         for text in args.configs:
             config = parse_config(text)
@@ -78,12 +98,15 @@ async def sweep(args: argparse.Namespace) -> int:
             await _run_all(episodes, ev.rollout, opts.concurrency, text, False)
             scores = hlp_scores([(ep.predicted, ep.gold_raw) for ep in episodes])
             seconds = round(time.perf_counter() - started, 1)
+            first, among = await scene_hits(core, policy, episodes, opts) if not args.scene else (0.0, 0.0)
             print(f"| `{text or 'defaults'}` | {100 * scores['hlp_accuracy']:.2f} | "
-                  f"{100 * scores['interaction_accuracy']:.2f} | {seconds} |", flush=True)
+                  f"{100 * scores['interaction_accuracy']:.2f} | {100 * first:.2f} | {100 * among:.2f} | {seconds} |",
+                  flush=True)
             if args.out:
                 with args.out.open("a") as fh:
                     fh.write(json.dumps({"split": args.split, "train_split": args.train_split, "mode": args.mode,
                                          "scene": args.scene, "config": text, **config, **scores,
+                                         "scene_first_guess": first, "scene_among_guesses": among,
                                          "episodes": len(episodes), "seconds": seconds}) + "\n")
     finally:
         await client.aclose()
