@@ -33,6 +33,13 @@ def test_eval_plan_kg_reports_every_metric(capsys: pytest.CaptureFixture[str], k
     assert 0.0 <= replay["strict_sr"] <= replay["sr"] and "next gold subgoal" in replay["strict_sr_definition"]
     assert result["hlp_gold"].startswith("plan.high_pddl") and result["train_split"] == "train"
     assert 0 <= result["hlp_gold_differs"] <= result["episodes"]
+    assert result["scene_k"] >= 0 and result["scene_vote"] >= 0
+
+
+def test_eval_plan_scene_guess_flags_reach_the_json(capsys: pytest.CaptureFixture[str], kg_url: str) -> None:
+    result = _eval(capsys, kg_url, "--policy", "kg", "--mode", "planS", "--scene-k", "3", "--scene-vote", "2")
+    assert (result["scene_k"], result["scene_vote"]) == (3, 2.0)
+    assert 0.0 <= result["hlp_accuracy"] <= result["interaction_accuracy"] <= 1.0
 
 
 def test_eval_plan_with_signal_noise_labels_it(capsys: pytest.CaptureFixture[str], kg_url: str) -> None:
