@@ -47,7 +47,7 @@ _TASK_UID = "alfred:train:pick_and_place_simple-Apple-None-Fridge-1/trial_T20190
 Limit = Annotated[int, Query(ge=1, le=1000, description="most neighbours returned per direction, by count")]
 MAX_TASK_PAGE = 5000
 MAX_PLAN_PAGE = 25000
-Split = Annotated[str, Query(min_length=1, max_length=40, pattern=r"^[A-Za-z0-9_]+$",
+Split = Annotated[str, Query(min_length=1, max_length=40, pattern=r"^[A-Za-z0-9_-]+$",
                              description="the split the tasks were loaded from", examples=["train"])]
 
 

@@ -58,8 +58,7 @@ def store() -> FakeStore:
     return FakeStore([_task(n) for n in range(1, 8)] + [_task(99, split="valid_seen")])
 
 
-@pytest.fixture
-def client(store: FakeStore) -> Iterator[TestClient]:
+def _client_of(store: FakeStore) -> TestClient:
     app = create_app(KgApiSettings(_env_file=None, api_key=None, cors_origins=[]))  # type: ignore[call-arg]
     runtime = Runtime(settings=app.state.settings, store=store, embedder=None, retriever=None,  # type: ignore[arg-type]
                       metrics=None, dimension=4)  # type: ignore[arg-type]
@@ -68,7 +67,12 @@ def client(store: FakeStore) -> Iterator[TestClient]:
         return runtime
 
     app.dependency_overrides[get_runtime] = fake_runtime
-    yield TestClient(app)  # no lifespan: nothing but the fake store is used
+    return TestClient(app)  # no lifespan: nothing but the fake store is used
+
+
+@pytest.fixture
+def client(store: FakeStore) -> Iterator[TestClient]:
+    yield _client_of(store)
 
 
 def test_pages_visit_every_task_of_the_split_once_in_uid_order(client: TestClient, store: FakeStore) -> None:
@@ -167,3 +171,12 @@ def test_the_largest_plan_page_is_accepted_and_an_empty_split_is_404(client: Tes
     assert missing.status_code == 404 and "valid_unseen" in missing.json()["error"]["message"]
     (only,) = client.get("/v1/plans", params={"dataset": "alfred", "split": "valid_seen"}).json()["plans"]
     assert (only["task_type"], only["scene"]) == ("pick_and_place_simple", "FloorPlan99")
+
+
+def test_the_hold_out_split_names_are_accepted() -> None:
+    """train-fit / train-holdout (the tuning splits) carry a hyphen: the plan model must be readable from them."""
+    client = _client_of(FakeStore([_task(n, split="train-fit") for n in range(1, 4)]))
+    for path, key in (("/v1/plans", "plans"), ("/v1/tasks", "tasks")):
+        r = client.get(path, params={"dataset": "alfred", "split": "train-fit"})
+        assert r.status_code == 200, r.text
+        assert len(r.json()[key]) == 3
