@@ -65,7 +65,7 @@ def _plan(args: argparse.Namespace) -> int:
                        signal_noise=SignalNoise(s_flip, r_std), signal_seed=args.signal_seed,
                        named_source=not args.no_named_source,
                        chain_weight=args.chain_weight, chain_k=args.chain_k, goal_k=args.goal_k,
-                       scene_k=args.scene_k, scene_vote=args.scene_vote)
+                       scene_k=args.scene_k, scene_vote=args.scene_vote, scene_share=args.scene_share)
     result = asyncio.run(run_evaluation(opts, settings))
     print(json.dumps(result, indent=2) if args.json else _plan_table(result))
     return 0
@@ -131,7 +131,7 @@ def _calibration(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     from evaluation.plan_baselines import NEAREST_GOAL, ORACLE_MODE_PLAN
-    from services.planner.settings import CHAIN_K, CHAIN_WEIGHT, GOAL_K, GRAPH_WEIGHT, SCENE_K, SCENE_VOTE
+    from services.planner.settings import CHAIN_K, CHAIN_WEIGHT, GOAL_K, GRAPH_WEIGHT, SCENE_K, SCENE_SHARE, SCENE_VOTE
 
     p = sub.add_parser("eval", help="evaluations (subtask extraction, ALFRED plans and goal grounding, "
                        "R2R/REVERIE navigation)")
@@ -172,6 +172,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "the similar tasks' scenes) whose location priors are mixed (0: off)")
     pl.add_argument("--scene-vote", type=float, default=SCENE_VOTE,
                     help="weight of the similar tasks' scenes against the goal's classes in that guess")
+    pl.add_argument("--scene-share", type=float, default=SCENE_SHARE,
+                    help="share of the location prior the guessed scenes' priors take (the rest: scene-free)")
     pl.add_argument("--oracle-grounding", action="store_true",
                     help="ORACLE ablation: the kg policy gets the gold pddl_params instead of reading the goal")
     pl.add_argument("--no-named-source", action="store_true",

@@ -69,7 +69,16 @@ from services.planner.policies.kg import GRAPH_WEIGHT, KgPolicy
 from services.planner.policies.llm import LlmPolicy
 from services.planner.policies.llm_client import ChatClient
 from services.planner.schemas import PlanMode, PlanRequest, PlanResponse, ReplanRequest
-from services.planner.settings import CHAIN_K, CHAIN_WEIGHT, GOAL_K, SCENE_K, SCENE_VOTE, PlannerSettings, PolicyName
+from services.planner.settings import (
+    CHAIN_K,
+    CHAIN_WEIGHT,
+    GOAL_K,
+    SCENE_K,
+    SCENE_SHARE,
+    SCENE_VOTE,
+    PlannerSettings,
+    PolicyName,
+)
 
 EXTRA_STEPS = 10               # a rollout may run this many steps past the expert's length
 EVAL_CACHE_SIZE = 200_000      # retrieval answers kept during one evaluation (see Knowledge)
@@ -104,6 +113,7 @@ class EvalOptions:
     goal_k: int = GOAL_K                # ablation: of them, those whose arguments read the goal (0: off)
     scene_k: int = SCENE_K              # ablation: likeliest scenes mixed when the scene is not given (0: off)
     scene_vote: float = SCENE_VOTE      # ablation: weight of the similar tasks' scenes in that guess
+    scene_share: float = SCENE_SHARE    # ablation: share of the location prior the guessed scenes take
     concurrency: int = 16
     progress: bool = True
     named_source: bool = True       # ablation: False, the kg policy ignores a source the goal names
@@ -372,7 +382,7 @@ def summarise(opts: EvalOptions, episodes: Sequence[Episode], measured: Sequence
         "backtrack": opts.backtrack, "oracle_grounding": opts.oracle_grounding, "graph_weight": opts.graph_weight,
         "named_source": opts.named_source, "chain_weight": opts.chain_weight, "chain_k": opts.chain_k,
         "goal_k": opts.goal_k, "scene_k": opts.scene_k, "scene_vote": opts.scene_vote,
-        "scene_priors": opts.use_scene, "k": opts.k, "episodes": len(episodes),
+        "scene_share": opts.scene_share, "scene_priors": opts.use_scene, "k": opts.k, "episodes": len(episodes),
         **raw, "hlp_gold": HLP_GOLD,
         "hlp_accuracy_aligned": aligned["hlp_accuracy"],
         "interaction_accuracy_aligned": aligned["interaction_accuracy"],
@@ -394,7 +404,8 @@ def build_core(opts: EvalOptions, settings: PlannerSettings, client: AsyncKgApiC
                frames: dict[str, Any] | None = None) -> tuple[PlannerCore, Policy]:
     frames = frames or {}
     weights: dict[str, Any] = {"graph_weight": opts.graph_weight, "chain_weight": opts.chain_weight,
-                               "goal_k": opts.goal_k, "scene_k": opts.scene_k, "scene_vote": opts.scene_vote}
+                               "goal_k": opts.goal_k, "scene_k": opts.scene_k, "scene_vote": opts.scene_vote,
+                               "scene_share": opts.scene_share}
     kg = KgPolicy(plan_model, max_steps=settings.max_plan_steps, **weights)
     policies: dict[PolicyName, Policy] = {PolicyName.KG: kg}
     if chat is not None:

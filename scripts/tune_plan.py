@@ -42,7 +42,7 @@ from services.planner.policies.kg import KgPolicy
 from services.planner.schemas import PlanMode
 from services.planner.settings import CHAIN_K, PolicyName
 
-FLOATS = {"graph_weight", "chain_weight", "scene_vote"}
+FLOATS = {"graph_weight", "chain_weight", "scene_vote", "scene_share"}
 INTS = {"goal_k", "scene_k"}
 
 

@@ -19,6 +19,7 @@ CHAIN_K = 20  # similar train tasks retrieved with their chains (for the goal's 
 GOAL_K = 5    # of them, the most similar of the goal's task type whose arguments read the goal
 SCENE_K = 0   # likeliest train scenes whose location priors are mixed when the scene is not given (0: off)
 SCENE_VOTE = 1.0  # how much the similar tasks' scenes weigh against the goal's classes in that guess
+SCENE_SHARE = 1.0  # share of the location prior the guessed scenes' priors take (the rest: scene-free)
 
 
 class PolicyName(StrEnum):
@@ -67,6 +68,8 @@ class PlannerSettings(AdmissionConfig):
                          "and the similar tasks' scenes) whose location priors are mixed (0: off)")
     scene_vote: float = Field(default=SCENE_VOTE, ge=0,
                               description="kg policy: weight of the similar tasks' scenes in that guess")
+    scene_share: float = Field(default=SCENE_SHARE, ge=0, le=1,
+                               description="kg policy: share of the location prior the guessed scenes' priors take")
     retry_after_s: int = Field(default=5, ge=1, description="Retry-After seconds of a 503 answer")
     max_plan_steps: int = Field(default=30, ge=1, description="a plan this long is done, whatever the policy says")
 

@@ -219,10 +219,10 @@ class AlfredPlanModel:
         return []
 
     def propose(self, frame: TaskFrame, history: Sequence[Subgoal], scene: str | None = None,
-                n: int = 5, scenes: Sequence[tuple[str, float]] = ()) -> list[Proposal]:
+                n: int = 5, scenes: Sequence[tuple[str, float]] = (), scene_share: float = 1.0) -> list[Proposal]:
         """The most likely next steps after `history`, best first (END = the task is done). Without
         `scene`, `scenes` (a distribution over likely scenes, `ScenePrior.posterior`) mixes the
-        scene-conditioned location priors."""
+        scene-conditioned location priors, with `scene_share` of the mass (the rest: the scene-free prior)."""
         roles = self.roles_for(frame, history, scene)
         tokens = tuple(abstract(s, roles) for s in history)
         out: list[Proposal] = []
@@ -231,7 +231,7 @@ class AlfredPlanModel:
                 out.append(Proposal(None, p, END))
             elif token == f"{GOTO} {ANYWHERE}":
                 following, following_token = self._following(frame, (*tokens, token), roles)
-                locations = self._locations(following, following_token, frame, roles, scene, scenes)
+                locations = self._locations(following, following_token, frame, roles, scene, scenes, scene_share)
                 if frame.source and following == ("PickupObject", (roles.obj,)) and (following not in history):
                     locations = self._with_source(locations, frame.source)
                 for loc, q in locations[:n]:
@@ -244,11 +244,14 @@ class AlfredPlanModel:
         return out[:n]
 
     def _locations(self, following: Subgoal | None, token: str, frame: TaskFrame, roles: Roles,
-                   scene: str | None, scenes: Sequence[tuple[str, float]]) -> list[tuple[str, float]]:
+                   scene: str | None, scenes: Sequence[tuple[str, float]], share: float) -> list[tuple[str, float]]:
+        pooled = self.location_distribution(following, token, frame, roles, scene)
         if scene is not None or not scenes:
-            return self.location_distribution(following, token, frame, roles, scene)
+            return pooled
         mixed: defaultdict[str, float] = defaultdict(float)
-        for guess, weight in scenes:
+        for loc, q in pooled:
+            mixed[loc] += (1 - share) * q
+        for guess, weight in ((g, share * w) for g, w in scenes):
             for loc, q in self.location_distribution(following, token, frame, roles, guess):
                 mixed[loc] += weight * q
         return sorted(mixed.items(), key=lambda kv: (-kv[1], kv[0]))
