@@ -87,13 +87,17 @@ def main() -> int:
     p.add_argument("--split", default="valid_seen")
     p.add_argument("--train-split", default="train")
     p.add_argument("--out", type=Path, default=Path("eval_table.jsonl"), help="JSON lines of every run")
-    p.add_argument("--rows", help="only the rows whose name contains one of these comma-separated words")
+    p.add_argument("--rows", help="only the rows whose name contains one of these comma-separated words "
+                   "(row names hold commas: \"kg, planS\" is the words \"kg\" and \" planS\"; use --row)")
+    p.add_argument("--row", action="append", default=[], help="only the row of this exact name (repeatable)")
     args = p.parse_args()
     done_runs: dict[str, dict] = {}  # flags -> result: a row repeated in several tables runs once
     for table in args.tables:
         print(f"\n{table} ({args.split})\n\n{HEADER}", flush=True)
         for name, flags in TABLES[table]:
             if args.rows and not any(w in name for w in args.rows.split(",")):
+                continue
+            if args.row and name not in args.row:
                 continue
             if flags in done_runs:
                 print(row(name, flags, done_runs[flags]), flush=True)

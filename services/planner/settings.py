@@ -12,12 +12,13 @@ from kg_schema.paths import LOCAL_ENV_FILE
 from services.local_llm import LOCAL_LLM_URL, MODEL_ALIAS
 from services.web.admission import AdmissionConfig
 
-# The kg policy's mixing defaults (chosen on ALFRED valid_seen, docs/evaluation.md).
+# The kg policy's mixing defaults (chosen on ALFRED valid_seen, confirmed best of a grid on train-holdout;
+# docs/evaluation.md, "Tuned on the hold-out").
 GRAPH_WEIGHT = 0.0  # measured: L's successors lower HLP at every weight tried with goal_k (docs/evaluation.md)
 CHAIN_WEIGHT = 0.0  # measured: the chain vote did not improve HLP at any weight tried (docs/evaluation.md)
 CHAIN_K = 20  # similar train tasks retrieved with their chains (for the goal's arguments and the chain vote)
 GOAL_K = 5    # of them, the most similar of the goal's task type whose arguments read the goal
-SCENE_K = 0   # likeliest train scenes whose location priors are mixed when the scene is not given (0: off)
+SCENE_K = 0   # scenes guessed when none is given (0: off; measured: lowers HLP at every setting tried)
 SCENE_VOTE = 1.0  # how much the similar tasks' scenes weigh against the goal's classes in that guess
 SCENE_SHARE = 1.0  # share of the location prior the guessed scenes' priors take (the rest: scene-free)
 
