@@ -56,7 +56,7 @@ class ScenePrior:
         wanted = sorted(set(classes))
         mass: defaultdict[str, float] = defaultdict(float)
         for plan in neighbours:
-            if plan.scene in self.plans:
+            if plan.scene is not None and plan.scene in self.plans:
                 mass[plan.scene] += plan.score
         total_mass = sum(mass.values()) or 1.0
         logs = {s: self.log_likelihood(s, wanted) + math.log1p(vote * mass[s] / total_mass) for s in self.plans}
