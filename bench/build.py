@@ -75,7 +75,9 @@ def _result(report: BuildReport) -> dict[str, Any]:
         "load_rate": round(report.load_rate),
         "datasets": {s.dataset: {"tasks": s.tasks_written, "events": s.events, "embedded": s.events_embedded,
                                  "written": s.written, "seconds": s.seconds} for s in report.datasets},
+        # Texts that got a vector, and the distinct ones the model ran for (a repeat is embedded once).
         "texts_embedded": sum(s.events_embedded + s.tasks_written for s in report.datasets),
+        "texts_encoded": report.texts_encoded,
     }
     if report.method == "import":
         out["import_tool_rate"] = round(report.written / sec["import_tool"]) if sec.get("import_tool") else 0

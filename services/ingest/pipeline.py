@@ -76,6 +76,7 @@ class BuildReport:
     method: str  # cypher | import
     datasets: list[DatasetSummary]
     seconds: dict[str, float] = field(default_factory=dict)  # read_extract, embed, load, (import phases), total
+    texts_encoded: int = 0  # distinct texts the model ran for (a repeated text is embedded once per build)
 
     @property
     def written(self) -> int:
@@ -111,7 +112,8 @@ def ingest(driver: neo4j.Driver, database: str, data_dir: Path, datasets: list[D
         embed = BuildEmbeddings(emb, shown, dimension)
         summaries = [_ingest_one(loader, data_dir, d, split, emb, limit, shown, extractor, embed) for d in datasets]
         report = BuildReport("cypher", summaries, {
-            k: round(sum(s.seconds.get(k, 0.0) for s in summaries), 2) for k in ("read_extract", "embed", "load")})
+            k: round(sum(s.seconds.get(k, 0.0) for s in summaries), 2) for k in ("read_extract", "embed", "load")},
+            texts_encoded=embed.encoded)
     report.seconds["total"] = round(time.perf_counter() - started, 2)
     return report
 
@@ -155,6 +157,11 @@ class BuildEmbeddings:
         self.progress = progress
         self.dimension = dimension
         self._known: dict[str, np.ndarray] = {}
+
+    @property
+    def encoded(self) -> int:
+        """How many texts the model has run for so far."""
+        return len(self._known)
 
     def __call__(self, texts: list[str], what: str) -> np.ndarray:
         """One row per text."""
@@ -285,4 +292,5 @@ def _build_by_import(driver: neo4j.Driver, database: str, server: LocalNeo4j, da
         driver.execute_query(cypher.FINISH_LOAD, uid=uid, status="complete", counts=json.dumps(summary.counts()),
                              duration_s=round(sum(seconds.values()), 2), database_=database)
     bulk_import.finish(server, folder)
-    return BuildReport("import", summaries, {k: round(v, 2) for k, v in seconds.items()})
+    return BuildReport("import", summaries, {k: round(v, 2) for k, v in seconds.items()},
+                       texts_encoded=embed.encoded)

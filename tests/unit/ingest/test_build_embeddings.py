@@ -25,3 +25,4 @@ def test_a_text_seen_earlier_in_the_build_is_not_embedded_again(monkeypatch: pyt
     np.testing.assert_array_equal(events[:, 0], [7, 2, 7])
     np.testing.assert_array_equal(tasks[:, 0], [2, 16])
     assert embed([], "nothing").shape == (0, 2)
+    assert embed.encoded == 3, "the distinct texts the model ran for, as the build report counts them"
