@@ -65,7 +65,7 @@ from services.planner.alfred.source import load_plan_model
 from services.planner.core import PlannerCore, from_wire, query_of, to_wire
 from services.planner.knowledge import Knowledge
 from services.planner.policies.base import Policy
-from services.planner.policies.kg import GRAPH_WEIGHT, KgPolicy
+from services.planner.policies.kg import KgPolicy
 from services.planner.policies.llm import LlmPolicy
 from services.planner.policies.llm_client import ChatClient
 from services.planner.schemas import PlanMode, PlanRequest, PlanResponse, ReplanRequest
@@ -73,6 +73,7 @@ from services.planner.settings import (
     CHAIN_K,
     CHAIN_WEIGHT,
     GOAL_K,
+    GRAPH_WEIGHT,
     SCENE_K,
     SCENE_SHARE,
     SCENE_VOTE,

@@ -145,7 +145,8 @@ class Reading:
 _AWAY = re.compile(r"\b(?:exit|leave|out of|outside of)\s+(?:the\s+)?([a-z]+(?:\s+[a-z]+)?)")
 
 
-def _stem(word: str) -> str:
+def stem(word: str) -> str:
+    """A plural folded by its ending ("towels" -> towel, "bodies" -> body): how landmark words compare."""
     if len(word) > 3 and word.endswith("ies"):
         return word[:-3] + "y"
     if len(word) > 3 and word.endswith("s") and not word.endswith("ss"):
@@ -153,8 +154,9 @@ def _stem(word: str) -> str:
     return word
 
 
-def _group(raw: str) -> frozenset[str]:
-    word = _stem(raw)
+def landmark_group(raw: str) -> frozenset[str]:
+    """The word (stemmed) and, for a room word, the objects typical of that room."""
+    word = stem(raw)
     return frozenset({word, *ROOM_OBJECTS.get(word, ()), *ROOM_OBJECTS.get(raw, ())})
 
 
@@ -174,7 +176,7 @@ def _content(low: str) -> list[tuple[int, str]]:
     """(token position, word) of the landmark words of a text."""
     out = []
     for pos, raw in enumerate(_WORD.findall(low)):
-        if raw in _STOP_WORDS or _stem(raw) in _STOP_WORDS or len(raw) < 3:
+        if raw in _STOP_WORDS or stem(raw) in _STOP_WORDS or len(raw) < 3:
             continue
         out.append((pos, raw))
     return out
@@ -186,11 +188,11 @@ def _clause(text: str) -> tuple[Clause, list[tuple[int, str]]]:
     content = _content(low)
     groups, seen = [], set()
     for _, raw in content:
-        if raw in away_words or _stem(raw) in seen:
+        if raw in away_words or stem(raw) in seen:
             continue
-        seen.add(_stem(raw))
-        groups.append(_group(raw))
-    away = tuple(_group(w) for w in sorted(away_words))
+        seen.add(stem(raw))
+        groups.append(landmark_group(raw))
+    away = tuple(landmark_group(w) for w in sorted(away_words))
     return Clause(_cues(low), tuple(groups), away), [(p, w) for p, w in content if w not in away_words]
 
 
@@ -206,12 +208,12 @@ def read_subtask(text: str) -> Reading:
         if content:
             (p_last, w_last), before = content[-1], content[-2] if len(content) > 1 else None
             words = [w_last] if before is None or before[0] != p_last - 1 else [before[1], w_last]
-            goal = tuple(_group(w) for w in words)
+            goal = tuple(landmark_group(w) for w in words)
     return Reading(tuple(clauses), goal, bool(_STOP_CUE.search(low)), bool(_ONLY_STOP.match(low.strip())))
 
 
 def _object_words(names: Sequence[str]) -> frozenset[str]:
-    return frozenset(_stem(w) for name in names for w in _WORD.findall(name.lower()))
+    return frozenset(stem(w) for name in names for w in _WORD.findall(name.lower()))
 
 
 def landmark_match(groups: Sequence[frozenset[str]], names: Sequence[str]) -> float:

@@ -22,7 +22,7 @@ import re
 from dataclasses import dataclass
 from functools import lru_cache
 
-from services.agent.heuristic_model import ROOM_OBJECTS, _group, _stem
+from services.agent.heuristic_model import ROOM_OBJECTS, landmark_group, stem
 
 _TOKEN = re.compile(r"[a-z]+|[,.;!?]")
 _DETERMINERS_TEXT = "the a an my your that those these this all some both each every"
@@ -78,6 +78,6 @@ def read_target(text: str) -> TargetReading:
     _, sep, action = low.rpartition(" and ")
     tokens = _TOKEN.findall(action if sep and action.strip() else low)
     phrase = _first_phrase(tokens)
-    head = frozenset({_stem(phrase[-1])}) if phrase else frozenset()
-    rooms = tuple(_group(w) for w in dict.fromkeys(_stem(t) for t in _TOKEN.findall(low)) if w in ROOM_OBJECTS)
-    return TargetReading(head, tuple(frozenset({_stem(w)}) for w in phrase), rooms)
+    head = frozenset({stem(phrase[-1])}) if phrase else frozenset()
+    rooms = tuple(landmark_group(w) for w in dict.fromkeys(stem(t) for t in _TOKEN.findall(low)) if w in ROOM_OBJECTS)
+    return TargetReading(head, tuple(frozenset({stem(w)}) for w in phrase), rooms)

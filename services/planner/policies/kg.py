@@ -34,7 +34,7 @@ from services.planner.policies.base import Decision, PlanContext, SimilarPlan, c
 from services.planner.schemas import Candidate, PlanMode
 from services.planner.settings import CHAIN_WEIGHT, GOAL_K, GRAPH_WEIGHT, SCENE_K, SCENE_SHARE, SCENE_VOTE
 
-__all__ = ["CHAIN_WEIGHT", "GOAL_K", "GRAPH_WEIGHT", "SCENE_K", "SCENE_VOTE", "KgPolicy", "chain_votes"]
+__all__ = ["KgPolicy", "chain_votes"]
 MAX_REPEATS = 3
 
 
