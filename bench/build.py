@@ -24,6 +24,7 @@ from services.neo4j_local.project import local_server
 from services.neo4j_local.server import LocalNeo4j, free_port
 
 BUILD_LIMIT_S = 600.0  # the whole build under 10 minutes
+BUILD_GOAL_S = 360.0  # issue 14's goal for the full fused train build on the 2-core machine
 LOAD_RATE_LIMIT = 20_000.0  # nodes + relationships per second of load
 
 
@@ -83,6 +84,7 @@ def _result(report: BuildReport) -> dict[str, Any]:
         out["import_tool_rate"] = round(report.written / sec["import_tool"]) if sec.get("import_tool") else 0
     out["targets"] = {
         "build_under_600_s": sec["total"] <= BUILD_LIMIT_S,
+        "build_under_360_s": sec["total"] <= BUILD_GOAL_S,
         "load_rate_at_least_20k": report.load_rate >= LOAD_RATE_LIMIT,
     }
     return out
@@ -97,7 +99,7 @@ def run_build_bench(opts: BuildBenchOptions) -> dict[str, Any]:
         "data_dir": str(opts.data_dir), "split": opts.split, "datasets": [d.value for d in opts.datasets],
         "limit": opts.limit, "model": emb.embedding_model,
         "precision": resolve_precision(emb.embedding_precision, emb.embedding_device),
-        "limits": {"build_s": BUILD_LIMIT_S, "load_rate": LOAD_RATE_LIMIT},
+        "limits": {"build_s": BUILD_LIMIT_S, "build_goal_s": BUILD_GOAL_S, "load_rate": LOAD_RATE_LIMIT},
         "builds": results,
     }
 
@@ -105,12 +107,12 @@ def run_build_bench(opts: BuildBenchOptions) -> dict[str, Any]:
 def format_table(result: dict[str, Any]) -> str:
     phases = ["read_extract", "embed", "load", "total"]
     head = ["method", *[p.replace("_", "+") + " s" for p in phases], "written", "load rate /s", "build <= 600 s",
-            "load >= 20k/s"]
+            "build <= 360 s", "load >= 20k/s"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for b in result["builds"]:
         s, t = b["seconds"], b["targets"]
         cells = [b["method"], *[f"{s[p]:,.1f}" for p in phases], f"{b['written']:,}", f"{b['load_rate']:,}",
-                 "yes" if t["build_under_600_s"] else "no", "yes" if t["load_rate_at_least_20k"] else "no"]
+                 *("yes" if t[k] else "no" for k in ("build_under_600_s", "build_under_360_s", "load_rate_at_least_20k"))]
         lines.append("| " + " | ".join(cells) + " |")
     for b in result["builds"]:
         if b["method"] == "import":

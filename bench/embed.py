@@ -6,6 +6,12 @@ each backend's encoder the way ingest calls it (`kg_schema.embedding.make_encode
 machine's load falls on each alike. Reports texts/s per round and the largest difference between
 the backends' vectors (they must agree within float tolerance). With `batch_sizes`, each backend at
 each of them (texts per forward pass, `EVENTKG_EMBEDDING_BATCH_SIZE`), keyed `backend@size`.
+
+Backend `bf16` is torch under bfloat16 autocast (`EVENTKG_EMBEDDING_PRECISION=bfloat16`), whose vectors
+differ a little. What that difference does to retrieval is `top5_overlap_vs_<reference>`: the first
+`queries` texts, embedded by the reference, search the rest as embedded by each backend (exact
+search), and the share of the reference's own top 5 found again is reported; that is what a graph
+built with that backend answers the service's float32 queries.
 """
 
 from __future__ import annotations
@@ -34,6 +40,10 @@ class EmbedBenchOptions:
     rounds: int = 2
     seed: int = 0
     batch_sizes: tuple[int, ...] = ()  # () : the configured EVENTKG_EMBEDDING_BATCH_SIZE only
+    queries: int = 500  # of the sampled texts, searched against the others for the top-5 overlap
+
+# backend name -> (what runs the model, precision)
+BACKENDS = {"torch": ("torch", "float32"), "onnx": ("onnx", "float32"), "bf16": ("torch", "bfloat16")}
 
 
 def sample_texts(opts: EmbedBenchOptions) -> list[str]:
@@ -54,8 +64,9 @@ def run_embed_bench(opts: EmbedBenchOptions) -> dict[str, Any]:
     texts = sample_texts(opts)
     sizes = opts.batch_sizes or (emb.embedding_batch_size,)
     variants = {(f"{b}@{n}" if opts.batch_sizes else b): (b, n) for b in opts.backends for n in sizes}
-    encoders = {name: make_encoder(emb.embedding_model, emb.embedding_device, backend, threads=0, batch_size=n,
-                                   precision="float32") for name, (backend, n) in variants.items()}
+    encoders = {name: make_encoder(emb.embedding_model, emb.embedding_device, BACKENDS[backend][0], threads=0,
+                                   batch_size=n, precision=BACKENDS[backend][1])
+                for name, (backend, n) in variants.items()}
     rates: dict[str, list[float]] = {name: [] for name in variants}
     vectors: dict[str, np.ndarray] = {}
     loads: list[list[float]] = []
@@ -74,4 +85,16 @@ def run_embed_bench(opts: EmbedBenchOptions) -> dict[str, Any]:
         "texts_per_s": rates,
         "max_abs_diff_vs_" + reference: {b: float(np.abs(v - first).max()) for b, v in vectors.items()},
         "min_cosine_vs_" + reference: {b: float((v * first).sum(axis=1).min()) for b, v in vectors.items()},
+        "top5_overlap_vs_" + reference: {b: top_k_overlap(first, v, opts.queries) for b, v in vectors.items()},
     }
+
+
+def top_k_overlap(reference: np.ndarray, other: np.ndarray, queries: int, k: int = 5) -> float | None:
+    """Rows [:queries] of `reference` as queries, rows [queries:] as the corpus: the share of each
+    query's exact top k over the reference corpus that is also in its top k over `other`'s corpus."""
+    if len(reference) <= queries + k or queries < 1:
+        return None
+    q = reference[:queries]
+    want = np.argsort(-(q @ reference[queries:].T), axis=1)[:, :k]
+    got = np.argsort(-(q @ other[queries:].T), axis=1)[:, :k]
+    return round(float(np.mean([len(set(a) & set(b)) / k for a, b in zip(want, got, strict=True)])), 4)

@@ -21,8 +21,8 @@ def _methods(value: str) -> tuple[str, ...]:
 
 def _backends(value: str) -> tuple[str, ...]:
     backends = tuple(b.strip() for b in value.split(",") if b.strip())
-    if not backends or set(backends) - {"torch", "onnx"}:
-        raise argparse.ArgumentTypeError(f"a comma list of torch, onnx: {value!r}")
+    if not backends or set(backends) - {"torch", "onnx", "bf16"}:
+        raise argparse.ArgumentTypeError(f"a comma list of torch, onnx, bf16: {value!r}")
     return backends
 
 
@@ -159,7 +159,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     em.add_argument("--datasets", type=datasets, default=list(Dataset), help="comma list (default all)")
     em.add_argument("--split", default="train")
     em.add_argument("--texts", type=int, default=4000, help="texts sampled (subtasks and coarse instructions)")
-    em.add_argument("--backends", type=_backends, default=("torch", "onnx"), help="comma list, alternated each round")
+    em.add_argument("--backends", type=_backends, default=("torch", "onnx"),
+                    help="comma list of torch, onnx, bf16 (torch under bfloat16 autocast), alternated each round; "
+                    "the first is the reference the vectors and top-5 neighbours are compared with")
     em.add_argument("--rounds", type=int, default=2)
     em.add_argument("--batch-sizes", type=lambda v: [int(x) for x in v.split(",") if x], default=[],
                     help="comma list of texts per forward pass, each backend at each (default: the configured one)")

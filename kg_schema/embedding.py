@@ -117,14 +117,14 @@ def embed(texts: list[str], name: str, device: str = "cpu", batch_size: int = 64
 
 
 def make_encoder(name: str, device: str = "cpu", backend: str = "auto", threads: int = 1, batch_size: int = 8,
-                 precision: str = "float32") -> Encode:
+                 precision: str = "float32", spin: bool = True) -> Encode:
     """texts -> normalised float32 vectors with the model `name`.
 
     backend 'onnx': its transformer on ONNX Runtime (exported once into the cache; the same vectors
     within 1e-6, 1.5-2.5x faster on these CPUs); 'torch': sentence-transformers as is; 'auto': onnx,
     else torch with a warning. bfloat16 precision is a torch autocast, so it always means torch.
     threads: ONNX Runtime's intra-op threads (0: its default, one per core); batch_size: texts per
-    forward pass (length-sorted).
+    forward pass (length-sorted); spin: whether ONNX Runtime's pool threads spin while they wait.
     """
     if backend not in ("auto", "onnx", "torch"):
         raise EmbeddingModelError(f"embedding backend {backend!r} is not auto, onnx or torch")
@@ -134,7 +134,7 @@ def make_encoder(name: str, device: str = "cpu", backend: str = "auto", threads:
 
         try:
             return onnx_encoder.OnnxEncoder(name, CACHE_DIR / "onnx", threads=threads, batch_size=batch_size,
-                                            device=device)
+                                            device=device, spin=spin)
         except Exception as exc:  # auto: any failure of the faster path leaves the plain one
             if backend == "onnx":
                 raise

@@ -50,7 +50,7 @@ class OnnxEncoder:
     """texts -> normalised float32 vectors, like kg_schema.embedding.embed, transformer on ONNX Runtime."""
 
     def __init__(self, name: str, cache_dir: Path, threads: int = 1, batch_size: int = 8,
-                 device: str = "cpu") -> None:
+                 device: str = "cpu", spin: bool = True) -> None:
         try:
             import onnxruntime as ort
         except ImportError as exc:
@@ -72,6 +72,9 @@ class OnnxEncoder:
         if threads > 0:
             options.intra_op_num_threads = threads
             options.inter_op_num_threads = 1
+        # Spinning pool threads answer a lone call sooner on idle cores, and steal them from Neo4j and
+        # the other processes on busy ones.
+        options.add_session_config_entry("session.intra_op.allow_spinning", "1" if spin else "0")
         self.session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
         self._inputs = [i.name for i in self.session.get_inputs()]
         self._mean_normalize = _is_mean_normalize(self._modules[1:])

@@ -48,7 +48,8 @@ def _embedding_thread_init(threads: int) -> None:
 def _encoder(settings: KgApiSettings) -> Encode:
     # One thread and short passes: a query is short, and the cores are Neo4j's and the loop's too.
     return make_encoder(settings.embedding_model, settings.embedding_device, settings.embedding_backend,
-                        threads=settings.embedding_threads, batch_size=settings.embedding_forward_batch)
+                        threads=settings.embedding_threads, batch_size=settings.embedding_forward_batch,
+                        spin=settings.embedding_spin)
 
 
 async def _refresh_event_texts(stored: StoredVectors, every_s: float) -> None:

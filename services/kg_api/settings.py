@@ -42,6 +42,10 @@ class KgApiSettings(Neo4jConfig, EmbeddingConfig, AdmissionConfig):
         default=1, ge=0, description="torch threads of the query-embedding worker (0: torch's default, one per "
         "core). One: a short query gains little from more, and on a machine whose cores Neo4j and the event "
         "loop share, more threads wait on each other (a single query took 10-20x longer under load)")
+    embedding_spin: bool = Field(
+        default=True, description="with more than one embedding thread, ONNX Runtime's pool threads spin while "
+        "they wait for work (a lone query answered sooner on idle cores; on busy ones the spinning takes "
+        "cores from Neo4j and everything else)")
     embedding_speculate: bool = Field(
         default=False, description="while the model is idle, start embedding a query during its stored-embedding "
         "lookup (a text that is no event's then waits for the slower of the two, not both; off by default: "

@@ -19,5 +19,6 @@ def test_a_build_reports_the_texts_given_a_vector_and_the_distinct_ones_encoded(
     assert out["texts_embedded"] == 65 and out["texts_encoded"] == 48
     assert set(out["datasets"]) == {"r2r", "reverie"}
     assert out["datasets"]["r2r"]["embedded"] == 30
-    assert out["targets"] == {"build_under_600_s": False, "load_rate_at_least_20k": report.load_rate >= 20_000}
+    assert out["targets"] == {"build_under_600_s": False, "build_under_360_s": False,
+                              "load_rate_at_least_20k": report.load_rate >= 20_000}
     assert out["import_tool_rate"] == round(report.written / 5.0)
