@@ -39,13 +39,14 @@ class KgApiSettings(Neo4jConfig, EmbeddingConfig, AdmissionConfig):
         default=8, ge=1, description="texts per forward pass within one model call (length-sorted; smaller "
         "passes pad short queries less: 32 mixed queries embed ~1.5x faster in passes of 8 than in one)")
     embedding_threads: int = Field(
-        default=1, ge=0, description="torch threads of the query-embedding worker (0: torch's default, one per "
-        "core). One: a short query gains little from more, and on a machine whose cores Neo4j and the event "
-        "loop share, more threads wait on each other (a single query took 10-20x longer under load)")
+        default=2, ge=0, description="threads of the query-embedding model call (ONNX Runtime's intra-op pool, "
+        "or torch's; 0: the library's default, one per core). Two, not spinning (below): on the idle 2-core "
+        "machine the same one-client latency as one thread and 10-18% more answers per second at 8 and 32 "
+        "clients (docs/benchmarks.md); spinning threads took the cores from Neo4j under load")
     embedding_spin: bool = Field(
-        default=True, description="with more than one embedding thread, ONNX Runtime's pool threads spin while "
-        "they wait for work (a lone query answered sooner on idle cores; on busy ones the spinning takes "
-        "cores from Neo4j and everything else)")
+        default=False, description="with more than one embedding thread, whether ONNX Runtime's pool threads spin "
+        "while they wait for work (a lone query answered about 1 ms sooner on idle cores; on busy ones the "
+        "spinning takes cores from Neo4j and everything else)")
     embedding_speculate: bool = Field(
         default=False, description="while the model is idle, start embedding a query during its stored-embedding "
         "lookup (a text that is no event's then waits for the slower of the two, not both; off by default: "
