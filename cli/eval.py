@@ -65,7 +65,8 @@ def _plan(args: argparse.Namespace) -> int:
                        signal_noise=SignalNoise(s_flip, r_std), signal_seed=args.signal_seed,
                        named_source=not args.no_named_source,
                        chain_weight=args.chain_weight, chain_k=args.chain_k, goal_k=args.goal_k,
-                       scene_k=args.scene_k, scene_vote=args.scene_vote, scene_share=args.scene_share)
+                       scene_k=args.scene_k, scene_vote=args.scene_vote, scene_share=args.scene_share,
+                       plans=args.plans)
     result = asyncio.run(run_evaluation(opts, settings))
     print(json.dumps(result, indent=2) if args.json else _plan_table(result))
     return 0
@@ -192,6 +193,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     pl.add_argument("--concurrency", type=int, default=16, help="episodes planned at once")
     pl.add_argument("--quiet", action="store_true", help="no progress bars")
     pl.add_argument("--json", action="store_true", help="print the result as JSON")
+    pl.add_argument("--plans", type=Path, metavar="FILE",
+                    help="write each episode's goal-only plan, the gold one and both readings of the goal here "
+                    "(JSON lines; scripts/plan_errors.py FILE prints where the plans go wrong)")
     pl.set_defaults(handler=_plan)
 
     gr = evals.add_parser("grounding", help="the kg policy's reading of ALFRED goals vs their pddl_params")

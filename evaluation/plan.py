@@ -28,7 +28,7 @@ import asyncio
 import json
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -42,6 +42,7 @@ from evaluation.plan_baselines import (
     OracleModePlan,
     gold_frame,
 )
+from evaluation.plan_errors import episode_row
 from kg_schema.errors import BadInput
 from kg_schema.graph import Dataset, task_uid
 from kg_schema.records import Subgoal, Subtask, TaskRecord, normalise_subgoal
@@ -120,6 +121,7 @@ class EvalOptions:
     named_source: bool = True       # ablation: False, the kg policy ignores a source the goal names
     signal_noise: SignalNoise = field(default_factory=SignalNoise)  # the replay's S/R noise (none: oracle)
     signal_seed: int = 0
+    plans: Path | None = None       # write each episode's plan here (JSON lines, evaluation/plan_errors.py)
 
 
 @dataclass
@@ -131,6 +133,7 @@ class Episode:
     predicted: list[Subgoal | None] = field(default_factory=list)
     next_right: int = 0
     fallbacks: int = 0
+    frame: dict[str, Any] | None = None  # the goal as the policy read it (its answers' `grounding`)
 
 
 def _key(action: str | None, args: Sequence[str] | None) -> Subgoal | None:
@@ -190,6 +193,16 @@ def _traj(record: TaskRecord, data_dir: Path) -> dict[str, Any]:
 def raw_gold(record: TaskRecord, data_dir: Path) -> list[Subgoal | None]:
     """The expert's `plan.high_pddl` (action, args) without NoOp, as the trajectory file has it."""
     return [_key(g.action, g.args) for g in subgoals(_traj(record, data_dir))]
+
+
+def write_plans(path: Path, episodes: Sequence[Episode], data_dir: Path) -> None:
+    """Each episode's goal-only plan beside the gold one and both readings of the goal, one JSON line each."""
+    with path.open("w") as fh:
+        for ep in episodes:
+            r = ep.record
+            row = episode_row(r.source_id, r.text, r.task_type, r.scene, ep.gold_raw, ep.predicted, ep.frame,
+                              asdict(gold_frame(_traj(r, data_dir))))
+            fh.write(json.dumps(row) + "\n")
 
 
 def load_episodes(opts: EvalOptions) -> list[Episode]:
@@ -259,9 +272,11 @@ class Evaluator:
 
     async def rollout(self, ep: Episode) -> None:
         history: list[Subtask] = []
+        ep.frame = None
         for _ in range(len(ep.gold) + EXTRA_STEPS):
             answer = await self.plan(self.request(ep, history))
             ep.fallbacks += answer.fallback
+            ep.frame = ep.frame or answer.grounding
             if answer.done or answer.subtask is None:
                 break
             history.append(from_wire(answer.subtask))
@@ -440,7 +455,10 @@ async def run_evaluation(opts: EvalOptions, settings: PlannerSettings) -> dict[s
             plan_model = (await load_plan_model(client, opts.train_split, limit=opts.train_limit)).model
         frames = gold_frames(opts) if opts.oracle_grounding or opts.policy == ORACLE_MODE_PLAN else {}
         core, policy = build_core(opts, settings, client, plan_model, chat, frames)
-        return await evaluate_async(opts, core, policy, episodes)
+        result = await evaluate_async(opts, core, policy, episodes)
+        if opts.plans is not None:
+            write_plans(opts.plans, episodes, opts.alfred_dir)
+        return result
     finally:
         await client.aclose()
         if chat is not None:

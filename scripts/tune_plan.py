@@ -7,7 +7,8 @@ Each positional argument is one configuration: comma-separated KgPolicy settings
 chain_weight, goal_k, scene_k, scene_vote) over the defaults. All configurations share one plan model
 and one retrieval cache, so a row costs the rollouts only; the replay and next-subtask metrics are
 not measured (use `eventkg eval plan` for a table row). The leak guard of `eventkg eval plan` applies.
-Prints a Markdown table; `--out` appends each row's JSON line.
+Prints a Markdown table; `--out` appends each row's JSON line; `--plans DIR` writes each
+configuration's per-episode plans (`DIR/<config>.jsonl`, the file `scripts/plan_errors.py` reads).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from evaluation.plan import (
     check_splits,
     hlp_scores,
     load_episodes,
+    write_plans,
 )
 from kg_schema.graph import Dataset
 from services.kg_api.client import AsyncKgApiClient
@@ -102,6 +104,9 @@ async def sweep(args: argparse.Namespace) -> int:
             print(f"| `{text or 'defaults'}` | {100 * scores['hlp_accuracy']:.2f} | "
                   f"{100 * scores['interaction_accuracy']:.2f} | {100 * first:.2f} | {100 * among:.2f} | {seconds} |",
                   flush=True)
+            if args.plans:
+                args.plans.mkdir(parents=True, exist_ok=True)
+                write_plans(args.plans / f"{text or 'defaults'}.jsonl", episodes, opts.alfred_dir)
             if args.out:
                 with args.out.open("a") as fh:
                     fh.write(json.dumps({"split": args.split, "train_split": args.train_split, "mode": args.mode,
@@ -124,6 +129,8 @@ def main() -> int:
     p.add_argument("--scene", action="store_true", help="give the planner the scene id")
     p.add_argument("--limit", type=int)
     p.add_argument("--out", type=Path, help="append each row as a JSON line")
+    p.add_argument("--plans", type=Path, metavar="DIR",
+                   help="write each configuration's plans to DIR/<config>.jsonl (scripts/plan_errors.py reads them)")
     return asyncio.run(sweep(p.parse_args()))
 
 
