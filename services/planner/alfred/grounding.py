@@ -72,6 +72,7 @@ class TaskFrame:
     toggle: str | None = None
     sliced: bool = False
     source: str | None = None  # where the goal says the object is ("the pillow from the sofa")
+    knife: str | None = None   # a sliced goal's knife, when its similar train tasks say which (neighbours.py)
 
 
 class PriorKey(NamedTuple):

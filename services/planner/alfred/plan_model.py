@@ -180,10 +180,14 @@ class AlfredPlanModel:
             roles = replace(roles, obj=self._filler(("obj", frame.task_type, roles.recep),
                                                     ("obj", frame.task_type, None)))
         seen = roles_of_plan(frame.task_type, history)
+        if frame.sliced and seen.knife is None and seen.obj in KNIVES:
+            # A sliced task picks up its knife before it slices: until the SliceObject, the knife
+            # in hand is the knife, not the object (roles_of_plan only tells them apart after it).
+            seen = replace(seen, obj=None, knife=seen.obj)
         roles = replace(roles, obj=seen.obj or roles.obj, mrecep=seen.mrecep or roles.mrecep,
                         toggle=seen.toggle or roles.toggle)
         if frame.sliced:
-            knife = seen.knife or self._filler(("knife", scene), ("knife", None))
+            knife = seen.knife or frame.knife or self._filler(("knife", scene), ("knife", None))
             roles = replace(roles, knife=knife if knife in KNIVES else "butterknife")
         if roles.recep is None:
             roles = replace(roles, recep=self._filler(("recep", frame.task_type, roles.obj),
@@ -240,8 +244,7 @@ class AlfredPlanModel:
                 subgoal = instantiate(token, roles)
                 if subgoal is not None:
                     out.append(Proposal(subgoal, p, token))
-        out.sort(key=lambda pr: -pr.probability)
-        return out[:n]
+        return _merged(out)[:n]
 
     def _locations(self, following: Subgoal | None, token: str, frame: TaskFrame, roles: Roles,
                    scene: str | None, scenes: Sequence[tuple[str, float]], share: float) -> list[tuple[str, float]]:
@@ -274,6 +277,18 @@ class AlfredPlanModel:
                 return instantiate(token, roles), token
             tokens = (*tokens, token)
         return None, END
+
+
+def _merged(proposals: Sequence[Proposal]) -> list[Proposal]:
+    """One proposal per subgoal, best first, its probability the sum over the tokens that name it
+    ("PutObject K R" and "PutObject K sinkbasin" are one subgoal when the receptacle is the sink),
+    its token the likeliest one's."""
+    best: dict[Subgoal | None, Proposal] = {}
+    total: defaultdict[Subgoal | None, float] = defaultdict(float)
+    for pr in sorted(proposals, key=lambda pr: -pr.probability):
+        best.setdefault(pr.subgoal, pr)
+        total[pr.subgoal] += pr.probability
+    return sorted((replace(pr, probability=total[sub]) for sub, pr in best.items()), key=lambda pr: -pr.probability)
 
 
 def _fetch_location(plan: Sequence[Subgoal], obj: str | None) -> str | None:

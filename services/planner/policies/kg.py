@@ -24,7 +24,7 @@ from kg_schema.graph import Dataset
 from kg_schema.instructions import RuleExtractor
 from kg_schema.records import Subgoal, Subtask
 from services.planner.alfred.grounding import TaskFrame, ground
-from services.planner.alfred.neighbours import fill_roles, same_type, word_hints
+from services.planner.alfred.neighbours import agreed_roles, fill_roles, same_type, word_hints
 from services.planner.alfred.plan_model import AlfredPlanModel
 from services.planner.alfred.recipe import next_from_recipe
 from services.planner.alfred.roles import GOTO, Roles, abstract, abstract_plan, instantiate, roles_of_plan
@@ -85,7 +85,9 @@ class KgPolicy:
         neighbours = same_type(similar, frame.task_type, self.goal_k)
         if not neighbours:
             return frame
-        return fill_roles(model.ground(ctx.task, ctx.scene, word_hints(neighbours)), neighbours)
+        # A role the goal names is overruled only by a majority of the goal_k neighbours.
+        read = fill_roles(model.ground(ctx.task, ctx.scene, word_hints(neighbours)), neighbours)
+        return agreed_roles(read, neighbours, quorum=self.goal_k // 2 + 1)
 
     def scenes(self, ctx: PlanContext, model: AlfredPlanModel, frame: TaskFrame) -> list[tuple[str, float]]:
         """Without a given scene, the `scene_k` likeliest train scenes (`alfred/scenes.py`): from the

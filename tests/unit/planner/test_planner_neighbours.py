@@ -8,7 +8,7 @@ import pytest
 
 from kg_schema.graph import Dataset
 from services.planner.alfred.grounding import TaskFrame
-from services.planner.alfred.neighbours import fill_roles, same_type, word_hints
+from services.planner.alfred.neighbours import agreed_roles, fill_roles, same_type, word_hints
 from services.planner.alfred.plan_model import AlfredPlanModel
 from services.planner.policies.base import PlanContext, SimilarPlan
 from services.planner.policies.kg import KgPolicy
@@ -66,3 +66,36 @@ def test_with_the_scene_known_only_its_tasks_read_the_goal(plan_model: AlfredPla
     assert policy.frame(_ctx(goal, desk, scene="FloorPlan301"), plan_model).recep == "desk"
     elsewhere = policy.frame(_ctx(goal, desk, scene="FloorPlan1"), plan_model)
     assert elsewhere == KgPolicy(plan_model, goal_k=0).frame(_ctx(goal, (), scene="FloorPlan1"), plan_model)
+
+
+HEAT_CUP = tuple((a, tuple("cup" if x == "apple" else x for x in args)) for a, args in HEAT_TO_SINK)
+SLICE = (("GotoLocation", ("countertop",)), ("PickupObject", ("knife",)), ("GotoLocation", ("apple",)),
+         ("SliceObject", ("apple",)), ("PutObject", ("knife", "countertop")), ("PickupObject", ("apple",)),
+         ("GotoLocation", ("microwave",)), ("HeatObject", ("apple",)), ("GotoLocation", ("sinkbasin",)),
+         ("PutObject", ("apple", "sinkbasin")))
+
+
+def test_a_named_role_none_of_the_neighbours_used_yields_to_their_majority() -> None:
+    frame = TaskFrame(HEAT, obj="cup", recep="sinkbasin")
+    mugs = [SimilarPlan(f"m{i}", 0.8, HEAT, HEAT_MUG) for i in range(3)]
+    others = [SimilarPlan("a", 0.9, HEAT, HEAT_TO_SINK), SimilarPlan("b", 0.7, HEAT, HEAT_TO_SINK)]
+    assert agreed_roles(frame, [*mugs, *others], quorum=3).obj == "mug"    # 3 of 5 used the mug
+    assert agreed_roles(frame, [*mugs[:2], *others], quorum=3).obj == "cup"  # 2 of 4 is no quorum
+    # One neighbour that used the goal's own class keeps it, however many used another.
+    cup = SimilarPlan("c", 0.1, HEAT, HEAT_CUP)
+    assert agreed_roles(frame, [*mugs, cup], quorum=3).obj == "cup"
+    assert agreed_roles(frame, [*mugs, *others], quorum=0) == frame
+    # The receptacle all of them used stays; an unnamed role is fill_roles' business.
+    assert agreed_roles(frame, mugs, quorum=3).recep == "sinkbasin"
+    assert agreed_roles(TaskFrame(HEAT, obj=None), mugs, quorum=3).obj is None
+
+
+def test_a_sliced_goal_takes_the_knife_its_neighbours_used() -> None:
+    butter = tuple((a, tuple("butterknife" if x == "knife" else x for x in args)) for a, args in SLICE)
+    similar = [SimilarPlan("a", 0.9, HEAT, butter), SimilarPlan("b", 0.5, HEAT, SLICE),
+               SimilarPlan("c", 0.3, HEAT, SLICE)]
+    sliced = TaskFrame(HEAT, obj="apple", recep="sinkbasin", sliced=True)
+    assert fill_roles(sliced, similar).knife == "butterknife"  # 0.9 against 0.8
+    assert fill_roles(TaskFrame(HEAT, obj="apple", recep="sinkbasin"), similar).knife is None  # not sliced
+    model = AlfredPlanModel.build([])
+    assert model.roles_for(fill_roles(sliced, similar)).knife == "butterknife"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from services.planner.alfred import grounding as g
 from services.planner.alfred.grounding import TaskFrame
-from services.planner.alfred.plan_model import AlfredPlanModel
+from services.planner.alfred.plan_model import AlfredPlanModel, PlanExample
 from services.planner.alfred.roles import Roles, abstract_plan, instantiate, roles_of_plan
 from tests.unit.planner.conftest import HEAT_APPLE
 
@@ -82,3 +82,40 @@ def test_a_named_source_is_where_the_object_is_fetched(plan_model: AlfredPlanMod
         assert later.subgoal == ("GotoLocation", ("microwave",))
     finally:
         plan_model.source_hits.clear()
+
+
+SLICE_BREAD = (("GotoLocation", ("countertop",)), ("PickupObject", ("knife",)), ("GotoLocation", ("bread",)),
+               ("SliceObject", ("bread",)), ("GotoLocation", ("countertop",)), ("PutObject", ("knife", "countertop")),
+               ("GotoLocation", ("countertop",)), ("PickupObject", ("bread",)), ("GotoLocation", ("fridge",)),
+               ("PutObject", ("bread", "fridge")))
+
+
+def test_the_knife_in_hand_before_slicing_is_the_knife_not_the_object() -> None:
+    model = AlfredPlanModel.build([PlanExample("Put a slice of bread in the fridge.", g.PICK_PLACE, SLICE_BREAD)])
+    frame = TaskFrame(g.PICK_PLACE, obj="bread", recep="fridge", sliced=True)
+    roles = model.roles_for(frame, SLICE_BREAD[:2])
+    assert (roles.obj, roles.knife) == ("bread", "knife")
+    # So the next steps are the slicing, not a plan for the knife.
+    assert model.propose(frame, list(SLICE_BREAD[:2]))[0].subgoal == ("GotoLocation", ("bread",))
+    assert _rollout(model, frame) == list(SLICE_BREAD)
+
+
+def test_tokens_naming_the_same_subgoal_pool_their_probability() -> None:
+    # After slicing, the knife went to the final receptacle (token "PutObject K R") once and to the
+    # countertop by name twice; with the fridge as R, "PutObject K fridge" is one more way to say R.
+    to_recep = (*SLICE_BREAD[:4], ("GotoLocation", ("fridge",)), ("PutObject", ("knife", "fridge")), *SLICE_BREAD[6:])
+    to_fridge_by_name = tuple(s if s != ("PutObject", ("bread", "fridge")) else ("PutObject", ("bread", "cabinet"))
+                              for s in to_recep)
+    examples = [PlanExample("a", g.PICK_PLACE, SLICE_BREAD), PlanExample("b", g.PICK_PLACE, SLICE_BREAD),
+                PlanExample("c", g.PICK_PLACE, to_recep), PlanExample("d", g.PICK_PLACE, to_fridge_by_name),
+                PlanExample("e", g.PICK_PLACE, to_fridge_by_name)]
+    model = AlfredPlanModel.build(examples)
+    frame = TaskFrame(g.PICK_PLACE, obj="bread", recep="fridge", sliced=True)
+    history = [*SLICE_BREAD[:4], ("GotoLocation", ("fridge",))]
+    proposals = model.propose(frame, history)
+    subgoals = [p.subgoal for p in proposals]
+    assert len(subgoals) == len(set(subgoals))  # one proposal per subgoal
+    # "PutObject K R" (1 of 5) and "PutObject K fridge" (2 of 5) are the same subgoal here: 3 of 5.
+    assert proposals[0].subgoal == ("PutObject", ("knife", "fridge"))
+    assert abs(proposals[0].probability - 0.6) < 1e-9
+
