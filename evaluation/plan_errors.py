@@ -32,7 +32,7 @@ _ROLE_OF_FRAME = (("obj", "object"), ("recep", "receptacle"), ("mrecep", "movabl
 
 def first_divergence(predicted: Sequence[Subgoal | None], gold: Sequence[Subgoal | None]) -> int | None:
     """The first index where the plans differ (None: they are equal)."""
-    for i, (p, g) in enumerate(zip(predicted, gold)):
+    for i, (p, g) in enumerate(zip(predicted, gold, strict=False)):
         if p != g:
             return i
     return None if len(predicted) == len(gold) else min(len(predicted), len(gold))
@@ -52,8 +52,7 @@ def classify(predicted: Sequence[Subgoal | None], gold: Sequence[Subgoal | None]
         return i, SHAPE
     if g[0] == GOTO:
         return i, FIRST_LOCATION if i == 0 else LATER_LOCATION
-    wrong = next(a for a, b in zip(p[1], g[1]) if a != b)
-    gold_arg = g[1][list(p[1]).index(wrong)]
+    gold_arg = next(b for a, b in zip(p[1], g[1], strict=True) if a != b)
     for key, role in _ROLE_OF_FRAME:
         if gold_frame and gold_frame.get(key) == gold_arg:
             return i, role
