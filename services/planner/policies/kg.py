@@ -75,7 +75,8 @@ class KgPolicy:
 
     def frame(self, ctx: PlanContext, model: AlfredPlanModel) -> TaskFrame:
         """The goal read in ALFRED's terms, with what its `goal_k` most similar train tasks of the same
-        type used (`alfred/neighbours.py`); the evaluation's oracle-grounding ablation overrides it."""
+        type used (`alfred/neighbours.py`: word hints, unsaid roles and the knife, a majority's role);
+        the evaluation's oracle-grounding ablation overrides it."""
         frame = model.ground(ctx.task, ctx.scene)
         if self.goal_k <= 0 or not ctx.similar:
             return frame
