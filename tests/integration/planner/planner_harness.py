@@ -45,6 +45,12 @@ def plan_model_from_records(split: str = "train", limit: int | None = None) -> A
     return AlfredPlanModel.build(example_of_record(r) for r in records)
 
 
+def model_tables(model: AlfredPlanModel) -> tuple[Any, ...]:
+    """Every count table of a plan model, for comparing two builds."""
+    return (model.examples, model.vocabulary.names, dict(model.chain), dict(model.location), dict(model.fillers),
+            dict(model.grounding.counts), dict(model.grounding.scene_counts), model.source_hits)
+
+
 def kg_api_settings(server: Neo4jServer) -> KgApiSettings:
     return KgApiSettings(_env_file=None, neo4j_uri=server.uri, neo4j_user=server.user,  # type: ignore[call-arg]
                          neo4j_password=server.password, neo4j_database=server.database, api_key=None,

@@ -26,14 +26,9 @@ from services.neo4j_local.server import free_port
 from services.planner.alfred.plan_model import AlfredPlanModel
 from services.planner.alfred.source import load_plan_model
 from tests.conftest import DATA_DIR, Neo4jServer
-from tests.integration.planner.planner_harness import ALFRED_LIMIT, plan_model_from_records
+from tests.integration.planner.planner_harness import ALFRED_LIMIT, model_tables, plan_model_from_records
 
 pytestmark = pytest.mark.integration
-
-
-def _tables(model: AlfredPlanModel) -> tuple[Any, ...]:
-    return (model.examples, model.vocabulary.names, dict(model.chain), dict(model.location), dict(model.fillers),
-            dict(model.grounding.counts), dict(model.grounding.scene_counts), model.source_hits)
 
 
 def _rollout(model: AlfredPlanModel, goal: str, scene: str | None) -> list[Any]:
@@ -65,7 +60,7 @@ def test_the_plan_model_from_kg_api_equals_the_one_from_the_records(kg_url: str)
     graph = asyncio.run(from_graph())
     records = plan_model_from_records("train", limit=ALFRED_LIMIT)
     assert graph.examples == ALFRED_LIMIT
-    assert _tables(graph) == _tables(records)
+    assert model_tables(graph) == model_tables(records)
     goals = ["Put a heated apple in the fridge.", "Place a clean knife on the counter.",
              "Put two pencils in the drawer.", "Look at the alarm clock under the lamp."]
     for goal in goals:

@@ -21,8 +21,7 @@ from services.kg_api.client import AsyncKgApiClient
 from services.kg_api.schemas import PlanPage
 from services.planner.alfred.source import load_plan_model
 from tests.conftest import DATA_DIR, Neo4jServer
-from tests.integration.planner.planner_harness import plan_model_from_records
-from tests.integration.planner.test_planner_knowledge import _tables
+from tests.integration.planner.planner_harness import model_tables, plan_model_from_records
 
 pytestmark = pytest.mark.integration
 FIT_LIMIT = 60  # train-fit annotations: a few trajectories of several task types
@@ -77,4 +76,4 @@ def test_the_train_fit_plan_model_from_kg_api_equals_the_one_from_its_records(fi
     loaded = asyncio.run(from_graph())
     assert loaded.split == "train-fit" and loaded.load is not None and loaded.load.split == "train-fit"
     assert loaded.model.examples == FIT_LIMIT
-    assert _tables(loaded.model) == _tables(plan_model_from_records("train-fit", limit=FIT_LIMIT))
+    assert model_tables(loaded.model) == model_tables(plan_model_from_records("train-fit", limit=FIT_LIMIT))
