@@ -107,7 +107,8 @@ def _nav(args: argparse.Namespace) -> int:
                           limit=args.limit,
                           kg_url=args.kg_url, planner_url=args.planner_url, max_moves=args.max_moves, k=args.k,
                           seed=args.seed, train_split=args.train_split, progress=not args.quiet,
-                          baselines=not args.no_baselines)
+                          baselines=not args.no_baselines, walk_back_in_budget=not args.free_walk_back,
+                          audit=args.audit)
     result = run_nav_evaluation(opts, trajectories=args.trajectories)
     print(json.dumps(result, indent=2) if args.json else format_table(result))
     return 0
@@ -218,6 +219,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     nv.add_argument("--threshold", type=float,
                     help="backtracking threshold x (default EVENTKG_BACKTRACK_THRESHOLD, 0.25)")
     nv.add_argument("--backtrack", action="store_true", help="enable the backtracking controller's priority 2")
+    nv.add_argument("--free-walk-back", action="store_true",
+                    help="a walk back after a backtrack counts in TL but not in the --max-moves budget "
+                    "(the budget then limits the agent's own moves)")
+    nv.add_argument("--audit", action="store_true",
+                    help="with --backtrack: also run every episode without backtracking and report, paired, the "
+                    "episodes backtracking recovered and broke (JSON backtrack_audit.paired)")
     nv.add_argument("--limit", type=int, help="at most this many instructions")
     nv.add_argument("--kg-url", help="kg_api URL: take D_avg (for W) from its /v1/stats instead of the train split")
     nv.add_argument("--planner-url", help="planner service URL (default EVENTKG_PLANNER_URL, http://127.0.0.1:8300)")

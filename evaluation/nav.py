@@ -20,6 +20,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
+from evaluation.nav_backtracks import BacktrackAudit
 from kg_schema.errors import BadInput, EventKGError
 from kg_schema.instructions import RuleExtractor
 from services.agent.action_model import ActionModel
@@ -58,6 +59,8 @@ class NavEvalOptions:
     train_split: str = "train"        # where D_avg and the heuristic's moves-per-clause prior come from
     progress: bool = True
     baselines: bool = True
+    walk_back_in_budget: bool = True  # False: walks back count in TL, not in the move budget
+    audit: bool = False               # with backtrack: also run each episode without it, paired (nav_backtracks)
 
     def __post_init__(self) -> None:
         if self.dataset not in DATASETS:
@@ -220,7 +223,8 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
     started = time.perf_counter()
     episodes, errors = read_episodes(opts.data_dir, opts.dataset, opts.split)
     world = Mp3dWorld(opts.data_dir)
-    env = Mp3dGraphEnvironment(world, max_moves=opts.max_moves or settings.max_moves)
+    env = Mp3dGraphEnvironment(world, max_moves=opts.max_moves or settings.max_moves,
+                               walk_back_in_budget=opts.walk_back_in_budget)
     priors = train_priors(Path(opts.data_dir), opts.dataset, opts.train_split)
     d_avg, d_avg_source = priors["d_avg"], f"{opts.train_split} split (project reader)"
     if opts.kg_url:
@@ -230,6 +234,9 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
     threshold = settings.backtrack_threshold if opts.threshold is None else opts.threshold
     controller = BacktrackingController(window=settings.window(opts.dataset, d_avg),
                                         threshold=threshold, backtracking=opts.backtrack)
+    audit = BacktrackAudit() if opts.backtrack else None
+    unpaired = (BacktrackingController(controller.window, threshold, backtracking=False)
+                if opts.backtrack and opts.audit else None)
     model_name = opts.model or settings.action_model
     model = make_model(model_name, priors["moves_per_clause"], opts.dataset)
     planner: Planner
@@ -270,6 +277,9 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
             except BadInput as exc:
                 errors.append(f"{ep.file}: {ep.instr_id}: {exc}")
                 continue
+            if audit is not None:
+                without = run_nav_episode(ep, env, model, planner, unpaired) if unpaired is not None else None
+                audit.add(ep, env, result, without)
             agent_rows.append(result.metrics)
             paths.append({"instr_id": ep.instr_id, "trajectory": [[vp, 0.0, 0.0] for vp in result.trajectory]})
             backtracks += result.backtracks
@@ -294,10 +304,12 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         "backtrack": opts.backtrack, "window": controller.window, "threshold": controller.threshold,
         "d_avg": round(d_avg, 4), "d_avg_source": d_avg_source,
         "moves_per_clause": round(priors["moves_per_clause"], 4), "max_moves": env.max_moves,
-        "environment": env.name, "stopped_by": stops,
+        "environment": env.name, "stopped_by": stops, "walk_back_in_budget": env.walk_back_in_budget,
         "errors": len(errors), "error_samples": errors[:MAX_ERRORS_SHOWN],
         "seconds": round(time.perf_counter() - started, 1),
     }
+    if audit is not None:
+        out["backtrack_audit"] = audit.as_dict(paired=unpaired is not None)
     if http is not None:
         out["planner_calls"] = http.calls
         out["planner_fallbacks"] = http.fallbacks
@@ -323,6 +335,14 @@ def format_table(result: dict[str, Any]) -> str:
                      f"{pct(r['osr']):>7}{r['backtracks']:>8}{r['replans']:>8}")
     lines.append(f"W {result['window']} (D_avg {result['d_avg']} from {result['d_avg_source']}), "
                  f"max moves {result['max_moves']}, stopped by {result['stopped_by']}")
+    audit = result.get("backtrack_audit")
+    if audit:
+        lines.append(f"backtracks: {audit['on_course']} of {audit['backtracks']} fired with the attempt closer to "
+                     f"the goal, {audit['walked_back_moves']} moves walked back, reasons {audit['reasons']}")
+        if "paired" in audit:
+            pair = audit["paired"]
+            lines.append(f"paired with no backtracking: {pair['recovered']} recovered, {pair['broken']} broken "
+                         f"(net {pair['net']:+d}) of {pair['episodes_with_backtracks']} episodes that backtracked")
     if result["dataset"] == "reverie":
         lines.append("REVERIE: object names come from the oracle BBox annotations, and SR tests the same boxes")
     if result["errors"]:

@@ -263,6 +263,7 @@ class _State:
     heading: float
     stopped: bool = False
     neighbours: list[str] = field(default_factory=list)
+    walked_back: int = 0             # moves spent walking back after backtracks (all counted in TL)
 
 
 class Mp3dGraphEnvironment:
@@ -270,11 +271,15 @@ class Mp3dGraphEnvironment:
 
     name = ENVIRONMENT_NAME
 
-    def __init__(self, world: Mp3dWorld, max_moves: int = DEFAULT_MAX_MOVES) -> None:
+    def __init__(self, world: Mp3dWorld, max_moves: int = DEFAULT_MAX_MOVES, walk_back_in_budget: bool = True) -> None:
+        """`walk_back_in_budget` False: the moves of a walk back count in TL (the benchmarks' rule: every
+        walked edge is trajectory length) but not in the `max_moves` budget, which then limits the
+        agent's own decisions only (the budget is this project's setting, not a benchmark rule)."""
         if max_moves < 0:
             raise ValueError(f"max_moves must be >= 0, got {max_moves}")
         self.world = world
         self.max_moves = max_moves
+        self.walk_back_in_budget = walk_back_in_budget
         self._state: _State | None = None
 
     def check(self, episode: NavEpisode) -> ScanGraph:
@@ -308,8 +313,13 @@ class Mp3dGraphEnvironment:
         return len(self.state.trajectory) - 1
 
     @property
+    def budget_used(self) -> int:
+        """The moves the budget counts: all of them, or without the walks back."""
+        return self.moves if self.walk_back_in_budget else self.moves - self.state.walked_back
+
+    @property
     def moves_left(self) -> int:
-        return max(0, self.max_moves - self.moves)
+        return max(0, self.max_moves - self.budget_used)
 
     @property
     def done(self) -> bool:
@@ -334,7 +344,7 @@ class Mp3dGraphEnvironment:
             candidates.append(NavCandidate(
                 index=i, heading=wrap_angle(absolute - st.heading), elevation=st.graph.elevation(here, vp),
                 distance=st.graph.edge_length(here, vp), visited=vp in visited, objects=names))
-        return NavObservation(tuple(candidates), tuple(sorted({o.name for o in objects})), self.moves,
+        return NavObservation(tuple(candidates), tuple(sorted({o.name for o in objects})), self.budget_used,
                               self.moves_left)
 
     # --- actions ---
@@ -360,8 +370,8 @@ class Mp3dGraphEnvironment:
 
     def walk_back(self, position: int) -> int:
         """Walk back along the agent's own trajectory to trajectory[position], edge by edge (every
-        step is a move: it counts in TL and in the budget). Returns the moves made; stops early
-        when the budget ends."""
+        step is a move: it counts in TL, and in the budget unless `walk_back_in_budget` is off).
+        Returns the moves made; stops early when the budget ends."""
         st = self.state
         if not 0 <= position < len(st.trajectory):
             raise ValueError(f"position {position} is not on the trajectory")
@@ -372,6 +382,7 @@ class Mp3dGraphEnvironment:
                 break
             st.heading = st.graph.heading(st.trajectory[-1], vp)
             st.trajectory.append(vp)
+            st.walked_back += 1
             made += 1
         self.observation()
         return made

@@ -112,6 +112,50 @@ def test_the_move_budget_ends_the_episode(data: Path) -> None:
     assert result.metrics["moves"] == 2
 
 
+def hop(env: Mp3dGraphEnvironment, here: str, there: str) -> int:
+    """The candidate index of viewpoint `there` seen from `here` (candidates follow the graph's neighbours)."""
+    return env.world.graph(SCAN).neighbours(VP[here]).index(VP[there])
+
+
+def test_a_free_walk_back_counts_in_tl_but_not_in_the_budget(data: Path) -> None:
+    # 3 moves: out to r (R below x: backtrack), back to s, then ahead s -> a -> b.
+    def run(walk_back_in_budget: bool) -> tuple[list[str], float, NavStop]:
+        env = Mp3dGraphEnvironment(Mp3dWorld(data), max_moves=3, walk_back_in_budget=walk_back_in_budget)
+        model = ScriptedActionModel([ActionChoice(hop(env, "s", "r"), 0, 0.1), ActionChoice(hop(env, "s", "a"), 0, 0.9),
+                                     ActionChoice(hop(env, "a", "b"), 0, 0.9), ActionChoice(0, 0, 0.9)])
+        result = run_nav_episode(episode(), env, model, ListPlanner(["go"], replans=["go"]), BacktrackingController(5))
+        return result.trajectory, result.metrics["TL"], result.stopped_by
+
+    counted, tl_counted, stop_counted = run(True)
+    free, tl_free, stop_free = run(False)
+    assert counted == [VP[k] for k in "srsa"] and stop_counted is NavStop.MOVE_BUDGET
+    assert free == [VP[k] for k in "srsab"] and stop_free is NavStop.MOVE_BUDGET
+    assert tl_counted == pytest.approx(6.0) and tl_free == pytest.approx(7.5)   # the walk back is in TL
+
+
+def test_the_backtrack_audit_pairs_each_episode_with_a_run_without_backtracking(env: Mp3dGraphEnvironment) -> None:
+    from evaluation.nav_backtracks import BacktrackAudit, attempt_spans
+
+    # With backtracking the on-course first move s -> a (R below x) is abandoned, the retry goes to r
+    # and stops there; without backtracking the same first move goes on to b (1.5 m from c: a success).
+    ahead, right, on = hop(env, "s", "a"), hop(env, "s", "r"), hop(env, "a", "b")
+    stop = ActionChoice(None, 1, 0.9, stop=True)
+    retry_right = ScriptedActionModel([ActionChoice(ahead, 0, 0.1), ActionChoice(right, 0, 0.9), stop])
+    with_bt = run_nav_episode(episode(), env, retry_right, ListPlanner(["go"], replans=["go"]),
+                              BacktrackingController(3))
+    assert with_bt.trajectory == [VP[k] for k in "sasr"]
+    assert attempt_spans(with_bt) == [(0, 1), (2, 3)]
+    go_on = ScriptedActionModel([ActionChoice(ahead, 0, 0.1), ActionChoice(on, 0, 0.9), stop])
+    without = run_nav_episode(episode(), env, go_on, ListPlanner(["go"]), BacktrackingController(3, backtracking=False))
+    assert without.trajectory == [VP[k] for k in "sab"]
+    audit = BacktrackAudit()
+    audit.add(episode(), env, with_bt, without)
+    out = audit.as_dict(paired=True)
+    assert (out["backtracks"], out["on_course"], out["walked_back_moves"]) == (1, 1, 1)
+    assert out["reasons"] == {"r_below_threshold": 1}
+    assert (out["paired"]["broken"], out["paired"]["recovered"], out["paired"]["net"]) == (1, 0, -1)
+
+
 def test_base_mode_is_the_whole_instruction_once() -> None:
     p = WholeInstructionPlanner()
     assert p.next("the route", None, (), None) == PlanStep("the route")

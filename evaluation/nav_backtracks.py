@@ -1,0 +1,95 @@
+"""Why backtracks help or fail (`eventkg eval nav --backtrack --audit`, docs/navigation.md).
+
+Per backtrack of the run with backtracking (the evaluation knows the goal; the agent never does):
+- `on_course`: the abandoned attempt had brought the agent closer to the goal (shortest-path
+  distance to `path[-1]` at the firing below the one at the attempt's start): a backtrack that
+  threw progress away;
+- the reason (R below x, R fell W times) and the moves walked back.
+Paired per episode with the same model run without backtracking (`Pairing`): recovered (a failure
+without it, a success with it), broken (the reverse), and the episodes that ended on the move
+budget in either run: the net gain is recovered - broken.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any
+
+from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, NavEpisode
+from services.agent.nav_episode import NavResult, NavStop
+
+
+def attempt_spans(result: NavResult) -> list[tuple[int, int]]:
+    """(start, end) trajectory indices of each attempt's own moves (the walks back follow them)."""
+    spans, at = [], 0
+    for attempt in result.attempts:
+        spans.append((at, at + attempt.moves))
+        at += attempt.moves + attempt.walked_back
+    return spans
+
+
+@dataclass
+class BacktrackAudit:
+    backtracks: int = 0
+    on_course: int = 0
+    reasons: Counter[str] = field(default_factory=Counter)
+    on_course_by_reason: Counter[str] = field(default_factory=Counter)
+    walked_back: int = 0
+    episodes: int = 0
+    with_backtrack: int = 0
+    recovered: int = 0           # failure without backtracking, success with it
+    broken: int = 0              # success without, failure with
+    both_success: int = 0
+    both_failure: int = 0
+    budget_with: int = 0         # episodes ending on the move budget, with / without backtracking
+    budget_without: int = 0
+
+    def add(self, episode: NavEpisode, env: Mp3dGraphEnvironment, with_bt: NavResult,
+            without_bt: NavResult | None) -> None:
+        self.episodes += 1
+        graph = env.world.graph(episode.scan)
+        goal = episode.path[-1]
+        trajectory = with_bt.trajectory
+        for attempt, (a, b) in zip(with_bt.attempts, attempt_spans(with_bt), strict=True):
+            if attempt.outcome != "backtracked":
+                continue
+            reason = attempt.reason or ""
+            self.backtracks += 1
+            self.reasons[reason] += 1
+            self.walked_back += attempt.walked_back
+            if graph.distance(trajectory[b], goal) < graph.distance(trajectory[a], goal):
+                self.on_course += 1
+                self.on_course_by_reason[reason] += 1
+        self.budget_with += with_bt.stopped_by is NavStop.MOVE_BUDGET
+        if without_bt is None:
+            return
+        self.budget_without += without_bt.stopped_by is NavStop.MOVE_BUDGET
+        if with_bt.backtracks == 0:
+            return
+        self.with_backtrack += 1
+        won, won_before = bool(with_bt.metrics["SR"]), bool(without_bt.metrics["SR"])
+        if won and won_before:
+            self.both_success += 1
+        elif won:
+            self.recovered += 1
+        elif won_before:
+            self.broken += 1
+        else:
+            self.both_failure += 1
+
+    def as_dict(self, paired: bool) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "backtracks": self.backtracks, "on_course": self.on_course,
+            "on_course_share": round(self.on_course / self.backtracks, 4) if self.backtracks else None,
+            "reasons": dict(self.reasons), "on_course_by_reason": dict(self.on_course_by_reason),
+            "walked_back_moves": self.walked_back, "episodes_on_budget": self.budget_with,
+        }
+        if paired:
+            out["paired"] = {
+                "episodes": self.episodes, "episodes_with_backtracks": self.with_backtrack,
+                "recovered": self.recovered, "broken": self.broken, "both_success": self.both_success,
+                "both_failure": self.both_failure, "net": self.recovered - self.broken,
+                "episodes_on_budget_without": self.budget_without,
+            }
+        return out
