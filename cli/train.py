@@ -23,7 +23,7 @@ def _action_model(args: argparse.Namespace) -> int:
     priors = {d: dict(train_priors(Path(args.data), d, args.split)) for d in datasets if d in ("r2r", "reverie")}
     cfg = TrainConfig(data_dir=args.data, out=args.out, datasets=datasets, split=args.split, epochs=args.epochs,
                       dagger_rounds=args.dagger_rounds, dagger_units=args.dagger_units, seed=args.seed,
-                      holdout=args.holdout, text=args.text,
+                      holdout=args.holdout, text=args.text, dagger_greedy=args.dagger_greedy,
                       max_episodes=None if args.max_episodes == 0 else args.max_episodes,
                       threads=args.threads, embedding_model=EmbeddingConfig().embedding_model,
                       priors=priors, progress=not args.quiet)
@@ -59,6 +59,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     am.add_argument("--max-episodes", type=int, default=2500,
                     help="instructions sampled per dataset (0 = all); the default fits the 20 min budget")
     am.add_argument("--dagger-units", type=int, default=1500, help="units rolled out per DAgger round and dataset")
+    am.add_argument("--dagger-greedy", action="store_true",
+                    help="also roll out the model's argmax from each DAgger unit (the agent's own moves, for R)")
     am.add_argument("--holdout", type=int, default=0,
                     help="never train on the first N instructions per dataset (and their paths): "
                          "measure them with eval nav --split train --limit N")

@@ -264,6 +264,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
     agent_rows: list[dict[str, Any]] = []
     paths: list[dict[str, Any]] = []
     base_rows: dict[str, list[dict[str, Any]]] = {b: [] for b in BASELINES}
+    unpaired_rows: list[dict[str, Any]] = []
     backtracks = replans = 0
     stops: dict[str, int] = {}
     iterator: Any = runnable
@@ -280,6 +281,8 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
             if audit is not None:
                 without = run_nav_episode(ep, env, model, planner, unpaired) if unpaired is not None else None
                 audit.add(ep, env, result, without)
+                if without is not None:
+                    unpaired_rows.append(without.metrics)
             agent_rows.append(result.metrics)
             paths.append({"instr_id": ep.instr_id, "trajectory": [[vp, 0.0, 0.0] for vp in result.trajectory]})
             backtracks += result.backtracks
@@ -310,6 +313,8 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
     }
     if audit is not None:
         out["backtrack_audit"] = audit.as_dict(paired=unpaired is not None)
+        if unpaired is not None:
+            out["backtrack_audit"]["paired"]["without_backtracking"] = _summary(unpaired_rows)
     if http is not None:
         out["planner_calls"] = http.calls
         out["planner_fallbacks"] = http.fallbacks

@@ -5,19 +5,23 @@ Per backtrack of the run with backtracking (the evaluation knows the goal; the a
   distance to `path[-1]` at the firing below the one at the attempt's start): a backtrack that
   threw progress away;
 - the reason (R below x, R fell W times) and the moves walked back.
-Paired per episode with the same model run without backtracking (`Pairing`): recovered (a failure
-without it, a success with it), broken (the reverse), and the episodes that ended on the move
-budget in either run: the net gain is recovered - broken.
+Paired per episode with the same model run without backtracking: recovered (a failure without it,
+a success with it), broken (the reverse), and the episodes that ended on the move budget in either
+run: the net gain is recovered - broken. On that run's moves (the model's own, in the agent's
+loop; an ensemble's averaged R included), R's AUC separating the moves that bring the agent closer
+to the goal from the others: what backtracking needs R to read.
 """
 
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
 from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, NavEpisode
 from services.agent.nav_episode import NavResult, NavStop
+from services.agent.nav_model.training import auc
 
 
 def attempt_spans(result: NavResult) -> list[tuple[int, int]]:
@@ -44,6 +48,8 @@ class BacktrackAudit:
     both_failure: int = 0
     budget_with: int = 0         # episodes ending on the move budget, with / without backtracking
     budget_without: int = 0
+    own_r: list[float] = field(default_factory=list)        # R after each move of the run without backtracking
+    own_closer: list[bool] = field(default_factory=list)    # did that move bring the agent closer to the goal
 
     def add(self, episode: NavEpisode, env: Mp3dGraphEnvironment, with_bt: NavResult,
             without_bt: NavResult | None) -> None:
@@ -65,6 +71,11 @@ class BacktrackAudit:
         if without_bt is None:
             return
         self.budget_without += without_bt.stopped_by is NavStop.MOVE_BUDGET
+        path = without_bt.trajectory
+        for attempt, (a, _) in zip(without_bt.attempts, attempt_spans(without_bt), strict=True):
+            for i, r in enumerate(attempt.readings):
+                self.own_r.append(r)
+                self.own_closer.append(graph.distance(path[a + i + 1], goal) < graph.distance(path[a + i], goal))
         if with_bt.backtracks == 0:
             return
         self.with_backtrack += 1
@@ -91,5 +102,15 @@ class BacktrackAudit:
                 "recovered": self.recovered, "broken": self.broken, "both_success": self.both_success,
                 "both_failure": self.both_failure, "net": self.recovered - self.broken,
                 "episodes_on_budget_without": self.budget_without,
+                "own_moves": len(self.own_r),
+                "own_closer_share": round(sum(self.own_closer) / len(self.own_r), 4) if self.own_r else None,
+                "r_auc_own_closer_vs_not": auc(self.own_r, self.own_closer),
+                "r_mean_own_closer": _mean(r for r, c in zip(self.own_r, self.own_closer, strict=True) if c),
+                "r_mean_own_not": _mean(r for r, c in zip(self.own_r, self.own_closer, strict=True) if not c),
             }
         return out
+
+
+def _mean(values: Iterable[float]) -> float | None:
+    got = list(values)
+    return round(sum(got) / len(got), 4) if got else None

@@ -43,6 +43,7 @@ class NavAttempt:
     reason: str | None = None
     replan: bool = False
     walked_back: int = 0             # moves spent returning to its start after a backtrack
+    readings: tuple[float, ...] = () # R after each of its moves (for the evaluation's audit)
 
 
 @dataclass
@@ -113,7 +114,8 @@ def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: Actio
                 avoid = avoid | {first}
             walked = env.walk_back(start)
             obs = env.observation()
-        result.attempts.append(NavAttempt(step.text, outcome, moved, len(steps), reason, is_replan, walked))
+        readings = tuple(s.choice.r for s in steps if s.choice.move is not None)
+        result.attempts.append(NavAttempt(step.text, outcome, moved, len(steps), reason, is_replan, walked, readings))
 
         if outcome == "stopped":
             result.stopped_by = NavStop.STOP

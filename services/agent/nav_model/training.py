@@ -11,7 +11,8 @@ Data, per instruction of the split (a seeded sample of `max_episodes` per datase
   expert's): R_i = 0.5 - i/(2W) (clipped at 0), the action label the shortest-path next hop back
   toward the sub-path's end (STOP there), S = 1 only if a move happens to reach the end;
 - DAgger rounds: after the teacher-forced epochs, rollouts sampled from the model's own
-  distribution on a sample of units, every visited state relabelled with the shortest-path next
+  distribution (and, with `dagger_greedy`, of its argmax, as the agent acts) on a sample of
+  units, every visited state relabelled with the shortest-path next
   hop toward the unit's end, and R labelled by the paper's rule on the model's OWN moves: a move
   that advances along the sub-path (to its viewpoint k) R = 0.5 + k/(2W), the i-th move off it
   R = 0.5 - i/(2W) (what backtracking must tell apart: the policy's plausible wrong turns, not
@@ -61,6 +62,7 @@ class TrainConfig:
     dagger_rounds: int = 1
     dagger_units: int = 1500          # units rolled out per DAgger round (per dataset)
     dagger_epochs: int = 1
+    dagger_greedy: bool = False       # also roll out the model's argmax (as the agent acts) from each unit
     seed: int = 0
     max_episodes: int | None = 2500   # instructions per dataset (a seeded sample); None = all
     holdout: int = 0                  # the first N instructions per dataset (and their paths): never trained on
@@ -543,6 +545,9 @@ def train(cfg: TrainConfig, settings: AgentSettings | None = None,
         picked_units = [x for group in per_ds.values()
                         for x in rng.sample(group, min(cfg.dagger_units, len(group)))]
         added = dagger_rollouts(net, feat, env, picked_units, rng, samples, cfg.progress, windows)
+        if cfg.dagger_greedy:
+            # The agent's own wrong turns are the argmax's: R must learn to read those, not only sampled ones.
+            added += dagger_rollouts(net, feat, env, picked_units, rng, samples, cfg.progress, windows, greedy=True)
         note({"phase": f"dagger {rnd + 1}", "rows_added": added})
         packed, lab = _arrays(samples)
         losses += fit(net, packed, lab, feat, cfg.dagger_epochs, cfg, np_rng, f"dagger {rnd + 1}", note)

@@ -154,6 +154,9 @@ def test_the_backtrack_audit_pairs_each_episode_with_a_run_without_backtracking(
     assert (out["backtracks"], out["on_course"], out["walked_back_moves"]) == (1, 1, 1)
     assert out["reasons"] == {"r_below_threshold": 1}
     assert (out["paired"]["broken"], out["paired"]["recovered"], out["paired"]["net"]) == (1, 0, -1)
+    # R on the run without backtracking: both moves (s -> a, a -> b) brought the agent closer.
+    assert (out["paired"]["own_moves"], out["paired"]["own_closer_share"]) == (2, 1.0)
+    assert without.attempts[0].readings == (0.1, 0.9)
 
 
 def test_base_mode_is_the_whole_instruction_once() -> None:

@@ -316,6 +316,24 @@ def test_dagger_rows_label_r_by_the_models_own_moves(world: Mp3dWorld, tiny: tup
     assert seen_on and seen_off
 
 
+def test_greedy_dagger_rollouts_take_the_models_argmax(world: Mp3dWorld, tiny: tuple[Path, dict, list]) -> None:
+    """`--dagger-greedy` adds the agent's own moves (the argmax), whatever the sampling seed."""
+    out, _, episodes = tiny
+    model = LearnedActionModel.load(out, "r2r")
+    env = Mp3dGraphEnvironment(world)
+    for ep in episodes[:10]:
+        unit = units_of(ep, RuleExtractor())[1][0]
+        runs = []
+        for seed in (0, 1):
+            rows = Samples()
+            dagger_rollouts(model.net, model.featurizer, env, [(ep, unit)], random.Random(seed), rows, False,
+                            {"r2r": 3}, greedy=True)
+            runs.append(rows.taken)
+        assert runs[0] == runs[1] and runs[0]
+        probs, _, _ = model.outputs(env.reset(ep), ep.instruction, ep.instruction, [])
+        assert runs[0][0] == int(np.argmax(probs))
+
+
 # --- the target / room features and REVERIE's relabelling ---
 
 def test_the_target_is_the_object_after_the_verb_not_the_last_words() -> None:
