@@ -4,7 +4,8 @@ drawn from `eventkg eval nav --json` outputs (one file per row).
     python -m evaluation.nav_plot ROWS_DIR docs/img/nav-learned-ablation.png [EXTRA_DIR LABEL]
 
 ROWS_DIR holds `<dataset>_<row>.json` files; rows: base, base_bt, planD, planS, planF, planF_bt,
-bt_x015, base_bt (x = 0.25), bt_x035. Missing files are left out of the figure. EXTRA_DIR (another
+bt_x015, base_bt (x = 0.25), bt_x035. Missing files are left out of the figure; without a base
+file the base row is the one a `--backtrack --audit` base_bt run paired with. EXTRA_DIR (another
 model's rows, e.g. a seed ensemble's base and sweep rows) is drawn in the sweep panel as LABEL.
 """
 
@@ -23,7 +24,12 @@ DATASETS = (("r2r", "R2R"), ("rev", "REVERIE"))
 
 def _row(rows: Path, dataset: str, name: str) -> dict[str, Any] | None:
     file = rows / f"{dataset}_{name}.json"
-    return json.loads(file.read_text()) if file.is_file() and file.stat().st_size else None
+    found = json.loads(file.read_text()) if file.is_file() and file.stat().st_size else None
+    if found is None and name == "base":
+        # A `--backtrack --audit` run holds its paired row without backtracking.
+        with_bt = _row(rows, dataset, "base_bt")
+        found = ((with_bt or {}).get("backtrack_audit") or {}).get("paired", {}).get("without_backtracking")
+    return found
 
 
 def plot(rows: Path, out: Path, extra: Path | None = None, extra_label: str = "") -> None:
