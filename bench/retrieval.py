@@ -9,6 +9,8 @@
   compares retrieval stacks, not embedding stacks; "torch" gives it sentence-transformers on torch,
   "both" measures both pairings (`peer` and `peer_torch`).
 - exact: brute-force cosine (numpy) over every event embedding read from the graph: the recall truth.
+  For an exact event text the service's truth searches with that event's stored vector, as the service
+  does (on a bfloat16-embedded graph it differs a little from the text's float32 embedding).
 
 Queries are realistic planner inputs: subtask texts of a held-out split (ALFRED high_descs, R2R and
 REVERIE extracted subtasks). The lead figures are over novel texts, no event's text (the model runs;
@@ -141,7 +143,8 @@ def run_retrieval_bench(opts: RetrievalBenchOptions, settings: KgApiSettings | N
         result: dict[str, Any] = {
             "endpoint": "POST /v1/retrieve", "mode": "fused", "k": opts.k, "successors": opts.successors,
             **figures(service["latencies"], qs.exact, service["levels"], service["levels_novel"],
-                       recall_per_query(events, uid_index, service["returned"], query_vectors, opts.k)),
+                       recall_per_query(events, uid_index, service["returned"],
+                                        events.as_stored(qs.texts, qs.exact, query_vectors), opts.k)),
             "errors": service["errors"] + sum(level["errors"] for levels in (service["levels"], service["levels_novel"])
                                               for level in (levels or {}).values()),
         }

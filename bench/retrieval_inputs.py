@@ -63,8 +63,18 @@ class QuerySet:
 @dataclass
 class EventMatrix:
     uids: list[str]
-    texts: set[str]
+    texts: dict[str, int]                   # an event's text -> its first row
     vectors: np.ndarray                     # (n, d) float32, rows normalised
+
+    def as_stored(self, texts: list[str], exact: list[bool], vectors: np.ndarray) -> np.ndarray:
+        """`vectors` with each exact event text's row replaced by that event's stored embedding: the
+        query the service searches with (its stored-embedding shortcut), so the recall truth for it.
+        The two differ when the graph was embedded another way (bfloat16 ingest, float32 queries)."""
+        out = vectors.copy()
+        for i, (text, is_event) in enumerate(zip(texts, exact, strict=True)):
+            if is_event:
+                out[i] = self.vectors[self.texts[text]]
+        return out
 
     def top_k(self, query_vectors: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
         """Indices (by descending cosine) and the k-th best cosine, per query row."""
@@ -79,12 +89,12 @@ class EventMatrix:
 
 def read_event_matrix(driver: neo4j.Driver, database: str) -> EventMatrix:
     uids: list[str] = []
-    texts: set[str] = set()
+    texts: dict[str, int] = {}
     rows: list[np.ndarray] = []
     with driver.session(database=database, default_access_mode=neo4j.READ_ACCESS, fetch_size=5000) as session:
         for record in session.run(ALL_EVENT_EMBEDDINGS):
             uids.append(record["uid"])
-            texts.add(record["text"])
+            texts.setdefault(record["text"], len(uids) - 1)
             rows.append(np.asarray(record["embedding"], dtype=np.float32))
     if not rows:
         raise RuntimeError("the graph has no event with an embedding: load one first (`eventkg ingest`)")
@@ -134,7 +144,7 @@ def build_queries(held_out: dict[Dataset, list[str]], events: EventMatrix, n: in
     exact = held_exact[:need_exact]
     if len(exact) < need_exact:  # fill with a sample of the graph's own event texts
         taken = set(exact)
-        pool = sorted(events.texts - taken)
+        pool = sorted(events.texts.keys() - taken)
         exact += rng.sample(pool, min(len(pool), need_exact - len(exact)))
     if len(novel) < n_novel + w_novel:
         # A small or unusual split: event texts behind a leading filler ("then ...") are still

@@ -55,7 +55,11 @@ def test_bench_reports_service_peer_and_exact_with_recall_against_the_brute_forc
     q = result["queries"]
     assert q["measured"] == 16 and q["exact_text"] == 8 and q["novel_text"] == 8
     assert result["recall_at_k_by_subset"]["exact_text"] == 1.0
-    assert result["peer"]["recall_at_k_by_subset"]["exact_text"] == 1.0
+    # The peer has no stored-vector shortcut: it embeds the text and searches the index, whose scores
+    # are approximate (Lucene's quantised HNSW). With the graph embedded in bfloat16 (ingest's default
+    # on AMX CPUs) its float32 query is not the stored vector, and a near tie at the k-th place fell
+    # the other way once (0.975: 1 of 40 hits) on this slice.
+    assert result["peer"]["recall_at_k_by_subset"]["exact_text"] >= 0.95
     # A graph this small is searched all but exhaustively: both agree with the brute force.
     assert result["recall_at_k"] >= 0.9 and result["peer"]["recall_at_k"] >= 0.9
     assert result["exact"]["events"] == result["graph"]["events_with_embedding"] == \

@@ -17,7 +17,7 @@ def _matrix(n: int = 50, d: int = 8, seed: int = 0) -> EventMatrix:
     rng = np.random.default_rng(seed)
     vectors = rng.normal(size=(n, d)).astype(np.float32)
     vectors /= np.linalg.norm(vectors, axis=1, keepdims=True)
-    return EventMatrix([f"e{i}" for i in range(n)], {f"event text {i}" for i in range(n)}, vectors)
+    return EventMatrix([f"e{i}" for i in range(n)], {f"event text {i}": i for i in range(n)}, vectors)
 
 
 def test_queries_are_half_novel_half_exact_event_texts_and_deterministic() -> None:
@@ -121,3 +121,11 @@ def test_report_leads_with_the_novel_texts_and_names_the_pairing() -> None:
     assert table.index("**novel texts**") < table.index("**mix (50% exact event texts)**")
     assert "neo4j-graphrag, service encoder" in table
     assert "| recall_at_k | min 0.95 | 0.850 | NO | 0.925 | NO |" in table
+
+
+def test_the_service_truth_searches_with_the_stored_vector_of_an_exact_event_text() -> None:
+    events = _matrix(n=6)
+    embedded = np.ones((2, 8), dtype=np.float32) / np.sqrt(8)  # what the model gives for the two texts
+    truth = events.as_stored(["event text 4", "a novel text"], [True, False], embedded)
+    assert np.array_equal(truth[0], events.vectors[4]) and np.array_equal(truth[1], embedded[1])
+    assert np.array_equal(embedded[0], np.ones(8, dtype=np.float32) / np.sqrt(8))  # the input is left alone
