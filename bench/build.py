@@ -26,6 +26,8 @@ from services.neo4j_local.server import LocalNeo4j, free_port
 BUILD_LIMIT_S = 600.0  # the whole build under 10 minutes
 BUILD_GOAL_S = 360.0  # issue 14's goal for the full fused train build on the 2-core machine
 LOAD_RATE_LIMIT = 20_000.0  # nodes + relationships per second of load
+TARGET_COLUMNS = {"build_under_600_s": "build <= 600 s", "build_under_360_s": "build <= 360 s",
+                  "load_rate_at_least_20k": "load >= 20k/s"}  # a build's `targets` key -> its table column
 
 
 @dataclass
@@ -106,13 +108,13 @@ def run_build_bench(opts: BuildBenchOptions) -> dict[str, Any]:
 
 def format_table(result: dict[str, Any]) -> str:
     phases = ["read_extract", "embed", "load", "total"]
-    head = ["method", *[p.replace("_", "+") + " s" for p in phases], "written", "load rate /s", "build <= 600 s",
-            "build <= 360 s", "load >= 20k/s"]
+    head = ["method", *[p.replace("_", "+") + " s" for p in phases], "written", "load rate /s",
+            *TARGET_COLUMNS.values()]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for b in result["builds"]:
         s, t = b["seconds"], b["targets"]
         cells = [b["method"], *[f"{s[p]:,.1f}" for p in phases], f"{b['written']:,}", f"{b['load_rate']:,}",
-                 *("yes" if t[k] else "no" for k in ("build_under_600_s", "build_under_360_s", "load_rate_at_least_20k"))]
+                 *("yes" if t[key] else "no" for key in TARGET_COLUMNS)]
         lines.append("| " + " | ".join(cells) + " |")
     for b in result["builds"]:
         if b["method"] == "import":

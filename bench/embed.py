@@ -42,6 +42,7 @@ class EmbedBenchOptions:
     batch_sizes: tuple[int, ...] = ()  # () : the configured EVENTKG_EMBEDDING_BATCH_SIZE only
     queries: int = 500  # of the sampled texts, searched against the others for the top-5 overlap
 
+
 # backend name -> (what runs the model, precision)
 BACKENDS = {"torch": ("torch", "float32"), "onnx": ("onnx", "float32"), "bf16": ("torch", "bfloat16")}
 
