@@ -22,3 +22,17 @@ def test_a_corpus_that_moved_loses_exactly_the_neighbours_it_moved():
     other = reference.copy()
     other[1 + top[0]] = -query[0]  # the best neighbour now points away from the query
     assert top_k_overlap(reference, other, queries=1) == 0.8
+
+
+def test_the_bench_compares_float32_onnx_with_bf16_on_real_texts():
+    from bench.embed import EmbedBenchOptions, run_embed_bench
+    from kg_schema.graph import Dataset
+    from tests.conftest import DATA_DIR
+
+    result = run_embed_bench(EmbedBenchOptions(DATA_DIR, (Dataset.R2R,), "val_seen", texts=40,
+                                               backends=("onnx", "bf16"), rounds=1, queries=10))
+    assert result["texts"] == 40 and set(result["texts_per_s"]) == {"onnx", "bf16"}
+    assert result["top5_overlap_vs_onnx"]["onnx"] == 1.0
+    # bfloat16 moves the vectors a little, and rarely a neighbour
+    assert 0.999 < result["min_cosine_vs_onnx"]["bf16"] < 1.0
+    assert result["top5_overlap_vs_onnx"]["bf16"] >= 0.8
