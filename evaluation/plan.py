@@ -59,7 +59,7 @@ from services.agent.plan import PlanStep
 from services.agent.settings import AgentSettings
 from services.ingest.readers import read_dataset
 from services.ingest.readers.alfred import splits_overlap, subgoals
-from services.kg_api.client import AsyncKgApiClient, KgApiNotFound
+from services.kg_api.client import AsyncKgApiClient, KgApiNotFound, RetryPolicy
 from services.kg_api.schemas import LoadRef
 from services.planner.alfred.plan_model import AlfredPlanModel
 from services.planner.alfred.source import load_plan_model
@@ -444,7 +444,10 @@ async def run_evaluation(opts: EvalOptions, settings: PlannerSettings) -> dict[s
     from services.planner.app import chat_client
 
     check_splits(opts)
-    client = AsyncKgApiClient(opts.kg_url, timeout=max(settings.kg_api_timeout, 60.0))
+    # Patient with the service's admission: on a busy machine `concurrency` episodes can outrun it,
+    # and an evaluation should then slow down, not stop (503 `overloaded` is retried for 5 minutes).
+    client = AsyncKgApiClient(opts.kg_url, timeout=max(settings.kg_api_timeout, 60.0),
+                              retry=RetryPolicy(overload_wait_s=300.0))
     chat = chat_client(settings) if opts.policy == PolicyName.LLM.value else None
     try:
         await client.ready()  # fail early and clearly when kg_api is not there

@@ -2,7 +2,9 @@
 the service's own response models.
 
 Every call is a read, so it is retried, with exponential backoff, on 503 (honouring Retry-After, capped)
-and on connection errors and timeouts. Errors arrive as the domain errors of kg_schema.errors:
+and on connection errors and timeouts; a 503 `overloaded` (the service's admission turning a request
+away under load) is retried for up to `RetryPolicy.overload_wait_s` on top, so a batch job slows down
+instead of failing when the machine is busy. Errors arrive as the domain errors of kg_schema.errors:
 `KgApiBadInput` (a BadInput, 422), `KgApiNotFound` (a NotFound, 404), `KgApiUnavailable` (a
 StoreUnavailable, 503 or unreachable after the retries), `KgApiError` for anything else.
 
@@ -78,6 +80,10 @@ class RetryPolicy:
     retries: int = 3              # attempts after the first
     backoff_s: float = 0.25       # first delay; doubled each attempt, with jitter
     max_backoff_s: float = 5.0    # cap, also on the server's Retry-After
+    # Total sleep a call may spend on 503 `overloaded` besides `retries`: back-pressure from the service's
+    # admission, which says come back shortly. 0 for a service calling kg_api on a caller's behalf, so
+    # the overload travels back up instead of piling up behind it.
+    overload_wait_s: float = 30.0
 
     def delay(self, attempt: int, retry_after: str | None = None) -> float:
         if retry_after is not None:
@@ -98,6 +104,38 @@ class _Call(Generic[M]):
     params: dict[str, Any] = field(default_factory=dict)
     retry: bool = True
     ok_statuses: tuple[int, ...] = (200,)
+
+
+class _Attempts:
+    """One call's retry state, shared by both clients: after each failed try, the delay before the
+    next one, or None to give up."""
+
+    def __init__(self, policy: RetryPolicy, call: _Call[Any]) -> None:
+        self.policy, self.call = policy, call
+        self.left = policy.retries if call.retry else 0
+        self.attempt, self.overload_waited = 0, 0.0
+
+    def _next(self, retry_after: str | None = None) -> float | None:
+        if self.left <= 0:
+            return None
+        self.left -= 1
+        self.attempt += 1
+        return self.policy.delay(self.attempt - 1, retry_after)
+
+    def after_error(self) -> float | None:
+        return self._next()
+
+    def after_response(self, response: httpx.Response) -> float | None:
+        if response.status_code != 503 or 503 in self.call.ok_statuses or not self.call.retry:
+            return None
+        retry_after = response.headers.get("Retry-After")
+        if _error(response).code == "overloaded":
+            # Jittered, so clients turned away together do not all come back in the same instant.
+            wait = self.policy.delay(self.attempt, retry_after) * random.uniform(1.0, 1.5)
+            if self.overload_waited + wait <= self.policy.overload_wait_s:
+                self.overload_waited += wait
+                return wait
+        return self._next(retry_after)
 
 
 def _error(response: httpx.Response) -> KgApiError:
@@ -227,21 +265,17 @@ class KgApiClient:
                                   timeout=timeout, transport=transport)
 
     def _send(self, call: _Call[M]) -> M:
-        attempts = self.retry.retries + 1 if call.retry else 1
-        for attempt in range(attempts):
-            last = attempt == attempts - 1
+        attempts = _Attempts(self.retry, call)
+        while True:
             try:
                 response = self._http.request(call.method, call.path, json=call.json, params=call.params)
             except _RETRYABLE_ERRORS as exc:
-                if last:
+                if (delay := attempts.after_error()) is None:
                     raise KgApiUnavailable(f"kg_api at {self._http.base_url} unreachable: {exc}") from exc
-                _sleep(self.retry.delay(attempt))
-                continue
-            if response.status_code == 503 and not last and 503 not in call.ok_statuses:
-                _sleep(self.retry.delay(attempt, response.headers.get("Retry-After")))
-                continue
-            return _decode(call, response)
-        raise AssertionError("unreachable")
+            else:
+                if (delay := attempts.after_response(response)) is None:
+                    return _decode(call, response)
+            _sleep(delay)
 
     def retrieve(self, text: str, *, k: int = 5, mode: str = "fused", dataset: str | None = None,
                  successors: int = 5) -> RetrieveResponse:
@@ -300,22 +334,18 @@ class AsyncKgApiClient:
                                        timeout=timeout, transport=transport)
 
     async def _send(self, call: _Call[M]) -> M:
-        attempts = self.retry.retries + 1 if call.retry else 1
-        for attempt in range(attempts):
-            last = attempt == attempts - 1
+        attempts = _Attempts(self.retry, call)
+        while True:
             try:
                 response = await self._http.request(call.method, call.path, json=call.json,
                                                     params=call.params)
             except _RETRYABLE_ERRORS as exc:
-                if last:
+                if (delay := attempts.after_error()) is None:
                     raise KgApiUnavailable(f"kg_api at {self._http.base_url} unreachable: {exc}") from exc
-                await _async_sleep(self.retry.delay(attempt))
-                continue
-            if response.status_code == 503 and not last and 503 not in call.ok_statuses:
-                await _async_sleep(self.retry.delay(attempt, response.headers.get("Retry-After")))
-                continue
-            return _decode(call, response)
-        raise AssertionError("unreachable")
+            else:
+                if (delay := attempts.after_response(response)) is None:
+                    return _decode(call, response)
+            await _async_sleep(delay)
 
     async def retrieve(self, text: str, *, k: int = 5, mode: str = "fused", dataset: str | None = None,
                        successors: int = 5) -> RetrieveResponse:

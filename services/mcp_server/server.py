@@ -83,7 +83,8 @@ def build_server(kg_url: str, planner_url: str, api_key: str | None = None, time
     @asynccontextmanager
     async def lifespan(_: MCPServer) -> AsyncIterator[Services]:
         kg = AsyncKgApiClient(kg_url, api_key=api_key, timeout=timeout_s,
-                              retry=RetryPolicy(retries=2, backoff_s=0.25, max_backoff_s=2.0))
+                              retry=RetryPolicy(retries=2, backoff_s=0.25, max_backoff_s=2.0,
+                                                overload_wait_s=0.0))
         planner = httpx.AsyncClient(base_url=planner_url, timeout=timeout_s)
         try:
             yield Services(kg, planner)

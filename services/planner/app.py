@@ -37,7 +37,7 @@ def kg_client(settings: PlannerSettings) -> AsyncKgApiClient:
     key = settings.kg_api_key.get_secret_value() if settings.kg_api_key else None
     return AsyncKgApiClient(settings.kg_api_url, api_key=key, timeout=settings.kg_api_timeout,
                             retry=RetryPolicy(retries=settings.kg_api_retries, backoff_s=0.1,
-                                              max_backoff_s=1.0))
+                                              max_backoff_s=1.0, overload_wait_s=0.0))
 
 
 def chat_client(settings: PlannerSettings) -> ChatClient:

@@ -131,3 +131,46 @@ async def test_async_client_retries_the_same_way(sleeps: list[float]) -> None:
 @pytest.fixture
 def anyio_backend() -> str:
     return "asyncio"
+
+
+def overloaded() -> httpx.Response:
+    return httpx.Response(503, json={"error": {"code": "overloaded", "message": "at capacity"}},
+                          headers={"Retry-After": "1"})
+
+
+def test_overloaded_is_retried_beyond_the_retries_within_its_wait_budget(sleeps: list[float]) -> None:
+    seen: list[httpx.Request] = []
+    script: Script = [overloaded() for _ in range(6)] + [httpx.Response(200, json=OK)]
+    with sync_client(script, seen, retry=RetryPolicy(retries=1, overload_wait_s=10.0)) as kg:
+        assert kg.retrieve("turn left").hits[0].event.uid == "r2r:e:1"
+    assert len(seen) == 7 and len(sleeps) == 6
+    assert all(1.0 <= s <= 1.5 for s in sleeps)  # Retry-After 1, jittered upwards, never sooner
+
+
+def test_overloaded_past_its_wait_budget_falls_back_to_the_retries_then_fails(sleeps: list[float]) -> None:
+    seen: list[httpx.Request] = []
+    with sync_client([overloaded() for _ in range(10)], seen,
+                     retry=RetryPolicy(retries=2, overload_wait_s=2.0)) as kg, \
+            pytest.raises(KgApiUnavailable) as exc:
+        kg.retrieve("x")
+    assert exc.value.code == "overloaded"
+    assert sum(sleeps[:-2]) <= 2.0 and len(seen) == len(sleeps) + 1
+    assert 1 <= len(seen) - 3 <= 2  # one or two budgeted waits (jitter), then the 2 retries, then the error
+
+
+def test_a_service_passing_the_overload_back_waits_only_its_retries(sleeps: list[float]) -> None:
+    seen: list[httpx.Request] = []
+    with sync_client([overloaded() for _ in range(3)], seen,
+                     retry=RetryPolicy(retries=2, overload_wait_s=0.0)) as kg, pytest.raises(KgApiUnavailable):
+        kg.retrieve("x")
+    assert len(seen) == 3 and sleeps == [1.0, 1.0]
+
+
+@pytest.mark.anyio
+async def test_async_client_waits_out_an_overload_too(sleeps: list[float]) -> None:
+    seen: list[httpx.Request] = []
+    script: Script = [overloaded(), overloaded(), overloaded(), overloaded(), httpx.Response(200, json={"results": [OK]})]
+    async with AsyncKgApiClient("http://kg.test", transport=httpx.MockTransport(scripted(script, seen)),
+                                retry=RetryPolicy(retries=0, overload_wait_s=60.0)) as kg:
+        results = await kg.retrieve_batch([{"text": "turn left"}])
+    assert results[0].hits[0].event.uid == "r2r:e:1" and len(sleeps) == 4
