@@ -169,7 +169,7 @@ def test_a_service_passing_the_overload_back_waits_only_its_retries(sleeps: list
 @pytest.mark.anyio
 async def test_async_client_waits_out_an_overload_too(sleeps: list[float]) -> None:
     seen: list[httpx.Request] = []
-    script: Script = [overloaded(), overloaded(), overloaded(), overloaded(), httpx.Response(200, json={"results": [OK]})]
+    script: Script = [*(overloaded() for _ in range(4)), httpx.Response(200, json={"results": [OK]})]
     async with AsyncKgApiClient("http://kg.test", transport=httpx.MockTransport(scripted(script, seen)),
                                 retry=RetryPolicy(retries=0, overload_wait_s=60.0)) as kg:
         results = await kg.retrieve_batch([{"text": "turn left"}])
