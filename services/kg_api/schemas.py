@@ -22,7 +22,11 @@ from pydantic_core import CoreSchema
 
 from kg_schema.graph import Dataset
 
-QueryText = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1)]
+# The services strip surrounding whitespace before they count characters; the document says so with a
+# pattern (some character that is not whitespace), or a blank text is valid by the schema and refused.
+# Python's `\S` is `not str.isspace()`, the strip's own rule.
+NOT_BLANK = Field(json_schema_extra={"pattern": r"\S"})
+QueryText = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1), NOT_BLANK]
 
 
 def _not_bool_or_text(value: Any) -> Any:

@@ -8,15 +8,15 @@ from typing import Annotated
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints
 
 from kg_schema.graph import Dataset
-from services.kg_api.schemas import DEFAULT_MAX_TEXT_LENGTH, JsonInt
+from services.kg_api.schemas import DEFAULT_MAX_TEXT_LENGTH, NOT_BLANK, JsonInt
 from services.planner.settings import PolicyName
 
-Text = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=2000)]
+Text = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=2000), NOT_BLANK]
 # The task and the subtasks become kg_api queries: no longer than kg_api accepts by default, so a
 # request valid by this schema is not refused by kg_api (a kg_api configured shorter still is: a 422).
 QueryText = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1,
-                                             max_length=DEFAULT_MAX_TEXT_LENGTH)]
-SceneId = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=100)]
+                                             max_length=DEFAULT_MAX_TEXT_LENGTH), NOT_BLANK]
+SceneId = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=100), NOT_BLANK]
 
 
 class PlanMode(StrEnum):
@@ -66,7 +66,8 @@ class ReplanRequest(PlanRequest):
     earlier_failures: list[Subtask] = Field(
         default_factory=list, max_length=50,
         description="subtasks that already failed at this same step before `failed_subtask` (none is proposed again)")
-    reason: Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=200)] = Field(
+    reason: Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=200),
+                      NOT_BLANK] = Field(
         description="why it failed (a backtracking Reason, e.g. r_below_threshold)")
 
 
