@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+
+# Before anything imports torch: libgomp (torch's OpenMP) lets a waiting thread spin through its time
+# slice. On 2 cores shared with Neo4j and other jobs the spinning threads kept the working ones off
+# the cores: ingest's embedding ran 3-4x slower beside one busy process (docs/benchmarks.md, "OpenMP
+# waiting"). An explicit OMP_WAIT_POLICY in the environment wins.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 from kg_schema.errors import EventKGError
 
