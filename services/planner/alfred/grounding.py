@@ -158,6 +158,9 @@ def _receptacle_after(mentions: list[Mention], words: list[str], exclude: set[st
     """The last receptacle mention; preferring one right after a placement preposition."""
     receptacles = [m for m in mentions if any(c in RECEPTACLES or c in MOVABLE_RECEPTACLES
                                               for c in m.candidates) and m.name not in exclude]
+    # "the desk drawer", "the sink cabinet": a receptacle word right before another one modifies it.
+    receptacles = [m for m in receptacles if not any(n.start == m.end for n in receptacles)]
+
     def after(m: Mention, kinds: frozenset[str]) -> bool:
         return any(m.start > j and words[m.start - 1 - j] in kinds for j in range(2))
 

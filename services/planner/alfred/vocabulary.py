@@ -87,7 +87,7 @@ SYNONYMS: dict[str, tuple[str, ...]] = {
     "statue": ("statue", "figurine", "sculpture", "statuette"),
     "stoveburner": ("stove", "burner", "stove burner", "stovetop", "stove top", "oven"),
     "tennisracket": ("tennis racket", "racket", "racquet", "tennis racquet"),
-    "tissuebox": ("tissue box", "tissues", "box of tissues", "tissue"),
+    "tissuebox": ("tissue box", "tissues", "box of tissues", "box of tissue", "tissue"),
     "toilet": ("toilet", "commode"),
     "toiletpaper": ("toilet paper", "roll of toilet paper", "toilet roll", "roll", "tp"),
     "toiletpaperhanger": ("toilet paper hanger", "toilet paper holder", "paper holder", "roll holder"),
@@ -124,7 +124,17 @@ def _plural(word: str) -> str:
         return word[:-1] + "ies"
     if word.endswith("fe"):
         return word[:-2] + "ves"
+    if word.endswith(("lf", "af")):  # shelf -> shelves, loaf -> loaves
+        return word[:-1] + "ves"
     return word + "s"
+
+
+def _plural_form(form: str) -> str:
+    """The plural of a surface form: its head noun pluralised, the last word ("tissue boxes") or,
+    in "X of Y", the X ("boxes of tissues", "bars of soap")."""
+    words = form.split()
+    head = words.index("of") - 1 if "of" in words[1:-1] else len(words) - 1
+    return " ".join([*words[:head], _plural(words[head]), *words[head + 1:]])
 
 
 # Surface words that name several ALFRED classes; the first is the default, train statistics
@@ -188,8 +198,7 @@ class Vocabulary:
                 continue
             ambiguous = tuple(n for n in AMBIGUOUS.get(form, ()) if n in known)
             candidates = ambiguous or tuple(dict.fromkeys(owners))
-            words = form.split()
-            for variant in (form, " ".join([*words[:-1], _plural(words[-1])])):
+            for variant in (form, _plural_form(form)):
                 if variant not in surfaces or variant == form:
                     surfaces[variant] = candidates
                     singular[variant] = form

@@ -22,6 +22,21 @@ def test_plurals_and_irregular_plurals_are_mentions() -> None:
     assert found[1].surface == "knife" and found[1].plural
 
 
+def test_plural_of_x_of_y_pluralises_its_head() -> None:
+    found = VOCAB.mentions("two boxes of tissues, bars of soap and loaves of bread")
+    assert [(m.name, m.plural) for m in found] == [("tissuebox", True), ("soapbar", True), ("bread", True)]
+
+
+def test_a_receptacle_word_before_another_modifies_it() -> None:
+    assert ground("Put two books in the desk drawer.", VOCAB).recep == "drawer"
+    assert ground("Put two books on the desk.", VOCAB).recep == "desk"
+
+
+def test_boxes_of_tissues_are_objects_not_a_movable_receptacle() -> None:
+    frame = ground("Put two boxes of tissues on the table.", VOCAB)
+    assert (frame.task_type, frame.obj, frame.mrecep) == (g.PICK_TWO, "tissuebox", None)
+
+
 def test_ambiguous_word_lists_every_class_default_first() -> None:
     (table,) = VOCAB.mentions("the table")
     assert table.candidates[0] == "diningtable" and {"sidetable", "coffeetable"} <= set(table.candidates)
