@@ -220,11 +220,16 @@ def ground(text: str, vocabulary: Vocabulary, priors: GroundingPriors | None = N
     return replace(frame, recep=recep, source=_source(mentions, words, pick, frame.obj))
 
 
-def _source(mentions: list[Mention], words: list[str], pick: Callable[[Mention | None, str, str | None], str | None],
-            obj: str | None) -> str | None:
-    """The receptacle after "from"/"off"/"out of", if the goal names one."""
+def source_mention(mentions: list[Mention], words: list[str]) -> Mention | None:
+    """The receptacle mention after "from"/"off"/"out of", if the goal names one."""
     for m in mentions:
         after_source = any(m.start > j and words[m.start - 1 - j] in _SOURCE for j in range(3))
         if after_source and any(c in RECEPTACLES for c in m.candidates):
-            return pick(m, "S", obj)
+            return m
     return None
+
+
+def _source(mentions: list[Mention], words: list[str], pick: Callable[[Mention | None, str, str | None], str | None],
+            obj: str | None) -> str | None:
+    m = source_mention(mentions, words)
+    return pick(m, "S", obj) if m is not None else None

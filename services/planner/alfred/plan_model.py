@@ -18,7 +18,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
 
 from kg_schema.records import NOOP, Subgoal
-from services.planner.alfred.grounding import GroundingPriors, TaskFrame, ground, prior_keys
+from services.planner.alfred.grounding import GroundingPriors, TaskFrame, ground, prior_keys, source_mention
 from services.planner.alfred.roles import (
     ANYWHERE,
     END,
@@ -30,7 +30,7 @@ from services.planner.alfred.roles import (
     roles_of_plan,
 )
 from services.planner.alfred.scenes import ScenePrior
-from services.planner.alfred.vocabulary import KNIVES, Vocabulary
+from services.planner.alfred.vocabulary import KNIVES, Vocabulary, normalise
 
 MAX_LOOKAHEAD = 4
 _ROLE_NAMES = frozenset({"O", "R", "M", "T", "K"})
@@ -132,11 +132,19 @@ class AlfredPlanModel:
         self.scenes.add(ex.scene, ex.plan)
 
     def _add_source(self, ex: PlanExample, roles: Roles) -> None:
-        """How often the place a goal says the object comes from is where the agent went to fetch it."""
+        """How often the place a goal says the object comes from is where the agent went to fetch it;
+        and which class an ambiguous source word ("from the table") meant: the fetch location (role S)."""
         source = ground(ex.text, self.vocabulary).source
         fetch = _fetch_location(ex.plan, roles.obj)
         if source is not None and fetch is not None:
             self.source_hits[fetch == source] += 1
+        m = source_mention(self.vocabulary.mentions(ex.text), normalise(ex.text).split())
+        if m is not None and fetch is not None and len(m.candidates) > 1 and fetch in m.candidates:
+            # The role's own keys only: the role-free one is the other roles' back-off.
+            for key in prior_keys("S", m.surface, roles.obj or "")[:2]:
+                self.grounding.counts[key][fetch] += 1  # type: ignore[index]
+                if ex.scene:
+                    self.grounding.scene_counts[key._replace(scene=ex.scene)][fetch] += 1  # type: ignore[index]
 
     def _add_grounding(self, ex: PlanExample, roles: Roles) -> None:
         args = {a for _, sub_args in ex.plan for a in sub_args}

@@ -119,3 +119,18 @@ def test_tokens_naming_the_same_subgoal_pool_their_probability() -> None:
     assert proposals[0].subgoal == ("PutObject", ("knife", "fridge"))
     assert abs(proposals[0].probability - 0.6) < 1e-9
 
+
+
+def test_an_ambiguous_source_word_means_where_train_goals_fetched_from() -> None:
+    def fetched_at(place: str) -> PlanExample:
+        return PlanExample("Move the keys from the table to the sofa.", g.PICK_PLACE, (
+            ("GotoLocation", (place,)), ("PickupObject", ("keychain",)), ("GotoLocation", ("sofa",)),
+            ("PutObject", ("keychain", "sofa"))))
+    # "table" as the final receptacle means the dining table: the source role keeps its own counts.
+    put_on_table = PlanExample("Put the keys on the table.", g.PICK_PLACE, (
+        ("GotoLocation", ("sofa",)), ("PickupObject", ("keychain",)), ("GotoLocation", ("diningtable",)),
+        ("PutObject", ("keychain", "diningtable"))))
+    model = AlfredPlanModel.build([fetched_at("sidetable"), fetched_at("sidetable"), fetched_at("diningtable"),
+                                   put_on_table, put_on_table, put_on_table])
+    assert model.ground("Move the keys from the table to the bed.").source == "sidetable"
+    assert model.ground("Put the keys on the table.").recep == "diningtable"
