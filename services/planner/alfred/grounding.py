@@ -48,7 +48,9 @@ _WORDS = {
              r"switch on|turned on|turning on",
     "sliced": r"slice|sliced|slices|slicing|cut|cuts|piece|pieces|chunk|chunks|wedge|wedges|chopped|"
               r"chop|half|halves|part",
-    "two": r"two|2|both|pair|couple|second|another|twice",
+    # Not "second" or "another" (an ordinal, an anaphor: 19 of 20 and 18 of 21 train-fit goals that
+    # use one without another count word are not two-object tasks).
+    "two": r"two|2|both|pair|couple|twice",
 }
 _PATTERNS = {k: re.compile(rf"\b(?:{v})\b") for k, v in _WORDS.items()}
 _THROW_AWAY = re.compile(r"\b(?:throw|throws|threw|thrown|toss|tossed|discard|discarded|dispose|disposed|"

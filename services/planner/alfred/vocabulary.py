@@ -219,7 +219,11 @@ class Vocabulary:
                 candidates = self._surfaces.get(surface)
                 if candidates:
                     base = self._singular[surface]
-                    found.append(Mention(candidates[0], i, i + n, base, candidates, plural=surface != base))
+                    start = i
+                    if found and found[-1].end == i and found[-1].name == candidates[0]:
+                        # "toilet paper roll", "lamp light": two words for one thing, the last the head.
+                        start = found.pop().start
+                    found.append(Mention(candidates[0], start, i + n, base, candidates, plural=surface != base))
                     i += n
                     break
             else:

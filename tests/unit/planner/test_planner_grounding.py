@@ -81,3 +81,15 @@ def test_plan_model_learns_ambiguous_words_from_train_goals(plan_model) -> None:
     # "cup" meant mug in the train plans of the fixture, and "lamp" the floor lamp.
     assert plan_model.ground("Put the cup on the desk.").obj == "mug"
     assert plan_model.ground("Look at a book under the lamp.").toggle == "floorlamp"
+
+
+def test_two_words_in_a_row_for_one_class_are_one_mention() -> None:
+    (roll,) = VOCAB.mentions("a toilet paper roll")
+    assert (roll.name, roll.start, roll.end) == ("toiletpaper", 1, 4)
+    assert ground("Place a toilet paper roll on the holder.", VOCAB).task_type == g.PICK_PLACE
+
+
+def test_an_ordinal_or_another_is_not_two_objects() -> None:
+    assert ground("Move a wine bottle to the second shelf.", VOCAB).task_type == g.PICK_PLACE
+    assert ground("Move the watch to another table.", VOCAB).task_type == g.PICK_PLACE
+    assert ground("Put both watches on the shelf.", VOCAB).task_type == g.PICK_TWO
