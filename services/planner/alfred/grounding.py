@@ -173,19 +173,25 @@ def _receptacle_after(mentions: list[Mention], words: list[str], exclude: set[st
 
 
 def ground(text: str, vocabulary: Vocabulary, priors: GroundingPriors | None = None,
-           scene: str | None = None, hints: Mapping[str, float] | None = None) -> TaskFrame:
+           scene: str | None = None, hints: Mapping[str, float] | None = None,
+           role_hints: Mapping[str, Mapping[str, float]] | None = None, task_type: str | None = None) -> TaskFrame:
     """`hints`: weight per class from the goal's similar train tasks (`neighbours.word_hints`); a word
-    naming several classes is read as the hinted one with the most weight, else by the priors."""
+    naming several classes is read as the hinted one with the most weight, else by the priors.
+    `role_hints`: the same per role the word plays here (O, R, M, T, S; `neighbours.role_hints`),
+    asked first: the class the similar tasks used in that role. `task_type`: read the goal as this
+    type (the similar tasks' unanimous one) instead of the one its words say."""
     mentions = vocabulary.mentions(text)
     words = normalise(text).split()
-    task_type, sliced = task_type_of(text, mentions)
+    read_type, sliced = task_type_of(text, mentions)
+    task_type = task_type or read_type
 
     def pick(m: Mention | None, role: str, context: str | None) -> str | None:
         if m is None:
             return None
-        hinted = [c for c in m.candidates if hints and hints.get(c, 0.0) > 0] if len(m.candidates) > 1 else []
-        if hinted:
-            return max(hinted, key=lambda c: (hints[c], -m.candidates.index(c)))  # type: ignore[index]
+        for weights in ((role_hints or {}).get(role), hints):
+            hinted = [c for c in m.candidates if weights and weights.get(c, 0.0) > 0] if len(m.candidates) > 1 else []
+            if hinted:
+                return max(hinted, key=lambda c: (weights[c], -m.candidates.index(c)))  # type: ignore[index]
         return priors.choose(m, scene, role, context or "") if priors is not None else m.name
 
     if task_type == LOOK_AT:

@@ -8,20 +8,25 @@ something else names other things), the `k` most similar first:
 - `fill_roles`: an object or receptacle the goal leaves unsaid is the one the neighbours used
   (the receptacle from neighbours with the same object), and so is a sliced goal's knife (goals
   rarely say which; a scene holds a knife, a butter knife or both);
-- `agreed_roles`: a role the goal names that none of the neighbours used is the one most of them
-  used: the annotator's word for another class ("cup" for a mug, "salt shaker" for the pepper
-  shaker, "the table" of a goal set at a side table).
+- `role_hints`: the same mass per role (the object, the receptacle, ..., where the object was
+  fetched), asked first for a word whose role in the goal is known;
+- `agreed_roles`: a role the goal names that none of the neighbours used is the one that holds a
+  majority of their similarity mass: the annotator's word for another class ("cup" for a mug, "salt
+  shaker" for the pepper shaker, "the table" of a goal set at a side table);
+- `unanimous_type`: when the k most similar tasks of any type all share one task type, the goal is
+  read as that type (its words may not say it: "put a mug on the table" of a movable-receptacle task).
 Measured on valid_seen and train-holdout (docs/evaluation.md): the goal's reading is where the
 count priors lose most, and what similar goals were annotated with is evidence the priors average away.
 """
 
 from __future__ import annotations
 
-from collections import Counter, defaultdict
+from collections import defaultdict
 from collections.abc import Sequence
 from dataclasses import replace
 
 from services.planner.alfred.grounding import TaskFrame
+from services.planner.alfred.plan_model import fetch_location
 from services.planner.alfred.roles import roles_of_plan
 from services.planner.policies.base import SimilarPlan
 
@@ -31,6 +36,14 @@ def same_type(similar: Sequence[SimilarPlan], task_type: str, k: int) -> list[Si
     return [p for p in similar if p.task_type == task_type][:k]
 
 
+def unanimous_type(similar: Sequence[SimilarPlan], k: int) -> str | None:
+    """The task type of the `k` most similar tasks when they all share one (None otherwise, or with
+    fewer than k): the goal's words may not say it ("put a mug on the table" of a movable-receptacle
+    task), and k similar goals agreeing is evidence the rules' reading lacks."""
+    types = {p.task_type for p in similar[:k]}
+    return types.pop() if k > 0 and len(similar) >= k and len(types) == 1 else None
+
+
 def word_hints(neighbours: Sequence[SimilarPlan]) -> dict[str, float]:
     """Similarity mass per class among the neighbours' subgoal args (each neighbour counts once per class)."""
     hints: defaultdict[str, float] = defaultdict(float)
@@ -38,6 +51,20 @@ def word_hints(neighbours: Sequence[SimilarPlan]) -> dict[str, float]:
         for name in {a for _, args in plan.plan for a in args}:
             hints[name] += plan.score
     return dict(hints)
+
+
+def role_hints(neighbours: Sequence[SimilarPlan]) -> dict[str, dict[str, float]]:
+    """Similarity mass per class in each role of the neighbours' plans (O, R, M, T, K; S: where the
+    object was fetched), for a word whose role in the goal is known."""
+    hints: defaultdict[str, defaultdict[str, float]] = defaultdict(lambda: defaultdict(float))
+    for plan in neighbours:
+        roles = roles_of_plan(plan.task_type, plan.plan)
+        for role, name in roles.by_role().items():
+            hints[role][name] += plan.score
+        fetched = fetch_location(plan.plan, roles.obj)
+        if fetched:
+            hints["S"][fetched] += plan.score
+    return {role: dict(weights) for role, weights in hints.items()}
 
 
 def fill_roles(frame: TaskFrame, neighbours: Sequence[SimilarPlan]) -> TaskFrame:
@@ -64,23 +91,28 @@ def fill_roles(frame: TaskFrame, neighbours: Sequence[SimilarPlan]) -> TaskFrame
 
 
 _NAMED_ROLES = ("obj", "recep", "mrecep", "toggle")
+MAJORITY = 0.5  # of the neighbours' similarity mass
 
 
-def agreed_roles(frame: TaskFrame, neighbours: Sequence[SimilarPlan], quorum: int) -> TaskFrame:
-    """The frame with each role it names replaced by the value at least `quorum` neighbours used, when
-    none of them used the goal's own (the rules read the word right, the annotator meant another class)."""
-    if quorum <= 0:
-        return frame
+def agreed_roles(frame: TaskFrame, neighbours: Sequence[SimilarPlan], share: float = MAJORITY) -> TaskFrame:
+    """The frame with each role it names replaced by the value that holds at least `share` of the
+    neighbours' similarity mass, when none of them used the goal's own (the rules read the word
+    right, the annotator meant another class). Weighted by similarity, not counted: the closest
+    goals are the likeliest to be annotated alike (docs/evaluation.md, fifth pass)."""
     theirs = [roles_of_plan(plan.task_type, plan.plan) for plan in neighbours]
+    total = sum(plan.score for plan in neighbours)
     for name in _NAMED_ROLES:
         mine = getattr(frame, name)
         used = [getattr(roles, name) for roles in theirs]
         if mine is None or mine in used:
             continue
-        counts = Counter(v for v in used if v)
-        if counts:
-            value, n = max(counts.items(), key=lambda kv: (kv[1], kv[0]))
-            if n >= quorum:
+        mass: defaultdict[str, float] = defaultdict(float)
+        for plan, value in zip(neighbours, used, strict=True):
+            if value:
+                mass[value] += plan.score
+        if mass and total > 0:
+            value, weight = max(mass.items(), key=lambda kv: (kv[1], kv[0]))
+            if weight >= share * total:
                 frame = replace(frame, **{name: value})
     return frame
 

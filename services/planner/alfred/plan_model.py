@@ -135,7 +135,7 @@ class AlfredPlanModel:
         """How often the place a goal says the object comes from is where the agent went to fetch it;
         and which class an ambiguous source word ("from the table") meant: the fetch location (role S)."""
         source = ground(ex.text, self.vocabulary).source
-        fetch = _fetch_location(ex.plan, roles.obj)
+        fetch = fetch_location(ex.plan, roles.obj)
         if source is not None and fetch is not None:
             self.source_hits[fetch == source] += 1
         m = source_mention(self.vocabulary.mentions(ex.text), normalise(ex.text).split())
@@ -177,8 +177,10 @@ class AlfredPlanModel:
 
     # --- using ---
 
-    def ground(self, text: str, scene: str | None = None, hints: Mapping[str, float] | None = None) -> TaskFrame:
-        return ground(text, self.vocabulary, self.grounding, scene, hints)
+    def ground(self, text: str, scene: str | None = None, hints: Mapping[str, float] | None = None,
+               role_hints: Mapping[str, Mapping[str, float]] | None = None,
+               task_type: str | None = None) -> TaskFrame:
+        return ground(text, self.vocabulary, self.grounding, scene, hints, role_hints, task_type)
 
     def roles_for(self, frame: TaskFrame, history: Sequence[Subgoal] = (), scene: str | None = None) -> Roles:
         """The frame's roles, completed from the history (what was actually done is evidence) and
@@ -299,7 +301,7 @@ def _merged(proposals: Sequence[Proposal]) -> list[Proposal]:
     return sorted((replace(pr, probability=total[sub]) for sub, pr in best.items()), key=lambda pr: -pr.probability)
 
 
-def _fetch_location(plan: Sequence[Subgoal], obj: str | None) -> str | None:
+def fetch_location(plan: Sequence[Subgoal], obj: str | None) -> str | None:
     """The target of the navigation right before the object is first picked up."""
     for i, (action, args) in enumerate(plan):
         if action == "PickupObject" and args and args[0] == obj:

@@ -24,7 +24,14 @@ from kg_schema.graph import Dataset
 from kg_schema.instructions import RuleExtractor
 from kg_schema.records import Subgoal, Subtask
 from services.planner.alfred.grounding import TaskFrame, ground
-from services.planner.alfred.neighbours import agreed_roles, fill_roles, same_type, word_hints
+from services.planner.alfred.neighbours import (
+    agreed_roles,
+    fill_roles,
+    role_hints,
+    same_type,
+    unanimous_type,
+    word_hints,
+)
 from services.planner.alfred.plan_model import AlfredPlanModel
 from services.planner.alfred.recipe import next_from_recipe
 from services.planner.alfred.roles import GOTO, Roles, abstract, abstract_plan, instantiate, roles_of_plan
@@ -74,21 +81,27 @@ class KgPolicy:
         return self._by_counts(ctx, candidates)
 
     def frame(self, ctx: PlanContext, model: AlfredPlanModel) -> TaskFrame:
-        """The goal read in ALFRED's terms, with what its `goal_k` most similar train tasks of the same
-        type used (`alfred/neighbours.py`: word hints, unsaid roles and the knife, a majority's role);
-        the evaluation's oracle-grounding ablation overrides it."""
+        """The goal read in ALFRED's terms, with what its `goal_k` most similar train tasks used
+        (`alfred/neighbours.py`: their unanimous task type; of those of the goal's type, word and role
+        hints, unsaid roles and the knife, a majority's role); the evaluation's oracle-grounding
+        ablation overrides it."""
         frame = model.ground(ctx.task, ctx.scene)
         if self.goal_k <= 0 or not ctx.similar:
             return frame
-        # The task type comes from the goal's words alone, so the first reading fixes it. With the
-        # scene known, only its tasks read the goal: the scene's own word priors beat other scenes' usage.
+        # With the scene known, only its tasks read the goal: the scene's own word priors beat other
+        # scenes' usage.
         similar = [p for p in ctx.similar if p.scene == ctx.scene] if ctx.scene is not None else ctx.similar
+        # The goal_k most similar tasks, all of one task type, overrule the type the words say.
+        voted = unanimous_type(similar, self.goal_k)
+        if voted is not None and voted != frame.task_type:
+            frame = model.ground(ctx.task, ctx.scene, task_type=voted)
         neighbours = same_type(similar, frame.task_type, self.goal_k)
         if not neighbours:
             return frame
-        # A role the goal names is overruled only by a majority of the goal_k neighbours.
-        read = fill_roles(model.ground(ctx.task, ctx.scene, word_hints(neighbours)), neighbours)
-        return agreed_roles(read, neighbours, quorum=self.goal_k // 2 + 1)
+        read = fill_roles(model.ground(ctx.task, ctx.scene, word_hints(neighbours), role_hints(neighbours),
+                                       frame.task_type), neighbours)
+        # A role the goal names is overruled only by a majority of the neighbours' similarity mass.
+        return agreed_roles(read, neighbours)
 
     def scenes(self, ctx: PlanContext, model: AlfredPlanModel, frame: TaskFrame) -> list[tuple[str, float]]:
         """Without a given scene, the `scene_k` likeliest train scenes (`alfred/scenes.py`): from the

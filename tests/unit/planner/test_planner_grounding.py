@@ -93,3 +93,9 @@ def test_an_ordinal_or_another_is_not_two_objects() -> None:
     assert ground("Move a wine bottle to the second shelf.", VOCAB).task_type == g.PICK_PLACE
     assert ground("Move the watch to another table.", VOCAB).task_type == g.PICK_PLACE
     assert ground("Put both watches on the shelf.", VOCAB).task_type == g.PICK_TWO
+
+
+def test_a_given_task_type_reads_the_slots_as_that_type() -> None:
+    frame = ground("Put the apple in the microwave.", VOCAB, task_type=g.HEAT)
+    # As a heat task the microwave is the appliance, not where the apple ends up.
+    assert (frame.task_type, frame.obj, frame.recep) == (g.HEAT, "apple", None)

@@ -8,7 +8,14 @@ import pytest
 
 from kg_schema.graph import Dataset
 from services.planner.alfred.grounding import TaskFrame
-from services.planner.alfred.neighbours import agreed_roles, fill_roles, same_type, word_hints
+from services.planner.alfred.neighbours import (
+    agreed_roles,
+    fill_roles,
+    role_hints,
+    same_type,
+    unanimous_type,
+    word_hints,
+)
 from services.planner.alfred.plan_model import AlfredPlanModel
 from services.planner.policies.base import PlanContext, SimilarPlan
 from services.planner.policies.kg import KgPolicy
@@ -75,19 +82,54 @@ SLICE = (("GotoLocation", ("countertop",)), ("PickupObject", ("knife",)), ("Goto
          ("PutObject", ("apple", "sinkbasin")))
 
 
-def test_a_named_role_none_of_the_neighbours_used_yields_to_their_majority() -> None:
+def test_a_named_role_none_of_the_neighbours_used_yields_to_their_similarity_majority() -> None:
     frame = TaskFrame(HEAT, obj="cup", recep="sinkbasin")
     mugs = [SimilarPlan(f"m{i}", 0.8, HEAT, HEAT_MUG) for i in range(3)]
     others = [SimilarPlan("a", 0.9, HEAT, HEAT_TO_SINK), SimilarPlan("b", 0.7, HEAT, HEAT_TO_SINK)]
-    assert agreed_roles(frame, [*mugs, *others], quorum=3).obj == "mug"    # 3 of 5 used the mug
-    assert agreed_roles(frame, [*mugs[:2], *others], quorum=3).obj == "cup"  # 2 of 4 is no quorum
+    assert agreed_roles(frame, [*mugs, *others]).obj == "mug"    # 2.4 of 4.0
+    # Weighted, not counted: two close apples outweigh three distant mugs (1.6 of 2.5).
+    far = [SimilarPlan(f"f{i}", 0.3, HEAT, HEAT_MUG) for i in range(3)]
+    assert agreed_roles(frame, [*far, *others]).obj == "apple"
+    # No value with half the mass: the goal's own word stays.
+    potato = tuple((a, tuple("potato" if x == "apple" else x for x in args)) for a, args in HEAT_TO_SINK)
+    three_ways = [mugs[0], others[0], SimilarPlan("p", 0.7, HEAT, potato)]
+    assert agreed_roles(frame, three_ways).obj == "cup"    # the apple's 0.9 of 2.4
     # One neighbour that used the goal's own class keeps it, however many used another.
     cup = SimilarPlan("c", 0.1, HEAT, HEAT_CUP)
-    assert agreed_roles(frame, [*mugs, cup], quorum=3).obj == "cup"
-    assert agreed_roles(frame, [*mugs, *others], quorum=0) == frame
+    assert agreed_roles(frame, [*mugs, cup]).obj == "cup"
     # The receptacle all of them used stays; an unnamed role is fill_roles' business.
-    assert agreed_roles(frame, mugs, quorum=3).recep == "sinkbasin"
-    assert agreed_roles(TaskFrame(HEAT, obj=None), mugs, quorum=3).obj is None
+    assert agreed_roles(frame, mugs).recep == "sinkbasin"
+    assert agreed_roles(TaskFrame(HEAT, obj=None), mugs).obj is None
+
+
+def test_role_hints_are_the_similarity_mass_per_role() -> None:
+    similar = [SimilarPlan("a", 0.9, HEAT, HEAT_TO_SINK), SimilarPlan("b", 0.5, PLACE, PLACE_MUG_DESK)]
+    hints = role_hints(similar)
+    assert hints["O"] == pytest.approx({"apple": 0.9, "mug": 0.5})
+    assert hints["R"] == pytest.approx({"sinkbasin": 0.9, "desk": 0.5})
+    assert hints["S"] == pytest.approx({"countertop": 0.9, "cabinet": 0.5})  # where the object was fetched
+
+
+def test_a_word_is_read_by_the_class_its_role_had_in_the_neighbours(plan_model: AlfredPlanModel) -> None:
+    # "table" as the receptacle: the neighbours fetched from the dining table but put on the desk.
+    fetched_at_table = (("GotoLocation", ("diningtable",)), ("PickupObject", ("mug",)), ("GotoLocation", ("desk",)),
+                        ("PutObject", ("mug", "desk")))
+    similar = (SimilarPlan("Put a mug on the table.", 0.9, PLACE, fetched_at_table),)
+    assert word_hints(similar)["diningtable"] == word_hints(similar)["desk"]  # any role: a tie
+    frame = KgPolicy(plan_model, goal_k=5).frame(_ctx("Put a mug on the table.", similar), plan_model)
+    assert frame.recep == "desk"
+
+
+def test_unanimous_neighbours_overrule_the_task_type_the_words_say(plan_model: AlfredPlanModel) -> None:
+    goal = "Put a mug on the desk."  # the words say pick and place
+    heated = tuple(SimilarPlan(f"h{i}", 0.9, HEAT, HEAT_MUG) for i in range(5))
+    assert unanimous_type(heated, 5) == HEAT and unanimous_type(heated[:4], 5) is None
+    frame = KgPolicy(plan_model, goal_k=5).frame(_ctx(goal, heated), plan_model)
+    assert (frame.task_type, frame.obj) == (HEAT, "mug")
+    split = (*heated[:4], SimilarPlan("p", 0.5, PLACE, PLACE_MUG_DESK))
+    assert unanimous_type(split, 5) is None
+    assert KgPolicy(plan_model, goal_k=5).frame(_ctx(goal, split), plan_model).task_type == PLACE
+    assert KgPolicy(plan_model, goal_k=0).frame(_ctx(goal, heated), plan_model).task_type == PLACE
 
 
 def test_a_sliced_goal_takes_the_knife_its_neighbours_used() -> None:
