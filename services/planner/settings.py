@@ -18,7 +18,8 @@ GRAPH_WEIGHT = 0.0  # measured: L's successors lower HLP at every weight tried w
 CHAIN_WEIGHT = 0.0  # measured: the chain vote did not improve HLP at any weight tried (docs/evaluation.md)
 CHAIN_K = 20  # similar train tasks retrieved with their chains (for the goal's arguments and the chain vote)
 GOAL_K = 5    # of them, the most similar of the goal's task type whose arguments read the goal (a majority
-              # of them overrules a role the goal names that none used; docs/evaluation.md, fourth pass)
+              # of their similarity mass overrules a role the goal names that none used; the goal_k most
+              # similar of any type, unanimous, overrule its task type; docs/evaluation.md, fifth pass)
 SCENE_K = 0   # scenes guessed when none is given (0: off; measured: lowers HLP at every setting tried)
 SCENE_VOTE = 1.0  # how much the similar tasks' scenes weigh against the goal's classes in that guess
 SCENE_SHARE = 1.0  # share of the location prior the guessed scenes' priors take (the rest: scene-free)
