@@ -32,6 +32,8 @@ HEAT = "pick_heat_then_place_in_recep"
 COOL = "pick_cool_then_place_in_recep"
 CLEAN = "pick_clean_then_place_in_recep"
 TASK_TYPES = (PICK_PLACE, PICK_TWO, MOVABLE, LOOK_AT, HEAT, COOL, CLEAN)
+# Types read from a word that names them; the others are read from what the goal does not say.
+STATED_TYPES = frozenset({LOOK_AT, HEAT, COOL, CLEAN})
 
 # The appliance each transformation uses: named in the goal, it is a tool, not the final receptacle.
 APPLIANCE = {HEAT: "microwave", COOL: "fridge", CLEAN: "sinkbasin"}

@@ -23,7 +23,7 @@ from functools import lru_cache
 from kg_schema.graph import Dataset
 from kg_schema.instructions import RuleExtractor
 from kg_schema.records import Subgoal, Subtask
-from services.planner.alfred.grounding import TaskFrame, ground
+from services.planner.alfred.grounding import STATED_TYPES, TaskFrame, ground
 from services.planner.alfred.neighbours import (
     agreed_roles,
     fill_roles,
@@ -91,8 +91,9 @@ class KgPolicy:
         # With the scene known, only its tasks read the goal: the scene's own word priors beat other
         # scenes' usage.
         similar = [p for p in ctx.similar if p.scene == ctx.scene] if ctx.scene is not None else ctx.similar
-        # The goal_k most similar tasks, all of one task type, overrule the type the words say.
-        voted = unanimous_type(similar, self.goal_k)
+        # The goal_k most similar tasks, all of one task type, overrule the type read from the words,
+        # unless the words name the transformation (heat, cool, clean, look at): that is explicit.
+        voted = unanimous_type(similar, self.goal_k) if frame.task_type not in STATED_TYPES else None
         if voted is not None and voted != frame.task_type:
             frame = model.ground(ctx.task, ctx.scene, task_type=voted)
         neighbours = same_type(similar, frame.task_type, self.goal_k)

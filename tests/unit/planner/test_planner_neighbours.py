@@ -141,3 +141,9 @@ def test_a_sliced_goal_takes_the_knife_its_neighbours_used() -> None:
     assert fill_roles(TaskFrame(HEAT, obj="apple", recep="sinkbasin"), similar).knife is None  # not sliced
     model = AlfredPlanModel.build([])
     assert model.roles_for(fill_roles(sliced, similar)).knife == "butterknife"
+
+
+def test_a_task_type_the_words_name_is_not_overruled(plan_model: AlfredPlanModel) -> None:
+    looked = tuple(SimilarPlan(f"l{i}", 0.9, LOOK, LOOK_DESK) for i in range(5))
+    frame = KgPolicy(plan_model, goal_k=5).frame(_ctx("Put a heated apple in the fridge.", looked), plan_model)
+    assert frame.task_type == HEAT
