@@ -13,8 +13,9 @@ something else names other things), the `k` most similar first:
 - `agreed_roles`: a role the goal names that none of the neighbours used is the one that holds a
   majority of their similarity mass: the annotator's word for another class ("cup" for a mug, "salt
   shaker" for the pepper shaker, "the table" of a goal set at a side table);
-- `unanimous_type`: when the k most similar tasks of any type all share one task type, the goal is
-  read as that type (its words may not say it: "put a mug on the table" of a movable-receptacle task).
+- `unanimous_type`: when the k most similar tasks of any type all share one task type (and the
+  goal's words name no transformation, `KgPolicy.frame`), the goal is read as that type (its words
+  may not say it: "put a mug on the table" of a movable-receptacle task).
 Measured on valid_seen and train-holdout (docs/evaluation.md): the goal's reading is where the
 count priors lose most, and what similar goals were annotated with is evidence the priors average away.
 """
