@@ -32,6 +32,8 @@ HEAT = "pick_heat_then_place_in_recep"
 COOL = "pick_cool_then_place_in_recep"
 CLEAN = "pick_clean_then_place_in_recep"
 TASK_TYPES = (PICK_PLACE, PICK_TWO, MOVABLE, LOOK_AT, HEAT, COOL, CLEAN)
+# Types read from a word that names them; the others are read from what the goal does not say.
+STATED_TYPES = frozenset({LOOK_AT, HEAT, COOL, CLEAN})
 
 # The appliance each transformation uses: named in the goal, it is a tool, not the final receptacle.
 APPLIANCE = {HEAT: "microwave", COOL: "fridge", CLEAN: "sinkbasin"}
@@ -48,7 +50,9 @@ _WORDS = {
              r"switch on|turned on|turning on",
     "sliced": r"slice|sliced|slices|slicing|cut|cuts|piece|pieces|chunk|chunks|wedge|wedges|chopped|"
               r"chop|half|halves|part",
-    "two": r"two|2|both|pair|couple|second|another|twice",
+    # Not "second" or "another" (an ordinal, an anaphor: 19 of 20 and 18 of 21 train-fit goals that
+    # use one without another count word are not two-object tasks).
+    "two": r"two|2|both|pair|couple|twice",
 }
 _PATTERNS = {k: re.compile(rf"\b(?:{v})\b") for k, v in _WORDS.items()}
 _THROW_AWAY = re.compile(r"\b(?:throw|throws|threw|thrown|toss|tossed|discard|discarded|dispose|disposed|"
@@ -158,6 +162,9 @@ def _receptacle_after(mentions: list[Mention], words: list[str], exclude: set[st
     """The last receptacle mention; preferring one right after a placement preposition."""
     receptacles = [m for m in mentions if any(c in RECEPTACLES or c in MOVABLE_RECEPTACLES
                                               for c in m.candidates) and m.name not in exclude]
+    # "the desk drawer", "the sink cabinet": a receptacle word right before another one modifies it.
+    receptacles = [m for m in receptacles if not any(n.start == m.end for n in receptacles)]
+
     def after(m: Mention, kinds: frozenset[str]) -> bool:
         return any(m.start > j and words[m.start - 1 - j] in kinds for j in range(2))
 
@@ -168,19 +175,25 @@ def _receptacle_after(mentions: list[Mention], words: list[str], exclude: set[st
 
 
 def ground(text: str, vocabulary: Vocabulary, priors: GroundingPriors | None = None,
-           scene: str | None = None, hints: Mapping[str, float] | None = None) -> TaskFrame:
+           scene: str | None = None, hints: Mapping[str, float] | None = None,
+           role_hints: Mapping[str, Mapping[str, float]] | None = None, task_type: str | None = None) -> TaskFrame:
     """`hints`: weight per class from the goal's similar train tasks (`neighbours.word_hints`); a word
-    naming several classes is read as the hinted one with the most weight, else by the priors."""
+    naming several classes is read as the hinted one with the most weight, else by the priors.
+    `role_hints`: the same per role the word plays here (O, R, M, T, S; `neighbours.role_hints`),
+    asked first: the class the similar tasks used in that role. `task_type`: read the goal as this
+    type (the similar tasks' unanimous one) instead of the one its words say."""
     mentions = vocabulary.mentions(text)
     words = normalise(text).split()
-    task_type, sliced = task_type_of(text, mentions)
+    read_type, sliced = task_type_of(text, mentions)
+    task_type = task_type or read_type
 
     def pick(m: Mention | None, role: str, context: str | None) -> str | None:
         if m is None:
             return None
-        hinted = [c for c in m.candidates if hints and hints.get(c, 0.0) > 0] if len(m.candidates) > 1 else []
-        if hinted:
-            return max(hinted, key=lambda c: (hints[c], -m.candidates.index(c)))  # type: ignore[index]
+        for weights in ((role_hints or {}).get(role), hints):
+            hinted = [c for c in m.candidates if weights and weights.get(c, 0.0) > 0] if len(m.candidates) > 1 else []
+            if hinted:
+                return max(hinted, key=lambda c: (weights[c], -m.candidates.index(c)))  # type: ignore[index]
         return priors.choose(m, scene, role, context or "") if priors is not None else m.name
 
     if task_type == LOOK_AT:
@@ -217,11 +230,16 @@ def ground(text: str, vocabulary: Vocabulary, priors: GroundingPriors | None = N
     return replace(frame, recep=recep, source=_source(mentions, words, pick, frame.obj))
 
 
-def _source(mentions: list[Mention], words: list[str], pick: Callable[[Mention | None, str, str | None], str | None],
-            obj: str | None) -> str | None:
-    """The receptacle after "from"/"off"/"out of", if the goal names one."""
+def source_mention(mentions: list[Mention], words: list[str]) -> Mention | None:
+    """The receptacle mention after "from"/"off"/"out of", if the goal names one."""
     for m in mentions:
         after_source = any(m.start > j and words[m.start - 1 - j] in _SOURCE for j in range(3))
         if after_source and any(c in RECEPTACLES for c in m.candidates):
-            return pick(m, "S", obj)
+            return m
     return None
+
+
+def _source(mentions: list[Mention], words: list[str], pick: Callable[[Mention | None, str, str | None], str | None],
+            obj: str | None) -> str | None:
+    m = source_mention(mentions, words)
+    return pick(m, "S", obj) if m is not None else None

@@ -22,6 +22,21 @@ def test_plurals_and_irregular_plurals_are_mentions() -> None:
     assert found[1].surface == "knife" and found[1].plural
 
 
+def test_plural_of_x_of_y_pluralises_its_head() -> None:
+    found = VOCAB.mentions("two boxes of tissues, bars of soap and loaves of bread")
+    assert [(m.name, m.plural) for m in found] == [("tissuebox", True), ("soapbar", True), ("bread", True)]
+
+
+def test_a_receptacle_word_before_another_modifies_it() -> None:
+    assert ground("Put two books in the desk drawer.", VOCAB).recep == "drawer"
+    assert ground("Put two books on the desk.", VOCAB).recep == "desk"
+
+
+def test_boxes_of_tissues_are_objects_not_a_movable_receptacle() -> None:
+    frame = ground("Put two boxes of tissues on the table.", VOCAB)
+    assert (frame.task_type, frame.obj, frame.mrecep) == (g.PICK_TWO, "tissuebox", None)
+
+
 def test_ambiguous_word_lists_every_class_default_first() -> None:
     (table,) = VOCAB.mentions("the table")
     assert table.candidates[0] == "diningtable" and {"sidetable", "coffeetable"} <= set(table.candidates)
@@ -66,3 +81,21 @@ def test_plan_model_learns_ambiguous_words_from_train_goals(plan_model) -> None:
     # "cup" meant mug in the train plans of the fixture, and "lamp" the floor lamp.
     assert plan_model.ground("Put the cup on the desk.").obj == "mug"
     assert plan_model.ground("Look at a book under the lamp.").toggle == "floorlamp"
+
+
+def test_two_words_in_a_row_for_one_class_are_one_mention() -> None:
+    (roll,) = VOCAB.mentions("a toilet paper roll")
+    assert (roll.name, roll.start, roll.end) == ("toiletpaper", 1, 4)
+    assert ground("Place a toilet paper roll on the holder.", VOCAB).task_type == g.PICK_PLACE
+
+
+def test_an_ordinal_or_another_is_not_two_objects() -> None:
+    assert ground("Move a wine bottle to the second shelf.", VOCAB).task_type == g.PICK_PLACE
+    assert ground("Move the watch to another table.", VOCAB).task_type == g.PICK_PLACE
+    assert ground("Put both watches on the shelf.", VOCAB).task_type == g.PICK_TWO
+
+
+def test_a_given_task_type_reads_the_slots_as_that_type() -> None:
+    frame = ground("Put the apple in the microwave.", VOCAB, task_type=g.HEAT)
+    # As a heat task the microwave is the appliance, not where the apple ends up.
+    assert (frame.task_type, frame.obj, frame.recep) == (g.HEAT, "apple", None)
