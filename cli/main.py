@@ -7,13 +7,24 @@ import importlib
 import os
 import sys
 
-# Before anything imports torch: libgomp (torch's OpenMP) lets a waiting thread spin through its time
-# slice. On 2 cores shared with Neo4j and other jobs the spinning threads kept the working ones off
-# the cores: ingest's embedding ran 3-4x slower beside one busy process (docs/benchmarks.md, "OpenMP
-# waiting"). An explicit OMP_WAIT_POLICY in the environment wins.
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-
 from kg_schema.errors import EventKGError
+
+
+def openmp_wait_policy(environ: dict[str, str] | os._Environ[str], load_1min: float, cpus: int) -> str | None:
+    """OMP_WAIT_POLICY for this run: PASSIVE when the machine is already busy, else libgomp's default.
+
+    libgomp (torch's OpenMP) lets a waiting thread spin through its time slice. Beside one busy process
+    on 2 cores the spinning kept the working thread off its core: ingest's embedding ran 125-145
+    texts/s against 285-327 with passive waiting; idle, passive cost a quarter (361-372 against
+    457-513; docs/benchmarks.md, "OpenMP waiting"). An explicit setting wins."""
+    if "OMP_WAIT_POLICY" in environ or load_1min < cpus:
+        return None
+    return "PASSIVE"
+
+
+# Here, before anything imports torch: libgomp reads the variable once, when torch loads it.
+if (_policy := openmp_wait_policy(os.environ, os.getloadavg()[0], os.cpu_count() or 1)) is not None:
+    os.environ["OMP_WAIT_POLICY"] = _policy
 
 # One module per top-level command, each exposing `register(subparsers)`, in `eventkg --help` order.
 _COMMANDS = ["neo4j", "migrate", "ingest", "kg", "serve", "eval", "train", "bench"]
