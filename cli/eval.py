@@ -109,7 +109,7 @@ def _nav(args: argparse.Namespace) -> int:
                           kg_url=args.kg_url, planner_url=args.planner_url, max_moves=args.max_moves, k=args.k,
                           seed=args.seed, train_split=args.train_split, progress=not args.quiet,
                           baselines=not args.no_baselines, walk_back_in_budget=not args.free_walk_back,
-                          audit=args.audit)
+                          audit=args.audit, retry=args.retry, restore_heading=args.restore_heading)
     result = run_nav_evaluation(opts, trajectories=args.trajectories)
     print(json.dumps(result, indent=2) if args.json else format_table(result))
     return 0
@@ -226,6 +226,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     nv.add_argument("--free-walk-back", action="store_true",
                     help="a walk back after a backtrack counts in TL but not in the --max-moves budget "
                     "(the budget then limits the agent's own moves)")
+    nv.add_argument("--retry", default="start", choices=["start", "best-r"],
+                    help="where a backtrack returns to: start (the subtask's start, avoiding the failed first "
+                    "moves) or best-r (the viewpoint of the subtask's path where R was highest, resuming from there "
+                    "and avoiding the move the abandoned attempt made there)")
+    nv.add_argument("--restore-heading", action="store_true",
+                    help="after a walk back, turn in place to face the way the agent faced when it first stood there")
     nv.add_argument("--audit", action="store_true",
                     help="with --backtrack: also run every episode without backtracking and report, paired, the "
                     "episodes backtracking recovered and broke (JSON backtrack_audit.paired)")
@@ -245,7 +251,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     nv.set_defaults(handler=_nav)
 
     ca = evals.add_parser("calibration", help="S and R calibration of a learned action model on gold paths")
-    ca.add_argument("--model", type=Path, required=True, help="checkpoint written by eventkg train action-model")
+    ca.add_argument("--model", required=True,
+                    help="checkpoint written by eventkg train action-model, or several comma-separated "
+                    "(an ensemble: outputs averaged, as eval nav --model)")
     ca.add_argument("--data", type=Path, default=DEFAULT_DATA_DIR, help="data root (r2r/, reverie/, mp3d/)")
     ca.add_argument("--dataset", required=True, choices=["r2r", "reverie"])
     ca.add_argument("--split", required=True, help="split, e.g. val_seen")

@@ -29,7 +29,7 @@ from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWor
 from services.agent.heuristic_model import HeuristicActionModel
 from services.agent.http_planner import HttpPlanner, WholeInstructionPlanner
 from services.agent.metrics import VLN_KEYS, vln_summary
-from services.agent.nav_episode import run_nav_episode
+from services.agent.nav_episode import Retry, run_nav_episode
 from services.agent.plan import Planner
 from services.agent.settings import AgentSettings
 from services.ingest.readers.common import vln_split
@@ -61,6 +61,8 @@ class NavEvalOptions:
     baselines: bool = True
     walk_back_in_budget: bool = True  # False: walks back count in TL, not in the move budget
     audit: bool = False               # with backtrack: also run each episode without it, paired (nav_backtracks)
+    retry: str = Retry.START.value    # where a backtrack returns to (services.agent.nav_episode.Retry)
+    restore_heading: bool = False     # there, face the way the agent faced when it first stood there
 
     def __post_init__(self) -> None:
         if self.dataset not in DATASETS:
@@ -69,6 +71,8 @@ class NavEvalOptions:
             raise BadInput(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
         if self.limit is not None and self.limit < 0:
             raise BadInput(f"limit must be >= 0, got {self.limit}")
+        if self.retry not in {r.value for r in Retry}:
+            raise BadInput(f"retry must be one of {', '.join(r.value for r in Retry)}, got {self.retry!r}")
 
 
 # --- reading the split ---
@@ -274,7 +278,8 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
     try:
         for ep in iterator:
             try:
-                result = run_nav_episode(ep, env, model, planner, controller)
+                result = run_nav_episode(ep, env, model, planner, controller, retry=Retry(opts.retry),
+                                         restore_heading=opts.restore_heading)
             except BadInput as exc:
                 errors.append(f"{ep.file}: {ep.instr_id}: {exc}")
                 continue
@@ -308,6 +313,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         "d_avg": round(d_avg, 4), "d_avg_source": d_avg_source,
         "moves_per_clause": round(priors["moves_per_clause"], 4), "max_moves": env.max_moves,
         "environment": env.name, "stopped_by": stops, "walk_back_in_budget": env.walk_back_in_budget,
+        "retry": opts.retry, "restore_heading": opts.restore_heading,
         "errors": len(errors), "error_samples": errors[:MAX_ERRORS_SHOWN],
         "seconds": round(time.perf_counter() - started, 1),
     }

@@ -1,5 +1,7 @@
 """`eventkg eval calibration`: how well the learned action model's S and R heads are calibrated on a
-split's gold paths (docs/navigation.md, "S and R calibration").
+split's gold paths (docs/navigation.md, "S and R calibration"). `--model` takes one checkpoint or
+several, comma-separated, as `eval nav`: an ensemble is read through the outputs the agent acts on
+(the members' mean, `EnsembleActionModel.outputs_many`).
 
 Per instruction, the training units (the whole instruction over the whole path, and each rule piece
 over its aligned sub-path; for R2R with `--fgr2r`, FGR2R's human sub-instructions over their
@@ -28,15 +30,16 @@ import numpy as np
 from kg_schema.errors import BadInput
 from kg_schema.instructions import RuleExtractor
 from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWorld
-from services.agent.nav_model.model import LearnedActionModel
+from services.agent.nav_model.features import StepRecorder
+from services.agent.nav_model.model import EnsembleActionModel, LearnedActionModel
 from services.agent.nav_model.training import (
     Samples,
     Unit,
-    _arrays,
     dagger_rollouts,
-    evaluate_rows,
     expert_and_negatives,
+    labels_of,
     read_split,
+    row_metrics,
 )
 
 
@@ -52,13 +55,31 @@ def _fgr2r_units(file: Path) -> dict[str, list[Unit]]:
     return out
 
 
-def calibrate(model_path: Path, data_dir: Path, dataset: str, split: str, limit: int | None = None,
+def load_models(spec: str, dataset: str) -> tuple[LearnedActionModel | EnsembleActionModel, int]:
+    """One checkpoint, or several comma-separated (an ensemble, as `eval nav --model`), and the
+    window W they were trained with for `dataset`."""
+    paths = [Path(p.strip()) for p in spec.split(",") if p.strip()]
+    if not paths:
+        raise BadInput("--model needs a checkpoint (or several, comma-separated)")
+    model = EnsembleActionModel.load(paths, dataset) if len(paths) > 1 else LearnedActionModel.load(paths[0], dataset)
+    windows = [m.checkpoint.windows.get(dataset) for m in members_of(model)]
+    if None in windows:
+        raise BadInput(f"{spec} was not trained on {dataset}")
+    if len(set(windows)) > 1:
+        raise BadInput(f"the checkpoints of {spec} were trained with different windows W for {dataset}: {windows}")
+    return model, int(windows[0] or 0)
+
+
+def members_of(model: LearnedActionModel | EnsembleActionModel) -> list[LearnedActionModel]:
+    return model.members if isinstance(model, EnsembleActionModel) else [model]
+
+
+def calibrate(model_spec: str | Path, data_dir: Path, dataset: str, split: str, limit: int | None = None,
               seed: int = 0, fgr2r: Path | None = None) -> dict[str, Any]:
+    """`model_spec`: a checkpoint or comma-separated checkpoints (their outputs averaged, as the
+    agent averages them: `EnsembleActionModel.outputs_many`)."""
     started = time.perf_counter()
-    model = LearnedActionModel.load(model_path, dataset)
-    window = model.checkpoint.windows.get(dataset)
-    if window is None:
-        raise BadInput(f"{model_path} was not trained on {dataset}")
+    model, window = load_models(str(model_spec), dataset)
     episodes = read_split(data_dir, dataset, split)
     if limit is not None:
         episodes = episodes[:limit]
@@ -70,6 +91,13 @@ def calibrate(model_path: Path, data_dir: Path, dataset: str, split: str, limit:
         texts.update(u.text for units in human.values() for u in units)
     model.warm(sorted(texts))
     env = Mp3dGraphEnvironment(Mp3dWorld(data_dir))
+    # The steps are kept raw and encoded by each member at the end (an ensemble's members have
+    # their own vocabularies); the greedy rollouts follow the (averaged) outputs, as the agent does.
+    steps = StepRecorder()
+
+    def policy(step: Any) -> np.ndarray:
+        return model.outputs_many([step])[0][0]
+
     samples = Samples()
     rng = random.Random(seed)
     used = 0
@@ -83,13 +111,14 @@ def calibrate(model_path: Path, data_dir: Path, dataset: str, split: str, limit:
             units = human.get(ep.instr_id)
             if units is None:
                 continue
-        done = expert_and_negatives(ep, env, model.featurizer, window, rng, samples, extractor, units=units)
-        dagger_rollouts(model.net, model.featurizer, env, [(ep, u) for u in done if u.end > u.start], rng, samples,
+        done = expert_and_negatives(ep, env, steps, window, rng, samples, extractor, units=units)
+        dagger_rollouts(policy, steps, env, [(ep, u) for u in done if u.end > u.start], rng, samples,
                         False, {dataset: window}, greedy=True)
         used += 1
-    model.vectors.save()
-    packed, lab = _arrays(samples)
-    metrics = evaluate_rows(model.net, packed, lab, model.featurizer, np.arange(len(packed)))
-    return {"model": str(model_path), "dataset": dataset, "split": split, "instructions": used,
+    for m in members_of(model):
+        m.vectors.save()
+    idx = np.arange(len(samples))
+    metrics = row_metrics(model.outputs_many(samples.rows), labels_of(samples), idx)
+    return {"model": str(model_spec), "dataset": dataset, "split": split, "instructions": used,
             "units": "fgr2r chunk_view" if human is not None else "rule pieces + aligner (as training)",
             "window": window, **metrics, "seconds": round(time.perf_counter() - started, 1)}

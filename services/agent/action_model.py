@@ -9,8 +9,9 @@ model answers one `ActionChoice`:
 - `r`: in [0, 1], its probability that the subtask is going to be completed (output 2).
 A choice with neither a move nor a stop must say S = 1 (the subtask is already done where it stands).
 
-`avoid` holds the candidate indices of first moves that already failed from this subtask's start
-viewpoint (the agent walked back after a backtrack); a model should not choose them again first.
+`avoid` holds the candidate indices of moves that abandoned attempts of this subtask already made
+from where the agent stands (it walked back there after a backtrack; the loop passes them at the
+retry's first decision only, empty otherwise); a model should not choose them.
 """
 
 from __future__ import annotations

@@ -24,7 +24,7 @@ clauses, and a clause's moves over its cues; a turn cue applies to the first mov
 prefers candidates above/below. Each candidate scores 0.55 x direction agreement ((1 + cos(delta)) / 2)
 + 0.3 x landmark match of the clause (share of its landmark groups named among the objects in that
 direction) + 0.15 x that of the next clause + 0.1 x elevation agreement, minus 0.2 when it shows what
-the clause says to leave, 0.5 when the agent has been there, and 1 for a first move that already
+the clause says to leave, 0.5 when the agent has been there, and 1 for a move that already
 failed from here (`avoid`).
 
 S and R
@@ -289,7 +289,7 @@ class HeuristicActionModel:
         best, best_score, best_q = None, -math.inf, 0.0
         for c in observation.candidates:
             score, q = self._score(c, reading, plan[step])
-            if step == 0 and c.index in avoid:
+            if c.index in avoid:
                 score -= 1.0
             if score > best_score:
                 best, best_score, best_q = c, score, q

@@ -6,9 +6,18 @@ Per subtask (planned by the planner, or the whole instruction in base mode):
   the `BacktrackingController` (services/agent/backtracking.py);
 - STOP: the episode ends where the agent stands;
 - DONE (S = 1): the subtask joins the history H and the planner is asked for the next one;
-- BACKTRACK (R < x or R fell W times in a row): the agent walks back along its own trajectory to
-  the viewpoint where the subtask started (those moves count in TL and in the move budget) and
-  asks the planner to re-plan; the first move of the failed attempt is avoided from there on;
+- BACKTRACK (R < x or R fell W times in a row): the agent walks back along its own trajectory
+  (those moves count in TL and, unless the environment says otherwise, in the move budget) and
+  asks the planner to re-plan; where it returns to is the `Retry` rule:
+  - `start` (the default, the paper's rule): the viewpoint where the subtask started; the retry
+    begins afresh there and avoids the failed attempts' first moves;
+  - `best-r`: the viewpoint of the subtask's live path (its start, or where a move left it) where R
+    was highest (R_START, 0.5, at the start): the paper's "return to where R was high", not only to
+    the start. The moves that led there stay the retry's history (the model resumes, it does not
+    restart), and the move the abandoned attempt made from there is avoided;
+  with `restore_heading` the agent also turns (in place, no move) to face the way it faced when it
+  first stood there: after a walk back it faces where it came from, which turns every relative
+  direction of the instruction around;
 - EXHAUSTED: `max_steps_per_subtask` steps without a decision; treated as done (the agent cannot
   tell it failed), as in the no-backtracking ablation.
 The episode ends at STOP, when the planner says done, when the move budget is spent, or after
@@ -22,9 +31,23 @@ from enum import StrEnum
 from typing import Any
 
 from services.agent.action_model import ActionModel, StepRecord
-from services.agent.backtracking import BacktrackingController, Verdict
+from services.agent.backtracking import R_START, BacktrackingController, Verdict
 from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, NavEpisode
 from services.agent.plan import Planner, PlanStep
+
+
+class Retry(StrEnum):
+    START = "start"      # back to the subtask's start; avoid the failed first moves there
+    BEST_R = "best-r"    # back to where R was highest on the live path; resume from there
+
+
+@dataclass(frozen=True)
+class _Mark:
+    """A viewpoint of the subtask's live path: where, R on arriving, and the heading the agent had."""
+
+    viewpoint: str
+    r: float
+    heading: float
 
 
 class NavStop(StrEnum):
@@ -63,7 +86,8 @@ class NavResult:
 
 def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: ActionModel, planner: Planner,
                     controller: BacktrackingController, *, max_subtasks: int = 30,
-                    max_steps_per_subtask: int = 15) -> NavResult:
+                    max_steps_per_subtask: int = 15, retry: Retry = Retry.START,
+                    restore_heading: bool = False) -> NavResult:
     """Run one instruction to the end; see the module docstring for the rules."""
     obs = env.reset(episode)
     result = NavResult(instr_id=episode.instr_id, environment=env.name)
@@ -71,7 +95,9 @@ def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: Actio
     history: list[PlanStep] = []
     step = planner.next(task, None, (), None)
     is_replan = False
-    avoid: frozenset[int] = frozenset()
+    tried: dict[str, frozenset[int]] = {}     # viewpoint -> moves abandoned attempts made from it (this subtask)
+    resume: list[StepRecord] = []              # the live path's steps a best-r retry resumes after
+    marks = [_Mark(env.state.trajectory[-1], R_START, env.heading)]
 
     while True:
         if step.done:
@@ -84,17 +110,20 @@ def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: Actio
             result.stopped_by = NavStop.MAX_SUBTASKS
             break
         controller.reset()
-        start, moves_before = env.position, env.moves
-        steps: list[StepRecord] = []
+        moves_before = env.moves
+        steps: list[StepRecord] = list(resume)
         outcome, reason = "exhausted", None
         while len(steps) < max_steps_per_subtask:
             if env.moves_left == 0:
                 outcome = "budget"
                 break
+            # The abandoned moves are avoided at the retry's first decision, where it resumes.
+            avoid = tried.get(marks[-1].viewpoint, frozenset()) if len(steps) == len(resume) else frozenset()
             choice = model.act(obs, step.text, task, steps, avoid)
             before = obs
             if choice.move is not None:
                 obs = env.move(choice.move)
+                marks.append(_Mark(env.state.trajectory[-1], choice.r, env.heading))
             steps.append(StepRecord(before, choice))
             if choice.stop:
                 outcome = "stopped"
@@ -108,14 +137,23 @@ def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: Actio
                 break
         moved = env.moves - moves_before
         walked = 0
+        new_steps = steps[len(resume):]
         if outcome == "backtracked":
-            first = next((s.choice.move for s in steps if s.choice.move is not None), None)
-            if first is not None:
-                avoid = avoid | {first}
-            walked = env.walk_back(start)
+            # marks[k] is where steps[k] was decided (marks[0] the subtask's start; the last mark,
+            # where R fired, is never a return point).
+            k = 0 if retry is Retry.START else max(range(len(marks) - 1), key=lambda j: (marks[j].r, -j))
+            abandoned = steps[k].choice.move
+            if abandoned is not None:
+                tried[marks[k].viewpoint] = tried.get(marks[k].viewpoint, frozenset()) | {abandoned}
+            # (When the budget ends on the way back, the episode ends there: the next round stops.)
+            walked = env.retrace([m.viewpoint for m in marks[k:-1][::-1]])
+            marks, resume = marks[:k + 1], steps[:k]
+            if restore_heading:
+                env.turn(marks[-1].heading - env.heading)
             obs = env.observation()
-        readings = tuple(s.choice.r for s in steps if s.choice.move is not None)
-        result.attempts.append(NavAttempt(step.text, outcome, moved, len(steps), reason, is_replan, walked, readings))
+        readings = tuple(s.choice.r for s in new_steps if s.choice.move is not None)
+        result.attempts.append(NavAttempt(step.text, outcome, moved, len(new_steps), reason, is_replan, walked,
+                                          readings))
 
         if outcome == "stopped":
             result.stopped_by = NavStop.STOP
@@ -131,7 +169,8 @@ def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: Actio
             is_replan = True
         else:
             history.append(step)
-            avoid = frozenset()
+            tried, resume = {}, []
+            marks = [_Mark(env.state.trajectory[-1], R_START, env.heading)]
             step = planner.next(task, None, tuple(history), step)
             is_replan = False
 

@@ -375,17 +375,29 @@ class Mp3dGraphEnvironment:
         st = self.state
         if not 0 <= position < len(st.trajectory):
             raise ValueError(f"position {position} is not on the trajectory")
-        route = st.trajectory[position:-1][::-1]  # the viewpoints to revisit, most recent first
+        return self.retrace(st.trajectory[position:-1][::-1])  # the viewpoints to revisit, most recent first
+
+    def retrace(self, route: Sequence[str]) -> int:
+        """Walk back through `route` (viewpoints the agent came through, most recent first, each a
+        neighbour of the one before): moves of a walk back, counted as `walk_back` counts them."""
+        st = self.state
         made = 0
         for vp in route:
             if self.moves_left == 0:
                 break
+            if vp not in st.graph.neighbours(st.trajectory[-1]):
+                raise ValueError(f"{vp} is not a neighbour of {st.trajectory[-1]}: not a walk back")
             st.heading = st.graph.heading(st.trajectory[-1], vp)
             st.trajectory.append(vp)
             st.walked_back += 1
             made += 1
         self.observation()
         return made
+
+    @property
+    def heading(self) -> float:
+        """The direction the agent faces (radians; its own state, as the simulator reports it)."""
+        return self.state.heading
 
     def stop(self) -> None:
         self.state.stopped = True

@@ -70,6 +70,27 @@ def chosen_of(candidate: NavCandidate) -> Chosen:
     return Chosen(candidate.objects, candidate.heading)
 
 
+@dataclass(frozen=True)
+class StepInput:
+    """One step before encoding: what `Featurizer.step` reads. Kept raw where several models (an
+    ensemble's members, each with its own vocabulary) must encode the same step."""
+
+    observation: NavObservation
+    subtask: str
+    instruction: str
+    history: tuple[Chosen, ...]
+    dataset: str
+    avoid: frozenset[int] = frozenset()
+
+
+class StepRecorder:
+    """A featurizer that encodes nothing: `step` returns the `StepInput` (for an ensemble's rows)."""
+
+    def step(self, obs: NavObservation, subtask: str, instruction: str, history: Sequence[Chosen],
+             dataset: str, avoid: frozenset[int] = frozenset()) -> StepInput:
+        return StepInput(obs, subtask, instruction, tuple(history), dataset, avoid)
+
+
 class Featurizer:
     def __init__(self, vectors: TextVectors | Vocabulary, moves_per_clause: dict[str, float]) -> None:
         self.vectors = vectors
@@ -164,6 +185,9 @@ class Featurizer:
         return StepRow(sub=self.text_id(subtask), instr=self.text_id(instruction), around=self.set_id(obs.around),
                        cands=cands, geom=geom, hist=[self.set_id(h.objects) for h in history[-HISTORY:]],
                        scalars=scalars)
+
+    def encode(self, step: StepInput) -> StepRow:
+        return self.step(step.observation, step.subtask, step.instruction, step.history, step.dataset, step.avoid)
 
 
 @dataclass

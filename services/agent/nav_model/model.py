@@ -1,7 +1,7 @@
 """`LearnedActionModel`: the trained network as the agent's `ActionModel` (services.agent.action_model).
 
 Per call it encodes the step (features.py), runs the network once, and answers:
-- the argmax over the candidates + STOP (an avoided first move is never chosen);
+- the argmax over the candidates + STOP (an avoided move is never chosen);
 - STOP means "the subtask is done where I stand": `ActionChoice(None, s=1, r)`; the planner then
   gives the next subtask (in base mode, none: the episode ends there);
 - a move reports S = 1 when sigmoid(S logit) of the chosen candidate is >= `s_threshold` (0.5), and
@@ -10,6 +10,8 @@ With no candidate at all it stops the episode (S = 1, R = 0).
 
 `EnsembleActionModel`: several checkpoints (other seeds) run on the same step; their action
 probabilities, S and R are averaged before the same choice (`eval nav --model a.pt,b.pt,c.pt`).
+Both answer `outputs_many` (many steps at once, as `eval calibration` reads them) and `outputs`
+(one step, as the agent asks), so the calibration reads exactly what the agent acts on.
 """
 
 from __future__ import annotations
@@ -22,19 +24,30 @@ import numpy as np
 from services.agent.action_model import ActionChoice, StepRecord
 from services.agent.environments.mp3d_graph import NavObservation
 from services.agent.nav_model.checkpoint import Checkpoint, CheckpointError, load_checkpoint
-from services.agent.nav_model.features import STOP, Featurizer, chosen_of, pack
+from services.agent.nav_model.features import STOP, Featurizer, StepInput, chosen_of, pack
 from services.agent.nav_model.text import DEFAULT_CACHE, TextVectors, Vocabulary
+
+BATCH = 1024   # steps per forward pass in `outputs_many`
+Outputs = tuple[np.ndarray, np.ndarray, np.ndarray]   # (action probabilities, S, R), each [N, slots]
 
 
 class _ChoosesFromOutputs:
-    """`act` from `outputs` (action probabilities, S, R per slot): shared by one model and an ensemble."""
+    """`act` from `outputs_many` (action probabilities, S, R per slot): shared by one model and an ensemble."""
 
     s_threshold: float
+    dataset: str
+
+    def outputs_many(self, steps: Sequence[StepInput]) -> Outputs:
+        raise NotImplementedError
 
     def outputs(self, observation: NavObservation, subtask: str, instruction: str,
                 history: Sequence[StepRecord], avoid: frozenset[int] = frozenset()
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        raise NotImplementedError
+        """(action probabilities, S, R) per slot (candidates, then STOP at index STOP) for one step."""
+        chosen = tuple(chosen_of(h.observation.candidates[h.choice.move]) for h in history
+                       if h.choice.move is not None and h.choice.move < len(h.observation.candidates))
+        probs, s, r = self.outputs_many([StepInput(observation, subtask, instruction, chosen, self.dataset, avoid)])
+        return probs[0], s[0], r[0]
 
     def act(self, observation: NavObservation, subtask: str, instruction: str,
             history: Sequence[StepRecord], avoid: frozenset[int] = frozenset()) -> ActionChoice:
@@ -85,29 +98,29 @@ class LearnedActionModel(_ChoosesFromOutputs):
         """Embed many texts at once (faster than one by one on first use)."""
         self.vectors.ensure(texts)
 
-    def outputs(self, observation: NavObservation, subtask: str, instruction: str,
-                history: Sequence[StepRecord], avoid: frozenset[int] = frozenset()
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(action probabilities, S, R) per slot (candidates, then STOP at index STOP)."""
+    def outputs_many(self, steps: Sequence[StepInput]) -> Outputs:
+        """(action probabilities, S, R) per step and slot (candidates, then STOP at index STOP)."""
         import torch
 
         from services.agent.nav_model.network import tensors
 
-        chosen = [chosen_of(h.observation.candidates[h.choice.move]) for h in history
-                  if h.choice.move is not None and h.choice.move < len(h.observation.candidates)]
-        row = self.featurizer.step(observation, subtask, instruction, chosen, self.dataset, avoid)
+        packed = pack([self.featurizer.encode(step) for step in steps])
         texts, sets = self.featurizer.tables()
+        parts: list[list[np.ndarray]] = [[], [], []]
         with torch.no_grad():
-            logits, s, r = self.net(**tensors(pack([row]), np.array([0]), texts, sets))
-        probs = torch.softmax(logits, dim=-1)[0].numpy()
-        return probs, torch.sigmoid(s)[0].numpy(), torch.sigmoid(r)[0].numpy()
+            for k in range(0, len(packed), BATCH):
+                logits, s, r = self.net(**tensors(packed, np.arange(k, min(k + BATCH, len(packed))), texts, sets))
+                for out, value in zip(parts, (torch.softmax(logits, dim=-1), torch.sigmoid(s), torch.sigmoid(r)),
+                                      strict=True):
+                    out.append(value.numpy())
+        return tuple(np.concatenate(p) for p in parts)  # type: ignore[return-value]
 
 
 def choose(probs: np.ndarray, s: np.ndarray, r: np.ndarray, observation: NavObservation,
            history: Sequence[StepRecord], avoid: frozenset[int], s_threshold: float) -> ActionChoice:
-    """The argmax over candidates + STOP (never an avoided first move), with S and R at it."""
+    """The argmax over candidates + STOP (never an avoided move), with S and R at it."""
     probs = probs.copy()
-    if not history:
+    if avoid:
         for i in avoid:
             if 0 <= i < len(observation.candidates):
                 probs[i] = -1.0
@@ -127,6 +140,7 @@ class EnsembleActionModel(_ChoosesFromOutputs):
         if not members:
             raise CheckpointError("an ensemble needs at least one checkpoint")
         self.members = list(members)
+        self.dataset = self.members[0].dataset
         self.s_threshold = s_threshold
 
     @classmethod
@@ -137,9 +151,9 @@ class EnsembleActionModel(_ChoosesFromOutputs):
         for m in self.members:
             m.warm(texts)
 
-    def outputs(self, observation: NavObservation, subtask: str, instruction: str,
-                history: Sequence[StepRecord], avoid: frozenset[int] = frozenset()
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        each = [m.outputs(observation, subtask, instruction, history, avoid) for m in self.members]
+    def outputs_many(self, steps: Sequence[StepInput]) -> Outputs:
+        """The members' mean action probabilities, S and R (each member encodes the steps with its
+        own vocabulary): the one place an ensemble's outputs are combined."""
+        each = [m.outputs_many(steps) for m in self.members]
         probs, s, r = (np.mean([e[k] for e in each], axis=0) for k in range(3))
         return probs, s, r

@@ -44,7 +44,16 @@ from services.agent.backtracking import r_labels
 from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWorld, NavEpisode
 from services.agent.nav_model.align import align
 from services.agent.nav_model.checkpoint import Checkpoint
-from services.agent.nav_model.features import STOP, Chosen, Featurizer, Packed, StepRow, chosen_of, pack
+from services.agent.nav_model.features import (
+    STOP,
+    Chosen,
+    Featurizer,
+    Packed,
+    StepRecorder,
+    StepRow,
+    chosen_of,
+    pack,
+)
 from services.agent.nav_model.text import DEFAULT_CACHE, TextVectors, Vocabulary
 from services.agent.settings import AgentSettings
 
@@ -143,14 +152,14 @@ def priors(episodes: Sequence[NavEpisode], extractor: RuleExtractor) -> dict[str
 
 @dataclass
 class Samples:
-    rows: list[StepRow] = field(default_factory=list)
+    rows: list[Any] = field(default_factory=list)   # StepRow; StepInput from a StepRecorder (calibration)
     act: list[int] = field(default_factory=list)
     taken: list[int] = field(default_factory=list)
     s: list[float] = field(default_factory=list)
     r: list[float] = field(default_factory=list)
     kind: list[int] = field(default_factory=list)   # 0 expert, 1 random negative, 2 DAgger
 
-    def add(self, row: StepRow, act: int, taken: int, s: float, r: float, kind: int) -> None:
+    def add(self, row: Any, act: int, taken: int, s: float, r: float, kind: int) -> None:
         self.rows.append(row)
         self.act.append(act)
         self.taken.append(taken)
@@ -214,7 +223,7 @@ def _walk_to(env: Mp3dGraphEnvironment, ep: NavEpisode, upto: int) -> Any:
     return obs
 
 
-def expert_and_negatives(ep: NavEpisode, env: Mp3dGraphEnvironment, feat: Featurizer, window: int,
+def expert_and_negatives(ep: NavEpisode, env: Mp3dGraphEnvironment, feat: Featurizer | StepRecorder, window: int,
                          rng: random.Random, out: Samples, extractor: RuleExtractor,
                          units: Sequence[Unit] | None = None) -> list[Unit]:
     """The expert and random-rollout samples of one instruction (`units`: the rule pieces and the
@@ -266,10 +275,14 @@ def expert_and_negatives(ep: NavEpisode, env: Mp3dGraphEnvironment, feat: Featur
 
 # --- the network's training ---
 
+def labels_of(samples: Samples) -> dict[str, np.ndarray]:
+    return {"act": np.array(samples.act, np.int64), "taken": np.array(samples.taken, np.int64),
+            "s": np.array(samples.s, np.float32), "r": np.array(samples.r, np.float32),
+            "kind": np.array(samples.kind, np.int64)}
+
+
 def _arrays(samples: Samples) -> tuple[Packed, dict[str, np.ndarray]]:
-    return pack(samples.rows), {"act": np.array(samples.act, np.int64), "taken": np.array(samples.taken, np.int64),
-                                "s": np.array(samples.s, np.float32), "r": np.array(samples.r, np.float32),
-                                "kind": np.array(samples.kind, np.int64)}
+    return pack(samples.rows), labels_of(samples)
 
 
 def _loss(net: Any, batch: dict[str, Any], labels: dict[str, Any]) -> tuple[Any, Any]:
@@ -359,25 +372,40 @@ def auc(scores: Sequence[float], positive: Sequence[bool]) -> float | None:
     return float((r_pos - len(pos) * (len(pos) + 1) / 2) / (len(pos) * len(neg)))
 
 
-def evaluate_rows(net: Any, packed: Packed, lab: dict[str, np.ndarray], feat: Featurizer,
-                  idx: np.ndarray) -> dict[str, Any]:
-    """On rows `idx`: expert-step action accuracy, S firing at sub-path ends (recall) and elsewhere
-    on expert steps (false fires), R's AUC separating expert from random-rollout steps."""
+def net_outputs(net: Any, packed: Packed, feat: Featurizer, idx: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(action probabilities, S, R) per row of `idx` and slot, in batches."""
     import torch
 
     from services.agent.nav_model.network import tensors
 
     texts, sets = feat.tables()
-    preds, s_at, r_at = [], [], []
+    parts: list[list[np.ndarray]] = [[], [], []]
     with torch.no_grad():
         for k in range(0, len(idx), 1024):
-            part = idx[k:k + 1024]
-            logits, s, r = net(**tensors(packed, part, texts, sets))
-            taken = torch.from_numpy(lab["taken"][part]).unsqueeze(1)
-            preds.append(logits.argmax(dim=1).numpy())
-            s_at.append(torch.sigmoid(s.gather(1, taken)).squeeze(1).numpy())
-            r_at.append(torch.sigmoid(r.gather(1, taken)).squeeze(1).numpy())
-    pred, s_v, r_v = np.concatenate(preds), np.concatenate(s_at), np.concatenate(r_at)
+            logits, s, r = net(**tensors(packed, idx[k:k + 1024], texts, sets))
+            for out, value in zip(parts, (torch.softmax(logits, dim=-1), torch.sigmoid(s), torch.sigmoid(r)),
+                                  strict=True):
+                out.append(value.numpy())
+    return tuple(np.concatenate(p) for p in parts)  # type: ignore[return-value]
+
+
+def evaluate_rows(net: Any, packed: Packed, lab: dict[str, np.ndarray], feat: Featurizer,
+                  idx: np.ndarray) -> dict[str, Any]:
+    """`row_metrics` of the network's outputs on rows `idx`."""
+    return row_metrics(net_outputs(net, packed, feat, idx), lab, idx)
+
+
+def row_metrics(outputs: tuple[np.ndarray, np.ndarray, np.ndarray], lab: dict[str, np.ndarray],
+                idx: np.ndarray) -> dict[str, Any]:
+    """From the outputs (probabilities, S, R per slot) on rows `idx`: expert-step action accuracy,
+    S firing at sub-path ends (recall) and elsewhere on expert steps (false fires), R's AUC
+    separating expert from random-rollout steps, and R on the model's own moves (kind 2)."""
+    probs, s_all, r_all = outputs
+    taken = lab["taken"][idx]
+    pred = probs.argmax(axis=1)
+    rows = np.arange(len(idx))
+    s_v, r_v = s_all[rows, taken], r_all[rows, taken]
     act, kind, s_lab = lab["act"][idx], lab["kind"][idx], lab["s"][idx]
     expert = kind == 0
     moving = expert & (act != STOP)
@@ -403,18 +431,25 @@ def evaluate_rows(net: Any, packed: Packed, lab: dict[str, np.ndarray], feat: Fe
     }
 
 
-def dagger_rollouts(net: Any, feat: Featurizer, env: Mp3dGraphEnvironment, units: list[tuple[NavEpisode, Unit]],
+def net_policy(net: Any, feat: Featurizer) -> Callable[[StepRow], np.ndarray]:
+    """The network's action probabilities (candidates, then STOP) for one encoded step."""
+
+    def probs_of(row: StepRow) -> np.ndarray:
+        return net_outputs(net, pack([row]), feat, np.array([0]))[0][0]
+
+    return probs_of
+
+
+def dagger_rollouts(policy: Callable[[Any], np.ndarray], feat: Featurizer | StepRecorder,
+                    env: Mp3dGraphEnvironment, units: list[tuple[NavEpisode, Unit]],
                     rng: random.Random, out: Samples, progress: bool, windows: dict[str, int],
                     greedy: bool = False) -> int:
-    """Roll out sampled actions of the model (its argmax with `greedy`, as the agent acts) from each
+    """Roll out sampled actions of `policy` (the action probabilities of a step `feat` encoded;
+    its argmax with `greedy`, as the agent acts) from each
     unit's start; relabel every state with the shortest-path next hop toward the unit's end (for
     REVERIE's whole goal the nearest viewpoint seeing the target, `success_viewpoints`), and R
     by the paper's rule on the model's own moves (advancing along the sub-path, or the i-th move off
     it). Returns the rows added."""
-    import torch
-
-    from services.agent.nav_model.network import tensors
-
     before = len(out)
     bar: Any = units
     if progress:
@@ -431,10 +466,7 @@ def dagger_rollouts(net: Any, feat: Featurizer, env: Mp3dGraphEnvironment, units
             if not o.candidates or env.moves_left == 0:
                 break
             row = feat.step(o, u.text, ep.instruction, hist, ep.dataset)
-            texts, sets = feat.tables()
-            with torch.no_grad():
-                logits, _, _ = net(**tensors(pack([row]), np.array([0]), texts, sets))
-            probs = torch.softmax(logits, dim=-1)[0].numpy().astype(np.float64)
+            probs = policy(row).astype(np.float64)
             taken = int(probs.argmax()) if greedy else rng.choices(range(len(probs)), weights=probs.tolist())[0]
             label = next_hop_any(env, targets)
             if taken == STOP:
@@ -544,10 +576,12 @@ def train(cfg: TrainConfig, settings: AgentSettings | None = None,
             per_ds.setdefault(ep.dataset, []).append((ep, u))
         picked_units = [x for group in per_ds.values()
                         for x in rng.sample(group, min(cfg.dagger_units, len(group)))]
-        added = dagger_rollouts(net, feat, env, picked_units, rng, samples, cfg.progress, windows)
+        policy = net_policy(net, feat)
+        added = dagger_rollouts(policy, feat, env, picked_units, rng, samples, cfg.progress, windows)
         if cfg.dagger_greedy:
             # The agent's own wrong turns are the argmax's: R must learn to read those, not only sampled ones.
-            added += dagger_rollouts(net, feat, env, picked_units, rng, samples, cfg.progress, windows, greedy=True)
+            added += dagger_rollouts(policy, feat, env, picked_units, rng, samples, cfg.progress, windows,
+                                     greedy=True)
         note({"phase": f"dagger {rnd + 1}", "rows_added": added})
         packed, lab = _arrays(samples)
         losses += fit(net, packed, lab, feat, cfg.dagger_epochs, cfg, np_rng, f"dagger {rnd + 1}", note)

@@ -302,3 +302,70 @@ def test_the_cli_runs_eval_nav_and_prints_json(data: Path, capsys: pytest.Captur
     assert "baseline shortest" in table and "eventnav heuristic base" in table
     assert main(["eval", "nav", "--data", str(data), "--dataset", "r2r", "--split", "val_unknown"]) == 2
     assert "val_unknown" in capsys.readouterr().err
+
+
+class RecordingModel(ScriptedActionModel):
+    """A scripted model that also keeps each observation it was shown."""
+
+    def __init__(self, script: list[ActionChoice]) -> None:
+        super().__init__(script)
+        self.seen: list[NavObservation] = []
+
+    def act(self, observation, subtask, instruction, history, avoid=frozenset()):  # type: ignore[no-untyped-def]
+        self.seen.append(observation)
+        return super().act(observation, subtask, instruction, history, avoid)
+
+
+def test_a_best_r_retry_returns_to_where_r_was_highest_and_resumes_there(env: Mp3dGraphEnvironment) -> None:
+    from services.agent.nav_episode import Retry
+
+    # s -> a (R 0.8), a -> u (R 0.1: backtrack). R was highest at a (0.8 > the start's 0.5): walk back
+    # u -> a only, keep s -> a as the retry's history, avoid a -> u there; then a -> b and stop.
+    script = [ActionChoice(hop(env, "s", "a"), 0, 0.8), ActionChoice(hop(env, "a", "u"), 0, 0.1),
+              ActionChoice(hop(env, "a", "b"), 0, 0.9), ActionChoice(None, 1, 0.9, stop=True)]
+    model = RecordingModel(script)
+    result = run_nav_episode(episode(), env, model, ListPlanner(["go"], replans=["go"]), BacktrackingController(3),
+                             retry=Retry.BEST_R)
+    assert result.trajectory == [VP[k] for k in "sauab"]
+    assert [(a.outcome, a.moves, a.walked_back, a.steps) for a in result.attempts] == [
+        ("backtracked", 2, 1, 2), ("stopped", 1, 0, 2)]
+    assert result.attempts[1].readings == (0.9,)
+    assert model.calls[2] == ("go", 1, frozenset({hop(env, "a", "u")}))   # resumes with its history, avoids a -> u
+    assert model.calls[3] == ("go", 2, frozenset())                         # only at the retry's first decision
+    # Without restore_heading the agent stands at a facing u's way back (south): b is behind it.
+    assert abs(math.degrees(model.seen[2].candidates[hop(env, "a", "b")].heading)) == pytest.approx(180, abs=1)
+
+    # The start rule on the same script: back to s (2 moves), the failed first move s -> a avoided there.
+    start_model = RecordingModel(script)
+    start = run_nav_episode(episode(), env, start_model, ListPlanner(["go"], replans=["go"]),
+                            BacktrackingController(3))
+    assert start.trajectory[:5] == [VP[k] for k in "sauas"]
+    assert start_model.calls[2] == ("go", 0, frozenset({hop(env, "s", "a")}))
+
+
+def test_restore_heading_faces_the_way_the_agent_first_faced_there(env: Mp3dGraphEnvironment) -> None:
+    from services.agent.nav_episode import Retry
+
+    script = [ActionChoice(hop(env, "s", "a"), 0, 0.8), ActionChoice(hop(env, "a", "u"), 0, 0.1),
+              ActionChoice(hop(env, "a", "b"), 0, 0.9), ActionChoice(None, 1, 0.9, stop=True)]
+    model = RecordingModel(script)
+    result = run_nav_episode(episode(), env, model, ListPlanner(["go"], replans=["go"]), BacktrackingController(3),
+                             retry=Retry.BEST_R, restore_heading=True)
+    assert result.trajectory == [VP[k] for k in "sauab"]
+    # Back at a, it faces north again, as when it arrived from s: b is straight ahead; turning moves nothing.
+    assert math.degrees(model.seen[2].candidates[hop(env, "a", "b")].heading) == pytest.approx(0, abs=1)
+    assert result.metrics["moves"] == 4
+
+    # The start rule: back at s it faces the episode's heading (0), not west (where it came from r).
+    right = RecordingModel([ActionChoice(hop(env, "s", "r"), 0, 0.1), ActionChoice(None, 1, 0.9, stop=True)])
+    run_nav_episode(episode(), env, right, ListPlanner(["go"], replans=["go"]), BacktrackingController(3),
+                    restore_heading=True)
+    assert math.degrees(right.seen[1].candidates[hop(env, "s", "a")].heading) == pytest.approx(0, abs=1)
+
+
+def test_retrace_walks_back_only_along_edges(env: Mp3dGraphEnvironment) -> None:
+    env.reset(episode())
+    env.move(hop(env, "s", "a"))
+    with pytest.raises(ValueError, match="not a neighbour"):
+        env.retrace([VP["c"]])
+    assert env.retrace([VP["s"]]) == 1 and env.trajectory == [VP[k] for k in "sas"]

@@ -35,6 +35,7 @@ from services.agent.nav_model.training import (
     auc,
     dagger_rollouts,
     expert_and_negatives,
+    net_policy,
     next_hop,
     read_split,
     train,
@@ -291,7 +292,8 @@ def test_dagger_rows_label_r_by_the_models_own_moves(world: Mp3dWorld, tiny: tup
     for ep in episodes[:40]:
         unit = units_of(ep, RuleExtractor())[1][0]          # the whole instruction over the whole path
         rows = Samples()
-        dagger_rollouts(model.net, model.featurizer, env, [(ep, unit)], rng, rows, False, {"r2r": 3})
+        dagger_rollouts(net_policy(model.net, model.featurizer), model.featurizer, env, [(ep, unit)], rng, rows,
+                        False, {"r2r": 3})
         assert rows.kind and set(rows.kind) == {2}
         # Replay the rollout: a move to a viewpoint further along the gold path is labelled
         # 0.5 + k/(2W) (k its index on the path), the i-th other move in a row 0.5 - i/(2W); the
@@ -326,8 +328,8 @@ def test_greedy_dagger_rollouts_take_the_models_argmax(world: Mp3dWorld, tiny: t
         runs = []
         for seed in (0, 1):
             rows = Samples()
-            dagger_rollouts(model.net, model.featurizer, env, [(ep, unit)], random.Random(seed), rows, False,
-                            {"r2r": 3}, greedy=True)
+            dagger_rollouts(net_policy(model.net, model.featurizer), model.featurizer, env, [(ep, unit)],
+                            random.Random(seed), rows, False, {"r2r": 3}, greedy=True)
             runs.append(rows.taken)
         assert runs[0] == runs[1] and runs[0]
         probs, _, _ = model.outputs(env.reset(ep), ep.instruction, ep.instruction, [])
@@ -395,3 +397,25 @@ def test_an_ensemble_averages_its_members(world: Mp3dWorld, tiny: tuple[Path, di
     assert single.act(obs, ep.instruction, ep.instruction, []) == pair.act(obs, ep.instruction, ep.instruction, [])
     with pytest.raises(CheckpointError):
         EnsembleActionModel([])
+
+
+def test_calibration_reads_an_ensemble_as_the_agent_does(tiny: tuple[Path, dict, list], tmp_path: Path,
+                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    """`eval calibration --model a.pt,b.pt` averages like `eval nav`: a checkpoint twice is the checkpoint."""
+    from evaluation.nav_calibration import calibrate
+
+    out, _, _ = tiny
+    single = calibrate(out, DATA_DIR, "r2r", "val_seen", limit=8)
+    pair = calibrate(f"{out},{out}", DATA_DIR, "r2r", "val_seen", limit=8)
+    keys = ("expert_action_acc", "s_fires_at_end", "s_fires_before_end", "r_auc_expert_vs_random",
+            "own_moves", "r_auc_own_on_vs_off", "r_mean_own_on")
+    assert single["rows"] == pair["rows"] > 0 and single["own_moves"] > 0
+    for key in keys:
+        assert single[key] == pytest.approx(pair[key], abs=1e-6), key
+    assert cli_main(["eval", "calibration", "--model", f"{out},{out}", "--data", str(DATA_DIR), "--dataset", "r2r",
+                     "--split", "val_seen", "--limit", "3", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["model"] == f"{out},{out}"
+    code = cli_main(["eval", "calibration", "--model", str(out), "--data", str(DATA_DIR), "--dataset", "reverie",
+                     "--split", "val_seen", "--limit", "3"])        # trained on R2R only: a one-line error
+    err = capsys.readouterr().err
+    assert code == 2 and "not trained on reverie" in err and err.count("\n") == 1
