@@ -226,10 +226,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     nv.add_argument("--free-walk-back", action="store_true",
                     help="a walk back after a backtrack counts in TL but not in the --max-moves budget "
                     "(the budget then limits the agent's own moves)")
-    nv.add_argument("--retry", default="start", choices=["start", "best-r"],
+    nv.add_argument("--retry", default="start", choices=["start", "best-r", "start-unvisited"],
                     help="where a backtrack returns to: start (the subtask's start, avoiding the failed first "
-                    "moves) or best-r (the viewpoint of the subtask's path where R was highest, resuming from there "
-                    "and avoiding the move the abandoned attempt made there)")
+                    "moves), best-r (the viewpoint of the subtask's path where R was highest, resuming from there "
+                    "and avoiding the move the abandoned attempt made there) or start-unvisited (start, and the "
+                    "retry never steps onto a viewpoint already visited)")
     nv.add_argument("--restore-heading", action="store_true",
                     help="after a walk back, turn in place to face the way the agent faced when it first stood there")
     nv.add_argument("--audit", action="store_true",

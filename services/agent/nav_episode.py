@@ -15,6 +15,9 @@ Per subtask (planned by the planner, or the whole instruction in base mode):
     was highest (R_START, 0.5, at the start): the paper's "return to where R was high", not only to
     the start. The moves that led there stay the retry's history (the model resumes, it does not
     restart), and the move the abandoned attempt made from there is avoided;
+  - `start-unvisited`: as `start`, and the retry never steps onto a viewpoint already visited (the
+    candidates' `visited` flag: the abandoned attempts' path is excluded as a whole, not only its
+    first move), unless every candidate is visited;
   with `restore_heading` the agent also turns (in place, no move) to face the way it faced when it
   first stood there: after a walk back it faces where it came from, which turns every relative
   direction of the instruction around;
@@ -32,13 +35,14 @@ from typing import Any
 
 from services.agent.action_model import ActionModel, StepRecord
 from services.agent.backtracking import R_START, BacktrackingController, Verdict
-from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, NavEpisode
+from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, NavEpisode, NavObservation
 from services.agent.plan import Planner, PlanStep
 
 
 class Retry(StrEnum):
     START = "start"      # back to the subtask's start; avoid the failed first moves there
     BEST_R = "best-r"    # back to where R was highest on the live path; resume from there
+    UNVISITED = "start-unvisited"   # back to the start; the retry never steps onto a viewpoint already visited
 
 
 @dataclass(frozen=True)
@@ -119,6 +123,8 @@ def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: Actio
                 break
             # The abandoned moves are avoided at the retry's first decision, where it resumes.
             avoid = tried.get(marks[-1].viewpoint, frozenset()) if len(steps) == len(resume) else frozenset()
+            if retry is Retry.UNVISITED and is_replan:
+                avoid = _unvisited_only(obs, avoid)
             choice = model.act(obs, step.text, task, steps, avoid)
             before = obs
             if choice.move is not None:
@@ -141,7 +147,7 @@ def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: Actio
         if outcome == "backtracked":
             # marks[k] is where steps[k] was decided (marks[0] the subtask's start; the last mark,
             # where R fired, is never a return point).
-            k = 0 if retry is Retry.START else max(range(len(marks) - 1), key=lambda j: (marks[j].r, -j))
+            k = 0 if retry is not Retry.BEST_R else max(range(len(marks) - 1), key=lambda j: (marks[j].r, -j))
             abandoned = steps[k].choice.move
             if abandoned is not None:
                 tried[marks[k].viewpoint] = tried.get(marks[k].viewpoint, frozenset()) | {abandoned}
@@ -178,3 +184,11 @@ def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: Actio
     result.metrics = env.measure()
     result.trajectory = env.trajectory
     return result
+
+
+def _unvisited_only(obs: NavObservation, avoid: frozenset[int]) -> frozenset[int]:
+    """`avoid` plus every candidate leading to a viewpoint already visited (the abandoned attempts'),
+    unless that would leave no candidate at all."""
+    visited = frozenset(c.index for c in obs.candidates if c.visited)
+    wider = avoid | visited
+    return wider if len(wider) < len(obs.candidates) else avoid

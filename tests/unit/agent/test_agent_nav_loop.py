@@ -369,3 +369,24 @@ def test_retrace_walks_back_only_along_edges(env: Mp3dGraphEnvironment) -> None:
     with pytest.raises(ValueError, match="not a neighbour"):
         env.retrace([VP["c"]])
     assert env.retrace([VP["s"]]) == 1 and env.trajectory == [VP[k] for k in "sas"]
+
+
+def test_a_start_unvisited_retry_never_steps_back_onto_visited_viewpoints(env: Mp3dGraphEnvironment) -> None:
+    from services.agent.nav_episode import Retry
+
+    # s -> r (R 0.1: backtrack), back to s; the retry goes s -> a -> b and stops. On the retry every
+    # candidate leading to a visited viewpoint is avoided (r and s), on the first attempt none is.
+    script = [ActionChoice(hop(env, "s", "r"), 0, 0.1), ActionChoice(hop(env, "s", "a"), 0, 0.8),
+              ActionChoice(hop(env, "a", "b"), 0, 0.9), ActionChoice(None, 1, 0.9, stop=True)]
+    model = ScriptedActionModel(script)
+    result = run_nav_episode(episode(), env, model, ListPlanner(["go"], replans=["go"]), BacktrackingController(3),
+                             retry=Retry.UNVISITED)
+    assert result.trajectory == [VP[k] for k in "srsab"]
+    assert [avoid for _, _, avoid in model.calls] == [
+        frozenset(), frozenset({hop(env, "s", "r")}), frozenset({hop(env, "a", "s")}), frozenset({hop(env, "b", "a")})]
+    # Where every candidate was visited, nothing more is avoided (r's only neighbour is s).
+    from services.agent.nav_episode import _unvisited_only
+
+    env.reset(episode())
+    env.move(hop(env, "s", "r"))
+    assert _unvisited_only(env.observation(), frozenset()) == frozenset()
