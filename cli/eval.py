@@ -109,7 +109,8 @@ def _nav(args: argparse.Namespace) -> int:
                           kg_url=args.kg_url, planner_url=args.planner_url, max_moves=args.max_moves, k=args.k,
                           seed=args.seed, train_split=args.train_split, progress=not args.quiet,
                           baselines=not args.no_baselines, walk_back_in_budget=not args.free_walk_back,
-                          audit=args.audit, retry=args.retry, restore_heading=args.restore_heading)
+                          audit=args.audit, retry=args.retry, restore_heading=args.restore_heading,
+                          done_needs_target=args.done_needs_target)
     result = run_nav_evaluation(opts, trajectories=args.trajectories)
     print(json.dumps(result, indent=2) if args.json else format_table(result))
     return 0
@@ -233,6 +234,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "retry never steps onto a viewpoint already visited)")
     nv.add_argument("--restore-heading", action="store_true",
                     help="after a walk back, turn in place to face the way the agent faced when it first stood there")
+    nv.add_argument("--done-needs-target", action="store_true",
+                    help="learned models: STOP only where the objects around name the instruction's target word, "
+                    "S = 1 only on a move toward it (REVERIE: success is seeing the target); else search on")
     nv.add_argument("--audit", action="store_true",
                     help="with --backtrack: also run every episode without backtracking and report, paired, the "
                     "episodes backtracking recovered and broke (JSON backtrack_audit.paired)")

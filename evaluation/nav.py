@@ -63,6 +63,7 @@ class NavEvalOptions:
     audit: bool = False               # with backtrack: also run each episode without it, paired (nav_backtracks)
     retry: str = Retry.START.value    # where a backtrack returns to (services.agent.nav_episode.Retry)
     restore_heading: bool = False     # there, face the way the agent faced when it first stood there
+    done_needs_target: bool = False   # learned models: S = 1 / STOP only with the instruction's target in view
 
     def __post_init__(self) -> None:
         if self.dataset not in DATASETS:
@@ -243,6 +244,10 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
                 if opts.backtrack and opts.audit else None)
     model_name = opts.model or settings.action_model
     model = make_model(model_name, priors["moves_per_clause"], opts.dataset)
+    if opts.done_needs_target:
+        if not hasattr(model, "done_needs_target"):
+            raise BadInput("--done-needs-target needs a learned model (--model PATH[,PATH...])")
+        model.done_needs_target = True
     planner: Planner
     http: HttpPlanner | None = None
     if opts.mode == "base":
@@ -313,7 +318,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         "d_avg": round(d_avg, 4), "d_avg_source": d_avg_source,
         "moves_per_clause": round(priors["moves_per_clause"], 4), "max_moves": env.max_moves,
         "environment": env.name, "stopped_by": stops, "walk_back_in_budget": env.walk_back_in_budget,
-        "retry": opts.retry, "restore_heading": opts.restore_heading,
+        "retry": opts.retry, "restore_heading": opts.restore_heading, "done_needs_target": opts.done_needs_target,
         "errors": len(errors), "error_samples": errors[:MAX_ERRORS_SHOWN],
         "seconds": round(time.perf_counter() - started, 1),
     }

@@ -23,8 +23,10 @@ import numpy as np
 
 from services.agent.action_model import ActionChoice, StepRecord
 from services.agent.environments.mp3d_graph import NavObservation
+from services.agent.heuristic_model import landmark_match
 from services.agent.nav_model.checkpoint import Checkpoint, CheckpointError, load_checkpoint
 from services.agent.nav_model.features import STOP, Featurizer, StepInput, chosen_of, pack
+from services.agent.nav_model.target_words import read_target
 from services.agent.nav_model.text import DEFAULT_CACHE, TextVectors, Vocabulary
 
 BATCH = 1024   # steps per forward pass in `outputs_many`
@@ -36,6 +38,7 @@ class _ChoosesFromOutputs:
 
     s_threshold: float
     dataset: str
+    done_needs_target: bool = False    # S = 1 and STOP only with the instruction's target in view (REVERIE)
 
     def outputs_many(self, steps: Sequence[StepInput]) -> Outputs:
         raise NotImplementedError
@@ -53,8 +56,28 @@ class _ChoosesFromOutputs:
             history: Sequence[StepRecord], avoid: frozenset[int] = frozenset()) -> ActionChoice:
         if not observation.candidates:
             return ActionChoice(None, 1, 0.0, stop=True)
-        return choose(*self.outputs(observation, subtask, instruction, history, avoid), observation, history,
-                      avoid, self.s_threshold)
+        probs, s, r = self.outputs(observation, subtask, instruction, history, avoid)
+        if self.done_needs_target:
+            probs, s = done_only_at_target(probs, s, observation, instruction)
+        return choose(probs, s, r, observation, history, avoid, self.s_threshold)
+
+
+def done_only_at_target(probs: np.ndarray, s: np.ndarray, observation: NavObservation,
+                        instruction: str) -> tuple[np.ndarray, np.ndarray]:
+    """REVERIE's success is standing where the target is seen, so the agent may end its goal only
+    there: STOP only when the objects around name the instruction's target (its head word, read by
+    `target_words.read_target`), S = 1 on a move only toward objects naming it; elsewhere it keeps
+    searching until the move budget. Instructions without a readable target are left as they are."""
+    head = read_target(instruction).head
+    if not head:
+        return probs, s
+    probs, s = probs.copy(), s.copy()
+    if landmark_match((head,), observation.around) == 0:
+        probs[STOP] = -1.0
+    for c in observation.candidates:
+        if landmark_match((head,), c.objects) == 0:
+            s[c.index] = 0.0
+    return probs, s
 
 
 class LearnedActionModel(_ChoosesFromOutputs):

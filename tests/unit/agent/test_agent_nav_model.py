@@ -419,3 +419,23 @@ def test_calibration_reads_an_ensemble_as_the_agent_does(tiny: tuple[Path, dict,
                      "--split", "val_seen", "--limit", "3"])        # trained on R2R only: a one-line error
     err = capsys.readouterr().err
     assert code == 2 and "not trained on reverie" in err and err.count("\n") == 1
+
+
+def test_done_needs_target_stops_and_ends_only_where_the_target_is_named() -> None:
+    from services.agent.environments.mp3d_graph import NavCandidate, NavObservation
+    from services.agent.nav_model.model import done_only_at_target
+
+    goal = "Go to the living room and wipe the coffee table"            # the target's head word: table
+    cands = (NavCandidate(0, 0.0, 0.0, 2.0, False, ("coffee table",)), NavCandidate(1, 1.0, 0.0, 2.0, False, ("sofa",)))
+    probs = np.zeros(STOP + 1)
+    probs[[0, 1, STOP]] = [0.2, 0.3, 0.5]
+    s = np.full(STOP + 1, 0.9)
+    away = NavObservation(cands, ("sofa",), 3, 12)
+    p, gated = done_only_at_target(probs, s, away, goal)
+    assert p[STOP] < 0 and p[1] == 0.3                  # no STOP without the table in view: search on
+    assert gated[0] == 0.9 and gated[1] == 0.0          # S only on the move toward the table
+    here = NavObservation(cands, ("coffee table", "sofa"), 3, 12)
+    p, _ = done_only_at_target(probs, s, here, goal)
+    assert p[STOP] == 0.5                               # where it is named, the model's own STOP stands
+    p, same = done_only_at_target(probs, s, away, "Walk around")   # no readable target: unchanged
+    assert np.array_equal(p, probs) and np.array_equal(same, s)
