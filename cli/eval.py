@@ -234,9 +234,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "retry never steps onto a viewpoint already visited)")
     nv.add_argument("--restore-heading", action="store_true",
                     help="after a walk back, turn in place to face the way the agent faced when it first stood there")
-    nv.add_argument("--done-needs-target", action="store_true",
+    nv.add_argument("--done-needs-target", action=argparse.BooleanOptionalAction, default=None,
                     help="learned models: STOP only where the objects around name the instruction's target word, "
-                    "S = 1 only on a move toward it (REVERIE: success is seeing the target); else search on")
+                    "S = 1 only on a move toward it, else search on (REVERIE: success is seeing the target; "
+                    "default: on for REVERIE in base mode, off otherwise)")
     nv.add_argument("--audit", action="store_true",
                     help="with --backtrack: also run every episode without backtracking and report, paired, the "
                     "episodes backtracking recovered and broke (JSON backtrack_audit.paired)")

@@ -63,7 +63,9 @@ class NavEvalOptions:
     audit: bool = False               # with backtrack: also run each episode without it, paired (nav_backtracks)
     retry: str = Retry.START.value    # where a backtrack returns to (services.agent.nav_episode.Retry)
     restore_heading: bool = False     # there, face the way the agent faced when it first stood there
-    done_needs_target: bool = False   # learned models: S = 1 / STOP only with the instruction's target in view
+    # Learned models: S = 1 / STOP only with the instruction's target in view (`done_only_at_target`);
+    # None: on for REVERIE in base mode (chosen on the train hold-out, docs/navigation.md), else off.
+    done_needs_target: bool | None = None
 
     def __post_init__(self) -> None:
         if self.dataset not in DATASETS:
@@ -205,6 +207,16 @@ def make_model(name: str, moves_per_clause: float, dataset: str = "r2r") -> Acti
                    "written by eventkg train action-model")
 
 
+def done_gate(opts: NavEvalOptions, learned: bool) -> bool:
+    """Whether the agent ends its goal only with the target in view: as asked, else on for a learned
+    model on REVERIE in base mode (its S otherwise ends the search after the train paths' 4-6 moves)."""
+    if opts.done_needs_target is None:
+        return learned and opts.dataset == "reverie" and opts.mode == "base"
+    if opts.done_needs_target and not learned:
+        raise BadInput("--done-needs-target needs a learned model (--model PATH[,PATH...])")
+    return opts.done_needs_target
+
+
 def _warm(model: ActionModel, episodes: list[NavEpisode]) -> None:
     """Embed every text the learned model will read in one batch (instructions and their pieces)."""
     warm = getattr(model, "warm", None)
@@ -244,10 +256,9 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
                 if opts.backtrack and opts.audit else None)
     model_name = opts.model or settings.action_model
     model = make_model(model_name, priors["moves_per_clause"], opts.dataset)
-    if opts.done_needs_target:
-        if not hasattr(model, "done_needs_target"):
-            raise BadInput("--done-needs-target needs a learned model (--model PATH[,PATH...])")
-        model.done_needs_target = True
+    gate = done_gate(opts, hasattr(model, "done_needs_target"))
+    if gate:
+        model.done_needs_target = True  # type: ignore[attr-defined]  # a learned model (hasattr above)
     planner: Planner
     http: HttpPlanner | None = None
     if opts.mode == "base":
@@ -318,7 +329,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         "d_avg": round(d_avg, 4), "d_avg_source": d_avg_source,
         "moves_per_clause": round(priors["moves_per_clause"], 4), "max_moves": env.max_moves,
         "environment": env.name, "stopped_by": stops, "walk_back_in_budget": env.walk_back_in_budget,
-        "retry": opts.retry, "restore_heading": opts.restore_heading, "done_needs_target": opts.done_needs_target,
+        "retry": opts.retry, "restore_heading": opts.restore_heading, "done_needs_target": gate,
         "errors": len(errors), "error_samples": errors[:MAX_ERRORS_SHOWN],
         "seconds": round(time.perf_counter() - started, 1),
     }
