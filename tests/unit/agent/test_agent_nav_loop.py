@@ -406,3 +406,28 @@ def test_done_needs_target_defaults_on_for_reverie_base_mode_with_a_learned_mode
     assert done_gate(opts("r2r", asked=True), learned=True)
     with pytest.raises(BadInput, match="needs a learned model"):
         done_gate(opts("r2r", asked=True), learned=False)
+
+
+def test_nav_failures_reads_where_an_episode_ended(data: Path, tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    import importlib.util
+
+    script = Path(__file__).parents[3] / "scripts" / "nav_failures.py"
+    spec = importlib.util.spec_from_file_location("nav_failures", script)
+    assert spec is not None and spec.loader is not None
+    nav_failures = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(nav_failures)
+    world = Mp3dWorld(data)
+    ep = episode("Go to the living room and wipe the coffee table", "reverie")
+    facts = nav_failures.episode_facts(world, ep, [VP[k] for k in "sabc"])      # ends at c, where 7 is seen
+    assert facts["success"] and facts["reached_ever"] and facts["target_word_at_stop"]
+    assert facts["moves"] == 3 and facts["final_m"] == 0.0 and facts["closer_share"] == 1.0
+    lost = nav_failures.episode_facts(world, ep, [VP[k] for k in "srsl"])
+    assert not lost["success"] and lost["revisits"] == 1 and lost["closest_m"] == pytest.approx(5.0)
+    summary = nav_failures.summarise([facts, lost], budget=3)
+    assert summary["all"]["success"] == 0.5 and summary["failures"]["ended_on_budget"] == 1.0
+    walks = tmp_path / "traj.json"
+    walks.write_text("not json")
+    assert nav_failures.main(["--data", str(data), "--dataset", "reverie", "--split", "val_seen",
+                              "--trajectories", str(walks)]) == 2
+    assert "is not an eval nav --trajectories file" in capsys.readouterr().err
