@@ -302,3 +302,132 @@ def test_the_cli_runs_eval_nav_and_prints_json(data: Path, capsys: pytest.Captur
     assert "baseline shortest" in table and "eventnav heuristic base" in table
     assert main(["eval", "nav", "--data", str(data), "--dataset", "r2r", "--split", "val_unknown"]) == 2
     assert "val_unknown" in capsys.readouterr().err
+
+
+class RecordingModel(ScriptedActionModel):
+    """A scripted model that also keeps each observation it was shown."""
+
+    def __init__(self, script: list[ActionChoice]) -> None:
+        super().__init__(script)
+        self.seen: list[NavObservation] = []
+
+    def act(self, observation, subtask, instruction, history, avoid=frozenset()):  # type: ignore[no-untyped-def]
+        self.seen.append(observation)
+        return super().act(observation, subtask, instruction, history, avoid)
+
+
+def test_a_best_r_retry_returns_to_where_r_was_highest_and_resumes_there(env: Mp3dGraphEnvironment) -> None:
+    from services.agent.nav_episode import Retry
+
+    # s -> a (R 0.8), a -> u (R 0.1: backtrack). R was highest at a (0.8 > the start's 0.5): walk back
+    # u -> a only, keep s -> a as the retry's history, avoid a -> u there; then a -> b and stop.
+    script = [ActionChoice(hop(env, "s", "a"), 0, 0.8), ActionChoice(hop(env, "a", "u"), 0, 0.1),
+              ActionChoice(hop(env, "a", "b"), 0, 0.9), ActionChoice(None, 1, 0.9, stop=True)]
+    model = RecordingModel(script)
+    result = run_nav_episode(episode(), env, model, ListPlanner(["go"], replans=["go"]), BacktrackingController(3),
+                             retry=Retry.BEST_R)
+    assert result.trajectory == [VP[k] for k in "sauab"]
+    assert [(a.outcome, a.moves, a.walked_back, a.steps) for a in result.attempts] == [
+        ("backtracked", 2, 1, 2), ("stopped", 1, 0, 2)]
+    assert result.attempts[1].readings == (0.9,)
+    assert model.calls[2] == ("go", 1, frozenset({hop(env, "a", "u")}))   # resumes with its history, avoids a -> u
+    assert model.calls[3] == ("go", 2, frozenset())                         # only at the retry's first decision
+    # Without restore_heading the agent stands at a facing u's way back (south): b is behind it.
+    assert abs(math.degrees(model.seen[2].candidates[hop(env, "a", "b")].heading)) == pytest.approx(180, abs=1)
+
+    # The start rule on the same script: back to s (2 moves), the failed first move s -> a avoided there.
+    start_model = RecordingModel(script)
+    start = run_nav_episode(episode(), env, start_model, ListPlanner(["go"], replans=["go"]),
+                            BacktrackingController(3))
+    assert start.trajectory[:5] == [VP[k] for k in "sauas"]
+    assert start_model.calls[2] == ("go", 0, frozenset({hop(env, "s", "a")}))
+
+
+def test_restore_heading_faces_the_way_the_agent_first_faced_there(env: Mp3dGraphEnvironment) -> None:
+    from services.agent.nav_episode import Retry
+
+    script = [ActionChoice(hop(env, "s", "a"), 0, 0.8), ActionChoice(hop(env, "a", "u"), 0, 0.1),
+              ActionChoice(hop(env, "a", "b"), 0, 0.9), ActionChoice(None, 1, 0.9, stop=True)]
+    model = RecordingModel(script)
+    result = run_nav_episode(episode(), env, model, ListPlanner(["go"], replans=["go"]), BacktrackingController(3),
+                             retry=Retry.BEST_R, restore_heading=True)
+    assert result.trajectory == [VP[k] for k in "sauab"]
+    # Back at a, it faces north again, as when it arrived from s: b is straight ahead; turning moves nothing.
+    assert math.degrees(model.seen[2].candidates[hop(env, "a", "b")].heading) == pytest.approx(0, abs=1)
+    assert result.metrics["moves"] == 4
+
+    # The start rule: back at s it faces the episode's heading (0), not west (where it came from r).
+    right = RecordingModel([ActionChoice(hop(env, "s", "r"), 0, 0.1), ActionChoice(None, 1, 0.9, stop=True)])
+    run_nav_episode(episode(), env, right, ListPlanner(["go"], replans=["go"]), BacktrackingController(3),
+                    restore_heading=True)
+    assert math.degrees(right.seen[1].candidates[hop(env, "s", "a")].heading) == pytest.approx(0, abs=1)
+
+
+def test_retrace_walks_back_only_along_edges(env: Mp3dGraphEnvironment) -> None:
+    env.reset(episode())
+    env.move(hop(env, "s", "a"))
+    with pytest.raises(ValueError, match="not a neighbour"):
+        env.retrace([VP["c"]])
+    assert env.retrace([VP["s"]]) == 1 and env.trajectory == [VP[k] for k in "sas"]
+
+
+def test_a_start_unvisited_retry_never_steps_back_onto_visited_viewpoints(env: Mp3dGraphEnvironment) -> None:
+    from services.agent.nav_episode import Retry
+
+    # s -> r (R 0.1: backtrack), back to s; the retry goes s -> a -> b and stops. On the retry every
+    # candidate leading to a visited viewpoint is avoided (r and s), on the first attempt none is.
+    script = [ActionChoice(hop(env, "s", "r"), 0, 0.1), ActionChoice(hop(env, "s", "a"), 0, 0.8),
+              ActionChoice(hop(env, "a", "b"), 0, 0.9), ActionChoice(None, 1, 0.9, stop=True)]
+    model = ScriptedActionModel(script)
+    result = run_nav_episode(episode(), env, model, ListPlanner(["go"], replans=["go"]), BacktrackingController(3),
+                             retry=Retry.UNVISITED)
+    assert result.trajectory == [VP[k] for k in "srsab"]
+    assert [avoid for _, _, avoid in model.calls] == [
+        frozenset(), frozenset({hop(env, "s", "r")}), frozenset({hop(env, "a", "s")}), frozenset({hop(env, "b", "a")})]
+    # Where every candidate was visited, nothing more is avoided (r's only neighbour is s).
+    from services.agent.nav_episode import _unvisited_only
+
+    env.reset(episode())
+    env.move(hop(env, "s", "r"))
+    assert _unvisited_only(env.observation(), frozenset()) == frozenset()
+
+
+def test_done_needs_target_defaults_on_for_reverie_base_mode_with_a_learned_model(data: Path) -> None:
+    from evaluation.nav import done_gate
+
+    def opts(dataset: str, mode: str = "base", asked: bool | None = None) -> NavEvalOptions:
+        return NavEvalOptions(data_dir=data, dataset=dataset, split="val_seen", mode=mode, done_needs_target=asked)
+
+    assert done_gate(opts("reverie"), learned=True)
+    assert not done_gate(opts("reverie"), learned=False)               # the heuristic has no such rule
+    assert not done_gate(opts("r2r"), learned=True)
+    assert not done_gate(opts("reverie", "planF"), learned=True)
+    assert not done_gate(opts("reverie", asked=False), learned=True)   # --no-done-needs-target
+    assert done_gate(opts("r2r", asked=True), learned=True)
+    with pytest.raises(BadInput, match="needs a learned model"):
+        done_gate(opts("r2r", asked=True), learned=False)
+
+
+def test_nav_failures_reads_where_an_episode_ended(data: Path, tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    import importlib.util
+
+    script = Path(__file__).parents[3] / "scripts" / "nav_failures.py"
+    spec = importlib.util.spec_from_file_location("nav_failures", script)
+    assert spec is not None and spec.loader is not None
+    nav_failures = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(nav_failures)
+    world = Mp3dWorld(data)
+    ep = episode("Go to the living room and wipe the coffee table", "reverie")
+    facts = nav_failures.episode_facts(world, ep, [VP[k] for k in "sabc"])      # ends at c, where 7 is seen
+    assert facts["success"] and facts["reached_ever"] and facts["target_word_at_stop"]
+    assert facts["moves"] == 3 and facts["final_m"] == 0.0 and facts["closer_share"] == 1.0
+    lost = nav_failures.episode_facts(world, ep, [VP[k] for k in "srsl"])
+    assert not lost["success"] and lost["revisits"] == 1 and lost["closest_m"] == pytest.approx(5.0)
+    summary = nav_failures.summarise([facts, lost], budget=3)
+    assert summary["all"]["success"] == 0.5 and summary["failures"]["ended_on_budget"] == 1.0
+    walks = tmp_path / "traj.json"
+    walks.write_text("not json")
+    assert nav_failures.main(["--data", str(data), "--dataset", "reverie", "--split", "val_seen",
+                              "--trajectories", str(walks)]) == 2
+    assert "is not an eval nav --trajectories file" in capsys.readouterr().err
