@@ -123,20 +123,10 @@ class LearnedActionModel(_ChoosesFromOutputs):
 
     def outputs_many(self, steps: Sequence[StepInput]) -> Outputs:
         """(action probabilities, S, R) per step and slot (candidates, then STOP at index STOP)."""
-        import torch
-
-        from services.agent.nav_model.network import tensors
+        from services.agent.nav_model.network import outputs
 
         packed = pack([self.featurizer.encode(step) for step in steps])
-        texts, sets = self.featurizer.tables()
-        parts: list[list[np.ndarray]] = [[], [], []]
-        with torch.no_grad():
-            for k in range(0, len(packed), BATCH):
-                logits, s, r = self.net(**tensors(packed, np.arange(k, min(k + BATCH, len(packed))), texts, sets))
-                for out, value in zip(parts, (torch.softmax(logits, dim=-1), torch.sigmoid(s), torch.sigmoid(r)),
-                                      strict=True):
-                    out.append(value.numpy())
-        return tuple(np.concatenate(p) for p in parts)  # type: ignore[return-value]
+        return outputs(self.net, packed, np.arange(len(packed)), *self.featurizer.tables(), batch=BATCH)
 
 
 def choose(probs: np.ndarray, s: np.ndarray, r: np.ndarray, observation: NavObservation,

@@ -124,6 +124,20 @@ def tensors(packed: Packed, idx: np.ndarray, texts: np.ndarray, sets: np.ndarray
     }
 
 
+def outputs(net: Any, packed: Packed, idx: np.ndarray, texts: np.ndarray, sets: np.ndarray,
+            batch: int = 1024) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(action probabilities, S, R) per row of `idx` and slot, in forward passes of `batch` rows:
+    the one place the agent, the training's evaluation and its rollouts read the network."""
+    parts: list[list[np.ndarray]] = [[], [], []]
+    with torch.no_grad():
+        for k in range(0, len(idx), batch):
+            logits, s, r = net(**tensors(packed, idx[k:k + batch], texts, sets))
+            for out, value in zip(parts, (torch.softmax(logits, dim=-1), torch.sigmoid(s), torch.sigmoid(r)),
+                                  strict=True):
+                out.append(value.numpy())
+    return tuple(np.concatenate(p) for p in parts)  # type: ignore[return-value]
+
+
 def parameter_count(net: nn.Module) -> int:
     return sum(p.numel() for p in net.parameters())
 

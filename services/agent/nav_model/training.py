@@ -374,20 +374,10 @@ def auc(scores: Sequence[float], positive: Sequence[bool]) -> float | None:
 
 def net_outputs(net: Any, packed: Packed, feat: Featurizer, idx: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(action probabilities, S, R) per row of `idx` and slot, in batches."""
-    import torch
+    """(action probabilities, S, R) per row of `idx` and slot (`network.outputs` on `feat`'s tables)."""
+    from services.agent.nav_model.network import outputs
 
-    from services.agent.nav_model.network import tensors
-
-    texts, sets = feat.tables()
-    parts: list[list[np.ndarray]] = [[], [], []]
-    with torch.no_grad():
-        for k in range(0, len(idx), 1024):
-            logits, s, r = net(**tensors(packed, idx[k:k + 1024], texts, sets))
-            for out, value in zip(parts, (torch.softmax(logits, dim=-1), torch.sigmoid(s), torch.sigmoid(r)),
-                                  strict=True):
-                out.append(value.numpy())
-    return tuple(np.concatenate(p) for p in parts)  # type: ignore[return-value]
+    return outputs(net, packed, idx, *feat.tables())
 
 
 def evaluate_rows(net: Any, packed: Packed, lab: dict[str, np.ndarray], feat: Featurizer,
