@@ -63,6 +63,9 @@ _PLACEMENT = frozenset({"in", "on", "into", "onto", "inside", "to", "at", "under
                         "upon", "atop", "beside", "next", "by", "near", "top", "towards", "toward"})
 _FILLED = re.compile(r"\b(?:fill|filled|full of water|with water|water in it)\b")
 _SOURCE = frozenset({"from", "off", "out"})  # "the pillow from the sofa": where it was, not where it goes
+# "to" that is part of a spatial phrase ("next to the sink", "in to the fridge"), not a destination.
+_SPATIAL_TO = frozenset({"next", "close", "closest", "nearest", "in", "on", "up", "into", "onto", "right", "left"})
+_ARTICLES = frozenset({"the", "a", "an"})
 
 
 @dataclass(frozen=True)
@@ -170,8 +173,20 @@ def _receptacle_after(mentions: list[Mention], words: list[str], exclude: set[st
 
     sources = [m for m in receptacles if after(m, _SOURCE)]
     placed = [m for m in receptacles if after(m, _PLACEMENT) and m not in sources]
+    if len(placed) > 1 and _destination(placed[-1], words):
+        return placed[-1]  # "the book on the bed to the desk": the earlier one is where it lies
     pool = placed or [m for m in receptacles if m not in sources] or receptacles
     return pool[0] if placed else (pool[-1] if pool else None)
+
+
+def _destination(m: Mention, words: list[str]) -> bool:
+    """The mention follows a bare "to" ("to the desk"), not "next to", "close to" or "in to": where
+    the object goes. Reading it so changes 40 train-fit goals' receptacle: 35 become right, none was
+    (docs/evaluation.md, sixth pass)."""
+    j = m.start - 1
+    if j >= 0 and words[j] in _ARTICLES:
+        j -= 1
+    return j >= 0 and words[j] == "to" and (j == 0 or words[j - 1] not in _SPATIAL_TO)
 
 
 def ground(text: str, vocabulary: Vocabulary, priors: GroundingPriors | None = None,

@@ -99,3 +99,11 @@ def test_a_given_task_type_reads_the_slots_as_that_type() -> None:
     frame = ground("Put the apple in the microwave.", VOCAB, task_type=g.HEAT)
     # As a heat task the microwave is the appliance, not where the apple ends up.
     assert (frame.task_type, frame.obj, frame.recep) == (g.HEAT, "apple", None)
+
+
+def test_a_destination_after_to_is_the_receptacle_not_where_the_object_lies() -> None:
+    assert ground("Transfer two books on the bed to the desk.", VOCAB).recep == "desk"
+    assert ground("Move the statue on the dining table to the coffee table", VOCAB).recep == "coffeetable"
+    # "next to", "close to": a spatial phrase, not where the object goes; the first placement stays.
+    assert ground("Put the candle on the counter next to the bathtub.", VOCAB).recep == "countertop"
+    assert ground("Put the mug on the desk close to the bed.", VOCAB).recep == "desk"
