@@ -110,7 +110,8 @@ def _nav(args: argparse.Namespace) -> int:
                           seed=args.seed, train_split=args.train_split, progress=not args.quiet,
                           baselines=not args.no_baselines, walk_back_in_budget=not args.free_walk_back,
                           audit=args.audit, retry=args.retry, restore_heading=args.restore_heading,
-                          done_needs_target=args.done_needs_target)
+                          done_needs_target=args.done_needs_target, ensemble_r=args.ensemble_r,
+                          ensemble_s=args.ensemble_s)
     result = run_nav_evaluation(opts, trajectories=args.trajectories)
     print(json.dumps(result, indent=2) if args.json else format_table(result))
     return 0
@@ -238,6 +239,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                     help="learned models: STOP only where the objects around name the instruction's target word, "
                     "S = 1 only on a move toward it, else search on (REVERIE: success is seeing the target; "
                     "default: on for REVERIE in base mode, off otherwise)")
+    from services.agent.nav_model.model import COMBINES
+
+    nv.add_argument("--ensemble-r", default="mean", choices=COMBINES,
+                    help="an ensemble's R for the backtracking rule: the members' mean (default), min, median, "
+                    "max, or mean-std (the mean less their standard deviation: low where they disagree)")
+    nv.add_argument("--ensemble-s", default="mean", choices=COMBINES,
+                    help="an ensemble's S (subtask done at >= 0.5): combined across members as --ensemble-r "
+                    "(median: a majority vote)")
     nv.add_argument("--audit", action="store_true",
                     help="with --backtrack: also run every episode without backtracking and report, paired, the "
                     "episodes backtracking recovered and broke (JSON backtrack_audit.paired)")

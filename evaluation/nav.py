@@ -30,6 +30,7 @@ from services.agent.heuristic_model import HeuristicActionModel
 from services.agent.http_planner import HttpPlanner, WholeInstructionPlanner
 from services.agent.metrics import VLN_KEYS, vln_summary
 from services.agent.nav_episode import Retry, run_nav_episode
+from services.agent.nav_model.model import COMBINES as ENSEMBLE_COMBINES
 from services.agent.plan import Planner
 from services.agent.settings import AgentSettings
 from services.ingest.readers.common import vln_split
@@ -66,6 +67,9 @@ class NavEvalOptions:
     # Learned models: S = 1 / STOP only with the instruction's target in view (`done_only_at_target`);
     # None: on for REVERIE in base mode (chosen on the train hold-out, docs/navigation.md), else off.
     done_needs_target: bool | None = None
+    # An ensemble's S and R per step: how the members' values are combined (nav_model.model.COMBINES).
+    ensemble_r: str = "mean"
+    ensemble_s: str = "mean"
 
     def __post_init__(self) -> None:
         if self.dataset not in DATASETS:
@@ -76,6 +80,9 @@ class NavEvalOptions:
             raise BadInput(f"limit must be >= 0, got {self.limit}")
         if self.retry not in {r.value for r in Retry}:
             raise BadInput(f"retry must be one of {', '.join(r.value for r in Retry)}, got {self.retry!r}")
+        for flag, how in (("ensemble-r", self.ensemble_r), ("ensemble-s", self.ensemble_s)):
+            if how not in ENSEMBLE_COMBINES:
+                raise BadInput(f"{flag} must be one of {', '.join(ENSEMBLE_COMBINES)}, got {how!r}")
 
 
 # --- reading the split ---
@@ -190,15 +197,21 @@ def _summary(rows: list[dict[str, Any]], backtracks: int = 0, replans: int = 0) 
             "osr": s["OSR"], "backtracks": backtracks, "replans": replans}
 
 
-def make_model(name: str, moves_per_clause: float, dataset: str = "r2r") -> ActionModel:
+def make_model(name: str, moves_per_clause: float, dataset: str = "r2r", ensemble_r: str = "mean",
+               ensemble_s: str = "mean") -> ActionModel:
     """`heuristic`, the path of a learned checkpoint (`eventkg train action-model --out PATH`), or
-    several comma-separated paths (an ensemble: their outputs averaged)."""
+    several comma-separated paths (an ensemble: action probabilities averaged, S and R combined by
+    `ensemble_s` / `ensemble_r`, which need an ensemble unless they are the mean)."""
+    if "," not in name and (ensemble_r, ensemble_s) != ("mean", "mean"):
+        raise BadInput(f"--ensemble-r / --ensemble-s combine an ensemble's members: give --model several "
+                       f"comma-separated checkpoints, not {name!r}")
     if name == "heuristic":
         return HeuristicActionModel(moves_per_clause=moves_per_clause)
     if "," in name:
         from services.agent.nav_model.model import EnsembleActionModel
 
-        return EnsembleActionModel.load([Path(p.strip()) for p in name.split(",") if p.strip()], dataset)
+        return EnsembleActionModel.load([Path(p.strip()) for p in name.split(",") if p.strip()], dataset,
+                                        r_combine=ensemble_r, s_combine=ensemble_s)
     if name.endswith(".pt") or Path(name).exists():
         from services.agent.nav_model.model import LearnedActionModel
 
@@ -255,7 +268,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
     unpaired = (BacktrackingController(controller.window, threshold, backtracking=False)
                 if opts.backtrack and opts.audit else None)
     model_name = opts.model or settings.action_model
-    model = make_model(model_name, priors["moves_per_clause"], opts.dataset)
+    model = make_model(model_name, priors["moves_per_clause"], opts.dataset, opts.ensemble_r, opts.ensemble_s)
     gate = done_gate(opts, hasattr(model, "done_needs_target"))
     if gate:
         model.done_needs_target = True  # type: ignore[attr-defined]  # a learned model (hasattr above)
@@ -330,6 +343,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         "moves_per_clause": round(priors["moves_per_clause"], 4), "max_moves": env.max_moves,
         "environment": env.name, "stopped_by": stops, "walk_back_in_budget": env.walk_back_in_budget,
         "retry": opts.retry, "restore_heading": opts.restore_heading, "done_needs_target": gate,
+        "ensemble_r": opts.ensemble_r, "ensemble_s": opts.ensemble_s,
         "errors": len(errors), "error_samples": errors[:MAX_ERRORS_SHOWN],
         "seconds": round(time.perf_counter() - started, 1),
     }

@@ -9,7 +9,8 @@ Per call it encodes the step (features.py), runs the network once, and answers:
 With no candidate at all it stops the episode (S = 1, R = 0).
 
 `EnsembleActionModel`: several checkpoints (other seeds) run on the same step; their action
-probabilities, S and R are averaged before the same choice (`eval nav --model a.pt,b.pt,c.pt`).
+probabilities are averaged before the same choice (`eval nav --model a.pt,b.pt,c.pt`), S and R
+averaged too unless `--ensemble-s` / `--ensemble-r` ask for another combination (`combine_members`).
 Both answer `outputs_many` (many steps at once, as `eval calibration` reads them) and `outputs`
 (one step, as the agent asks), so the calibration reads exactly what the agent acts on.
 """
@@ -149,24 +150,59 @@ class EnsembleActionModel(_ChoosesFromOutputs):
 
     name = "learned-ensemble"
 
-    def __init__(self, members: Sequence[LearnedActionModel], s_threshold: float = 0.5) -> None:
+    def __init__(self, members: Sequence[LearnedActionModel], s_threshold: float = 0.5,
+                 r_combine: str = "mean", s_combine: str = "mean") -> None:
         if not members:
             raise CheckpointError("an ensemble needs at least one checkpoint")
+        for what, how in (("R", r_combine), ("S", s_combine)):
+            if how not in COMBINES:
+                raise ValueError(f"{what} combine must be one of {', '.join(COMBINES)}, got {how!r}")
         self.members = list(members)
         self.dataset = self.members[0].dataset
         self.s_threshold = s_threshold
+        self.r_combine = r_combine
+        self.s_combine = s_combine
 
     @classmethod
-    def load(cls, paths: Sequence[Path], dataset: str) -> EnsembleActionModel:
-        return cls([LearnedActionModel.load(Path(p), dataset) for p in paths])
+    def load(cls, paths: Sequence[Path], dataset: str, r_combine: str = "mean",
+             s_combine: str = "mean") -> EnsembleActionModel:
+        return cls([LearnedActionModel.load(Path(p), dataset) for p in paths],
+                   r_combine=r_combine, s_combine=s_combine)
 
     def warm(self, texts: Sequence[str]) -> None:
         for m in self.members:
             m.warm(texts)
 
     def outputs_many(self, steps: Sequence[StepInput]) -> Outputs:
-        """The members' mean action probabilities, S and R (each member encodes the steps with its
-        own vocabulary): the one place an ensemble's outputs are combined."""
+        """The members' mean action probabilities, and their S and R combined by `s_combine` /
+        `r_combine` (each member encodes the steps with its own vocabulary): the one place an
+        ensemble's outputs are combined."""
         each = [m.outputs_many(steps) for m in self.members]
-        probs, s, r = (np.mean([e[k] for e in each], axis=0) for k in range(3))
+        probs = np.mean([e[0] for e in each], axis=0)
+        s = combine_members(np.stack([e[1] for e in each]), self.s_combine)
+        r = combine_members(np.stack([e[2] for e in each]), self.r_combine)
         return probs, s, r
+
+
+# How an ensemble combines its members' S or R per step and slot. The mean of three R heads pulls
+# an off-course R up (docs/navigation.md, "Session 5", 1b), so the backtracking rule may read a
+# pessimistic one instead: the lowest member, the median (a majority vote for S at 0.5), or the
+# mean less one standard deviation across members (low where the members disagree).
+COMBINES = ("mean", "min", "median", "max", "mean-std")
+
+
+def combine_members(values: np.ndarray, how: str) -> np.ndarray:
+    """values [members, N, slots] -> [N, slots], clipped to [0, 1]."""
+    if how == "mean":
+        out = values.mean(axis=0)
+    elif how == "min":
+        out = values.min(axis=0)
+    elif how == "median":
+        out = np.median(values, axis=0)
+    elif how == "max":
+        out = values.max(axis=0)
+    elif how == "mean-std":
+        out = values.mean(axis=0) - values.std(axis=0)
+    else:
+        raise ValueError(f"combine must be one of {', '.join(COMBINES)}, got {how!r}")
+    return np.clip(out, 0.0, 1.0)

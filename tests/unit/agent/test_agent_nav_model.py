@@ -439,3 +439,55 @@ def test_done_needs_target_stops_and_ends_only_where_the_target_is_named() -> No
     assert p[STOP] == 0.5                               # where it is named, the model's own STOP stands
     p, same = done_only_at_target(probs, s, away, "Walk around")   # no readable target: unchanged
     assert np.array_equal(p, probs) and np.array_equal(same, s)
+
+
+class _FixedMember:
+    """An ensemble member that answers fixed (probabilities, S, R) for every step."""
+
+    dataset = "r2r"
+
+    def __init__(self, probs: list[float], s: list[float], r: list[float]) -> None:
+        self.out = (np.array([probs]), np.array([s]), np.array([r]))
+
+    def outputs_many(self, steps: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return tuple(np.repeat(v, len(steps), axis=0) for v in self.out)  # type: ignore[return-value]
+
+
+def test_an_ensemble_combines_its_members_r_and_s_as_asked() -> None:
+    from services.agent.nav_model.model import COMBINES, EnsembleActionModel, combine_members
+
+    members = [_FixedMember([0.6, 0.4], [0.2, 0.9], [0.9, 0.3]), _FixedMember([0.2, 0.8], [0.4, 0.7], [0.3, 0.5]),
+               _FixedMember([0.4, 0.6], [0.9, 0.2], [0.6, 0.4])]
+    expected_r = {"mean": [0.6, 0.4], "min": [0.3, 0.3], "median": [0.6, 0.4], "max": [0.9, 0.5],
+                  "mean-std": [0.6 - np.std([0.9, 0.3, 0.6]), 0.4 - np.std([0.3, 0.5, 0.4])]}
+    assert set(expected_r) == set(COMBINES)
+    for how, want in expected_r.items():
+        probs, s, r = EnsembleActionModel(members, r_combine=how).outputs_many([None, None])  # type: ignore[arg-type,list-item]
+        assert np.allclose(probs, [[0.4, 0.6]] * 2)          # the actions always follow the mean
+        assert np.allclose(s, [[0.5, 0.6]] * 2)              # S stays the mean unless asked
+        assert np.allclose(r, [want] * 2), how
+    _, s, r = EnsembleActionModel(members, s_combine="median").outputs_many([None])  # type: ignore[arg-type,list-item]
+    assert np.allclose(s, [[0.4, 0.7]]) and np.allclose(r, [[0.6, 0.4]])   # the majority vote at 0.5
+    # mean - std is clipped to [0, 1]: members far apart near 0 give 0, not a negative R.
+    assert combine_members(np.array([[[0.0]], [[0.4]]]), "mean-std")[0, 0] == 0.0
+    with pytest.raises(ValueError, match="R combine"):
+        EnsembleActionModel(members, r_combine="mode")  # type: ignore[arg-type]
+
+
+def test_eval_nav_rejects_an_unknown_or_single_model_ensemble_combine(tiny: tuple[Path, dict, list],
+                                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    from evaluation.nav import NavEvalOptions, make_model
+    from kg_schema.errors import BadInput
+    from services.agent.nav_model.model import EnsembleActionModel
+
+    out, _, _ = tiny
+    pair = make_model(f"{out},{out}", 2.0, "r2r", ensemble_r="min", ensemble_s="median")
+    assert isinstance(pair, EnsembleActionModel) and (pair.r_combine, pair.s_combine) == ("min", "median")
+    with pytest.raises(BadInput, match="combine an ensemble"):
+        make_model(str(out), 2.0, "r2r", ensemble_r="min")
+    with pytest.raises(BadInput, match="ensemble-r must be one of"):
+        NavEvalOptions(data_dir=DATA_DIR, dataset="r2r", split="val_seen", ensemble_r="mode")
+    code = cli_main(["eval", "nav", "--data", str(DATA_DIR), "--dataset", "r2r", "--split", "val_seen",
+                     "--model", str(out), "--ensemble-r", "min", "--limit", "1", "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and "combine an ensemble" in err and err.count("\n") == 1
