@@ -3,8 +3,8 @@ drawn from `eventkg eval nav --json` outputs (one file per row).
 
     python -m evaluation.nav_plot ROWS_DIR docs/img/nav-learned-ablation.png [EXTRA_DIR LABEL]
 
-ROWS_DIR holds `<dataset>_<row>.json` files; rows: base, base_bt, planD, planS, planF, planF_bt,
-bt_x015, base_bt (x = 0.25), bt_x035. Missing files are left out of the figure; without a base
+ROWS_DIR holds `<dataset>_<row>.json` files; rows: base, base_bt, planD, planS, planF, planD_bt,
+planS_bt, planF_bt, bt_x015, base_bt (x = 0.25), bt_x035. Missing files are left out of the figure; without a base
 file the base row is the one a `--backtrack --audit` base_bt run paired with. EXTRA_DIR (another
 model's rows, e.g. a seed ensemble's base and sweep rows) is drawn in the sweep panel as LABEL.
 """
@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 ABLATION = [("base", "base"), ("planD", "+planD"), ("planS", "+planS"), ("planF", "+planF"),
+            ("planD_bt", "+planD\n+backtrack"), ("planS_bt", "+planS\n+backtrack"),
             ("planF_bt", "+planF\n+backtrack"), ("base_bt", "base\n+backtrack")]
 SWEEP = [("bt_x015", 0.15), ("base_bt", 0.25), ("bt_x035", 0.35)]
 DATASETS = (("r2r", "R2R"), ("rev", "REVERIE"))
@@ -38,7 +39,7 @@ def plot(rows: Path, out: Path, extra: Path | None = None, extra_label: str = ""
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4), gridspec_kw={"width_ratios": [2.2, 1]})
+    fig, axes = plt.subplots(1, 2, figsize=(12.5, 4), gridspec_kw={"width_ratios": [2.2, 1]})
     width = 0.38
     for k, (ds, label) in enumerate(DATASETS):
         xs, ys, names = [], [], []
