@@ -243,7 +243,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     nv.add_argument("--ensemble-r", default="mean", choices=COMBINES,
                     help="an ensemble's R for the backtracking rule: the members' mean (default), min, median, "
-                    "max, or mean-std (the mean less their standard deviation: low where they disagree)")
+                    "max, mean-std (the mean less their standard deviation: low where they disagree), or mean-agree "
+                    "(the mean times the share of members whose own choice is the chosen move)")
     nv.add_argument("--ensemble-s", default="mean", choices=COMBINES,
                     help="an ensemble's S (subtask done at >= 0.5): combined across members as --ensemble-r "
                     "(median: a majority vote)")

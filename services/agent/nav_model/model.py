@@ -178,22 +178,42 @@ class EnsembleActionModel(_ChoosesFromOutputs):
         `r_combine` (each member encodes the steps with its own vocabulary): the one place an
         ensemble's outputs are combined."""
         each = [m.outputs_many(steps) for m in self.members]
-        probs = np.mean([e[0] for e in each], axis=0)
-        s = combine_members(np.stack([e[1] for e in each]), self.s_combine)
-        r = combine_members(np.stack([e[2] for e in each]), self.r_combine)
-        return probs, s, r
+        member_probs = np.stack([e[0] for e in each])
+        agreement = (member_agreement(member_probs, [step.avoid for step in steps])
+                     if "mean-agree" in (self.s_combine, self.r_combine) else None)
+        s = combine_members(np.stack([e[1] for e in each]), self.s_combine, agreement)
+        r = combine_members(np.stack([e[2] for e in each]), self.r_combine, agreement)
+        return member_probs.mean(axis=0), s, r
 
 
 # How an ensemble combines its members' S or R per step and slot. The mean of three R heads pulls
 # an off-course R up (docs/navigation.md, "Session 5", 1b), so the backtracking rule may read a
-# pessimistic one instead: the lowest member, the median (a majority vote for S at 0.5), or the
-# mean less one standard deviation across members (low where the members disagree).
-COMBINES = ("mean", "min", "median", "max", "mean-std")
+# pessimistic one instead: the lowest member, the median (a majority vote for S at 0.5), the mean
+# less one standard deviation across members (low where their R disagree), or the mean times the
+# share of members whose own choice is that slot (low where their actions disagree).
+COMBINES = ("mean", "min", "median", "max", "mean-std", "mean-agree")
 
 
-def combine_members(values: np.ndarray, how: str) -> np.ndarray:
-    """values [members, N, slots] -> [N, slots], clipped to [0, 1]."""
-    if how == "mean":
+def member_agreement(member_probs: np.ndarray, avoid: Sequence[frozenset[int]]) -> np.ndarray:
+    """member_probs [members, N, slots] -> [N, slots]: the share of members whose argmax (never an
+    avoided move, as in `choose`) is each slot."""
+    masked = member_probs.copy()
+    for n, moves in enumerate(avoid):
+        for i in moves:
+            if 0 <= i < masked.shape[2] and i != STOP:
+                masked[:, n, i] = -1.0
+    best = masked.argmax(axis=2)                                    # [members, N]
+    slots = np.arange(masked.shape[2])
+    return (best[:, :, None] == slots[None, None, :]).mean(axis=0)
+
+
+def combine_members(values: np.ndarray, how: str, agreement: np.ndarray | None = None) -> np.ndarray:
+    """values [members, N, slots] -> [N, slots], clipped to [0, 1] (`agreement` for mean-agree)."""
+    if how == "mean-agree":
+        if agreement is None:
+            raise ValueError("mean-agree needs the members' agreement")
+        out = values.mean(axis=0) * agreement
+    elif how == "mean":
         out = values.mean(axis=0)
     elif how == "min":
         out = values.min(axis=0)

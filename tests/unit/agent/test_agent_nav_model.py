@@ -12,6 +12,7 @@ import random
 import zlib
 from collections.abc import Iterable
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -442,7 +443,7 @@ def test_done_needs_target_stops_and_ends_only_where_the_target_is_named() -> No
 
 
 class _FixedMember:
-    """An ensemble member that answers fixed (probabilities, S, R) for every step."""
+    """An ensemble member that answers fixed (probabilities, S, R) over two slots for every step."""
 
     dataset = "r2r"
 
@@ -458,16 +459,23 @@ def test_an_ensemble_combines_its_members_r_and_s_as_asked() -> None:
 
     members = [_FixedMember([0.6, 0.4], [0.2, 0.9], [0.9, 0.3]), _FixedMember([0.2, 0.8], [0.4, 0.7], [0.3, 0.5]),
                _FixedMember([0.4, 0.6], [0.9, 0.2], [0.6, 0.4])]
+    # The members choose slot 0, 1, 1: slot 0 has a third of the votes, slot 1 two thirds.
     expected_r = {"mean": [0.6, 0.4], "min": [0.3, 0.3], "median": [0.6, 0.4], "max": [0.9, 0.5],
-                  "mean-std": [0.6 - np.std([0.9, 0.3, 0.6]), 0.4 - np.std([0.3, 0.5, 0.4])]}
+                  "mean-std": [0.6 - np.std([0.9, 0.3, 0.6]), 0.4 - np.std([0.3, 0.5, 0.4])],
+                  "mean-agree": [0.6 / 3, 0.4 * 2 / 3]}
     assert set(expected_r) == set(COMBINES)
+    steps = [SimpleNamespace(avoid=frozenset())] * 2
     for how, want in expected_r.items():
-        probs, s, r = EnsembleActionModel(members, r_combine=how).outputs_many([None, None])  # type: ignore[arg-type,list-item]
+        probs, s, r = EnsembleActionModel(members, r_combine=how).outputs_many(steps)  # type: ignore[arg-type]
         assert np.allclose(probs, [[0.4, 0.6]] * 2)          # the actions always follow the mean
         assert np.allclose(s, [[0.5, 0.6]] * 2)              # S stays the mean unless asked
         assert np.allclose(r, [want] * 2), how
-    _, s, r = EnsembleActionModel(members, s_combine="median").outputs_many([None])  # type: ignore[arg-type,list-item]
+    _, s, r = EnsembleActionModel(members, s_combine="median").outputs_many(steps[:1])  # type: ignore[arg-type]
     assert np.allclose(s, [[0.4, 0.7]]) and np.allclose(r, [[0.6, 0.4]])   # the majority vote at 0.5
+    # An avoided move is no member's choice (as in `choose`): all three then choose slot 0.
+    _, _, r = EnsembleActionModel(members, r_combine="mean-agree").outputs_many(
+        [SimpleNamespace(avoid=frozenset({1}))])  # type: ignore[list-item]
+    assert np.allclose(r, [[0.6, 0.0]])
     # mean - std is clipped to [0, 1]: members far apart near 0 give 0, not a negative R.
     assert combine_members(np.array([[[0.0]], [[0.4]]]), "mean-std")[0, 0] == 0.0
     with pytest.raises(ValueError, match="R combine"):
