@@ -132,13 +132,19 @@ class LearnedActionModel(_ChoosesFromOutputs):
 
 def choose(probs: np.ndarray, s: np.ndarray, r: np.ndarray, observation: NavObservation,
            history: Sequence[StepRecord], avoid: frozenset[int], s_threshold: float) -> ActionChoice:
-    """The argmax over candidates + STOP (never an avoided move), with S and R at it."""
+    """The argmax over candidates + STOP (never an avoided move), with S and R at it. A slot without
+    a candidate is never chosen. When every move is avoided and STOP is ruled out too
+    (`done_only_at_target` in a dead end the retry must leave by its only exit), the avoided move is
+    allowed again: it is the only way to go on searching."""
     probs = probs.copy()
-    if avoid:
-        for i in avoid:
-            if 0 <= i < len(observation.candidates):
-                probs[i] = -1.0
-    best = int(np.argmax(probs))
+    probs[len(observation.candidates):STOP] = -np.inf
+    allowed = probs.copy()
+    for i in avoid:
+        if 0 <= i < len(observation.candidates):
+            allowed[i] = -1.0
+    if allowed.max() < 0:
+        allowed = probs
+    best = int(np.argmax(allowed))
     r_value = float(min(1.0, max(0.0, r[best])))
     if best == STOP:
         return ActionChoice(None, 1, r_value)

@@ -499,3 +499,22 @@ def test_eval_nav_rejects_an_unknown_or_single_model_ensemble_combine(tiny: tupl
                      "--model", str(out), "--ensemble-r", "min", "--limit", "1", "--quiet"])
     err = capsys.readouterr().err
     assert code == 2 and "combine an ensemble" in err and err.count("\n") == 1
+
+
+def test_choose_never_picks_an_empty_slot_and_leaves_a_dead_end_when_stop_is_ruled_out() -> None:
+    from services.agent.environments.mp3d_graph import NavCandidate, NavObservation
+    from services.agent.nav_model.model import choose, done_only_at_target
+
+    goal = "Go to the living room and wipe the coffee table"
+    dead_end = NavObservation((NavCandidate(0, 0.0, 0.0, 2.0, False, ("sofa",)),), ("sofa",), 3, 12)
+    probs = np.zeros(STOP + 1)
+    probs[[0, STOP]] = [0.3, 0.7]
+    s, r = np.full(STOP + 1, 0.1), np.full(STOP + 1, 0.6)
+    # The retry avoids the only move: without the target rule the agent stops there, as before.
+    assert choose(probs, s, r, dead_end, [], frozenset({0}), 0.5).move is None
+    # With it STOP is ruled out (no table in view): the only exit is taken again, never slot 1
+    # (an empty slot, which used to be the argmax and crashed the walk).
+    gated, s_gated = done_only_at_target(probs, s, dead_end, goal)
+    choice = choose(gated, s_gated, r, dead_end, [], frozenset({0}), 0.5)
+    assert choice.move == 0 and not choice.stop
+    assert choose(gated, s_gated, r, dead_end, [], frozenset(), 0.5).move == 0
