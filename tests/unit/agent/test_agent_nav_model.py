@@ -12,6 +12,7 @@ import random
 import zlib
 from collections.abc import Iterable
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -439,3 +440,81 @@ def test_done_needs_target_stops_and_ends_only_where_the_target_is_named() -> No
     assert p[STOP] == 0.5                               # where it is named, the model's own STOP stands
     p, same = done_only_at_target(probs, s, away, "Walk around")   # no readable target: unchanged
     assert np.array_equal(p, probs) and np.array_equal(same, s)
+
+
+class _FixedMember:
+    """An ensemble member that answers fixed (probabilities, S, R) over two slots for every step."""
+
+    dataset = "r2r"
+
+    def __init__(self, probs: list[float], s: list[float], r: list[float]) -> None:
+        self.out = (np.array([probs]), np.array([s]), np.array([r]))
+
+    def outputs_many(self, steps: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return tuple(np.repeat(v, len(steps), axis=0) for v in self.out)  # type: ignore[return-value]
+
+
+def test_an_ensemble_combines_its_members_r_and_s_as_asked() -> None:
+    from services.agent.nav_model.model import COMBINES, EnsembleActionModel, combine_members
+
+    members = [_FixedMember([0.6, 0.4], [0.2, 0.9], [0.9, 0.3]), _FixedMember([0.2, 0.8], [0.4, 0.7], [0.3, 0.5]),
+               _FixedMember([0.4, 0.6], [0.9, 0.2], [0.6, 0.4])]
+    # The members choose slot 0, 1, 1: slot 0 has a third of the votes, slot 1 two thirds.
+    expected_r = {"mean": [0.6, 0.4], "min": [0.3, 0.3], "median": [0.6, 0.4], "max": [0.9, 0.5],
+                  "mean-std": [0.6 - np.std([0.9, 0.3, 0.6]), 0.4 - np.std([0.3, 0.5, 0.4])],
+                  "mean-agree": [0.6 / 3, 0.4 * 2 / 3]}
+    assert set(expected_r) == set(COMBINES)
+    steps = [SimpleNamespace(avoid=frozenset())] * 2
+    for how, want in expected_r.items():
+        probs, s, r = EnsembleActionModel(members, r_combine=how).outputs_many(steps)  # type: ignore[arg-type]
+        assert np.allclose(probs, [[0.4, 0.6]] * 2)          # the actions always follow the mean
+        assert np.allclose(s, [[0.5, 0.6]] * 2)              # S stays the mean unless asked
+        assert np.allclose(r, [want] * 2), how
+    _, s, r = EnsembleActionModel(members, s_combine="median").outputs_many(steps[:1])  # type: ignore[arg-type]
+    assert np.allclose(s, [[0.4, 0.7]]) and np.allclose(r, [[0.6, 0.4]])   # the majority vote at 0.5
+    # An avoided move is no member's choice (as in `choose`): all three then choose slot 0.
+    _, _, r = EnsembleActionModel(members, r_combine="mean-agree").outputs_many(
+        [SimpleNamespace(avoid=frozenset({1}))])  # type: ignore[list-item]
+    assert np.allclose(r, [[0.6, 0.0]])
+    # mean - std is clipped to [0, 1]: members far apart near 0 give 0, not a negative R.
+    assert combine_members(np.array([[[0.0]], [[0.4]]]), "mean-std")[0, 0] == 0.0
+    with pytest.raises(ValueError, match="R combine"):
+        EnsembleActionModel(members, r_combine="mode")  # type: ignore[arg-type]
+
+
+def test_eval_nav_rejects_an_unknown_or_single_model_ensemble_combine(tiny: tuple[Path, dict, list],
+                                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    from evaluation.nav import NavEvalOptions, make_model
+    from kg_schema.errors import BadInput
+    from services.agent.nav_model.model import EnsembleActionModel
+
+    out, _, _ = tiny
+    pair = make_model(f"{out},{out}", 2.0, "r2r", ensemble_r="min", ensemble_s="median")
+    assert isinstance(pair, EnsembleActionModel) and (pair.r_combine, pair.s_combine) == ("min", "median")
+    with pytest.raises(BadInput, match="combine an ensemble"):
+        make_model(str(out), 2.0, "r2r", ensemble_r="min")
+    with pytest.raises(BadInput, match="ensemble-r must be one of"):
+        NavEvalOptions(data_dir=DATA_DIR, dataset="r2r", split="val_seen", ensemble_r="mode")
+    code = cli_main(["eval", "nav", "--data", str(DATA_DIR), "--dataset", "r2r", "--split", "val_seen",
+                     "--model", str(out), "--ensemble-r", "min", "--limit", "1", "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and "combine an ensemble" in err and err.count("\n") == 1
+
+
+def test_choose_never_picks_an_empty_slot_and_leaves_a_dead_end_when_stop_is_ruled_out() -> None:
+    from services.agent.environments.mp3d_graph import NavCandidate, NavObservation
+    from services.agent.nav_model.model import choose, done_only_at_target
+
+    goal = "Go to the living room and wipe the coffee table"
+    dead_end = NavObservation((NavCandidate(0, 0.0, 0.0, 2.0, False, ("sofa",)),), ("sofa",), 3, 12)
+    probs = np.zeros(STOP + 1)
+    probs[[0, STOP]] = [0.3, 0.7]
+    s, r = np.full(STOP + 1, 0.1), np.full(STOP + 1, 0.6)
+    # The retry avoids the only move: without the target rule the agent stops there, as before.
+    assert choose(probs, s, r, dead_end, [], frozenset({0}), 0.5).move is None
+    # With it STOP is ruled out (no table in view): the only exit is taken again, never slot 1
+    # (an empty slot, which used to be the argmax and crashed the walk).
+    gated, s_gated = done_only_at_target(probs, s, dead_end, goal)
+    choice = choose(gated, s_gated, r, dead_end, [], frozenset({0}), 0.5)
+    assert choice.move == 0 and not choice.stop
+    assert choose(gated, s_gated, r, dead_end, [], frozenset(), 0.5).move == 0
