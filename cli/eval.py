@@ -238,7 +238,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     nv.add_argument("--done-needs-target", action=argparse.BooleanOptionalAction, default=None,
                     help="learned models: STOP only where the objects around name the instruction's target word, "
                     "S = 1 only on a move toward it, else search on (REVERIE: success is seeing the target; "
-                    "default: on for REVERIE in base mode, off otherwise)")
+                    "default: on for REVERIE with a learned model, off otherwise)")
     from services.agent.nav_model.model import COMBINES
 
     nv.add_argument("--ensemble-r", default="mean", choices=COMBINES,

@@ -65,7 +65,7 @@ class NavEvalOptions:
     retry: str = Retry.START.value    # where a backtrack returns to (services.agent.nav_episode.Retry)
     restore_heading: bool = False     # there, face the way the agent faced when it first stood there
     # Learned models: S = 1 / STOP only with the instruction's target in view (`done_only_at_target`);
-    # None: on for REVERIE in base mode (chosen on the train hold-out, docs/navigation.md), else off.
+    # None: on for REVERIE (chosen on the train hold-out, docs/navigation.md), else off.
     done_needs_target: bool | None = None
     # An ensemble's S and R per step: how the members' values are combined (nav_model.model.COMBINES).
     ensemble_r: str = "mean"
@@ -222,9 +222,10 @@ def make_model(name: str, moves_per_clause: float, dataset: str = "r2r", ensembl
 
 def done_gate(opts: NavEvalOptions, learned: bool) -> bool:
     """Whether the agent ends its goal only with the target in view: as asked, else on for a learned
-    model on REVERIE in base mode (its S otherwise ends the search after the train paths' 4-6 moves)."""
+    model on REVERIE (its S otherwise ends the search after the train paths' 4-6 moves; the train
+    hold-out chose it in base mode, +4.9 SR, and in plan modes, planD +3.5: docs/navigation.md)."""
     if opts.done_needs_target is None:
-        return learned and opts.dataset == "reverie" and opts.mode == "base"
+        return learned and opts.dataset == "reverie"
     if opts.done_needs_target and not learned:
         raise BadInput("--done-needs-target needs a learned model (--model PATH[,PATH...])")
     return opts.done_needs_target

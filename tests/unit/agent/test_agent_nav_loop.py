@@ -392,7 +392,7 @@ def test_a_start_unvisited_retry_never_steps_back_onto_visited_viewpoints(env: M
     assert _unvisited_only(env.observation(), frozenset()) == frozenset()
 
 
-def test_done_needs_target_defaults_on_for_reverie_base_mode_with_a_learned_model(data: Path) -> None:
+def test_done_needs_target_defaults_on_for_reverie_with_a_learned_model(data: Path) -> None:
     from evaluation.nav import done_gate
 
     def opts(dataset: str, mode: str = "base", asked: bool | None = None) -> NavEvalOptions:
@@ -401,7 +401,8 @@ def test_done_needs_target_defaults_on_for_reverie_base_mode_with_a_learned_mode
     assert done_gate(opts("reverie"), learned=True)
     assert not done_gate(opts("reverie"), learned=False)               # the heuristic has no such rule
     assert not done_gate(opts("r2r"), learned=True)
-    assert not done_gate(opts("reverie", "planF"), learned=True)
+    assert done_gate(opts("reverie", "planF"), learned=True)           # plan modes too (hold-out planD +3.5)
+    assert not done_gate(opts("reverie", "planF"), learned=False)
     assert not done_gate(opts("reverie", asked=False), learned=True)   # --no-done-needs-target
     assert done_gate(opts("r2r", asked=True), learned=True)
     with pytest.raises(BadInput, match="needs a learned model"):
