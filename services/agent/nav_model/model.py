@@ -17,7 +17,7 @@ Both answer `outputs_many` (many steps at once, as `eval calibration` reads them
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -197,7 +197,10 @@ class EnsembleActionModel(_ChoosesFromOutputs):
 # pessimistic one instead: the lowest member, the median (a majority vote for S at 0.5), the mean
 # less one standard deviation across members (low where their R disagree), or the mean times the
 # share of members whose own choice is that slot (low where their actions disagree).
-COMBINES = ("mean", "min", "median", "max", "mean-std", "mean-agree")
+_REDUCE: dict[str, Callable[[np.ndarray], np.ndarray]] = {
+    "mean": lambda v: v.mean(axis=0), "min": lambda v: v.min(axis=0), "median": lambda v: np.median(v, axis=0),
+    "max": lambda v: v.max(axis=0), "mean-std": lambda v: v.mean(axis=0) - v.std(axis=0)}
+COMBINES = (*_REDUCE, "mean-agree")
 
 
 def member_agreement(member_probs: np.ndarray, avoid: Sequence[frozenset[int]]) -> np.ndarray:
@@ -219,16 +222,8 @@ def combine_members(values: np.ndarray, how: str, agreement: np.ndarray | None =
         if agreement is None:
             raise ValueError("mean-agree needs the members' agreement")
         out = values.mean(axis=0) * agreement
-    elif how == "mean":
-        out = values.mean(axis=0)
-    elif how == "min":
-        out = values.min(axis=0)
-    elif how == "median":
-        out = np.median(values, axis=0)
-    elif how == "max":
-        out = values.max(axis=0)
-    elif how == "mean-std":
-        out = values.mean(axis=0) - values.std(axis=0)
+    elif how in _REDUCE:
+        out = _REDUCE[how](values)
     else:
         raise ValueError(f"combine must be one of {', '.join(COMBINES)}, got {how!r}")
     return np.clip(out, 0.0, 1.0)
