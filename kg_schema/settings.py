@@ -48,11 +48,11 @@ class EmbeddingConfig(BaseSettings):
         "or the export fails; bfloat16 precision always runs on torch)",
     )
     embedding_precision: Literal["auto", "float32", "bfloat16"] = Field(
-        "auto", description="ingest embedding arithmetic: auto (bfloat16 where the CPU has AMX, else float32), "
-        "float32 (the model's exact vectors), or bfloat16 autocast (2.2x faster on CPUs with AMX: the full "
-        "train build 352 s instead of 501 s; cosine to float32 >= 0.9999, top-5 neighbours 99.4% the same, the "
-        "swapped ones within 0.001 of the fifth's score; docs/benchmarks.md). The service's queries are "
-        "always float32",
+        "auto", description="ingest embedding arithmetic: auto (bfloat16 where the CPU has AMX or AVX512-BF16, "
+        "else float32), float32 (the model's exact vectors), or bfloat16 autocast (2.2x faster on CPUs with AMX: "
+        "the full train build 352 s instead of 501 s; 1.4x with AVX512-BF16; cosine to float32 >= 0.9999, top-5 "
+        "neighbours 99.4% the same, the swapped ones within 0.001 of the fifth's score; docs/benchmarks.md). "
+        "The service's queries are always float32",
     )
 
 

@@ -77,6 +77,21 @@ def test_an_array_value_holding_the_delimiter_is_refused(tmp_path):
         write_import_files(tmp_path, [part])
 
 
+@pytest.mark.parametrize(
+    ("amx", "avx512_bf16", "expected"),
+    [(True, False, "bfloat16"), (False, True, "bfloat16"), (False, False, "float32")],
+)
+def test_auto_precision_is_bfloat16_only_on_bfloat16_hardware(monkeypatch, amx, avx512_bf16, expected):
+    import torch
+
+    from kg_schema.embedding import resolve_precision
+
+    monkeypatch.setattr(torch.cpu, "_is_amx_tile_supported", lambda: amx, raising=False)
+    monkeypatch.setattr(torch.cpu, "_is_avx512_bf16_supported", lambda: avx512_bf16, raising=False)
+    assert resolve_precision("auto") == expected
+    assert resolve_precision("auto", device="cuda") == "float32"  # autocast here is the CPU's
+
+
 def test_bfloat16_embeddings_agree_with_float32():
     from kg_schema.embedding import embed, resolve_precision
 
