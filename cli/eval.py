@@ -110,6 +110,7 @@ def _nav(args: argparse.Namespace) -> int:
                           seed=args.seed, train_split=args.train_split, progress=not args.quiet,
                           baselines=not args.no_baselines, walk_back_in_budget=not args.free_walk_back,
                           audit=args.audit, retry=args.retry, restore_heading=args.restore_heading,
+                          least_sure_below=args.least_sure_below,
                           done_needs_target=args.done_needs_target, ensemble_r=args.ensemble_r,
                           ensemble_s=args.ensemble_s)
     result = run_nav_evaluation(opts, trajectories=args.trajectories)
@@ -228,11 +229,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     nv.add_argument("--free-walk-back", action="store_true",
                     help="a walk back after a backtrack counts in TL but not in the --max-moves budget "
                     "(the budget then limits the agent's own moves)")
-    nv.add_argument("--retry", default="start", choices=["start", "best-r", "start-unvisited"],
+    nv.add_argument("--retry", default="start", choices=["start", "best-r", "start-unvisited", "least-sure"],
                     help="where a backtrack returns to: start (the subtask's start, avoiding the failed first "
                     "moves), best-r (the viewpoint of the subtask's path where R was highest, resuming from there "
-                    "and avoiding the move the abandoned attempt made there) or start-unvisited (start, and the "
-                    "retry never steps onto a viewpoint already visited)")
+                    "and avoiding the move the abandoned attempt made there), start-unvisited (start, and the "
+                    "retry never steps onto a viewpoint already visited) or least-sure (as best-r, at the "
+                    "decision whose top-1 minus top-2 action probability was smallest; a model without margins: "
+                    "start)")
+    nv.add_argument("--least-sure-below", type=float, metavar="M",
+                    help="with --retry least-sure: return to the least sure decision only when its margin is "
+                    "below M, else to the subtask's start (default: always there)")
     nv.add_argument("--restore-heading", action="store_true",
                     help="after a walk back, turn in place to face the way the agent faced when it first stood there")
     nv.add_argument("--done-needs-target", action=argparse.BooleanOptionalAction, default=None,

@@ -64,6 +64,7 @@ class NavEvalOptions:
     audit: bool = False               # with backtrack: also run each episode without it, paired (nav_backtracks)
     retry: str = Retry.START.value    # where a backtrack returns to (services.agent.nav_episode.Retry)
     restore_heading: bool = False     # there, face the way the agent faced when it first stood there
+    least_sure_below: float | None = None   # least-sure retry: go there only below this margin, else the start
     # Learned models: S = 1 / STOP only with the instruction's target in view (`done_only_at_target`);
     # None: on for REVERIE (chosen on the train hold-out, docs/navigation.md), else off.
     done_needs_target: bool | None = None
@@ -80,6 +81,11 @@ class NavEvalOptions:
             raise BadInput(f"limit must be >= 0, got {self.limit}")
         if self.retry not in {r.value for r in Retry}:
             raise BadInput(f"retry must be one of {', '.join(r.value for r in Retry)}, got {self.retry!r}")
+        if self.least_sure_below is not None:
+            if self.retry != Retry.LEAST_SURE.value:
+                raise BadInput(f"--least-sure-below needs --retry {Retry.LEAST_SURE.value}, not {self.retry!r}")
+            if not 0.0 <= self.least_sure_below <= 1.0:
+                raise BadInput(f"least-sure-below must be in [0, 1], got {self.least_sure_below}")
         for flag, how in (("ensemble-r", self.ensemble_r), ("ensemble-s", self.ensemble_s)):
             if how not in ENSEMBLE_COMBINES:
                 raise BadInput(f"{flag} must be one of {', '.join(ENSEMBLE_COMBINES)}, got {how!r}")
@@ -309,7 +315,8 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         for ep in iterator:
             try:
                 result = run_nav_episode(ep, env, model, planner, controller, retry=Retry(opts.retry),
-                                         restore_heading=opts.restore_heading)
+                                         restore_heading=opts.restore_heading,
+                                         least_sure_below=opts.least_sure_below)
             except BadInput as exc:
                 errors.append(f"{ep.file}: {ep.instr_id}: {exc}")
                 continue
@@ -343,7 +350,8 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         "d_avg": round(d_avg, 4), "d_avg_source": d_avg_source,
         "moves_per_clause": round(priors["moves_per_clause"], 4), "max_moves": env.max_moves,
         "environment": env.name, "stopped_by": stops, "walk_back_in_budget": env.walk_back_in_budget,
-        "retry": opts.retry, "restore_heading": opts.restore_heading, "done_needs_target": gate,
+        "retry": opts.retry, "least_sure_below": opts.least_sure_below,
+        "restore_heading": opts.restore_heading, "done_needs_target": gate,
         "ensemble_r": opts.ensemble_r, "ensemble_s": opts.ensemble_s,
         "errors": len(errors), "error_samples": errors[:MAX_ERRORS_SHOWN],
         "seconds": round(time.perf_counter() - started, 1),

@@ -6,7 +6,10 @@ model answers one `ActionChoice`:
 - `move`: the index of a navigable candidate of the observation, or None;
 - `stop`: True when it judges the navigation over (the agent stops where it is);
 - `s`: 1 when it judges the subtask done (output 1 of the paper's model);
-- `r`: in [0, 1], its probability that the subtask is going to be completed (output 2).
+- `r`: in [0, 1], its probability that the subtask is going to be completed (output 2);
+- `margin`: optional, how sure the choice was: the top-1 minus the top-2 probability over the
+  options it could take (the allowed candidates + STOP); a learned model reports it, a heuristic or
+  scripted one may leave it None (the `least-sure` retry then returns to the subtask's start).
 A choice with neither a move nor a stop must say S = 1 (the subtask is already done where it stands).
 
 `avoid` holds the candidate indices of moves that abandoned attempts of this subtask already made
@@ -29,12 +32,15 @@ class ActionChoice:
     s: int
     r: float
     stop: bool = False
+    margin: float | None = None
 
     def __post_init__(self) -> None:
         if self.s not in (0, 1):
             raise ValueError(f"S must be 0 or 1, got {self.s!r}")
         if not 0.0 <= self.r <= 1.0:
             raise ValueError(f"R must be in [0, 1], got {self.r!r}")
+        if self.margin is not None and not 0.0 <= self.margin <= 1.0:
+            raise ValueError(f"the margin must be in [0, 1], got {self.margin!r}")
         if self.move is None and not self.stop and self.s != 1:
             raise ValueError("a choice without a move or a stop must say S = 1")
         if self.move is not None and self.stop:

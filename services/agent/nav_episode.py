@@ -18,6 +18,11 @@ Per subtask (planned by the planner, or the whole instruction in base mode):
   - `start-unvisited`: as `start`, and the retry never steps onto a viewpoint already visited (the
     candidates' `visited` flag: the abandoned attempts' path is excluded as a whole, not only its
     first move), unless every candidate is visited;
+  - `least-sure`: where the attempt most likely went wrong by the model's own confidence, not R:
+    the viewpoint of the live path whose decision had the smallest margin (`ActionChoice.margin`,
+    top-1 minus top-2 probability; the earliest on a tie), with best-r's mechanics (resume, avoid
+    the move made there). With `least_sure_below` m it goes there only when that margin is below m,
+    else to the start; a model that reports no margins always returns to the start;
   with `restore_heading` the agent also turns (in place, no move) to face the way it faced when it
   first stood there: after a walk back it faces where it came from, which turns every relative
   direction of the instruction around;
@@ -43,6 +48,7 @@ class Retry(StrEnum):
     START = "start"      # back to the subtask's start; avoid the failed first moves there
     BEST_R = "best-r"    # back to where R was highest on the live path; resume from there
     UNVISITED = "start-unvisited"   # back to the start; the retry never steps onto a viewpoint already visited
+    LEAST_SURE = "least-sure"        # back to the live path's least sure decision (smallest margin); resume there
 
 
 @dataclass(frozen=True)
@@ -91,7 +97,7 @@ class NavResult:
 def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: ActionModel, planner: Planner,
                     controller: BacktrackingController, *, max_subtasks: int = 30,
                     max_steps_per_subtask: int = 15, retry: Retry = Retry.START,
-                    restore_heading: bool = False) -> NavResult:
+                    restore_heading: bool = False, least_sure_below: float | None = None) -> NavResult:
     """Run one instruction to the end; see the module docstring for the rules."""
     obs = env.reset(episode)
     result = NavResult(instr_id=episode.instr_id, environment=env.name)
@@ -147,7 +153,7 @@ def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: Actio
         if outcome == "backtracked":
             # marks[k] is where steps[k] was decided (marks[0] the subtask's start; the last mark,
             # where R fired, is never a return point).
-            k = 0 if retry is not Retry.BEST_R else max(range(len(marks) - 1), key=lambda j: (marks[j].r, -j))
+            k = _return_point(retry, marks, steps, least_sure_below)
             abandoned = steps[k].choice.move
             if abandoned is not None:
                 tried[marks[k].viewpoint] = tried.get(marks[k].viewpoint, frozenset()) | {abandoned}
@@ -184,6 +190,20 @@ def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: Actio
     result.metrics = env.measure()
     result.trajectory = env.trajectory
     return result
+
+
+def _return_point(retry: Retry, marks: list[_Mark], steps: list[StepRecord], least_sure_below: float | None) -> int:
+    """The index k of the live path's mark a backtrack returns to (steps[k] was decided there)."""
+    decided = range(len(marks) - 1)
+    if retry is Retry.BEST_R:
+        return max(decided, key=lambda j: (marks[j].r, -j))
+    if retry is Retry.LEAST_SURE:
+        margins = [m for j in decided if (m := steps[j].choice.margin) is not None]
+        if not margins or len(margins) < len(decided):
+            return 0      # a model without margins: the start rule
+        k = min(decided, key=lambda j: (margins[j], j))
+        return k if least_sure_below is None or margins[k] < least_sure_below else 0
+    return 0
 
 
 def _unvisited_only(obs: NavObservation, avoid: frozenset[int]) -> frozenset[int]:

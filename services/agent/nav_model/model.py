@@ -5,7 +5,9 @@ Per call it encodes the step (features.py), runs the network once, and answers:
 - STOP means "the subtask is done where I stand": `ActionChoice(None, s=1, r)`; the planner then
   gives the next subtask (in base mode, none: the episode ends there);
 - a move reports S = 1 when sigmoid(S logit) of the chosen candidate is >= `s_threshold` (0.5), and
-  R = sigmoid(R logit) of the chosen candidate.
+  R = sigmoid(R logit) of the chosen candidate;
+- every choice reports its margin (top-1 minus top-2 probability over the allowed candidates + STOP),
+  which the `least-sure` retry reads.
 With no candidate at all it stops the episode (S = 1, R = 0).
 
 `EnsembleActionModel`: several checkpoints (other seeds) run on the same step; their action
@@ -146,9 +148,19 @@ def choose(probs: np.ndarray, s: np.ndarray, r: np.ndarray, observation: NavObse
         allowed = probs
     best = int(np.argmax(allowed))
     r_value = float(min(1.0, max(0.0, r[best])))
+    margin = decision_margin(allowed, best)
     if best == STOP:
-        return ActionChoice(None, 1, r_value)
-    return ActionChoice(best, int(s[best] >= s_threshold), r_value)
+        return ActionChoice(None, 1, r_value, margin=margin)
+    return ActionChoice(best, int(s[best] >= s_threshold), r_value, margin=margin)
+
+
+def decision_margin(allowed: np.ndarray, best: int) -> float:
+    """Top-1 minus top-2 probability over the options the choice could take (the negative entries
+    are the ruled-out ones); with a single option, its probability."""
+    options = allowed[allowed >= 0]
+    rest = np.delete(allowed, best)
+    second = float(rest[rest >= 0].max()) if len(options) > 1 else 0.0
+    return float(min(1.0, max(0.0, float(allowed[best]) - second)))
 
 
 class EnsembleActionModel(_ChoosesFromOutputs):

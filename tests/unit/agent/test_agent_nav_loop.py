@@ -432,3 +432,45 @@ def test_nav_failures_reads_where_an_episode_ended(data: Path, tmp_path: Path,
     assert nav_failures.main(["--data", str(data), "--dataset", "reverie", "--split", "val_seen",
                               "--trajectories", str(walks)]) == 2
     assert "is not an eval nav --trajectories file" in capsys.readouterr().err
+
+
+def test_a_least_sure_retry_returns_to_the_smallest_margin_and_resumes_there(env: Mp3dGraphEnvironment) -> None:
+    from services.agent.nav_episode import Retry
+
+    # s -> a (margin 0.6), a -> b (margin 0.05, the least sure), b -> c (R 0.1: backtrack). Walk back
+    # c -> b -> a, keep s -> a as the retry's history, avoid a -> b there; then a -> u and stop.
+    def script(margins: tuple[float | None, ...]) -> list[ActionChoice]:
+        moves = [hop(env, "s", "a"), hop(env, "a", "b"), hop(env, "b", "c")]
+        rs = [0.8, 0.7, 0.1]
+        return [*(ActionChoice(m, 0, r, margin=g) for m, r, g in zip(moves, rs, margins, strict=True)),
+                ActionChoice(hop(env, "a", "u"), 0, 0.9, margin=0.5), ActionChoice(None, 1, 0.9, stop=True)]
+
+    def run(margins: tuple[float | None, ...], below: float | None = None) -> tuple[list[str], ScriptedActionModel]:
+        model = ScriptedActionModel(script(margins))
+        result = run_nav_episode(episode(), env, model, ListPlanner(["go"], replans=["go"]),
+                                 BacktrackingController(3), retry=Retry.LEAST_SURE, least_sure_below=below)
+        return result.trajectory, model
+
+    trajectory, model = run((0.6, 0.05, 0.4))
+    assert trajectory == [VP[k] for k in "sabcbau"]
+    assert model.calls[3] == ("go", 1, frozenset({hop(env, "a", "b")}))    # resumes with its history, avoids a -> b
+    # Below m only: 0.05 is not below 0.01, so the start rule (back to s, avoid s -> a).
+    trajectory, model = run((0.6, 0.05, 0.4), below=0.01)
+    assert trajectory[:7] == [VP[k] for k in "sabcbas"]
+    assert model.calls[3] == ("go", 0, frozenset({hop(env, "s", "a")}))
+    trajectory, model = run((0.6, 0.05, 0.4), below=0.1)                   # 0.05 < 0.1: there
+    assert model.calls[3] == ("go", 1, frozenset({hop(env, "a", "b")}))
+    # A model without margins (heuristic, scripted) falls back to the start rule; ties go to the earliest.
+    _, model = run((None, None, None))
+    assert model.calls[3] == ("go", 0, frozenset({hop(env, "s", "a")}))
+    _, model = run((0.2, 0.2, 0.2))
+    assert model.calls[3] == ("go", 0, frozenset({hop(env, "s", "a")}))
+
+
+def test_least_sure_below_needs_the_least_sure_retry(data: Path) -> None:
+    with pytest.raises(BadInput, match="needs --retry least-sure"):
+        NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", least_sure_below=0.1)
+    with pytest.raises(BadInput, match="in \\[0, 1\\]"):
+        NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", retry="least-sure", least_sure_below=2.0)
+    with pytest.raises(ValueError, match="margin"):
+        ActionChoice(0, 0, 0.5, margin=1.5)

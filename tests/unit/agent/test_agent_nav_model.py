@@ -518,3 +518,21 @@ def test_choose_never_picks_an_empty_slot_and_leaves_a_dead_end_when_stop_is_rul
     choice = choose(gated, s_gated, r, dead_end, [], frozenset({0}), 0.5)
     assert choice.move == 0 and not choice.stop
     assert choose(gated, s_gated, r, dead_end, [], frozenset(), 0.5).move == 0
+
+
+def test_choose_reports_the_margin_over_the_allowed_options_only() -> None:
+    from services.agent.environments.mp3d_graph import NavCandidate, NavObservation
+    from services.agent.nav_model.model import choose
+
+    cands = tuple(NavCandidate(i, float(i), 0.0, 2.0, False, ()) for i in range(3))
+    obs = NavObservation(cands, (), 3, 12)
+    probs = np.zeros(STOP + 1)
+    probs[[0, 1, 2, STOP]] = [0.5, 0.3, 0.15, 0.05]
+    s, r = np.zeros(STOP + 1), np.full(STOP + 1, 0.6)
+    assert choose(probs, s, r, obs, [], frozenset(), 0.5).margin == pytest.approx(0.2)     # 0.5 - 0.3
+    avoided = choose(probs, s, r, obs, [], frozenset({0}), 0.5)                            # 0 is not an option
+    assert avoided.move == 1 and avoided.margin == pytest.approx(0.15)                     # 0.3 - 0.15
+    one = NavObservation(cands[:1], (), 3, 12)
+    only = np.zeros(STOP + 1)
+    only[[0, STOP]] = [0.8, -1.0]                                                          # STOP ruled out
+    assert choose(only, s, r, one, [], frozenset(), 0.5).margin == pytest.approx(0.8)      # a single option
