@@ -3,6 +3,7 @@
     eventkg eval nav --data DIR --dataset reverie --split train --limit 600 --model M --no-baselines \
         --trajectories traj.json
     python scripts/nav_failures.py --data DIR --dataset reverie --split train --trajectories traj.json [--json]
+    python scripts/nav_failures.py --data DIR --dataset r2r --split train --trajectories a.json --against b.json
 
 Per episode (the evaluation knows the goal; the agent never did): success, whether the walk ever
 stood where the goal counts as reached (REVERIE: the target object visible; R2R: within 3 m of the
@@ -10,6 +11,9 @@ goal), the moves made, whether it stopped where it started, whether the instruct
 (the agent's own rule, `target_words.read_target`) named an object at the stop, how close (shortest
 path, metres) it came to the nearest success viewpoint and where it ended, the share of its moves
 that brought it closer, and revisits. Prints the shares over all episodes and over the failures.
+
+`--against B`: the episodes of both runs paired by instr_id instead: won (a success here, not in B),
+lost (the reverse), and how many succeed or fail in both; net = won - lost.
 """
 
 from __future__ import annotations
@@ -84,24 +88,59 @@ def summarise(facts: list[dict[str, Any]], budget: int) -> dict[str, Any]:
     return out
 
 
+def compare(world: Mp3dWorld, episodes: Sequence[NavEpisode], walks: dict[str, list[str]],
+            against: dict[str, list[str]]) -> dict[str, Any]:
+    """Pair the episodes both runs walked: won / lost / both / neither (successes of `walks` vs `against`)."""
+    counts = {"episodes": 0, "won": 0, "lost": 0, "both": 0, "neither": 0}
+    won_ids: list[str] = []
+    lost_ids: list[str] = []
+    for ep in episodes:
+        if ep.instr_id not in walks or ep.instr_id not in against:
+            continue
+        goals = success_viewpoints(world, ep)
+        here, there = walks[ep.instr_id][-1] in goals, against[ep.instr_id][-1] in goals
+        counts["episodes"] += 1
+        key = "both" if here and there else "won" if here else "lost" if there else "neither"
+        counts[key] += 1
+        (won_ids if key == "won" else lost_ids if key == "lost" else []).append(ep.instr_id)
+    return {**counts, "net": counts["won"] - counts["lost"], "won_ids": won_ids, "lost_ids": lost_ids}
+
+
+def _read_walks(path: Path) -> dict[str, list[str]]:
+    rows = json.loads(path.read_text())
+    return {row["instr_id"]: [p[0] for p in row["trajectory"]] for row in rows}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data", type=Path, required=True)
     ap.add_argument("--dataset", required=True, choices=["r2r", "reverie"])
     ap.add_argument("--split", required=True)
     ap.add_argument("--trajectories", type=Path, required=True, help="the file eval nav --trajectories wrote")
+    ap.add_argument("--against", type=Path, help="another run's trajectories: print the episodes won and lost")
     ap.add_argument("--budget", type=int, default=15, help="the run's --max-moves")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
-    try:
-        rows = json.loads(args.trajectories.read_text())
-        walks = {row["instr_id"]: [p[0] for p in row["trajectory"]] for row in rows}
-    except (OSError, json.JSONDecodeError, KeyError, TypeError, IndexError) as exc:
-        print(f"nav_failures: {args.trajectories} is not an eval nav --trajectories file: {exc}", file=sys.stderr)
-        return 2
+    walks: dict[str, dict[str, list[str]]] = {}
+    for path in (args.trajectories, args.against):
+        if path is None:
+            continue
+        try:
+            walks[str(path)] = _read_walks(path)
+        except (OSError, json.JSONDecodeError, KeyError, TypeError, IndexError) as exc:
+            print(f"nav_failures: {path} is not an eval nav --trajectories file: {exc}", file=sys.stderr)
+            return 2
     episodes, _ = read_episodes(args.data, args.dataset, args.split)
     world = Mp3dWorld(args.data)
-    facts = [episode_facts(world, ep, walks[ep.instr_id]) for ep in episodes if ep.instr_id in walks]
+    if args.against is not None:
+        paired = compare(world, episodes, walks[str(args.trajectories)], walks[str(args.against)])
+        if args.json:
+            print(json.dumps(paired, indent=2))
+        else:
+            print(" ".join(f"{k} {paired[k]}" for k in ("episodes", "won", "lost", "net", "both", "neither")))
+        return 0
+    walks_here = walks[str(args.trajectories)]
+    facts = [episode_facts(world, ep, walks_here[ep.instr_id]) for ep in episodes if ep.instr_id in walks_here]
     result = summarise(facts, args.budget)
     if args.json:
         print(json.dumps(result, indent=2))

@@ -432,6 +432,14 @@ def test_nav_failures_reads_where_an_episode_ended(data: Path, tmp_path: Path,
     assert nav_failures.main(["--data", str(data), "--dataset", "reverie", "--split", "val_seen",
                               "--trajectories", str(walks)]) == 2
     assert "is not an eval nav --trajectories file" in capsys.readouterr().err
+    # --against: the same episode paired across two runs (won here, lost there, both, neither).
+    win, lose = {ep.instr_id: [VP[k] for k in "sabc"]}, {ep.instr_id: [VP[k] for k in "srsl"]}
+    assert nav_failures.compare(world, [ep], win, lose) == {
+        "episodes": 1, "won": 1, "lost": 0, "both": 0, "neither": 0, "net": 1,
+        "won_ids": [ep.instr_id], "lost_ids": []}
+    assert nav_failures.compare(world, [ep], lose, win)["net"] == -1
+    assert nav_failures.compare(world, [ep], win, win)["both"] == 1
+    assert nav_failures.compare(world, [ep], lose, {})["episodes"] == 0          # not walked by both: left out
 
 
 def test_a_least_sure_retry_returns_to_the_smallest_margin_and_resumes_there(env: Mp3dGraphEnvironment) -> None:
