@@ -4,9 +4,11 @@
         "goal_k=0" "scene_k=5" "scene_k=5,scene_vote=3" ...
 
 Each positional argument is one configuration: comma-separated KgPolicy settings (graph_weight,
-chain_weight, goal_k, scene_k, scene_vote) over the defaults. All configurations share one plan model
-and one retrieval cache, so a row costs the rollouts only; the replay and next-subtask metrics are
-not measured (use `eventkg eval plan` for a table row). The leak guard of `eventkg eval plan` applies.
+chain_weight, goal_k, scene_k, scene_vote, scene_share) over the defaults, and the planner core's
+`chain_k` (the similar train tasks retrieved with their chains: the pool goal_k and the chain vote
+read; a new chain_k costs one retrieval per goal). All configurations share one plan model and one
+retrieval cache, so a row costs the rollouts only; the replay and next-subtask metrics are not
+measured (use `eventkg eval plan` for a table row). The leak guard of `eventkg eval plan` applies.
 Prints a Markdown table; `--out` appends each row's JSON line; `--plans DIR` writes each
 configuration's per-episode plans (`DIR/<config>.jsonl`, the file `scripts/plan_errors.py` reads).
 """
@@ -46,6 +48,8 @@ from services.planner.settings import CHAIN_K, PolicyName
 
 FLOATS = {"graph_weight", "chain_weight", "scene_vote", "scene_share"}
 INTS = {"goal_k", "scene_k"}
+CORE_INTS = {"chain_k"}  # the planner core's, not the policy's
+MAX_CHAIN_K = 50  # kg_api's limit on the similar tasks of one /v1/retrieve/start
 
 
 def parse_config(text: str) -> dict[str, float | int]:
@@ -54,10 +58,13 @@ def parse_config(text: str) -> dict[str, float | int]:
         key, _, value = part.partition("=")
         if key in FLOATS:
             out[key] = float(value)
-        elif key in INTS:
+        elif key in INTS | CORE_INTS:
             out[key] = int(value)
+            if key == "chain_k" and not 0 <= out[key] <= MAX_CHAIN_K:
+                raise SystemExit(f"chain_k must be 0-{MAX_CHAIN_K} (0: no similar tasks), got {value!r}")
         else:
-            raise SystemExit(f"unknown setting {key!r} in {text!r}; known: {', '.join(sorted(FLOATS | INTS))}")
+            known = ", ".join(sorted(FLOATS | INTS | CORE_INTS))
+            raise SystemExit(f"unknown setting {key!r} in {text!r}; known: {known}")
     return out
 
 
@@ -67,7 +74,7 @@ async def scene_hits(core: PlannerCore, policy: KgPolicy, episodes: list, opts: 
     cache: dict[str, str | None] = {}
     first = among = 0
     for ep in episodes:
-        similar = await core.knowledge.similar(ep.record.text, CHAIN_K, opts.mode, Dataset.ALFRED)
+        similar = await core.knowledge.similar(ep.record.text, core.chain_k, opts.mode, Dataset.ALFRED)
         ctx = PlanContext(task=ep.record.text, caption=None, history=(), dataset=Dataset.ALFRED, mode=opts.mode,
                           similar=similar)
         guesses = [s for s, _ in policy.scenes(ctx, policy.plan_model, policy.frame(ctx, policy.plan_model))]
@@ -87,14 +94,15 @@ async def sweep(args: argparse.Namespace) -> int:
         episodes = load_episodes(opts)
         await check_provenance(client, opts, episodes)
         model = (await load_plan_model(client, opts.train_split)).model
-        core = PlannerCore(Knowledge(client, cache_size=EVAL_CACHE_SIZE), {}, PolicyName.KG, chain_k=CHAIN_K)
+        knowledge = Knowledge(client, cache_size=EVAL_CACHE_SIZE)  # one retrieval cache for every row
         print(f"{args.split} ({len(episodes)} episodes), plan model from {args.train_split}, mode {args.mode}"
               f"{', scene given' if args.scene else ''}\n\n| config | HLP | interaction | scene first guess | "
               "scene among guesses | seconds |\n|---|---|---|---|---|---|",
               flush=True)
         for text in args.configs:
             config = parse_config(text)
-            policy = KgPolicy(model, **config)  # type: ignore[arg-type]
+            core = PlannerCore(knowledge, {}, PolicyName.KG, chain_k=int(config.get("chain_k", CHAIN_K)))
+            policy = KgPolicy(model, **{k: v for k, v in config.items() if k not in CORE_INTS})  # type: ignore[arg-type]
             ev = Evaluator(core, policy, opts)
             started = time.perf_counter()
             await _run_all(episodes, ev.rollout, opts.concurrency, text, False)
