@@ -123,6 +123,31 @@ def breakdown(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         s: dict(c) for s, c in sorted(by_step.items())}, "totals": dict(totals)}
 
 
+def exact(row: Mapping[str, Any]) -> bool:
+    """The row's plan equals its gold plan (the HLP criterion)."""
+    return first_divergence(_unplan(row["predicted"]), _unplan(row["gold"])) is None
+
+
+def won_lost(base: Sequence[Mapping[str, Any]], rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Which plans a change made exact (won) and which it broke (lost), episode by episode: two plans
+    files of the same episodes in the same order (a change that re-breaks near ties moves HLP by a few
+    plans either way, so the total alone does not say whether it helped)."""
+    if len(base) != len(rows):
+        raise ValueError(f"the plans files hold {len(base)} and {len(rows)} episodes")
+    won: list[str] = []
+    lost: list[str] = []
+    for n, (b, r) in enumerate(zip(base, rows, strict=True), 1):
+        if (b.get("uid"), b.get("text")) != (r.get("uid"), r.get("text")):
+            raise ValueError(f"episode {n} differs: {b.get('uid')!r} against {r.get('uid')!r}")
+        was, now = exact(b), exact(r)
+        if now and not was:
+            won.append(str(r.get("uid")))
+        elif was and not now:
+            lost.append(str(r.get("uid")))
+    return {"episodes": len(rows), "exact_base": sum(map(exact, base)), "exact": sum(map(exact, rows)),
+            "won": len(won), "lost": len(lost), "won_uids": won, "lost_uids": lost}
+
+
 def format_breakdown(result: Mapping[str, Any]) -> str:
     """Two Markdown tables: failed plans by task type and first-divergence kind; and by step index."""
     kinds = [k for k in KINDS if result["totals"].get(k)]

@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from evaluation.plan_errors import (
     FIRST_LOCATION,
     LATER_LOCATION,
@@ -17,6 +19,7 @@ from evaluation.plan_errors import (
     first_divergence,
     format_breakdown,
     only_first_location,
+    won_lost,
 )
 from kg_schema.paths import PROJECT_ROOT
 
@@ -77,3 +80,31 @@ def test_breakdown_counts_by_task_type_and_step(tmp_path: Path) -> None:
     path.write_text('{"uid": "x"}\n')
     bad = subprocess.run([sys.executable, str(script), str(path)], capture_output=True, text=True)
     assert bad.returncode != 0 and "line 1 is not a plans record" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_won_and_lost_plans_against_a_base(tmp_path: Path) -> None:
+    wrong = _with(0, ("gotolocation", ("diningtable",)))
+    def rows(*plans: list) -> list[dict]:
+        written = [episode_row(uid, "put an apple in the fridge", "pick_and_place_simple", None, GOLD, plan, FRAME,
+                               FRAME) for uid, plan in zip("abc"[:len(plans)], plans, strict=True)]
+        return json.loads(json.dumps(written))
+    base, new = rows(GOLD, wrong, wrong), rows(wrong, GOLD, GOLD)
+    diff = won_lost(base, new)
+    assert (diff["exact_base"], diff["exact"], diff["won"], diff["lost"]) == (1, 2, 2, 1)
+    assert diff["won_uids"] == ["b", "c"] and diff["lost_uids"] == ["a"]
+    assert won_lost(base, base)["won"] == won_lost(base, base)["lost"] == 0
+    with pytest.raises(ValueError, match="episodes"):
+        won_lost(base, rows(GOLD, GOLD))
+    with pytest.raises(ValueError, match="episode 1 differs"):
+        won_lost(base, [{**new[0], "uid": "z"}, *new[1:]])
+
+    script = PROJECT_ROOT / "scripts" / "plan_errors.py"
+    (tmp_path / "base.jsonl").write_text("".join(json.dumps(r) + "\n" for r in base))
+    (tmp_path / "new.jsonl").write_text("".join(json.dumps(r) + "\n" for r in new))
+    out = subprocess.run([sys.executable, str(script), str(tmp_path / "new.jsonl"), "--against",
+                          str(tmp_path / "base.jsonl")], capture_output=True, text=True, check=True)
+    assert out.stdout.splitlines() == ["exact 1 -> 2 of 3: won 2, lost 1", "won: b c", "lost: a"]
+    (tmp_path / "short.jsonl").write_text(json.dumps(new[0]) + "\n")
+    bad = subprocess.run([sys.executable, str(script), str(tmp_path / "short.jsonl"), "--against",
+                          str(tmp_path / "base.jsonl")], capture_output=True, text=True)
+    assert bad.returncode != 0 and "3 and 1 episodes" in bad.stderr and "Traceback" not in bad.stderr
