@@ -226,9 +226,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     nv.add_argument("--threshold", type=float,
                     help="backtracking threshold x (default EVENTKG_BACKTRACK_THRESHOLD, 0.25)")
     nv.add_argument("--backtrack", action="store_true", help="enable the backtracking controller's priority 2")
-    nv.add_argument("--free-walk-back", action="store_true",
-                    help="a walk back after a backtrack counts in TL but not in the --max-moves budget "
-                    "(the budget then limits the agent's own moves)")
+    nv.add_argument("--free-walk-back", action=argparse.BooleanOptionalAction, default=True,
+                    help="a walk back after a backtrack counts in TL but not in the --max-moves budget, which then "
+                    "limits the agent's own moves (default); --no-free-walk-back: it spends the budget too")
     nv.add_argument("--retry", default="start", choices=["start", "best-r", "start-unvisited", "least-sure"],
                     help="where a backtrack returns to: start (the subtask's start, avoiding the failed first "
                     "moves), best-r (the viewpoint of the subtask's path where R was highest, resuming from there "

@@ -60,7 +60,9 @@ class NavEvalOptions:
     train_split: str = "train"        # where D_avg and the heuristic's moves-per-clause prior come from
     progress: bool = True
     baselines: bool = True
-    walk_back_in_budget: bool = True  # False: walks back count in TL, not in the move budget
+    # False (the default): a walk back counts in TL but not in the move budget, which then limits the
+    # agent's own moves; chosen on the R2R train hold-out in every comparison (docs/navigation.md, sessions 4-8).
+    walk_back_in_budget: bool = False
     audit: bool = False               # with backtrack: also run each episode without it, paired (nav_backtracks)
     retry: str = Retry.START.value    # where a backtrack returns to (services.agent.nav_episode.Retry)
     restore_heading: bool = False     # there, face the way the agent faced when it first stood there
@@ -384,7 +386,8 @@ def format_table(result: dict[str, Any]) -> str:
         lines.append(f"{name:<34}{num(r['tl']):>7}{num(r['ne']):>7}{pct(r['sr']):>7}{pct(r['spl']):>7}"
                      f"{pct(r['osr']):>7}{r['backtracks']:>8}{r['replans']:>8}")
     lines.append(f"W {result['window']} (D_avg {result['d_avg']} from {result['d_avg_source']}), "
-                 f"max moves {result['max_moves']}, stopped by {result['stopped_by']}")
+                 f"max moves {result['max_moves']} (walks back {'in' if result['walk_back_in_budget'] else 'not in'} "
+                 f"it), stopped by {result['stopped_by']}")
     audit = result.get("backtrack_audit")
     if audit:
         lines.append(f"backtracks: {audit['on_course']} of {audit['backtracks']} fired with the attempt closer to "
