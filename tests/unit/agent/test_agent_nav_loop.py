@@ -304,6 +304,18 @@ def test_the_cli_runs_eval_nav_and_prints_json(data: Path, capsys: pytest.Captur
     assert "val_unknown" in capsys.readouterr().err
 
 
+def test_the_cli_walks_back_off_the_budget_unless_told(data: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from cli.main import main
+
+    args = ["eval", "nav", "--data", str(data), "--dataset", "r2r", "--split", "val_seen", "--quiet", "--no-baselines"]
+    assert main([*args, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["walk_back_in_budget"] is False
+    assert main([*args, "--json", "--no-free-walk-back"]) == 0
+    assert json.loads(capsys.readouterr().out)["walk_back_in_budget"] is True
+    assert main(args) == 0
+    assert "(walks back not in it)" in capsys.readouterr().out
+
+
 class RecordingModel(ScriptedActionModel):
     """A scripted model that also keeps each observation it was shown."""
 
