@@ -15,7 +15,11 @@ Which service `--url` is, is read from its OpenAPI document when no mix is named
 the 2xx answers; every answer is counted by status in `codes` (an early 503/429 from the admission
 queue is an answer, not a hang), and a client told to back off waits its Retry-After before it sends
 again, as a well-behaved client does (`--no-retry-after`: at once). The machine's load average is
-printed beside each level: on a shared machine it says what the figures are worth.
+printed beside each level: on a shared machine it says what the figures are worth. So is the CPU
+each level cost (`cpu_s`, and per 2xx answer `cpu_ms_per_answer`): this load generator's own, and
+that of every process named with `watch_pids` (the service's worker, Neo4j): on a machine shared
+with the generator, a level whose q/s falls while the generator's CPU per answer grows lost its
+throughput to the generator, not to the service.
 
 When the service sends `Server-Timing` (kg_api with `EVENTKG_SERVER_TIMING=true`), each level also
 has `stages_ms`: per stage, the distribution of its milliseconds over the 2xx answers, with `client`
@@ -61,6 +65,7 @@ class LoadOptions:
     api_key: str | None = None
     seed: int | None = None                 # the order of the requests; None: a new one each run
     honour_retry_after: bool = True         # a client told 503/429 + Retry-After waits before its next request
+    watch_pids: tuple[int, ...] = ()        # processes whose CPU seconds each level reports (service, Neo4j)
 
 
 def detect_mix(url: str, api_key: str | None = None) -> Mix:
@@ -130,6 +135,32 @@ def load_average() -> list[float]:
     return [round(x, 2) for x in os.getloadavg()]
 
 
+def cpu_seconds(pid: int | None = None) -> float | None:
+    """User + system CPU seconds of a process so far (None: this one); None when it is gone or not
+    readable (another OS than Linux)."""
+    if pid is None:
+        return time.process_time()
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()  # the name before ')' may hold spaces
+    except (OSError, IndexError):
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime, stime
+
+
+def cpu_snapshot(pids: tuple[int, ...]) -> dict[str, float | None]:
+    return {"load_generator": cpu_seconds(), **{str(pid): cpu_seconds(pid) for pid in pids}}
+
+
+def cpu_used(before: dict[str, float | None], after: dict[str, float | None],
+             answers: int) -> dict[str, dict[str, float]]:
+    """CPU seconds per process between two snapshots, and per 2xx answer in milliseconds."""
+    used = {name: after[name] - start for name, start in before.items()  # type: ignore[operator]
+            if start is not None and after.get(name) is not None}
+    return {"cpu_s": {name: round(s, 2) for name, s in used.items()},
+            "cpu_ms_per_answer": {name: round(s * 1000 / answers, 2) for name, s in used.items()} if answers else {}}
+
+
 def stage_summary(timings: list[tuple[float, dict[str, float]]]) -> dict[str, Any]:
     """[(client ms, {stage: ms})] -> per stage its summary; a stage missing from an answer counts 0 there."""
     if not timings:
@@ -144,9 +175,11 @@ def stage_summary(timings: list[tuple[float, dict[str, float]]]) -> dict[str, An
 
 
 def level_report(result: harness.LoadResult, load_before: list[float],
-                 timings: list[tuple[float, dict[str, float]]] | None = None) -> dict[str, Any]:
+                 timings: list[tuple[float, dict[str, float]]] | None = None,
+                 cpu: dict[str, dict[str, float]] | None = None) -> dict[str, Any]:
     """The keys of one level: requests (answered or failed), errors (non-2xx or no answer), qps (2xx
-    per second), latency_ms over the 2xx, codes by status, and the load average around it."""
+    per second), latency_ms over the 2xx, codes by status, the load average around it and, measured,
+    the CPU it cost."""
     latency = harness.summary_ms(result.latencies_ms)
     rejected = harness.summary_ms(result.error_latencies_ms)
     stages = {"stages_ms": stage_summary(timings)} if timings else {}
@@ -160,6 +193,7 @@ def level_report(result: harness.LoadResult, load_before: list[float],
         "error_latency_ms": rejected,
         "codes": dict(sorted(result.codes.items())),
         "load_average": {"before": load_before, "after": load_average()},
+        **(cpu or {}),
         **stages,
     }
 
@@ -191,8 +225,10 @@ async def _run(opts: LoadOptions, mix: Mix, bodies: list[dict[str, Any]]) -> lis
             rotated = bodies[offset:] + bodies[:offset]
             before = load_average()
             timings.clear()
+            cpu_before = cpu_snapshot(opts.watch_pids)
             result = await harness.closed_loop_async(one, rotated, clients, opts.max_requests, opts.seconds)
-            reports.append(level_report(result, before, list(timings)))
+            cpu = cpu_used(cpu_before, cpu_snapshot(opts.watch_pids), result.completed)
+            reports.append(level_report(result, before, list(timings), cpu))
             offset = (offset + result.completed + result.errors) % len(bodies)
     return reports
 
@@ -227,6 +263,11 @@ def format_table(result: dict[str, Any]) -> str:
         lines.append(f"| {level['clients']} | {level['requests']:,} | {level['errors']:,} | {level['qps']} | "
                      f"{lat.get('p50', '-')} | {lat.get('p99', '-')} | {lat.get('max', '-')} | {codes} | "
                      f"{load['before'][0]} / {load['after'][0]} |")
+    if any(level.get("cpu_s") for level in result["levels"]):
+        lines += ["", "CPU per level (seconds, and milliseconds per 2xx answer):", "",
+                  "| clients | process | CPU s | CPU ms per answer |", "|---|---|---|---|"]
+        lines += [f"| {level['clients']} | {name} | {seconds} | {level['cpu_ms_per_answer'].get(name, '-')} |"
+                  for level in result["levels"] for name, seconds in level.get("cpu_s", {}).items()]
     for level in result["levels"]:
         if level.get("stages_ms"):
             lines += ["", f"stages at {level['clients']} clients (Server-Timing), ms:", "",

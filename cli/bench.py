@@ -132,7 +132,7 @@ def _load(args: argparse.Namespace) -> int:
     opts = LoadOptions(url=args.url, clients=args.clients, seconds=args.seconds, mix=args.mix, data_dir=args.data,
                        split=args.split, datasets=tuple(args.datasets or Dataset), max_requests=args.max_requests,
                        warmup=args.warmup, timeout_s=args.timeout, api_key=args.api_key, seed=args.seed,
-                       honour_retry_after=not args.no_retry_after)
+                       honour_retry_after=not args.no_retry_after, watch_pids=tuple(args.watch_pid or ()))
     result = run_load(opts)
     print(json.dumps(result, indent=2) if args.json else format_table(result))
     return 0
@@ -239,5 +239,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                     help="a client answered 503/429 sends its next request at once (default: it waits its Retry-After)")
     ld.add_argument("--seed", type=int, help="order of the requests (default: a new one each run, so that a "
                     "service's query cache has not seen them)")
+    ld.add_argument("--watch-pid", type=int, action="append", metavar="PID",
+                    help="also report this process's CPU per level (the service's worker, Neo4j); repeatable")
     ld.add_argument("--json", action="store_true")
     ld.set_defaults(handler=_load)

@@ -94,6 +94,32 @@ def test_a_client_told_to_back_off_waits_its_retry_after() -> None:
     assert _pause(answer(503, {"Retry-After": "Wed, 21 Oct 2015 07:28:00 GMT"})) == 0.0  # a date: not followed
 
 
+def test_each_level_reports_the_cpu_of_the_generator_and_of_each_watched_process() -> None:
+    busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    try:
+        app, _ = _stand_in("/v1/retrieve")
+        with serve_app_in_thread(app, what="the stand-in") as url:
+            result = run_load(_opts(url, seconds=1.0, max_requests=10_000_000, watch_pids=(busy.pid, gone.pid)))
+    finally:
+        busy.kill()
+        busy.wait()
+    cpu, per_answer = result["cpu_s"], result["cpu_ms_per_answer"]
+    assert set(cpu) == set(per_answer) == {"load_generator", str(busy.pid)}  # the exited one is left out
+    assert cpu[str(busy.pid)] > 0 and cpu["load_generator"] > 0  # a loop spinning for the whole level
+    assert per_answer[str(busy.pid)] == pytest.approx(cpu[str(busy.pid)] * 1000 / result["codes"]["200"], rel=0.05)
+    assert f"| 2 | {busy.pid} |" in format_table(result)
+
+
+def test_cpu_used_is_the_difference_per_process_and_per_answer() -> None:
+    from bench.load import cpu_used
+
+    used = cpu_used({"load_generator": 1.0, "7": 2.0, "8": None}, {"load_generator": 1.5, "7": 4.0, "8": 3.0}, 100)
+    assert used == {"cpu_s": {"load_generator": 0.5, "7": 2.0}, "cpu_ms_per_answer": {"load_generator": 5.0, "7": 20.0}}
+    assert cpu_used({"load_generator": 1.0}, {"load_generator": 1.0}, 0)["cpu_ms_per_answer"] == {}
+
+
 def test_novel_texts_are_distinct_and_carry_a_filler() -> None:
     texts = novel_texts({Dataset.ALFRED: ["pick up the apple", "go left"]}, seed=3)
     assert len(texts) == 2 * len(FILLERS) == len(set(texts))
