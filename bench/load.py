@@ -1,7 +1,7 @@
 """`eventkg bench load`: a closed-loop load on a running kg_api or planner, per client count.
 
 `clients` coroutines each send their next request as soon as the last one is answered, for
-`seconds` (and at most `max_requests`), from one httpx connection pool. What is sent is a *mix*:
+`seconds` (and at most `max_requests`), each client on its own keep-alive connection. What is sent is a *mix*:
 
 - `retrieve` (kg_api's default): `POST /v1/retrieve`, fused, k 5, with novel texts: held-out subtask
   texts behind a filler word ("then ...", "now ..."), so practically none is an event's text and the
@@ -30,6 +30,7 @@ uvicorn, the client itself) beside the service's stages.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import dataclasses
 import os
 import random
@@ -201,15 +202,25 @@ def level_report(result: harness.LoadResult, load_before: list[float],
 async def _run(opts: LoadOptions, mix: Mix, bodies: list[dict[str, Any]]) -> list[dict[str, Any]]:
     path = MIXES[mix]
     most = max(opts.clients)
-    limits = httpx.Limits(max_connections=most, max_keepalive_connections=most)
-    async with httpx.AsyncClient(base_url=opts.url.rstrip("/"), timeout=opts.timeout_s, limits=limits,
-                                 headers=_headers(opts.api_key)) as client:
+    # One connection per client, each in its own pool: httpcore's pool scans every connection it
+    # holds for each request, so one pool of 32 cost this generator 2.3x the CPU per answer of one of
+    # 8 on the cores it shares with the service (docs/benchmarks.md, "The load generator's own CPU").
+    limits = httpx.Limits(max_connections=1, max_keepalive_connections=1)
+    async with contextlib.AsyncExitStack() as stack:
+        idle: asyncio.LifoQueue[httpx.AsyncClient] = asyncio.LifoQueue()
+        for _ in range(most):
+            idle.put_nowait(await stack.enter_async_context(httpx.AsyncClient(
+                base_url=opts.url.rstrip("/"), timeout=opts.timeout_s, limits=limits, headers=_headers(opts.api_key))))
 
         timings: list[tuple[float, dict[str, float]]] = []
 
         async def one(body: dict[str, Any]) -> tuple[int, float]:
+            client = idle.get_nowait()  # never empty: at most `most` requests are in flight
             start = time.perf_counter()
-            response = await client.post(path, json=body)
+            try:
+                response = await client.post(path, json=body)
+            finally:
+                idle.put_nowait(client)
             header = response.headers.get("server-timing")
             if header and response.is_success:
                 timings.append(((time.perf_counter() - start) * 1000, parse_header(header)))
