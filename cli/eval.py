@@ -63,7 +63,7 @@ def _plan(args: argparse.Namespace) -> int:
                        concurrency=args.concurrency, progress=not args.quiet,
                        oracle_grounding=args.oracle_grounding, graph_weight=args.graph_weight,
                        signal_noise=SignalNoise(s_flip, r_std), signal_seed=args.signal_seed,
-                       named_source=not args.no_named_source,
+                       named_source=not args.no_named_source, source_every_fetch=args.source_every_fetch,
                        chain_weight=args.chain_weight, chain_k=args.chain_k, goal_k=args.goal_k,
                        scene_k=args.scene_k, scene_vote=args.scene_vote, scene_share=args.scene_share,
                        plans=args.plans)
@@ -136,7 +136,16 @@ def _calibration(args: argparse.Namespace) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     from evaluation.plan_baselines import NEAREST_GOAL, ORACLE_MODE_PLAN
-    from services.planner.settings import CHAIN_K, CHAIN_WEIGHT, GOAL_K, GRAPH_WEIGHT, SCENE_K, SCENE_SHARE, SCENE_VOTE
+    from services.planner.settings import (
+        CHAIN_K,
+        CHAIN_WEIGHT,
+        GOAL_K,
+        GRAPH_WEIGHT,
+        SCENE_K,
+        SCENE_SHARE,
+        SCENE_VOTE,
+        SOURCE_EVERY_FETCH,
+    )
 
     p = sub.add_parser("eval", help="evaluations (subtask extraction, ALFRED plans and goal grounding, "
                        "R2R/REVERIE navigation)")
@@ -183,6 +192,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                     help="ORACLE ablation: the kg policy gets the gold pddl_params instead of reading the goal")
     pl.add_argument("--no-named-source", action="store_true",
                     help="ablation: the kg policy ignores a source the goal names (\"the pillow from the sofa\")")
+    pl.add_argument("--source-every-fetch", action=argparse.BooleanOptionalAction, default=SOURCE_EVERY_FETCH,
+                    help="the kg policy sends every fetch of the object (the second of a two-object task too) to "
+                    "the source the goal names, not only the first")
     pl.add_argument("--mode", default="planS", choices=["planD", "planS", "planF"])
     pl.add_argument("--backtrack", action="store_true", help="replay episodes with the backtracking controller")
     pl.add_argument("--signal-noise", type=_signal_noise, default=(0.0, 0.0), metavar="S_FLIP,R_STD",

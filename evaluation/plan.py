@@ -78,6 +78,7 @@ from services.planner.settings import (
     SCENE_K,
     SCENE_SHARE,
     SCENE_VOTE,
+    SOURCE_EVERY_FETCH,
     PlannerSettings,
     PolicyName,
 )
@@ -119,6 +120,7 @@ class EvalOptions:
     concurrency: int = 16
     progress: bool = True
     named_source: bool = True       # ablation: False, the kg policy ignores a source the goal names
+    source_every_fetch: bool = SOURCE_EVERY_FETCH  # the named source for every fetch of the object, not the first only
     signal_noise: SignalNoise = field(default_factory=SignalNoise)  # the replay's S/R noise (none: oracle)
     signal_seed: int = 0
     plans: Path | None = None       # write each episode's plan here (JSON lines, evaluation/plan_errors.py)
@@ -396,7 +398,8 @@ def summarise(opts: EvalOptions, episodes: Sequence[Episode], measured: Sequence
     return {
         "split": opts.split, "train_split": opts.train_split, "policy": opts.policy, "mode": opts.mode.value,
         "backtrack": opts.backtrack, "oracle_grounding": opts.oracle_grounding, "graph_weight": opts.graph_weight,
-        "named_source": opts.named_source, "chain_weight": opts.chain_weight, "chain_k": opts.chain_k,
+        "named_source": opts.named_source, "source_every_fetch": opts.source_every_fetch,
+        "chain_weight": opts.chain_weight, "chain_k": opts.chain_k,
         "goal_k": opts.goal_k, "scene_k": opts.scene_k, "scene_vote": opts.scene_vote,
         "scene_share": opts.scene_share, "scene_priors": opts.use_scene, "k": opts.k, "episodes": len(episodes),
         **raw, "hlp_gold": HLP_GOLD,
@@ -421,7 +424,7 @@ def build_core(opts: EvalOptions, settings: PlannerSettings, client: AsyncKgApiC
     frames = frames or {}
     weights: dict[str, Any] = {"graph_weight": opts.graph_weight, "chain_weight": opts.chain_weight,
                                "goal_k": opts.goal_k, "scene_k": opts.scene_k, "scene_vote": opts.scene_vote,
-                               "scene_share": opts.scene_share}
+                               "scene_share": opts.scene_share, "source_every_fetch": opts.source_every_fetch}
     kg = KgPolicy(plan_model, max_steps=settings.max_plan_steps, **weights)
     policies: dict[PolicyName, Policy] = {PolicyName.KG: kg}
     if chat is not None:

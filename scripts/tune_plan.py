@@ -4,7 +4,8 @@
         "goal_k=0" "scene_k=5" "scene_k=5,scene_vote=3" ...
 
 Each positional argument is one configuration: comma-separated KgPolicy settings (graph_weight,
-chain_weight, goal_k, scene_k, scene_vote, scene_share) over the defaults, and the planner core's
+chain_weight, goal_k, scene_k, scene_vote, scene_share, source_every_fetch=0|1) over the defaults, and
+the planner core's
 `chain_k` (the similar train tasks retrieved with their chains: the pool goal_k and the chain vote
 read; a new chain_k costs one retrieval per goal). All configurations share one plan model and one
 retrieval cache, so a row costs the rollouts only; the replay and next-subtask metrics are not
@@ -48,22 +49,27 @@ from services.planner.settings import CHAIN_K, PolicyName
 
 FLOATS = {"graph_weight", "chain_weight", "scene_vote", "scene_share"}
 INTS = {"goal_k", "scene_k"}
+BOOLS = {"source_every_fetch"}
 CORE_INTS = {"chain_k"}  # the planner core's, not the policy's
 MAX_CHAIN_K = 50  # kg_api's limit on the similar tasks of one /v1/retrieve/start
 
 
-def parse_config(text: str) -> dict[str, float | int]:
-    out: dict[str, float | int] = {}
+def parse_config(text: str) -> dict[str, float | int | bool]:
+    out: dict[str, float | int | bool] = {}
     for part in filter(None, text.split(",")):
         key, _, value = part.partition("=")
         if key in FLOATS:
             out[key] = float(value)
+        elif key in BOOLS:
+            if value.lower() not in ("0", "1", "true", "false"):
+                raise SystemExit(f"{key} takes 0 or 1, got {value!r}")
+            out[key] = value.lower() in ("1", "true")
         elif key in INTS | CORE_INTS:
             out[key] = int(value)
             if key == "chain_k" and not 0 <= out[key] <= MAX_CHAIN_K:
                 raise SystemExit(f"chain_k must be 0-{MAX_CHAIN_K} (0: no similar tasks), got {value!r}")
         else:
-            known = ", ".join(sorted(FLOATS | INTS | CORE_INTS))
+            known = ", ".join(sorted(FLOATS | INTS | BOOLS | CORE_INTS))
             raise SystemExit(f"unknown setting {key!r} in {text!r}; known: {known}")
     return out
 

@@ -50,7 +50,8 @@ def build_policies(settings: PlannerSettings, plan_model: AlfredPlanModel | None
                    chat: ChatClient) -> dict[PolicyName, Policy]:
     kg = KgPolicy(plan_model, max_steps=settings.max_plan_steps, graph_weight=settings.graph_weight,
                   chain_weight=settings.chain_weight, goal_k=settings.goal_k, scene_k=settings.scene_k,
-                  scene_vote=settings.scene_vote, scene_share=settings.scene_share)
+                  scene_vote=settings.scene_vote, scene_share=settings.scene_share,
+                  source_every_fetch=settings.source_every_fetch)
     vocabulary = plan_model.vocabulary.names if plan_model is not None else None
     return {PolicyName.KG: kg, PolicyName.LLM: LlmPolicy(chat, kg, vocabulary)}
 

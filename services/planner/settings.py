@@ -23,6 +23,7 @@ GOAL_K = 5    # of them, the most similar of the goal's task type whose argument
 SCENE_K = 0   # scenes guessed when none is given (0: off; measured: lowers HLP at every setting tried)
 SCENE_VOTE = 1.0  # how much the similar tasks' scenes weigh against the goal's classes in that guess
 SCENE_SHARE = 1.0  # share of the location prior the guessed scenes' priors take (the rest: scene-free)
+SOURCE_EVERY_FETCH = False  # a source the goal names: mixed into every fetch of the object, not only the first
 
 
 class PolicyName(StrEnum):
@@ -73,6 +74,10 @@ class PlannerSettings(AdmissionConfig):
                               description="kg policy: weight of the similar tasks' scenes in that guess")
     scene_share: float = Field(default=SCENE_SHARE, ge=0, le=1,
                                description="kg policy: share of the location prior the guessed scenes' priors take")
+    source_every_fetch: bool = Field(default=SOURCE_EVERY_FETCH,
+                                     description="kg policy: a source the goal names (\"from the dresser\") is "
+                                     "where every fetch of the object goes (the second of a two-object task "
+                                     "too), not only the first")
     retry_after_s: int = Field(default=5, ge=1, description="Retry-After seconds of a 503 answer")
     max_plan_steps: int = Field(default=30, ge=1, description="a plan this long is done, whatever the policy says")
 

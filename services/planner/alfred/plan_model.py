@@ -233,10 +233,15 @@ class AlfredPlanModel:
         return []
 
     def propose(self, frame: TaskFrame, history: Sequence[Subgoal], scene: str | None = None,
-                n: int = 5, scenes: Sequence[tuple[str, float]] = (), scene_share: float = 1.0) -> list[Proposal]:
+                n: int = 5, scenes: Sequence[tuple[str, float]] = (), scene_share: float = 1.0,
+                source_every_fetch: bool = False) -> list[Proposal]:
         """The most likely next steps after `history`, best first (END = the task is done). Without
         `scene`, `scenes` (a distribution over likely scenes, `ScenePrior.posterior`) mixes the
-        scene-conditioned location priors, with `scene_share` of the mass (the rest: the scene-free prior)."""
+        scene-conditioned location priors, with `scene_share` of the mass (the rest: the scene-free prior).
+        A source the goal names ("from the dresser") is mixed into the navigation before the object's
+        first pickup; with `source_every_fetch` into every navigation before a pickup of the object (the
+        second of a two-object task too: in train-fit it lies at the named source 223 of 299 times, the
+        first 1,098 of 1,468; docs/evaluation.md, eighth pass)."""
         roles = self.roles_for(frame, history, scene)
         tokens = tuple(abstract(s, roles) for s in history)
         out: list[Proposal] = []
@@ -246,7 +251,8 @@ class AlfredPlanModel:
             elif token == f"{GOTO} {ANYWHERE}":
                 following, following_token = self._following(frame, (*tokens, token), roles)
                 locations = self._locations(following, following_token, frame, roles, scene, scenes, scene_share)
-                if frame.source and following == ("PickupObject", (roles.obj,)) and (following not in history):
+                fetch = following == ("PickupObject", (roles.obj,))
+                if frame.source and fetch and (source_every_fetch or following not in history):
                     locations = self._with_source(locations, frame.source)
                 for loc, q in locations[:n]:
                     out.append(Proposal((GOTO, (loc,)), p * q, token))

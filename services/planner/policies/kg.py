@@ -39,7 +39,15 @@ from services.planner.alfred.templates import describe
 from services.planner.alfred.vocabulary import Vocabulary
 from services.planner.policies.base import Decision, PlanContext, SimilarPlan, candidate_step
 from services.planner.schemas import Candidate, PlanMode
-from services.planner.settings import CHAIN_WEIGHT, GOAL_K, GRAPH_WEIGHT, SCENE_K, SCENE_SHARE, SCENE_VOTE
+from services.planner.settings import (
+    CHAIN_WEIGHT,
+    GOAL_K,
+    GRAPH_WEIGHT,
+    SCENE_K,
+    SCENE_SHARE,
+    SCENE_VOTE,
+    SOURCE_EVERY_FETCH,
+)
 
 __all__ = ["KgPolicy", "chain_votes"]
 MAX_REPEATS = 3
@@ -51,7 +59,7 @@ class KgPolicy:
     def __init__(self, plan_model: AlfredPlanModel | None = None, max_steps: int = 30,
                  graph_weight: float = GRAPH_WEIGHT, chain_weight: float = CHAIN_WEIGHT,
                  goal_k: int = GOAL_K, scene_k: int = SCENE_K, scene_vote: float = SCENE_VOTE,
-                 scene_share: float = SCENE_SHARE) -> None:
+                 scene_share: float = SCENE_SHARE, source_every_fetch: bool = SOURCE_EVERY_FETCH) -> None:
         if graph_weight + chain_weight > 1:
             raise ValueError(f"graph_weight + chain_weight must be at most 1 (got {graph_weight} + {chain_weight})")
         self.plan_model = plan_model
@@ -62,6 +70,7 @@ class KgPolicy:
         self.scene_k = scene_k
         self.scene_vote = scene_vote
         self.scene_share = scene_share
+        self.source_every_fetch = source_every_fetch
         self._default_vocabulary = Vocabulary.default()
 
     async def decide(self, ctx: PlanContext, candidates: Sequence[Candidate]) -> Decision:
@@ -128,7 +137,7 @@ class KgPolicy:
         w, v = self.graph_weight, self.chain_weight
         scenes = self.scenes(ctx, model, frame)
         for proposal in model.propose(frame, ctx.subgoals, ctx.scene, n=8, scenes=scenes,
-                                       scene_share=self.scene_share):
+                                       scene_share=self.scene_share, source_every_fetch=self.source_every_fetch):
             scores[proposal.subgoal] = (1 - w - v) * proposal.probability
         for key, c in graph.items():
             scores[key] = scores.get(key, 0.0) + w * c.score
