@@ -71,7 +71,8 @@ def test_result_json_labels_the_signal_strict_sr_and_the_hlp_gold() -> None:
             "llm_fallbacks", "replay", "seconds"} <= set(result)
     assert {"environment", "sr", "gc", "plwsr", "plwgc", "replans"} <= set(replay)
     # the settings that made the plans, the scene guess's included
-    assert {"train_split", "named_source", "chain_weight", "chain_k", "goal_k", "scene_k", "scene_vote"} <= set(result)
+    assert {"train_split", "named_source", "chain_weight", "chain_k", "goal_k", "scene_k", "scene_vote",
+            "source_every_fetch"} <= set(result)
     guessed = summarise(_opts(scene_k=7, scene_vote=2.5), [plain], [_measured(True, True)], 1.0)
     assert (guessed["scene_k"], guessed["scene_vote"]) == (7, 2.5)
 

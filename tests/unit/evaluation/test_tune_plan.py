@@ -28,6 +28,14 @@ def test_a_configuration_takes_policy_settings_and_the_cores_chain_k() -> None:
     assert "chain_k" in tune.CORE_INTS and "chain_k" not in tune.INTS  # not a KgPolicy argument
 
 
+def test_a_boolean_setting_takes_0_or_1() -> None:
+    tune = _script()
+    assert tune.parse_config("source_every_fetch=1") == {"source_every_fetch": True}
+    assert tune.parse_config("source_every_fetch=0,goal_k=0") == {"source_every_fetch": False, "goal_k": 0}
+    with pytest.raises(SystemExit, match="0 or 1"):
+        tune.parse_config("source_every_fetch=yes")
+
+
 def test_an_unknown_setting_names_the_known_ones() -> None:
     with pytest.raises(SystemExit, match="chain_k"):
         _script().parse_config("chain_size=3")
@@ -36,7 +44,7 @@ def test_an_unknown_setting_names_the_known_ones() -> None:
 def test_the_policy_settings_are_kgpolicys_arguments_and_chain_k_is_not() -> None:
     tune = _script()
     params = set(inspect.signature(KgPolicy).parameters)
-    assert params >= tune.FLOATS | tune.INTS
+    assert params >= tune.FLOATS | tune.INTS | tune.BOOLS
     assert not tune.CORE_INTS & params
 
 

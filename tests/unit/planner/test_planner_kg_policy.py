@@ -68,6 +68,30 @@ def test_kg_policy_follows_the_plan_model_and_uses_the_graph_text(plan_model: Al
     assert decision.grounding is not None and decision.grounding["obj"] == "apple"
 
 
+def test_the_policy_reads_the_named_source_for_every_fetch_only_when_set() -> None:
+    from services.planner.alfred import grounding as g
+    from services.planner.alfred.plan_model import PlanExample
+    from services.planner.settings import PlannerSettings
+
+    def two_books(first: str, second: str) -> tuple:
+        return (("GotoLocation", (first,)), ("PickupObject", ("book",)), ("GotoLocation", ("sofa",)),
+                ("PutObject", ("book", "sofa")), ("GotoLocation", (second,)), ("PickupObject", ("book",)),
+                ("GotoLocation", ("sofa",)), ("PutObject", ("book", "sofa")))
+
+    model = AlfredPlanModel.build(
+        [PlanExample("Put two books on the sofa.", g.PICK_TWO, two_books("dresser", "dresser"))] * 3
+        + [PlanExample("Move two books from the coffee table to the sofa.", g.PICK_TWO,
+                       two_books("coffeetable", "coffeetable"))])
+    model.source_hits.update({True: 7, False: 3})
+    goal = "Retrieve two books from the coffee table, put the books on the sofa."
+    done = [Subtask("x", a, args) for a, args in two_books("coffeetable", "coffeetable")[:4]]
+    assert KgPolicy(model).choose(_ctx(goal), []).step.args == ("coffeetable",)  # type: ignore[union-attr]
+    assert KgPolicy(model).choose(_ctx(goal, done), []).step.args == ("dresser",)  # type: ignore[union-attr]
+    every = KgPolicy(model, source_every_fetch=True)
+    assert every.choose(_ctx(goal, done), []).step.args == ("coffeetable",)  # type: ignore[union-attr]
+    assert PlannerSettings().source_every_fetch is False  # measured, not made the default (docs/evaluation.md)
+
+
 def test_kg_policy_says_done_when_the_plan_is_complete(plan_model: AlfredPlanModel) -> None:
     from tests.unit.planner.conftest import HEAT_APPLE
 

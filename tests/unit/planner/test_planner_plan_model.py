@@ -84,6 +84,52 @@ def test_a_named_source_is_where_the_object_is_fetched(plan_model: AlfredPlanMod
         plan_model.source_hits.clear()
 
 
+def _two_books(first: str, second: str) -> tuple:
+    return (("GotoLocation", (first,)), ("PickupObject", ("book",)), ("GotoLocation", ("sofa",)),
+            ("PutObject", ("book", "sofa")), ("GotoLocation", (second,)), ("PickupObject", ("book",)),
+            ("GotoLocation", ("sofa",)), ("PutObject", ("book", "sofa")))
+
+
+def _two_books_model() -> AlfredPlanModel:
+    # Where train books lay before a pickup: mostly on the dresser, once on the coffee table.
+    examples = [PlanExample("Put two books on the sofa.", g.PICK_TWO, _two_books("dresser", "dresser"))] * 3
+    examples.append(PlanExample("Put two books on the sofa.", g.PICK_TWO, _two_books("coffeetable", "dresser")))
+    model = AlfredPlanModel.build(examples)
+    model.source_hits.update({True: 7, False: 3})  # the train hit rate of named sources: 0.7
+    return model
+
+
+def _rollout_with(model: AlfredPlanModel, frame: TaskFrame, every_fetch: bool) -> list:
+    history: list = []
+    for _ in range(20):
+        best = model.propose(frame, history, source_every_fetch=every_fetch)[0]
+        if best.subgoal is None:
+            return history
+        history.append(best.subgoal)
+    raise AssertionError("the plan never ended")
+
+
+def test_a_named_source_for_every_fetch_sends_the_second_object_there_too() -> None:
+    model = _two_books_model()
+    # "Retrieve two books from the coffee table, put them on the sofa."
+    frame = TaskFrame(g.PICK_TWO, obj="book", recep="sofa", source="coffeetable")
+    default = _rollout_with(model, frame, every_fetch=False)
+    assert default[0] == ("GotoLocation", ("coffeetable",))  # the first fetch: the named source
+    assert default[4] == ("GotoLocation", ("dresser",))      # the second: the prior (the default)
+    every = _rollout_with(model, frame, every_fetch=True)
+    assert every == list(_two_books("coffeetable", "coffeetable"))
+    second = model.propose(frame, every[:4], source_every_fetch=True)[0]
+    # r [loc = source] + (1 - r) P_prior: 0.7 + 0.3 * 1/8 (the prior's one coffee-table fetch of eight)
+    assert second.subgoal == ("GotoLocation", ("coffeetable",)) and abs(second.probability - 0.7375) < 1e-9
+
+
+def test_a_goal_naming_no_source_plans_the_same_with_every_fetch() -> None:
+    model = _two_books_model()
+    frame = TaskFrame(g.PICK_TWO, obj="book", recep="sofa")
+    plan = _rollout_with(model, frame, every_fetch=True)
+    assert plan == _rollout_with(model, frame, every_fetch=False) == list(_two_books("dresser", "dresser"))
+
+
 SLICE_BREAD = (("GotoLocation", ("countertop",)), ("PickupObject", ("knife",)), ("GotoLocation", ("bread",)),
                ("SliceObject", ("bread",)), ("GotoLocation", ("countertop",)), ("PutObject", ("knife", "countertop")),
                ("GotoLocation", ("countertop",)), ("PickupObject", ("bread",)), ("GotoLocation", ("fridge",)),
