@@ -112,7 +112,8 @@ def _nav(args: argparse.Namespace) -> int:
                           audit=args.audit, retry=args.retry, restore_heading=args.restore_heading,
                           least_sure_below=args.least_sure_below,
                           done_needs_target=args.done_needs_target, ensemble_r=args.ensemble_r,
-                          ensemble_s=args.ensemble_s)
+                          ensemble_s=args.ensemble_s, backtrack_max_step=args.backtrack_max_step,
+                          max_backtracks=args.max_backtracks)
     result = run_nav_evaluation(opts, trajectories=args.trajectories)
     print(json.dumps(result, indent=2) if args.json else format_table(result))
     return 0
@@ -254,6 +255,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     nv.add_argument("--ensemble-s", default="mean", choices=COMBINES,
                     help="an ensemble's S (subtask done at >= 0.5): combined across members as --ensemble-r "
                     "(median: a majority vote)")
+    nv.add_argument("--backtrack-max-step", type=int, metavar="N",
+                    help="with --backtrack: judge R (below x, or falling W times) only on the first N moves of a "
+                    "subtask; later moves never backtrack (default: every move, the paper's rule)")
+    nv.add_argument("--max-backtracks", type=int, metavar="K",
+                    help="with --backtrack: at most K backtracks per episode, then R is no longer judged "
+                    "(default: no limit)")
     nv.add_argument("--audit", action="store_true",
                     help="with --backtrack: also run every episode without backtracking and report, paired, the "
                     "episodes backtracking recovered and broke (JSON backtrack_audit.paired)")

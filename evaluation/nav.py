@@ -73,6 +73,10 @@ class NavEvalOptions:
     # An ensemble's S and R per step: how the members' values are combined (nav_model.model.COMBINES).
     ensemble_r: str = "mean"
     ensemble_s: str = "mean"
+    # Plain limits on the backtracking rule (None: off, the paper's rule): judge priority 2 only on
+    # the first N moves of a subtask; at most K backtracks per episode (docs/navigation.md, Session 9).
+    backtrack_max_step: int | None = None
+    max_backtracks: int | None = None
 
     def __post_init__(self) -> None:
         if self.dataset not in DATASETS:
@@ -88,6 +92,10 @@ class NavEvalOptions:
                 raise BadInput(f"--least-sure-below needs --retry {Retry.LEAST_SURE.value}, not {self.retry!r}")
             if not 0.0 <= self.least_sure_below <= 1.0:
                 raise BadInput(f"least-sure-below must be in [0, 1], got {self.least_sure_below}")
+        if self.backtrack_max_step is not None and self.backtrack_max_step < 1:
+            raise BadInput(f"backtrack-max-step must be >= 1, got {self.backtrack_max_step}")
+        if self.max_backtracks is not None and self.max_backtracks < 0:
+            raise BadInput(f"max-backtracks must be >= 0, got {self.max_backtracks}")
         for flag, how in (("ensemble-r", self.ensemble_r), ("ensemble-s", self.ensemble_s)):
             if how not in ENSEMBLE_COMBINES:
                 raise BadInput(f"{flag} must be one of {', '.join(ENSEMBLE_COMBINES)}, got {how!r}")
@@ -272,7 +280,8 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
             d_avg, d_avg_source = from_graph, f"kg_api {opts.kg_url} /v1/stats"
     threshold = settings.backtrack_threshold if opts.threshold is None else opts.threshold
     controller = BacktrackingController(window=settings.window(opts.dataset, d_avg),
-                                        threshold=threshold, backtracking=opts.backtrack)
+                                        threshold=threshold, backtracking=opts.backtrack,
+                                        max_step=opts.backtrack_max_step)
     audit = BacktrackAudit() if opts.backtrack else None
     unpaired = (BacktrackingController(controller.window, threshold, backtracking=False)
                 if opts.backtrack and opts.audit else None)
@@ -318,7 +327,8 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
             try:
                 result = run_nav_episode(ep, env, model, planner, controller, retry=Retry(opts.retry),
                                          restore_heading=opts.restore_heading,
-                                         least_sure_below=opts.least_sure_below)
+                                         least_sure_below=opts.least_sure_below,
+                                         max_backtracks=opts.max_backtracks)
             except BadInput as exc:
                 errors.append(f"{ep.file}: {ep.instr_id}: {exc}")
                 continue
@@ -355,6 +365,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         "retry": opts.retry, "least_sure_below": opts.least_sure_below,
         "restore_heading": opts.restore_heading, "done_needs_target": gate,
         "ensemble_r": opts.ensemble_r, "ensemble_s": opts.ensemble_s,
+        "backtrack_max_step": opts.backtrack_max_step, "max_backtracks": opts.max_backtracks,
         "errors": len(errors), "error_samples": errors[:MAX_ERRORS_SHOWN],
         "seconds": round(time.perf_counter() - started, 1),
     }

@@ -10,6 +10,11 @@ a success with it), broken (the reverse), and the episodes that ended on the mov
 run: the net gain is recovered - broken. On that run's moves (the model's own, in the agent's
 loop; an ensemble's averaged R included), R's AUC separating the moves that bring the agent closer
 to the goal from the others: what backtracking needs R to read.
+By move (`by_step`: the backtracks fired on the attempt's n-th move, and how many of them on course;
+`by_order`: the episode's first, second, third, fourth-and-later backtracks) and, on the run without
+backtracking, per move index of a subtask (`own_by_step`): the moves, the share bringing the agent
+closer, mean R, and the share of R readings below 0.05 / 0.10 / 0.15 / 0.25 (where a threshold x
+would fire): whether R falls with the search's length rather than with its progress.
 """
 
 from __future__ import annotations
@@ -50,6 +55,11 @@ class BacktrackAudit:
     budget_without: int = 0
     own_r: list[float] = field(default_factory=list)        # R after each move of the run without backtracking
     own_closer: list[bool] = field(default_factory=list)    # did that move bring the agent closer to the goal
+    own_step: list[int] = field(default_factory=list)       # that move's 1-based index within its subtask
+    by_step: Counter[int] = field(default_factory=Counter)              # backtracks fired on the n-th move
+    on_course_by_step: Counter[int] = field(default_factory=Counter)
+    by_order: Counter[int] = field(default_factory=Counter)             # the episode's k-th backtrack (4 = 4+)
+    on_course_by_order: Counter[int] = field(default_factory=Counter)
 
     def add(self, episode: NavEpisode, env: Mp3dGraphEnvironment, with_bt: NavResult,
             without_bt: NavResult | None) -> None:
@@ -57,16 +67,22 @@ class BacktrackAudit:
         graph = env.world.graph(episode.scan)
         goal = episode.path[-1]
         trajectory = with_bt.trajectory
+        order = 0
         for attempt, (a, b) in zip(with_bt.attempts, attempt_spans(with_bt), strict=True):
             if attempt.outcome != "backtracked":
                 continue
             reason = attempt.reason or ""
             self.backtracks += 1
+            order = min(order + 1, 4)
             self.reasons[reason] += 1
+            self.by_step[attempt.moves] += 1
+            self.by_order[order] += 1
             self.walked_back += attempt.walked_back
             if graph.distance(trajectory[b], goal) < graph.distance(trajectory[a], goal):
                 self.on_course += 1
                 self.on_course_by_reason[reason] += 1
+                self.on_course_by_step[attempt.moves] += 1
+                self.on_course_by_order[order] += 1
         self.budget_with += with_bt.stopped_by is NavStop.MOVE_BUDGET
         if without_bt is None:
             return
@@ -75,6 +91,7 @@ class BacktrackAudit:
         for attempt, (a, _) in zip(without_bt.attempts, attempt_spans(without_bt), strict=True):
             for i, r in enumerate(attempt.readings):
                 self.own_r.append(r)
+                self.own_step.append(i + 1)
                 self.own_closer.append(graph.distance(path[a + i + 1], goal) < graph.distance(path[a + i], goal))
         if with_bt.backtracks == 0:
             return
@@ -95,6 +112,11 @@ class BacktrackAudit:
             "on_course_share": round(self.on_course / self.backtracks, 4) if self.backtracks else None,
             "reasons": dict(self.reasons), "on_course_by_reason": dict(self.on_course_by_reason),
             "walked_back_moves": self.walked_back, "episodes_on_budget": self.budget_with,
+            "by_step": {str(n): {"backtracks": self.by_step[n], "on_course": self.on_course_by_step[n]}
+                        for n in sorted(self.by_step)},
+            "by_order": {("4+" if k == 4 else str(k)): {"backtracks": self.by_order[k],
+                                                        "on_course": self.on_course_by_order[k]}
+                         for k in sorted(self.by_order)},
         }
         if paired:
             out["paired"] = {
@@ -107,8 +129,26 @@ class BacktrackAudit:
                 "r_auc_own_closer_vs_not": auc(self.own_r, self.own_closer),
                 "r_mean_own_closer": _mean(r for r, c in zip(self.own_r, self.own_closer, strict=True) if c),
                 "r_mean_own_not": _mean(r for r, c in zip(self.own_r, self.own_closer, strict=True) if not c),
+                "own_by_step": self._own_by_step(),
             }
         return out
+
+
+    def _own_by_step(self) -> dict[str, dict[str, Any]]:
+        out: dict[str, dict[str, Any]] = {}
+        for n in sorted(set(self.own_step)):
+            idx = [j for j, k in enumerate(self.own_step) if k == n]
+            rs = [self.own_r[j] for j in idx]
+            out[str(n)] = {
+                "moves": len(idx),
+                "closer_share": round(sum(self.own_closer[j] for j in idx) / len(idx), 4),
+                "r_mean": _mean(rs),
+                "r_below": {f"{x:.2f}": round(sum(r < x for r in rs) / len(rs), 4) for x in R_CUTS},
+            }
+        return out
+
+
+R_CUTS = (0.05, 0.10, 0.15, 0.25)   # thresholds x whose firing share `own_by_step` reports
 
 
 def _mean(values: Iterable[float]) -> float | None:

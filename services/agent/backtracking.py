@@ -16,6 +16,10 @@ the subtask is going to be completed). The controller turns each (S, R) into a v
 With backtracking disabled (the ablation) priority 2 is skipped: the controller only ever says
 CONTINUE or DONE, and a failing subtask runs until its action budget ends.
 
+`max_step` N (optional, not the paper's; None by default): priority 2 is judged only on the first
+N readings of a subtask; later readings only CONTINUE or DONE (R trained on short annotated paths
+says little about a long search; docs/navigation.md, Session 9).
+
 `reset()` starts a subtask (the first one, the next one after DONE, or the re-planned one after
 BACKTRACK), clearing the reading history and the falling streak.
 """
@@ -54,14 +58,18 @@ class Decision:
 class BacktrackingController:
     """Stateful per subtask: call `reset()` at every subtask start, then `observe(s, r)` per action."""
 
-    def __init__(self, window: int, threshold: float = 0.25, backtracking: bool = True) -> None:
+    def __init__(self, window: int, threshold: float = 0.25, backtracking: bool = True,
+                 max_step: int | None = None) -> None:
         if window < 1:
             raise ValueError(f"window W must be >= 1, got {window}")
         if not 0.0 <= threshold <= 1.0:
             raise ValueError(f"threshold x must be in [0, 1], got {threshold}")
+        if max_step is not None and max_step < 1:
+            raise ValueError(f"max_step must be >= 1, got {max_step}")
         self.window = window
         self.threshold = threshold
         self.backtracking = backtracking
+        self.max_step = max_step
         self.reset()
 
     @classmethod
@@ -96,7 +104,7 @@ class BacktrackingController:
 
         if s == 1:
             return self._finish(Verdict.DONE, Reason.SUBTASK_DONE, r)
-        if self.backtracking:
+        if self.backtracking and (self.max_step is None or self._steps <= self.max_step):
             if r < self.threshold:
                 return self._finish(Verdict.BACKTRACK, Reason.R_BELOW_THRESHOLD, r)
             if self._falls >= self.window:

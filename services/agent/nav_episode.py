@@ -26,6 +26,8 @@ Per subtask (planned by the planner, or the whole instruction in base mode):
   with `restore_heading` the agent also turns (in place, no move) to face the way it faced when it
   first stood there: after a walk back it faces where it came from, which turns every relative
   direction of the instruction around;
+- `max_backtracks` K (optional, not the paper's; None by default): after K backtracks in an episode
+  the controller's priority 2 is off for the rest of it (S still ends subtasks);
 - EXHAUSTED: `max_steps_per_subtask` steps without a decision; treated as done (the agent cannot
   tell it failed), as in the no-backtracking ablation.
 The episode ends at STOP, when the planner says done, when the move budget is spent, or after
@@ -97,8 +99,14 @@ class NavResult:
 def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: ActionModel, planner: Planner,
                     controller: BacktrackingController, *, max_subtasks: int = 30,
                     max_steps_per_subtask: int = 15, retry: Retry = Retry.START,
-                    restore_heading: bool = False, least_sure_below: float | None = None) -> NavResult:
+                    restore_heading: bool = False, least_sure_below: float | None = None,
+                    max_backtracks: int | None = None) -> NavResult:
     """Run one instruction to the end; see the module docstring for the rules."""
+    if max_backtracks is not None and max_backtracks < 0:
+        raise ValueError(f"max_backtracks must be >= 0, got {max_backtracks}")
+    # Once the episode's backtracks reach max_backtracks, this one judges the rest (S only).
+    passive = BacktrackingController(controller.window, controller.threshold, backtracking=False)
+    live = controller
     obs = env.reset(episode)
     result = NavResult(instr_id=episode.instr_id, environment=env.name)
     task = episode.instruction
@@ -119,7 +127,9 @@ def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: Actio
         if len(result.attempts) >= max_subtasks:
             result.stopped_by = NavStop.MAX_SUBTASKS
             break
-        controller.reset()
+        if max_backtracks is not None and result.backtracks >= max_backtracks:
+            live = passive
+        live.reset()
         moves_before = env.moves
         steps: list[StepRecord] = list(resume)
         outcome, reason = "exhausted", None
@@ -140,7 +150,7 @@ def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: Actio
             if choice.stop:
                 outcome = "stopped"
                 break
-            decision = controller.observe(choice.s, choice.r)
+            decision = live.observe(choice.s, choice.r)
             if decision.verdict is Verdict.DONE:
                 outcome = "done"
                 break

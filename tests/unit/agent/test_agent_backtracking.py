@@ -171,3 +171,16 @@ def test_negative_labels_trigger_the_rule_and_positive_ones_do_not() -> None:
     ctl.reset()
     labels = r_labels(4, True)
     assert [ctl.observe(int(i == len(labels)), r).verdict for i, r in enumerate(labels, 1)] == [C, C, C, D]
+
+
+def test_max_step_judges_r_only_on_the_first_n_readings() -> None:
+    ctl = BacktrackingController(window=1, threshold=0.25, max_step=2)
+    assert trace(ctl, [(0, 0.5), (0, 0.6), (0, 0.1), (0, 0.05)]) == [C, C, C, C]   # readings 3, 4: not judged
+    ctl.reset()
+    d = ctl.observe(0, 0.5)
+    d = ctl.observe(0, 0.1)                                                          # reading 2: judged
+    assert (d.verdict, d.reason) == (B, Reason.R_BELOW_THRESHOLD)
+    ctl.reset()
+    assert trace(ctl, [(0, 0.5), (0, 0.6), (1, 0.1)]) == [C, C, D]                   # S still ends it
+    with pytest.raises(ValueError):
+        BacktrackingController(window=1, max_step=0)

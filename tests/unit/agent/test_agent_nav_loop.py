@@ -95,6 +95,27 @@ def test_backtrack_walks_back_counts_in_tl_replans_and_avoids_the_failed_first_m
     assert planner.calls[1] == ("replan", 0, "r_below_threshold")
 
 
+def test_max_backtracks_turns_r_off_for_the_rest_of_the_episode(env: Mp3dGraphEnvironment) -> None:
+    obs = env.reset(episode())
+    right, ahead = index_towards(obs, 90), index_towards(obs, 0)
+    script = [ActionChoice(right, 0, 0.1),    # R < 0.25: backtrack (the first)
+              ActionChoice(ahead, 0, 0.1),    # R < 0.25 again: with K = 1 not judged any more
+              ActionChoice(None, 1, 1.0, stop=True)]
+    one = run_nav_episode(episode(), env, ScriptedActionModel(list(script)), ListPlanner(["go"], replans=["go"]),
+                          BacktrackingController(3), max_backtracks=1)
+    assert [a.outcome for a in one.attempts] == ["backtracked", "stopped"] and one.backtracks == 1
+    assert one.trajectory == [VP[k] for k in "srsa"]
+    free = run_nav_episode(episode(), env, ScriptedActionModel(list(script)),
+                           ListPlanner(["go"], replans=["go", "go"]), BacktrackingController(3))
+    assert [a.outcome for a in free.attempts][:2] == ["backtracked", "backtracked"]
+    none = run_nav_episode(episode(), env, ScriptedActionModel([script[0], script[2]]), ListPlanner(["go"]),
+                           BacktrackingController(3), max_backtracks=0)
+    assert none.backtracks == 0 and none.trajectory == [VP[k] for k in "sr"]
+    with pytest.raises(ValueError):
+        run_nav_episode(episode(), env, ScriptedActionModel(list(script)), ListPlanner(["go"]),
+                        BacktrackingController(3), max_backtracks=-1)
+
+
 def test_without_backtracking_a_low_r_runs_on(env: Mp3dGraphEnvironment) -> None:
     obs = env.reset(episode())
     model = ScriptedActionModel([ActionChoice(index_towards(obs, 90), 0, 0.1), ActionChoice(None, 1, 0.1)])
@@ -156,6 +177,12 @@ def test_the_backtrack_audit_pairs_each_episode_with_a_run_without_backtracking(
     assert (out["paired"]["broken"], out["paired"]["recovered"], out["paired"]["net"]) == (1, 0, -1)
     # R on the run without backtracking: both moves (s -> a, a -> b) brought the agent closer.
     assert (out["paired"]["own_moves"], out["paired"]["own_closer_share"]) == (2, 1.0)
+    assert out["by_step"] == {"1": {"backtracks": 1, "on_course": 1}}
+    assert out["by_order"] == {"1": {"backtracks": 1, "on_course": 1}}
+    own = out["paired"]["own_by_step"]
+    assert set(own) == {"1", "2"} and own["1"]["moves"] == 1 and own["1"]["closer_share"] == 1.0
+    assert own["1"]["r_mean"] == 0.1 and own["1"]["r_below"] == {"0.05": 0.0, "0.10": 0.0, "0.15": 1.0, "0.25": 1.0}
+    assert own["2"]["r_below"]["0.25"] == 0.0
     assert without.attempts[0].readings == (0.1, 0.9)
 
 
@@ -494,3 +521,15 @@ def test_least_sure_below_needs_the_least_sure_retry(data: Path) -> None:
         NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", retry="least-sure", least_sure_below=2.0)
     with pytest.raises(ValueError, match="margin"):
         ActionChoice(0, 0, 0.5, margin=1.5)
+
+
+def test_backtrack_limits_are_checked_and_reported(data: Path) -> None:
+    with pytest.raises(BadInput, match="backtrack-max-step"):
+        NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", backtrack_max_step=0)
+    with pytest.raises(BadInput, match="max-backtracks"):
+        NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", max_backtracks=-1)
+    out = run_nav_evaluation(NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", backtrack=True,
+                                            audit=True, backtrack_max_step=3, max_backtracks=1, progress=False,
+                                            baselines=False))
+    assert (out["backtrack_max_step"], out["max_backtracks"]) == (3, 1)
+    assert "by_step" in out["backtrack_audit"] and "own_by_step" in out["backtrack_audit"]["paired"]
