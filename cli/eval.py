@@ -113,7 +113,7 @@ def _nav(args: argparse.Namespace) -> int:
                           least_sure_below=args.least_sure_below,
                           done_needs_target=args.done_needs_target, ensemble_r=args.ensemble_r,
                           ensemble_s=args.ensemble_s, backtrack_max_step=args.backtrack_max_step,
-                          max_backtracks=args.max_backtracks)
+                          max_backtracks=args.max_backtracks, backtrack_rule=args.backtrack_rule)
     result = run_nav_evaluation(opts, trajectories=args.trajectories)
     print(json.dumps(result, indent=2) if args.json else format_table(result))
     return 0
@@ -242,8 +242,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     nv.add_argument("--free-walk-back", action=argparse.BooleanOptionalAction, default=True,
                     help="a walk back after a backtrack counts in TL but not in the --max-moves budget, which then "
                     "limits the agent's own moves (default); --no-free-walk-back: it spends the budget too")
-    nv.add_argument("--retry", default="start", choices=["start", "best-r", "start-unvisited", "least-sure"],
-                    help="where a backtrack returns to: start (the subtask's start, avoiding the failed first "
+    nv.add_argument("--backtrack-rule", choices=["paper", "cautious"],
+                    help="with --backtrack: the paper's rule (R judged on every move, retry from the subtask's start, "
+                    "no limit) or cautious (R judged on a subtask's first 2 moves, at most 1 backtrack per "
+                    "episode, start-unvisited retry); --retry, --backtrack-max-step and --max-backtracks override "
+                    "its parts (default: cautious for a learned model on REVERIE, where the paper's rule "
+                    "loses 6.5 SR points on val_seen, else paper)")
+    nv.add_argument("--retry", choices=["start", "best-r", "start-unvisited", "least-sure"],
+                    help="where a backtrack returns to (default: the backtrack rule's): start (the subtask's "
+                    "start, avoiding the failed first "
                     "moves), best-r (the viewpoint of the subtask's path where R was highest, resuming from there "
                     "and avoiding the move the abandoned attempt made there), start-unvisited (start, and the "
                     "retry never steps onto a viewpoint already visited) or least-sure (as best-r, at the "
@@ -269,10 +276,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "(median: a majority vote)")
     nv.add_argument("--backtrack-max-step", type=int, metavar="N",
                     help="with --backtrack: judge R (below x, or falling W times) only on the first N moves of a "
-                    "subtask; later moves never backtrack (default: every move, the paper's rule)")
+                    "subtask; later moves never backtrack (default: the backtrack rule's)")
     nv.add_argument("--max-backtracks", type=int, metavar="K",
                     help="with --backtrack: at most K backtracks per episode, then R is no longer judged "
-                    "(default: no limit)")
+                    "(default: the backtrack rule's)")
     nv.add_argument("--audit", action="store_true",
                     help="with --backtrack: also run every episode without backtracking and report, paired, the "
                     "episodes backtracking recovered and broke (JSON backtrack_audit.paired)")

@@ -64,7 +64,8 @@ class NavEvalOptions:
     # agent's own moves; chosen on the R2R train hold-out in every comparison (docs/navigation.md, sessions 4-8).
     walk_back_in_budget: bool = False
     audit: bool = False               # with backtrack: also run each episode without it, paired (nav_backtracks)
-    retry: str = Retry.START.value    # where a backtrack returns to (services.agent.nav_episode.Retry)
+    # Where a backtrack returns to (services.agent.nav_episode.Retry); None: the backtrack rule's.
+    retry: str | None = None
     restore_heading: bool = False     # there, face the way the agent faced when it first stood there
     least_sure_below: float | None = None   # least-sure retry: go there only below this margin, else the start
     # Learned models: S = 1 / STOP only with the instruction's target in view (`done_only_at_target`);
@@ -73,10 +74,13 @@ class NavEvalOptions:
     # An ensemble's S and R per step: how the members' values are combined (nav_model.model.COMBINES).
     ensemble_r: str = "mean"
     ensemble_s: str = "mean"
-    # Plain limits on the backtracking rule (None: off, the paper's rule): judge priority 2 only on
+    # Plain limits on the backtracking rule (None: the backtrack rule's): judge priority 2 only on
     # the first N moves of a subtask; at most K backtracks per episode (docs/navigation.md, Session 9).
     backtrack_max_step: int | None = None
     max_backtracks: int | None = None
+    # The rule whose retry and limits apply where the three above are None (BACKTRACK_RULES); None:
+    # cautious for a learned model on REVERIE, else the paper's.
+    backtrack_rule: str | None = None
 
     def __post_init__(self) -> None:
         if self.dataset not in DATASETS:
@@ -85,7 +89,9 @@ class NavEvalOptions:
             raise BadInput(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
         if self.limit is not None and self.limit < 0:
             raise BadInput(f"limit must be >= 0, got {self.limit}")
-        if self.retry not in {r.value for r in Retry}:
+        if self.backtrack_rule is not None and self.backtrack_rule not in BACKTRACK_RULES:
+            raise BadInput(f"backtrack-rule must be one of {', '.join(BACKTRACK_RULES)}, got {self.backtrack_rule!r}")
+        if self.retry is not None and self.retry not in {r.value for r in Retry}:
             raise BadInput(f"retry must be one of {', '.join(r.value for r in Retry)}, got {self.retry!r}")
         if self.least_sure_below is not None:
             if self.retry != Retry.LEAST_SURE.value:
@@ -236,6 +242,37 @@ def make_model(name: str, moves_per_clause: float, dataset: str = "r2r", ensembl
                    "written by eventkg train action-model")
 
 
+@dataclass(frozen=True)
+class BacktrackRule:
+    """Where a backtrack returns to, and when R is judged (None: every move, no limit)."""
+
+    name: str
+    retry: str
+    max_step: int | None = None
+    max_backtracks: int | None = None
+
+
+BACKTRACK_RULES = {
+    "paper": BacktrackRule("paper", Retry.START.value),
+    # REVERIE: R, trained on the 3-6 edge annotated paths, falls below any x on the target search's
+    # later moves (mean 0.10 on move 7), so the paper's rule fires on course and cascades (R2R val_seen
+    # unaffected; REVERIE hold-out 7.5 against 19.0 without). Judged only on a subtask's first two
+    # moves, once per episode, retried without revisiting: the hold-out tied (19.0, 9 won / 9 lost),
+    # val_seen 16.5 -> 17.5 (docs/navigation.md, Session 9).
+    "cautious": BacktrackRule("cautious", Retry.UNVISITED.value, max_step=2, max_backtracks=1),
+}
+
+
+def backtrack_rule(opts: NavEvalOptions, learned: bool) -> BacktrackRule:
+    """The rule as asked, else cautious for a learned model on REVERIE and the paper's otherwise; an
+    explicit retry or limit overrides the rule's."""
+    name = opts.backtrack_rule or ("cautious" if learned and opts.dataset == "reverie" else "paper")
+    rule = BACKTRACK_RULES[name]
+    return BacktrackRule(name, opts.retry or rule.retry,
+                         rule.max_step if opts.backtrack_max_step is None else opts.backtrack_max_step,
+                         rule.max_backtracks if opts.max_backtracks is None else opts.max_backtracks)
+
+
 def done_gate(opts: NavEvalOptions, learned: bool) -> bool:
     """Whether the agent ends its goal only with the target in view: as asked, else on for a learned
     model on REVERIE (its S otherwise ends the search after the train paths' 4-6 moves; the train
@@ -278,16 +315,18 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         from_graph = graph_d_avg(opts.kg_url, opts.dataset)
         if from_graph is not None:
             d_avg, d_avg_source = from_graph, f"kg_api {opts.kg_url} /v1/stats"
+    model_name = opts.model or settings.action_model
+    model = make_model(model_name, priors["moves_per_clause"], opts.dataset, opts.ensemble_r, opts.ensemble_s)
+    learned = hasattr(model, "done_needs_target")
+    rule = backtrack_rule(opts, learned)
     threshold = settings.backtrack_threshold if opts.threshold is None else opts.threshold
     controller = BacktrackingController(window=settings.window(opts.dataset, d_avg),
                                         threshold=threshold, backtracking=opts.backtrack,
-                                        max_step=opts.backtrack_max_step)
+                                        max_step=rule.max_step)
     audit = BacktrackAudit() if opts.backtrack else None
     unpaired = (BacktrackingController(controller.window, threshold, backtracking=False)
                 if opts.backtrack and opts.audit else None)
-    model_name = opts.model or settings.action_model
-    model = make_model(model_name, priors["moves_per_clause"], opts.dataset, opts.ensemble_r, opts.ensemble_s)
-    gate = done_gate(opts, hasattr(model, "done_needs_target"))
+    gate = done_gate(opts, learned)
     if gate:
         model.done_needs_target = True  # type: ignore[attr-defined]  # a learned model (hasattr above)
     planner: Planner
@@ -325,10 +364,10 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
     try:
         for ep in iterator:
             try:
-                result = run_nav_episode(ep, env, model, planner, controller, retry=Retry(opts.retry),
+                result = run_nav_episode(ep, env, model, planner, controller, retry=Retry(rule.retry),
                                          restore_heading=opts.restore_heading,
                                          least_sure_below=opts.least_sure_below,
-                                         max_backtracks=opts.max_backtracks)
+                                         max_backtracks=rule.max_backtracks)
             except BadInput as exc:
                 errors.append(f"{ep.file}: {ep.instr_id}: {exc}")
                 continue
@@ -362,10 +401,10 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         "d_avg": round(d_avg, 4), "d_avg_source": d_avg_source,
         "moves_per_clause": round(priors["moves_per_clause"], 4), "max_moves": env.max_moves,
         "environment": env.name, "stopped_by": stops, "walk_back_in_budget": env.walk_back_in_budget,
-        "retry": opts.retry, "least_sure_below": opts.least_sure_below,
+        "backtrack_rule": rule.name, "retry": rule.retry, "least_sure_below": opts.least_sure_below,
         "restore_heading": opts.restore_heading, "done_needs_target": gate,
         "ensemble_r": opts.ensemble_r, "ensemble_s": opts.ensemble_s,
-        "backtrack_max_step": opts.backtrack_max_step, "max_backtracks": opts.max_backtracks,
+        "backtrack_max_step": rule.max_step, "max_backtracks": rule.max_backtracks,
         "errors": len(errors), "error_samples": errors[:MAX_ERRORS_SHOWN],
         "seconds": round(time.perf_counter() - started, 1),
     }
@@ -399,6 +438,12 @@ def format_table(result: dict[str, Any]) -> str:
     lines.append(f"W {result['window']} (D_avg {result['d_avg']} from {result['d_avg_source']}), "
                  f"max moves {result['max_moves']} (walks back {'in' if result['walk_back_in_budget'] else 'not in'} "
                  f"it), stopped by {result['stopped_by']}")
+    if result["backtrack"]:
+        step = result["backtrack_max_step"]
+        most = result["max_backtracks"]
+        lines.append(f"backtrack rule {result['backtrack_rule']}: x {result['threshold']}, retry {result['retry']}, "
+                     f"R judged on {'every move' if step is None else f'the first {step} moves'} of a subtask, "
+                     f"{'no limit' if most is None else f'at most {most}'} per episode")
     audit = result.get("backtrack_audit")
     if audit:
         lines.append(f"backtracks: {audit['on_course']} of {audit['backtracks']} fired with the attempt closer to "

@@ -6,11 +6,12 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import httpx
 import pytest
 
-from evaluation.nav import NavEvalOptions, read_episodes, run_nav_evaluation
+from evaluation.nav import BACKTRACK_RULES, BacktrackRule, NavEvalOptions, read_episodes, run_nav_evaluation
 from evaluation.nav_baselines import forward_candidate, run_random, run_shortest, run_stop
 from kg_schema.errors import BadInput
 from services.agent.action_model import ActionChoice, ScriptedActionModel
@@ -533,3 +534,42 @@ def test_backtrack_limits_are_checked_and_reported(data: Path) -> None:
                                             baselines=False))
     assert (out["backtrack_max_step"], out["max_backtracks"]) == (3, 1)
     assert "by_step" in out["backtrack_audit"] and "own_by_step" in out["backtrack_audit"]["paired"]
+
+
+def test_the_backtrack_rule_is_cautious_for_a_learned_model_on_reverie_and_the_papers_elsewhere(data: Path) -> None:
+    from evaluation.nav import backtrack_rule
+
+    def opts(dataset: str, **kw: Any) -> NavEvalOptions:
+        return NavEvalOptions(data_dir=data, dataset=dataset, split="val_seen", backtrack=True, **kw)
+
+    paper, cautious = BACKTRACK_RULES["paper"], BACKTRACK_RULES["cautious"]
+    assert backtrack_rule(opts("r2r"), learned=True) == paper
+    assert (paper.retry, paper.max_step, paper.max_backtracks) == ("start", None, None)  # the paper's rule as is
+    assert backtrack_rule(opts("reverie"), learned=True) == cautious
+    assert (cautious.retry, cautious.max_step, cautious.max_backtracks) == ("start-unvisited", 2, 1)
+    assert backtrack_rule(opts("reverie"), learned=False) == paper      # the heuristic's S and R are not learned
+    assert backtrack_rule(opts("reverie", backtrack_rule="paper"), learned=True) == paper
+    assert backtrack_rule(opts("r2r", backtrack_rule="cautious"), learned=True) == cautious
+    # an explicit part overrides the rule's
+    assert backtrack_rule(opts("reverie", retry="start", max_backtracks=3), learned=True) == \
+        BacktrackRule("cautious", "start", max_step=2, max_backtracks=3)
+    with pytest.raises(BadInput, match="backtrack-rule"):
+        opts("r2r", backtrack_rule="greedy")
+
+
+def test_the_result_names_the_backtrack_rule_it_ran(data: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from cli.main import main
+
+    args = ["eval", "nav", "--data", str(data), "--dataset", "r2r", "--split", "val_seen", "--quiet", "--no-baselines",
+            "--backtrack"]
+    assert main([*args, "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert (out["backtrack_rule"], out["retry"], out["backtrack_max_step"], out["max_backtracks"]) == \
+        ("paper", "start", None, None)
+    assert main([*args, "--json", "--backtrack-rule", "cautious", "--max-backtracks", "2"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert (out["backtrack_rule"], out["retry"], out["backtrack_max_step"], out["max_backtracks"]) == \
+        ("cautious", "start-unvisited", 2, 2)
+    assert main([*args, "--backtrack-rule", "cautious"]) == 0
+    assert "backtrack rule cautious: x 0.25, retry start-unvisited, R judged on the first 2 moves" in \
+        capsys.readouterr().out
