@@ -28,6 +28,8 @@ from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, NavEpis
 from services.agent.nav_episode import NavResult, NavStop
 from services.agent.nav_model.training import auc
 
+R_CUTS = (0.05, 0.10, 0.15, 0.25)   # thresholds x whose firing share `own_by_step` reports
+
 
 def attempt_spans(result: NavResult) -> list[tuple[int, int]]:
     """(start, end) trajectory indices of each attempt's own moves (the walks back follow them)."""
@@ -133,22 +135,22 @@ class BacktrackAudit:
             }
         return out
 
-
     def _own_by_step(self) -> dict[str, dict[str, Any]]:
+        """Per move index of a subtask (run without backtracking): moves, share closer, R's mean and
+        the share of readings below each of R_CUTS."""
+        readings: dict[int, list[tuple[float, bool]]] = {}
+        for n, r, closer in zip(self.own_step, self.own_r, self.own_closer, strict=True):
+            readings.setdefault(n, []).append((r, closer))
         out: dict[str, dict[str, Any]] = {}
-        for n in sorted(set(self.own_step)):
-            idx = [j for j, k in enumerate(self.own_step) if k == n]
-            rs = [self.own_r[j] for j in idx]
+        for n in sorted(readings):
+            rs = [r for r, _ in readings[n]]
             out[str(n)] = {
-                "moves": len(idx),
-                "closer_share": round(sum(self.own_closer[j] for j in idx) / len(idx), 4),
+                "moves": len(rs),
+                "closer_share": round(sum(c for _, c in readings[n]) / len(rs), 4),
                 "r_mean": _mean(rs),
                 "r_below": {f"{x:.2f}": round(sum(r < x for r in rs) / len(rs), 4) for x in R_CUTS},
             }
         return out
-
-
-R_CUTS = (0.05, 0.10, 0.15, 0.25)   # thresholds x whose firing share `own_by_step` reports
 
 
 def _mean(values: Iterable[float]) -> float | None:

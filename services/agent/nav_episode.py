@@ -104,9 +104,7 @@ def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: Actio
     """Run one instruction to the end; see the module docstring for the rules."""
     if max_backtracks is not None and max_backtracks < 0:
         raise ValueError(f"max_backtracks must be >= 0, got {max_backtracks}")
-    # Once the episode's backtracks reach max_backtracks, this one judges the rest (S only).
-    passive = BacktrackingController(controller.window, controller.threshold, backtracking=False)
-    live = controller
+    live = controller  # once the episode's backtracks reach max_backtracks: one that judges S only
     obs = env.reset(episode)
     result = NavResult(instr_id=episode.instr_id, environment=env.name)
     task = episode.instruction
@@ -127,8 +125,8 @@ def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: Actio
         if len(result.attempts) >= max_subtasks:
             result.stopped_by = NavStop.MAX_SUBTASKS
             break
-        if max_backtracks is not None and result.backtracks >= max_backtracks:
-            live = passive
+        if max_backtracks is not None and result.backtracks >= max_backtracks and live is controller:
+            live = BacktrackingController(controller.window, controller.threshold, backtracking=False)
         live.reset()
         moves_before = env.moves
         steps: list[StepRecord] = list(resume)
