@@ -83,6 +83,17 @@ def _signal_noise(text: str) -> tuple[float, float]:
     return s_flip, r_std
 
 
+def _thresholds(text: str) -> tuple[float, ...]:
+    """`X1,X2,...`, e.g. `0.25,0.25,0.25,0.6`."""
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+    if not all(0.0 <= x <= 1.0 for x in values):
+        raise argparse.ArgumentTypeError(f"every threshold must be in [0, 1], got {text!r}")
+    return values
+
+
 def _plan_table(r: dict[str, Any]) -> str:
     rp = r["replay"]
     return (f"{r['split']} {r['policy']} {r['mode']}{' +backtrack' if r['backtrack'] else ''}"
@@ -113,8 +124,9 @@ def _nav(args: argparse.Namespace) -> int:
                           least_sure_below=args.least_sure_below,
                           done_needs_target=args.done_needs_target, ensemble_r=args.ensemble_r,
                           ensemble_s=args.ensemble_s, backtrack_max_step=args.backtrack_max_step,
-                          max_backtracks=args.max_backtracks, backtrack_rule=args.backtrack_rule)
-    result = run_nav_evaluation(opts, trajectories=args.trajectories)
+                          max_backtracks=args.max_backtracks, backtrack_rule=args.backtrack_rule,
+                          threshold_by_move=args.threshold_by_move)
+    result = run_nav_evaluation(opts, trajectories=args.trajectories, audit_moves=args.audit_moves)
     print(json.dumps(result, indent=2) if args.json else format_table(result))
     return 0
 
@@ -238,6 +250,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "default EVENTKG_ACTION_MODEL, heuristic)")
     nv.add_argument("--threshold", type=float,
                     help="backtracking threshold x (default EVENTKG_BACKTRACK_THRESHOLD, 0.25)")
+    nv.add_argument("--threshold-by-move", type=_thresholds, metavar="X1,X2,...",
+                    help="backtracking thresholds per move of a subtask instead of one x: X1 on its first move, "
+                    "X2 on its second, ..., the last one on every later move (R's level rises with the move "
+                    "index; default: one x, --threshold)")
     nv.add_argument("--backtrack", action="store_true", help="enable the backtracking controller's priority 2")
     nv.add_argument("--free-walk-back", action=argparse.BooleanOptionalAction, default=True,
                     help="a walk back after a backtrack counts in TL but not in the --max-moves budget, which then "
@@ -283,6 +299,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     nv.add_argument("--audit", action="store_true",
                     help="with --backtrack: also run every episode without backtracking and report, paired, the "
                     "episodes backtracking recovered and broke (JSON backtrack_audit.paired)")
+    nv.add_argument("--audit-moves", type=Path, metavar="FILE",
+                    help="with --backtrack --audit: write the paired run without backtracking's moves here (JSON: "
+                    "instr_id, move index, viewpoint, R, closer, on course, success per move)")
     nv.add_argument("--limit", type=int, help="at most this many instructions")
     nv.add_argument("--kg-url", help="kg_api URL: take D_avg (for W) from its /v1/stats instead of the train split")
     nv.add_argument("--planner-url", help="planner service URL (default EVENTKG_PLANNER_URL, http://127.0.0.1:8300)")

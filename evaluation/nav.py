@@ -81,6 +81,8 @@ class NavEvalOptions:
     # The rule whose retry and limits apply where the three above are None (BACKTRACK_RULES); None:
     # cautious for a learned model on REVERIE, else the paper's.
     backtrack_rule: str | None = None
+    # Per-move thresholds x_1..x_k (the k-th for later moves) instead of one x; None: one x (the paper's).
+    threshold_by_move: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.dataset not in DATASETS:
@@ -102,6 +104,11 @@ class NavEvalOptions:
             raise BadInput(f"backtrack-max-step must be >= 1, got {self.backtrack_max_step}")
         if self.max_backtracks is not None and self.max_backtracks < 0:
             raise BadInput(f"max-backtracks must be >= 0, got {self.max_backtracks}")
+        if self.threshold_by_move is not None:
+            if self.threshold is not None:
+                raise BadInput("give --threshold or --threshold-by-move, not both")
+            if not self.threshold_by_move or not all(0.0 <= x <= 1.0 for x in self.threshold_by_move):
+                raise BadInput(f"threshold-by-move must be one or more numbers in [0, 1], got {self.threshold_by_move}")
         for flag, how in (("ensemble-r", self.ensemble_r), ("ensemble-s", self.ensemble_s)):
             if how not in ENSEMBLE_COMBINES:
                 raise BadInput(f"{flag} must be one of {', '.join(ENSEMBLE_COMBINES)}, got {how!r}")
@@ -296,10 +303,14 @@ def _warm(model: ActionModel, episodes: list[NavEpisode]) -> None:
 
 
 def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = None,
-                       trajectories: Path | None = None) -> dict[str, Any]:
+                       trajectories: Path | None = None, audit_moves: Path | None = None) -> dict[str, Any]:
     """Run the split (see the module docstring); `trajectories` receives the agent's paths in the
     benchmarks' result format (headings and elevations are written as 0: the scripts read only the
-    viewpoints)."""
+    viewpoints); with the paired audit, `audit_moves` receives the run without backtracking's moves
+    (`BacktrackAudit.moves`: instr_id, move index, viewpoint, R, closer, on course, success)."""
+    if audit_moves is not None and not (opts.backtrack and opts.audit):
+        raise BadInput("--audit-moves needs --backtrack --audit (the moves are those of the paired run without "
+                       "backtracking)")
     from evaluation.nav_baselines import run_random, run_shortest, run_stop
     from services.agent.settings import get_agent_settings
 
@@ -322,7 +333,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
     threshold = settings.backtrack_threshold if opts.threshold is None else opts.threshold
     controller = BacktrackingController(window=settings.window(opts.dataset, d_avg),
                                         threshold=threshold, backtracking=opts.backtrack,
-                                        max_step=rule.max_step)
+                                        max_step=rule.max_step, by_move=opts.threshold_by_move)
     audit = BacktrackAudit() if opts.backtrack else None
     unpaired = (BacktrackingController(controller.window, threshold, backtracking=False)
                 if opts.backtrack and opts.audit else None)
@@ -398,6 +409,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         "policy": opts.policy if opts.mode != "base" else None, "model": model.name,
         "model_source": model_name,
         "backtrack": opts.backtrack, "window": controller.window, "threshold": controller.threshold,
+        "threshold_by_move": None if controller.by_move is None else list(controller.by_move),
         "d_avg": round(d_avg, 4), "d_avg_source": d_avg_source,
         "moves_per_clause": round(priors["moves_per_clause"], 4), "max_moves": env.max_moves,
         "environment": env.name, "stopped_by": stops, "walk_back_in_budget": env.walk_back_in_budget,
@@ -409,6 +421,8 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         "seconds": round(time.perf_counter() - started, 1),
     }
     if audit is not None:
+        if audit_moves is not None:
+            Path(audit_moves).write_text(json.dumps(audit.moves()))
         out["backtrack_audit"] = audit.as_dict(paired=unpaired is not None)
         if unpaired is not None:
             out["backtrack_audit"]["paired"]["without_backtracking"] = _summary(unpaired_rows)
@@ -441,7 +455,9 @@ def format_table(result: dict[str, Any]) -> str:
     if result["backtrack"]:
         step = result["backtrack_max_step"]
         most = result["max_backtracks"]
-        lines.append(f"backtrack rule {result['backtrack_rule']}: x {result['threshold']}, retry {result['retry']}, "
+        by_move = result.get("threshold_by_move")
+        x = result["threshold"] if by_move is None else f"by move {','.join(f'{v:g}' for v in by_move)}"
+        lines.append(f"backtrack rule {result['backtrack_rule']}: x {x}, retry {result['retry']}, "
                      f"R judged on {'every move' if step is None else f'the first {step} moves'} of a subtask, "
                      f"{'no limit' if most is None else f'at most {most}'} per episode")
     audit = result.get("backtrack_audit")

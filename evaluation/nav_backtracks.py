@@ -15,6 +15,13 @@ By move (`by_step`: the backtracks fired on the attempt's n-th move, and how man
 backtracking, per move index of a subtask (`own_by_step`): the moves, the share bringing the agent
 closer, mean R, and the share of R readings below 0.05 / 0.10 / 0.15 / 0.25 (where a threshold x
 would fire): whether R falls with the search's length rather than with its progress.
+Within each move index also R's AUC for three readings of "going well": the move brought the agent
+closer (`r_auc`), the agent stands closer than where the subtask started (`r_auc_on_course`, the
+on-course test of a backtrack fired there), and the episode (without backtracking) succeeds
+(`r_auc_success`); and pooled over move indices without comparing moves of different indices
+(`r_auc_within_move`, and over moves 2-3, where backtracks fire: `r_auc_within_moves_2_3`): the
+pooled AUC mixes R's rise and fall with the move index into its reading of the moves. `moves()`
+gives the run's moves one by one (`eval nav --audit-moves FILE`).
 """
 
 from __future__ import annotations
@@ -29,6 +36,7 @@ from services.agent.nav_episode import NavResult, NavStop
 from services.agent.nav_model.training import auc
 
 R_CUTS = (0.05, 0.10, 0.15, 0.25)   # thresholds x whose firing share `own_by_step` reports
+BACKTRACK_MOVES = (2, 3)             # the moves where R2R's backtracks fire (docs/navigation.md, Session 9)
 
 
 def attempt_spans(result: NavResult) -> list[tuple[int, int]]:
@@ -58,6 +66,9 @@ class BacktrackAudit:
     own_r: list[float] = field(default_factory=list)        # R after each move of the run without backtracking
     own_closer: list[bool] = field(default_factory=list)    # did that move bring the agent closer to the goal
     own_step: list[int] = field(default_factory=list)       # that move's 1-based index within its subtask
+    own_progress: list[bool] = field(default_factory=list)  # after it, closer than at the subtask's start
+    own_success: list[bool] = field(default_factory=list)   # the episode (without backtracking) succeeds
+    own_where: list[tuple[str, str]] = field(default_factory=list)   # (instr_id, viewpoint after the move)
     by_step: Counter[int] = field(default_factory=Counter)              # backtracks fired on the n-th move
     on_course_by_step: Counter[int] = field(default_factory=Counter)
     by_order: Counter[int] = field(default_factory=Counter)             # the episode's k-th backtrack (4 = 4+)
@@ -90,11 +101,15 @@ class BacktrackAudit:
             return
         self.budget_without += without_bt.stopped_by is NavStop.MOVE_BUDGET
         path = without_bt.trajectory
+        success = bool(without_bt.metrics["SR"])
         for attempt, (a, _) in zip(without_bt.attempts, attempt_spans(without_bt), strict=True):
             for i, r in enumerate(attempt.readings):
                 self.own_r.append(r)
                 self.own_step.append(i + 1)
                 self.own_closer.append(graph.distance(path[a + i + 1], goal) < graph.distance(path[a + i], goal))
+                self.own_progress.append(graph.distance(path[a + i + 1], goal) < graph.distance(path[a], goal))
+                self.own_success.append(success)
+                self.own_where.append((episode.instr_id, path[a + i + 1]))
         if with_bt.backtracks == 0:
             return
         self.with_backtrack += 1
@@ -131,26 +146,67 @@ class BacktrackAudit:
                 "r_auc_own_closer_vs_not": auc(self.own_r, self.own_closer),
                 "r_mean_own_closer": _mean(r for r, c in zip(self.own_r, self.own_closer, strict=True) if c),
                 "r_mean_own_not": _mean(r for r, c in zip(self.own_r, self.own_closer, strict=True) if not c),
+                "r_auc_within_move": _within_auc(self.own_step, self.own_r, self.own_closer),
+                "r_auc_within_moves_2_3": _within_auc(self.own_step, self.own_r, self.own_closer,
+                                                      BACKTRACK_MOVES),
                 "own_by_step": self._own_by_step(),
             }
         return out
 
+    def moves(self) -> list[dict[str, Any]]:
+        """The run without backtracking's moves, one dict each, in order."""
+        return [{"instr_id": who, "move": n, "viewpoint": vp, "r": round(r, 6), "closer": c,
+                 "on_course": p, "success": ok}
+                for n, r, c, p, ok, (who, vp) in zip(self.own_step, self.own_r, self.own_closer,
+                                                     self.own_progress, self.own_success, self.own_where,
+                                                     strict=True)]
+
     def _own_by_step(self) -> dict[str, dict[str, Any]]:
         """Per move index of a subtask (run without backtracking): moves, share closer, R's mean and
         the share of readings below each of R_CUTS."""
-        readings: dict[int, list[tuple[float, bool]]] = {}
-        for n, r, closer in zip(self.own_step, self.own_r, self.own_closer, strict=True):
-            readings.setdefault(n, []).append((r, closer))
+        readings: dict[int, list[tuple[float, bool, bool, bool]]] = {}
+        for n, r, closer, progress, success in zip(self.own_step, self.own_r, self.own_closer, self.own_progress,
+                                                   self.own_success, strict=True):
+            readings.setdefault(n, []).append((r, closer, progress, success))
         out: dict[str, dict[str, Any]] = {}
         for n in sorted(readings):
-            rs = [r for r, _ in readings[n]]
+            rs = [r for r, *_ in readings[n]]
+            closer = [c for _, c, _, _ in readings[n]]
             out[str(n)] = {
                 "moves": len(rs),
-                "closer_share": round(sum(c for _, c in readings[n]) / len(rs), 4),
+                "closer_share": round(sum(closer) / len(rs), 4),
                 "r_mean": _mean(rs),
                 "r_below": {f"{x:.2f}": round(sum(r < x for r in rs) / len(rs), 4) for x in R_CUTS},
+                "r_auc": _round(auc(rs, closer)),
+                "r_auc_on_course": _round(auc(rs, [p for _, _, p, _ in readings[n]])),
+                "r_auc_success": _round(auc(rs, [ok for *_, ok in readings[n]])),
             }
         return out
+
+
+def _within_auc(steps: list[int], scores: list[float], positive: list[bool],
+                only: Iterable[int] | None = None) -> float | None:
+    """R's AUC comparing only moves of the same index: each index's AUC weighted by its pairs
+    (positives x negatives), i.e. the share of same-index (positive, negative) pairs ranked right."""
+    keep = None if only is None else set(only)
+    groups: dict[int, tuple[list[float], list[bool]]] = {}
+    for n, s, p in zip(steps, scores, positive, strict=True):
+        if keep is None or n in keep:
+            group = groups.setdefault(n, ([], []))
+            group[0].append(s)
+            group[1].append(p)
+    weighted = pairs = 0.0
+    for ss, ps in groups.values():
+        value = auc(ss, ps)
+        if value is not None:
+            n_pairs = sum(ps) * (len(ps) - sum(ps))
+            weighted += value * n_pairs
+            pairs += n_pairs
+    return round(weighted / pairs, 4) if pairs else None
+
+
+def _round(value: float | None) -> float | None:
+    return None if value is None else round(value, 4)
 
 
 def _mean(values: Iterable[float]) -> float | None:

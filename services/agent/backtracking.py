@@ -20,6 +20,11 @@ CONTINUE or DONE, and a failing subtask runs until its action budget ends.
 N readings of a subtask; later readings only CONTINUE or DONE (R trained on short annotated paths
 says little about a long search; docs/navigation.md, Session 9).
 
+`by_move` (x_1, ..., x_k; optional, not the paper's; None by default): the threshold for a subtask's
+n-th reading is x_n (x_k for every reading past the k-th) instead of x: R's level rises with the
+move index on R2R (mean 0.55 on moves 1-3, 0.8 on moves 4-6), so one x is a different quantile on
+each move (docs/navigation.md, Session 10).
+
 `reset()` starts a subtask (the first one, the next one after DONE, or the re-planned one after
 BACKTRACK), clearing the reading history and the falling streak.
 """
@@ -27,6 +32,7 @@ BACKTRACK), clearing the reading history and the falling streak.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 
@@ -59,18 +65,27 @@ class BacktrackingController:
     """Stateful per subtask: call `reset()` at every subtask start, then `observe(s, r)` per action."""
 
     def __init__(self, window: int, threshold: float = 0.25, backtracking: bool = True,
-                 max_step: int | None = None) -> None:
+                 max_step: int | None = None, by_move: Sequence[float] | None = None) -> None:
         if window < 1:
             raise ValueError(f"window W must be >= 1, got {window}")
         if not 0.0 <= threshold <= 1.0:
             raise ValueError(f"threshold x must be in [0, 1], got {threshold}")
         if max_step is not None and max_step < 1:
             raise ValueError(f"max_step must be >= 1, got {max_step}")
+        if by_move is not None and (not by_move or not all(0.0 <= x <= 1.0 for x in by_move)):
+            raise ValueError(f"per-move thresholds must be one or more numbers in [0, 1], got {by_move!r}")
         self.window = window
         self.threshold = threshold
         self.backtracking = backtracking
         self.max_step = max_step
+        self.by_move = None if by_move is None else tuple(float(x) for x in by_move)
         self.reset()
+
+    def threshold_at(self, step: int) -> float:
+        """x for a subtask's `step`-th reading (1-based)."""
+        if self.by_move is None:
+            return self.threshold
+        return self.by_move[min(step, len(self.by_move)) - 1]
 
     @classmethod
     def from_settings(cls, settings: AgentSettings, dataset: Dataset | str,
@@ -105,7 +120,7 @@ class BacktrackingController:
         if s == 1:
             return self._finish(Verdict.DONE, Reason.SUBTASK_DONE, r)
         if self.backtracking and (self.max_step is None or self._steps <= self.max_step):
-            if r < self.threshold:
+            if r < self.threshold_at(self._steps):
                 return self._finish(Verdict.BACKTRACK, Reason.R_BELOW_THRESHOLD, r)
             if self._falls >= self.window:
                 return self._finish(Verdict.BACKTRACK, Reason.R_FALLING, r)

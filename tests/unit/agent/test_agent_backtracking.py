@@ -184,3 +184,18 @@ def test_max_step_judges_r_only_on_the_first_n_readings() -> None:
     assert trace(ctl, [(0, 0.5), (0, 0.6), (1, 0.1)]) == [C, C, D]                   # S still ends it
     with pytest.raises(ValueError):
         BacktrackingController(window=1, max_step=0)
+
+
+def test_thresholds_by_move_judge_each_reading_by_its_own_x() -> None:
+    ctl = BacktrackingController(window=5, threshold=0.25, by_move=(0.1, 0.25, 0.6))
+    assert [ctl.threshold_at(n) for n in (1, 2, 3, 4, 9)] == [0.1, 0.25, 0.6, 0.6, 0.6]
+    assert trace(ctl, [(0, 0.2), (0, 0.3), (0, 0.7), (0, 0.65)]) == [C, C, C, C]   # 0.2 >= 0.1 on move 1
+    ctl.reset()
+    assert trace(ctl, [(0, 0.2), (0, 0.3), (0, 0.55)]) == [C, C, B]               # 0.55 < 0.6 on move 3
+    ctl.reset()
+    d = ctl.observe(0, 0.05)
+    assert (d.verdict, d.reason) == (B, Reason.R_BELOW_THRESHOLD)
+    assert BacktrackingController(window=1, threshold=0.3).threshold_at(7) == 0.3   # one x: the paper's
+    for bad in ((), (0.2, 1.2)):
+        with pytest.raises(ValueError, match="per-move"):
+            BacktrackingController(window=1, by_move=bad)

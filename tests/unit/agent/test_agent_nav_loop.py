@@ -185,6 +185,64 @@ def test_the_backtrack_audit_pairs_each_episode_with_a_run_without_backtracking(
     assert own["1"]["r_mean"] == 0.1 and own["1"]["r_below"] == {"0.05": 0.0, "0.10": 0.0, "0.15": 1.0, "0.25": 1.0}
     assert own["2"]["r_below"]["0.25"] == 0.0
     assert without.attempts[0].readings == (0.1, 0.9)
+    # One class only (every move closer, the episode a success): no AUC anywhere.
+    assert own["1"]["r_auc"] is None and own["2"]["r_auc_success"] is None
+    assert out["paired"]["r_auc_within_move"] is None
+    assert audit.moves() == [
+        {"instr_id": "1_0", "move": 1, "viewpoint": VP["a"], "r": 0.1, "closer": True, "on_course": True,
+         "success": True},
+        {"instr_id": "1_0", "move": 2, "viewpoint": VP["b"], "r": 0.9, "closer": True, "on_course": True,
+         "success": True},
+    ]
+
+
+def test_the_within_move_auc_compares_only_moves_of_the_same_index() -> None:
+    from evaluation.nav_backtracks import _within_auc
+
+    # Move 1: R high on every move (closer or not), move 2 low on every move; within each index R
+    # ranks the closer move first, while pooled the index's level decides (move 1's bad move beats
+    # move 2's good one).
+    steps = [1, 1, 2, 2]
+    r = [0.9, 0.8, 0.2, 0.1]
+    closer = [True, False, True, False]
+    assert _within_auc(steps, r, closer) == 1.0
+    assert _within_auc([*steps, 3], [*r, 0.5], [*closer, True]) == 1.0      # a one-class index adds no pair
+    assert _within_auc(steps, r, closer, only=(2,)) == 1.0
+    assert _within_auc(steps, [0.8, 0.9, 0.1, 0.2], closer) == 0.0
+    # Weighted by pairs: index 1 has 1 x 2 pairs all wrong, index 2 one pair right: 1/3.
+    assert _within_auc([1, 1, 1, 2, 2], [0.1, 0.5, 0.6, 0.9, 0.1], [True, False, False, True, False]) == 0.3333
+    assert _within_auc([1], [0.5], [True]) is None
+
+
+def test_threshold_by_move_is_checked_reported_and_read_from_the_cli(data: Path,
+                                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    from cli.main import main
+
+    with pytest.raises(BadInput, match="not both"):
+        NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", threshold=0.2, threshold_by_move=(0.2,))
+    with pytest.raises(BadInput, match="threshold-by-move"):
+        NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", threshold_by_move=(0.2, 1.5))
+    out = run_nav_evaluation(NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", backtrack=True,
+                                            threshold_by_move=(0.25, 0.25, 0.6), progress=False, baselines=False))
+    assert out["threshold_by_move"] == [0.25, 0.25, 0.6] and out["threshold"] == 0.25
+    assert main(["eval", "nav", "--data", str(data), "--dataset", "r2r", "--split", "val_seen", "--no-baselines",
+                 "--quiet", "--backtrack", "--threshold-by-move", "0.25,0.2,0.6"]) == 0
+    assert "x by move 0.25,0.2,0.6" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["eval", "nav", "--data", str(data), "--dataset", "r2r", "--split", "val_seen",
+              "--threshold-by-move", "0.2,x"])
+
+
+def test_audit_moves_needs_the_paired_audit_and_lists_its_moves(data: Path, tmp_path: Path) -> None:
+    moves = tmp_path / "moves.json"
+    with pytest.raises(BadInput, match="--audit-moves needs"):
+        run_nav_evaluation(NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", backtrack=True,
+                                          progress=False, baselines=False), audit_moves=moves)
+    out = run_nav_evaluation(NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", backtrack=True,
+                                            audit=True, progress=False, baselines=False), audit_moves=moves)
+    rows = json.loads(moves.read_text())
+    assert len(rows) == out["backtrack_audit"]["paired"]["own_moves"]
+    assert all(set(row) == {"instr_id", "move", "viewpoint", "r", "closer", "on_course", "success"} for row in rows)
 
 
 def test_base_mode_is_the_whole_instruction_once() -> None:
