@@ -24,6 +24,7 @@ def _action_model(args: argparse.Namespace) -> int:
     cfg = TrainConfig(data_dir=args.data, out=args.out, datasets=datasets, split=args.split, epochs=args.epochs,
                       dagger_rounds=args.dagger_rounds, dagger_units=args.dagger_units, seed=args.seed,
                       holdout=args.holdout, text=args.text, dagger_greedy=args.dagger_greedy,
+                      dagger_search=args.dagger_search,
                       max_episodes=None if args.max_episodes == 0 else args.max_episodes,
                       threads=args.threads, embedding_model=EmbeddingConfig().embedding_model,
                       priors=priors, progress=not args.quiet)
@@ -61,6 +62,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     am.add_argument("--dagger-units", type=int, default=1500, help="units rolled out per DAgger round and dataset")
     am.add_argument("--dagger-greedy", action="store_true",
                     help="also roll out the model's argmax from each DAgger unit (the agent's own moves, for R)")
+    am.add_argument("--dagger-search", action="store_true",
+                    help="REVERIE whole goals: DAgger rollouts last the move budget (15) and R is relabelled "
+                         "by progress toward the viewpoints seeing the target (not the paper's path rule)")
     am.add_argument("--holdout", type=int, default=0,
                     help="never train on the first N instructions per dataset (and their paths): "
                          "measure them with eval nav --split train --limit N")

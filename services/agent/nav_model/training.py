@@ -17,6 +17,13 @@ Data, per instruction of the split (a seeded sample of `max_episodes` per datase
   that advances along the sub-path (to its viewpoint k) R = 0.5 + k/(2W), the i-th move off it
   R = 0.5 - i/(2W) (what backtracking must tell apart: the policy's plausible wrong turns, not
   random ones); then more epochs on everything.
+- With `dagger_search` (`--dagger-search`, off by default): REVERIE's whole-goal units are rolled out
+  for the episode's move budget (settings max_moves, 15) instead of path length + 3, and R on those
+  rollouts is relabelled by progress toward the success viewpoints the action is relabelled toward
+  (`search_r_labels`). This is a DAgger relabelling of R, not the paper's label: the paper's rule
+  scores a move by the annotated sub-path, and REVERIE's paths are 3-6 edges, so every move of the
+  agent's 15-move target search past the 6th was "off the path" and R read near 0 there whatever the
+  move did (session 9, docs/navigation.md). R2R units and REVERIE's pieces keep the paper's rule.
 - A hold-out for tuning: the first `holdout` instructions of each train file (and every other
   instruction of their paths) are never trained on, so `eventkg eval nav --split train --limit
   <holdout>` measures the model on unseen train instructions.
@@ -72,6 +79,7 @@ class TrainConfig:
     dagger_units: int = 1500          # units rolled out per DAgger round (per dataset)
     dagger_epochs: int = 1
     dagger_greedy: bool = False       # also roll out the model's argmax (as the agent acts) from each unit
+    dagger_search: bool = False       # REVERIE whole goals: roll out the move budget, R by progress to the target
     seed: int = 0
     max_episodes: int | None = 2500   # instructions per dataset (a seeded sample); None = all
     holdout: int = 0                  # the first N instructions per dataset (and their paths): never trained on
@@ -192,12 +200,18 @@ def next_hop(env: Mp3dGraphEnvironment, target: str) -> int:
     return best
 
 
+def is_target_search(ep: NavEpisode, unit: Unit) -> bool:
+    """A REVERIE whole-goal unit (the whole instruction over the whole path, with a target object):
+    the agent searches for the target, and succeeds wherever it is seen."""
+    return ep.dataset == "reverie" and ep.obj_id is not None and unit.start == 0 and unit.end == len(ep.path) - 1
+
+
 def success_viewpoints(world: Mp3dWorld, ep: NavEpisode, unit: Unit) -> frozenset[str]:
     """Where the unit is done: its sub-path's end; for REVERIE's whole goal, every viewpoint from
     which the target object is visible (the benchmark's success test), so DAgger teaches "stop where
     the target is seen", not "walk to the annotator's last viewpoint"."""
     end = ep.path[unit.end]
-    if ep.dataset != "reverie" or ep.obj_id is None or unit.start != 0 or unit.end != len(ep.path) - 1:
+    if not is_target_search(ep, unit):
         return frozenset({end})
     graph = world.graph(ep.scan)
     seen = {vp for vp in graph.positions if world.target_visible(ep.scan, vp, ep.obj_id)}
@@ -214,6 +228,31 @@ def next_hop_any(env: Mp3dGraphEnvironment, targets: frozenset[str]) -> int:
     here = st.trajectory[-1]
     nearest = min(targets, key=lambda t: st.graph.distances_to(t).get(here, math.inf))
     return next_hop(env, nearest)
+
+
+def distance_to_any(graph: Any, here: str, targets: frozenset[str]) -> float:
+    """Shortest-path length (metres) from `here` to the nearest of `targets`; inf when none is reachable."""
+    return min((graph.distances_to(t).get(here, math.inf) for t in targets), default=math.inf)
+
+
+def search_r_labels(distances: Sequence[float], window: int) -> list[float]:
+    """R of a target search's moves (`--dagger-search`), from the distance to the nearest success
+    viewpoint before the first move and after each move (`distances`, one more than the moves): a
+    move that shortens it is progress, labelled by the paper's `r_labels` on the count of progress
+    moves so far (0.5 + n/(2W), clipped at 1); any other move is off, the i-th such move in a row
+    0.5 - i/(2W) (clipped at 0), the count starting again after a progress move, as the paper's rule
+    on the sub-path does. A DAgger relabelling of R (the paper labels by the annotated path)."""
+    pos, neg = r_labels(window, True), r_labels(window, False)
+    out: list[float] = []
+    progress = off = 0
+    for before, after in zip(distances, distances[1:]):
+        if after < before - 1e-9:
+            progress, off = progress + 1, 0
+            out.append(_r_label(pos, progress, True))
+        else:
+            off += 1
+            out.append(_r_label(neg, off, False))
+    return out
 
 
 def _walk_to(env: Mp3dGraphEnvironment, ep: NavEpisode, upto: int) -> Any:
@@ -433,13 +472,17 @@ def net_policy(net: Any, feat: Featurizer) -> Callable[[StepRow], np.ndarray]:
 def dagger_rollouts(policy: Callable[[Any], np.ndarray], feat: Featurizer | StepRecorder,
                     env: Mp3dGraphEnvironment, units: list[tuple[NavEpisode, Unit]],
                     rng: random.Random, out: Samples, progress: bool, windows: dict[str, int],
-                    greedy: bool = False) -> int:
+                    greedy: bool = False, search: bool = False) -> int:
     """Roll out sampled actions of `policy` (the action probabilities of a step `feat` encoded;
     its argmax with `greedy`, as the agent acts) from each
     unit's start; relabel every state with the shortest-path next hop toward the unit's end (for
     REVERIE's whole goal the nearest viewpoint seeing the target, `success_viewpoints`), and R
     by the paper's rule on the model's own moves (advancing along the sub-path, or the i-th move off
-    it). Returns the rows added."""
+    it). Rollouts last the unit's edges + 3 moves. With `search`, REVERIE's whole-goal units
+    (`is_target_search`) run for the environment's move budget (`env.max_moves`, settings max_moves)
+    and R is relabelled by progress toward the success viewpoints (`search_r_labels`: a DAgger
+    relabelling, not the paper's rule, because the 3-6 edge annotated path says nothing about the
+    7th-15th moves of the agent's search); other units are unchanged. Returns the rows added."""
     before = len(out)
     bar: Any = units
     if progress:
@@ -451,8 +494,11 @@ def dagger_rollouts(policy: Callable[[Any], np.ndarray], feat: Featurizer | Step
         along = {vp: k for k, vp in enumerate(ep.path[u.start:u.end + 1])}
         pos, neg = r_labels(windows[ep.dataset], True), r_labels(windows[ep.dataset], False)
         progress_at, off = 0, 0
+        searching = search and is_target_search(ep, u)
+        graph = env.state.graph
+        found, dist_now = 0, distance_to_any(graph, env.state.trajectory[-1], targets) if searching else 0.0
         hist: list[Chosen] = []
-        for _ in range(u.end - u.start + 3):
+        for _ in range(env.max_moves if searching else u.end - u.start + 3):
             if not o.candidates or env.moves_left == 0:
                 break
             row = feat.step(o, u.text, ep.instruction, hist, ep.dataset)
@@ -463,7 +509,16 @@ def dagger_rollouts(policy: Callable[[Any], np.ndarray], feat: Featurizer | Step
                 out.add(row, label, STOP, float(label == STOP), NONE, 2)
                 break
             dest = env.state.neighbours[taken]
-            if along.get(dest, -1) > progress_at:
+            if searching:
+                dist_next = distance_to_any(graph, dest, targets)
+                if dist_next < dist_now - 1e-9:
+                    found, off = found + 1, 0
+                    r = _r_label(pos, found, True)
+                else:
+                    off += 1
+                    r = _r_label(neg, off, False)
+                dist_now = dist_next
+            elif along.get(dest, -1) > progress_at:
                 progress_at, off = along[dest], 0
                 r = _r_label(pos, progress_at, True)
             else:
@@ -567,11 +622,12 @@ def train(cfg: TrainConfig, settings: AgentSettings | None = None,
         picked_units = [x for group in per_ds.values()
                         for x in rng.sample(group, min(cfg.dagger_units, len(group)))]
         policy = net_policy(net, feat)
-        added = dagger_rollouts(policy, feat, env, picked_units, rng, samples, cfg.progress, windows)
+        added = dagger_rollouts(policy, feat, env, picked_units, rng, samples, cfg.progress, windows,
+                                search=cfg.dagger_search)
         if cfg.dagger_greedy:
             # The agent's own wrong turns are the argmax's: R must learn to read those, not only sampled ones.
             added += dagger_rollouts(policy, feat, env, picked_units, rng, samples, cfg.progress, windows,
-                                     greedy=True)
+                                     greedy=True, search=cfg.dagger_search)
         note({"phase": f"dagger {rnd + 1}", "rows_added": added})
         packed, lab = _arrays(samples)
         losses += fit(net, packed, lab, feat, cfg.dagger_epochs, cfg, np_rng, f"dagger {rnd + 1}", note)
