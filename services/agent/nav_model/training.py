@@ -40,6 +40,7 @@ import random
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
+from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
@@ -245,14 +246,18 @@ def search_r_labels(distances: Sequence[float], window: int) -> list[float]:
     pos, neg = r_labels(window, True), r_labels(window, False)
     out: list[float] = []
     progress = off = 0
-    for before, after in zip(distances, distances[1:]):
-        if after < before - 1e-9:
-            progress, off = progress + 1, 0
-            out.append(_r_label(pos, progress, True))
-        else:
-            off += 1
-            out.append(_r_label(neg, off, False))
+    for before, after in pairwise(distances):
+        r, progress, off = _search_r(before, after, progress, off, pos, neg)
+        out.append(r)
     return out
+
+
+def _search_r(before: float, after: float, progress: int, off: int,
+              pos: list[float], neg: list[float]) -> tuple[float, int, int]:
+    """One move of `search_r_labels`: its R and the updated (progress, off-in-a-row) counts."""
+    if after < before - 1e-9:
+        return _r_label(pos, progress + 1, True), progress + 1, 0
+    return _r_label(neg, off + 1, False), progress, off + 1
 
 
 def _walk_to(env: Mp3dGraphEnvironment, ep: NavEpisode, upto: int) -> Any:
@@ -511,12 +516,7 @@ def dagger_rollouts(policy: Callable[[Any], np.ndarray], feat: Featurizer | Step
             dest = env.state.neighbours[taken]
             if searching:
                 dist_next = distance_to_any(graph, dest, targets)
-                if dist_next < dist_now - 1e-9:
-                    found, off = found + 1, 0
-                    r = _r_label(pos, found, True)
-                else:
-                    off += 1
-                    r = _r_label(neg, off, False)
+                r, found, off = _search_r(dist_now, dist_next, found, off, pos, neg)
                 dist_now = dist_next
             elif along.get(dest, -1) > progress_at:
                 progress_at, off = along[dest], 0

@@ -126,7 +126,7 @@ def test_flag_off_and_other_units_keep_todays_rows(world: Mp3dWorld) -> None:
                 assert r == pytest.approx(_r_label(neg, off, False))
             env.move(taken)
         # The flag changes nothing but REVERIE's whole goals: its pieces and R2R's units are identical.
-        pieces = units_of(ep, RuleExtractor())[1][1:] + [Unit("x", 0, 1)]
+        pieces = [*units_of(ep, RuleExtractor())[1][1:], Unit("x", 0, 1)]
         for u in pieces:
             assert not is_target_search(ep, u)
             a, b = _rollout(world, ep, u, False, k), _rollout(world, ep, u, True, k)
