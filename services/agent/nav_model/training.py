@@ -18,7 +18,9 @@ Data, per instruction of the split (a seeded sample of `max_episodes` per datase
   R = 0.5 - i/(2W) (what backtracking must tell apart: the policy's plausible wrong turns, not
   random ones); then more epochs on everything.
 - With `dagger_search` (`--dagger-search`, off by default): REVERIE's whole-goal units are rolled out
-  for the episode's move budget (settings max_moves, 15) instead of path length + 3, and R on those
+  for the episode's move budget (settings max_moves, 15) instead of path length + 3, with STOP ruled
+  out until the target is named around as the agent's target rule does (without it a sampled rollout
+  stops near the path's length and the flag added 60 rows of 108,173), and R on those
   rollouts is relabelled by progress toward the success viewpoints the action is relabelled toward
   (`search_r_labels`). This is a DAgger relabelling of R, not the paper's label: the paper's rule
   scores a move by the annotated sub-path, and REVERIE's paths are 3-6 edges, so every move of the
@@ -62,6 +64,7 @@ from services.agent.nav_model.features import (
     chosen_of,
     pack,
 )
+from services.agent.nav_model.model import done_only_at_target
 from services.agent.nav_model.text import DEFAULT_CACHE, TextVectors, Vocabulary
 from services.agent.settings import AgentSettings
 
@@ -485,9 +488,11 @@ def dagger_rollouts(policy: Callable[[Any], np.ndarray], feat: Featurizer | Step
     by the paper's rule on the model's own moves (advancing along the sub-path, or the i-th move off
     it). Rollouts last the unit's edges + 3 moves. With `search`, REVERIE's whole-goal units
     (`is_target_search`) run for the environment's move budget (`env.max_moves`, settings max_moves)
-    and R is relabelled by progress toward the success viewpoints (`search_r_labels`: a DAgger
-    relabelling, not the paper's rule, because the 3-6 edge annotated path says nothing about the
-    7th-15th moves of the agent's search); other units are unchanged. Returns the rows added."""
+    with STOP ruled out until the target is named around (the agent's target rule, so the rollout
+    makes the agent's late moves), and R is relabelled by progress toward the success viewpoints
+    (`search_r_labels`: a DAgger relabelling, not the paper's rule, because the 3-6 edge annotated
+    path says nothing about the 7th-15th moves of the agent's search); other units are unchanged.
+    Returns the rows added."""
     before = len(out)
     bar: Any = units
     if progress:
@@ -508,6 +513,10 @@ def dagger_rollouts(policy: Callable[[Any], np.ndarray], feat: Featurizer | Step
                 break
             row = feat.step(o, u.text, ep.instruction, hist, ep.dataset)
             probs = policy(row).astype(np.float64)
+            if searching:
+                # As the agent acts on REVERIE (`done_only_at_target`): no STOP until the target is
+                # named around, so the rollout reaches the 7th-15th moves the agent's search makes.
+                probs = _search_probs(probs, o, ep.instruction)
             taken = int(probs.argmax()) if greedy else rng.choices(range(len(probs)), weights=probs.tolist())[0]
             label = next_hop_any(env, targets)
             if taken == STOP:
@@ -528,6 +537,15 @@ def dagger_rollouts(policy: Callable[[Any], np.ndarray], feat: Featurizer | Step
             hist.append(chosen_of(o.candidates[taken]))
             o = env.move(taken)
     return len(out) - before
+
+
+def _search_probs(probs: np.ndarray, o: Any, instruction: str) -> np.ndarray:
+    """The policy's probabilities under the agent's target rule (`done_only_at_target`): STOP gets
+    no mass until the objects around name the target; all mass on a ruled-out STOP spreads evenly."""
+    out = np.clip(done_only_at_target(probs, np.zeros_like(probs), o, instruction)[0], 0.0, None)
+    if out.sum() <= 0:
+        out[[c.index for c in o.candidates]] = 1.0
+    return out
 
 
 def train(cfg: TrainConfig, settings: AgentSettings | None = None,

@@ -149,3 +149,38 @@ def test_the_option_is_off_by_default_and_read_from_the_cli() -> None:
     base = ["train", "action-model", "--out", "x.pt"]
     assert parser.parse_args(base).dagger_search is False
     assert parser.parse_args([*base, "--dagger-search"]).dagger_search is True
+
+
+def _stopper(o: Any) -> np.ndarray:
+    """A policy that always wants to stop (most mass on STOP, a little on each candidate)."""
+    probs = np.zeros(STOP + 1)
+    probs[[c.index for c in o.candidates]] = 0.01
+    probs[STOP] = 1.0
+    return probs
+
+
+@needs_data
+def test_search_rollouts_stop_only_where_the_agent_may(world: Mp3dWorld) -> None:
+    from services.agent.heuristic_model import landmark_match
+    from services.agent.nav_model.target_words import read_target
+
+    episodes = read_split(DATA_DIR, "reverie", "train")[:12]
+    longer = 0
+    for ep in episodes:
+        whole = Unit(ep.instruction, 0, len(ep.path) - 1)
+        head = read_target(ep.instruction).head
+        for search in (False, True):
+            rows = Samples()
+            env = Mp3dGraphEnvironment(world, max_moves=15)
+            dagger_rollouts(_stopper, _Feat(), env, [(ep, whole)], random.Random(0), rows, False,
+                            {"reverie": 2, "r2r": 3}, greedy=True, search=search)
+            if not search or not head:
+                assert rows.taken == [STOP]          # off (or no readable target): the policy's STOP
+                continue
+            # On: STOP is taken only where the objects around name the target, else the budget runs.
+            for row, taken in zip(rows.rows, rows.taken, strict=True):
+                named = landmark_match((head,), row.around) > 0
+                assert (taken == STOP) == named
+            assert rows.taken[-1] == STOP or len(rows) == 15
+            longer += len(rows) > 1
+    assert longer > 0
