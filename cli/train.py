@@ -24,7 +24,7 @@ def _action_model(args: argparse.Namespace) -> int:
     cfg = TrainConfig(data_dir=args.data, out=args.out, datasets=datasets, split=args.split, epochs=args.epochs,
                       dagger_rounds=args.dagger_rounds, dagger_units=args.dagger_units, seed=args.seed,
                       holdout=args.holdout, text=args.text, dagger_greedy=args.dagger_greedy,
-                      dagger_search=args.dagger_search,
+                      dagger_search=args.dagger_search, dagger_search_late=args.dagger_search_late,
                       max_episodes=None if args.max_episodes == 0 else args.max_episodes,
                       threads=args.threads, embedding_model=EmbeddingConfig().embedding_model,
                       priors=priors, progress=not args.quiet)
@@ -65,6 +65,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     am.add_argument("--dagger-search", action="store_true",
                     help="REVERIE whole goals: DAgger rollouts last the move budget (15) and R is relabelled "
                          "by progress toward the viewpoints seeing the target (not the paper's path rule)")
+    am.add_argument("--dagger-search-late", choices=("all", "r"), default="all",
+                    help="with --dagger-search, the search's moves past the path's edges + 3: every label "
+                         "(all) or S and R only (r: the late moves do not train the action head)")
     am.add_argument("--holdout", type=int, default=0,
                     help="never train on the first N instructions per dataset (and their paths): "
                          "measure them with eval nav --split train --limit N")

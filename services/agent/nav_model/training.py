@@ -84,6 +84,7 @@ class TrainConfig:
     dagger_epochs: int = 1
     dagger_greedy: bool = False       # also roll out the model's argmax (as the agent acts) from each unit
     dagger_search: bool = False       # REVERIE whole goals: roll out the move budget, R by progress to the target
+    dagger_search_late: str = "all"   # the search's moves past edges + 3: "all" labels, or "r" (S and R only)
     seed: int = 0
     max_episodes: int | None = 2500   # instructions per dataset (a seeded sample); None = all
     holdout: int = 0                  # the first N instructions per dataset (and their paths): never trained on
@@ -480,7 +481,7 @@ def net_policy(net: Any, feat: Featurizer) -> Callable[[StepRow], np.ndarray]:
 def dagger_rollouts(policy: Callable[[Any], np.ndarray], feat: Featurizer | StepRecorder,
                     env: Mp3dGraphEnvironment, units: list[tuple[NavEpisode, Unit]],
                     rng: random.Random, out: Samples, progress: bool, windows: dict[str, int],
-                    greedy: bool = False, search: bool = False) -> int:
+                    greedy: bool = False, search: bool = False, late_r_only: bool = False) -> int:
     """Roll out sampled actions of `policy` (the action probabilities of a step `feat` encoded;
     its argmax with `greedy`, as the agent acts) from each
     unit's start; relabel every state with the shortest-path next hop toward the unit's end (for
@@ -492,7 +493,9 @@ def dagger_rollouts(policy: Callable[[Any], np.ndarray], feat: Featurizer | Step
     makes the agent's late moves), and R is relabelled by progress toward the success viewpoints
     (`search_r_labels`: a DAgger relabelling, not the paper's rule, because the 3-6 edge annotated
     path says nothing about the 7th-15th moves of the agent's search); other units are unchanged.
-    Returns the rows added."""
+    With `late_r_only` the search's moves past the unit's edges + 3 (the moves a rollout makes
+    without `search`) carry no action label, only S and R: the late search teaches R without
+    moving the action head (which, trained on them, lost REVERIE episodes). Returns the rows added."""
     before = len(out)
     bar: Any = units
     if progress:
@@ -508,7 +511,8 @@ def dagger_rollouts(policy: Callable[[Any], np.ndarray], feat: Featurizer | Step
         graph = env.state.graph
         found, dist_now = 0, distance_to_any(graph, env.state.trajectory[-1], targets) if searching else 0.0
         hist: list[Chosen] = []
-        for _ in range(env.max_moves if searching else u.end - u.start + 3):
+        usual = u.end - u.start + 3
+        for m in range(env.max_moves if searching else usual):
             if not o.candidates or env.moves_left == 0:
                 break
             row = feat.step(o, u.text, ep.instruction, hist, ep.dataset)
@@ -519,8 +523,9 @@ def dagger_rollouts(policy: Callable[[Any], np.ndarray], feat: Featurizer | Step
                 probs = _search_probs(probs, o, ep.instruction)
             taken = int(probs.argmax()) if greedy else rng.choices(range(len(probs)), weights=probs.tolist())[0]
             label = next_hop_any(env, targets)
+            act = NONE if late_r_only and m >= usual else label
             if taken == STOP:
-                out.add(row, label, STOP, float(label == STOP), NONE, 2)
+                out.add(row, act, STOP, float(label == STOP), NONE, 2)
                 break
             dest = env.state.neighbours[taken]
             if searching:
@@ -533,7 +538,7 @@ def dagger_rollouts(policy: Callable[[Any], np.ndarray], feat: Featurizer | Step
             else:
                 off += 1
                 r = _r_label(neg, off, False)
-            out.add(row, label, taken, float(dest in targets), r, 2)
+            out.add(row, act, taken, float(dest in targets), r, 2)
             hist.append(chosen_of(o.candidates[taken]))
             o = env.move(taken)
     return len(out) - before
@@ -641,11 +646,12 @@ def train(cfg: TrainConfig, settings: AgentSettings | None = None,
                         for x in rng.sample(group, min(cfg.dagger_units, len(group)))]
         policy = net_policy(net, feat)
         added = dagger_rollouts(policy, feat, env, picked_units, rng, samples, cfg.progress, windows,
-                                search=cfg.dagger_search)
+                                search=cfg.dagger_search, late_r_only=cfg.dagger_search_late == "r")
         if cfg.dagger_greedy:
             # The agent's own wrong turns are the argmax's: R must learn to read those, not only sampled ones.
             added += dagger_rollouts(policy, feat, env, picked_units, rng, samples, cfg.progress, windows,
-                                     greedy=True, search=cfg.dagger_search)
+                                     greedy=True, search=cfg.dagger_search,
+                                     late_r_only=cfg.dagger_search_late == "r")
         note({"phase": f"dagger {rnd + 1}", "rows_added": added})
         packed, lab = _arrays(samples)
         losses += fit(net, packed, lab, feat, cfg.dagger_epochs, cfg, np_rng, f"dagger {rnd + 1}", note)

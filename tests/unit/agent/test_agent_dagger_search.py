@@ -14,6 +14,7 @@ from services.agent.backtracking import r_labels
 from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWorld
 from services.agent.nav_model.features import STOP
 from services.agent.nav_model.training import (
+    NONE,
     Samples,
     TrainConfig,
     Unit,
@@ -65,10 +66,11 @@ def _scripted(seed: int) -> Any:
     return policy
 
 
-def _rollout(world: Mp3dWorld, ep: Any, unit: Unit, search: bool, seed: int) -> Samples:
+def _rollout(world: Mp3dWorld, ep: Any, unit: Unit, search: bool, seed: int, late_r_only: bool = False) -> Samples:
     rows = Samples()
     dagger_rollouts(_scripted(seed), _Feat(), Mp3dGraphEnvironment(world, max_moves=15), [(ep, unit)],
-                    random.Random(0), rows, False, {"reverie": 2, "r2r": 3}, greedy=True, search=search)
+                    random.Random(0), rows, False, {"reverie": 2, "r2r": 3}, greedy=True, search=search,
+                    late_r_only=late_r_only)
     return rows
 
 
@@ -149,6 +151,8 @@ def test_the_option_is_off_by_default_and_read_from_the_cli() -> None:
     base = ["train", "action-model", "--out", "x.pt"]
     assert parser.parse_args(base).dagger_search is False
     assert parser.parse_args([*base, "--dagger-search"]).dagger_search is True
+    assert parser.parse_args(base).dagger_search_late == "all"
+    assert parser.parse_args([*base, "--dagger-search", "--dagger-search-late", "r"]).dagger_search_late == "r"
 
 
 def _stopper(o: Any) -> np.ndarray:
@@ -184,3 +188,18 @@ def test_search_rollouts_stop_only_where_the_agent_may(world: Mp3dWorld) -> None
             assert rows.taken[-1] == STOP or len(rows) == 15
             longer += len(rows) > 1
     assert longer > 0
+
+
+@needs_data
+def test_late_r_only_drops_the_action_label_past_edges_plus_three_and_keeps_s_and_r(world: Mp3dWorld) -> None:
+    for k, ep in enumerate(read_split(DATA_DIR, "reverie", "train")[:8]):
+        whole = Unit(ep.instruction, 0, len(ep.path) - 1)
+        full, late = _rollout(world, ep, whole, True, k), _rollout(world, ep, whole, True, k, late_r_only=True)
+        usual = len(ep.path) - 1 + 3
+        assert (late.taken, late.s, late.r) == (full.taken, full.s, full.r)
+        assert late.act[:usual] == full.act[:usual]
+        assert late.act[usual:] == [NONE] * (len(full) - usual) and len(full) > usual
+    # Only the search's late moves: without --dagger-search the flag changes nothing.
+    ep = read_split(DATA_DIR, "reverie", "train")[0]
+    whole = Unit(ep.instruction, 0, len(ep.path) - 1)
+    assert _rollout(world, ep, whole, False, 0, late_r_only=True).act == _rollout(world, ep, whole, False, 0).act
