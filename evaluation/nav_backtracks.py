@@ -165,21 +165,20 @@ class BacktrackAudit:
         """Per move index of a subtask (run without backtracking): moves, share closer, R's mean and
         the share of readings below each of R_CUTS."""
         readings: dict[int, list[tuple[float, bool, bool, bool]]] = {}
-        for n, r, closer, progress, success in zip(self.own_step, self.own_r, self.own_closer, self.own_progress,
-                                                   self.own_success, strict=True):
-            readings.setdefault(n, []).append((r, closer, progress, success))
+        for n, r, c, p, ok in zip(self.own_step, self.own_r, self.own_closer, self.own_progress, self.own_success,
+                                  strict=True):
+            readings.setdefault(n, []).append((r, c, p, ok))
         out: dict[str, dict[str, Any]] = {}
         for n in sorted(readings):
-            rs = [r for r, *_ in readings[n]]
-            closer = [c for _, c, _, _ in readings[n]]
+            rs, closer, on_course, success = (list(column) for column in zip(*readings[n], strict=True))
             out[str(n)] = {
                 "moves": len(rs),
                 "closer_share": round(sum(closer) / len(rs), 4),
                 "r_mean": _mean(rs),
                 "r_below": {f"{x:.2f}": round(sum(r < x for r in rs) / len(rs), 4) for x in R_CUTS},
                 "r_auc": _round(auc(rs, closer)),
-                "r_auc_on_course": _round(auc(rs, [p for _, _, p, _ in readings[n]])),
-                "r_auc_success": _round(auc(rs, [ok for *_, ok in readings[n]])),
+                "r_auc_on_course": _round(auc(rs, on_course)),
+                "r_auc_success": _round(auc(rs, success)),
             }
         return out
 

@@ -108,6 +108,8 @@ class TrainConfig:
             raise BadInput("epochs and batch size must be >= 1")
         if self.text not in ("vocab", "minilm"):
             raise BadInput(f"text must be vocab or minilm, got {self.text!r}")
+        if self.dagger_search_late not in ("all", "r"):
+            raise BadInput(f"dagger_search_late must be all or r, got {self.dagger_search_late!r}")
 
 
 # --- reading episodes ---
@@ -216,10 +218,11 @@ def success_viewpoints(world: Mp3dWorld, ep: NavEpisode, unit: Unit) -> frozense
     which the target object is visible (the benchmark's success test), so DAgger teaches "stop where
     the target is seen", not "walk to the annotator's last viewpoint"."""
     end = ep.path[unit.end]
-    if not is_target_search(ep, unit):
+    target = ep.obj_id if is_target_search(ep, unit) else None
+    if target is None:
         return frozenset({end})
     graph = world.graph(ep.scan)
-    seen = {vp for vp in graph.positions if world.target_visible(ep.scan, vp, ep.obj_id)}
+    seen = {vp for vp in graph.positions if world.target_visible(ep.scan, vp, target)}
     return frozenset(seen | {end})
 
 
@@ -645,13 +648,12 @@ def train(cfg: TrainConfig, settings: AgentSettings | None = None,
         picked_units = [x for group in per_ds.values()
                         for x in rng.sample(group, min(cfg.dagger_units, len(group)))]
         policy = net_policy(net, feat)
-        added = dagger_rollouts(policy, feat, env, picked_units, rng, samples, cfg.progress, windows,
-                                search=cfg.dagger_search, late_r_only=cfg.dagger_search_late == "r")
+        search = {"search": cfg.dagger_search, "late_r_only": cfg.dagger_search_late == "r"}
+        added = dagger_rollouts(policy, feat, env, picked_units, rng, samples, cfg.progress, windows, **search)
         if cfg.dagger_greedy:
             # The agent's own wrong turns are the argmax's: R must learn to read those, not only sampled ones.
             added += dagger_rollouts(policy, feat, env, picked_units, rng, samples, cfg.progress, windows,
-                                     greedy=True, search=cfg.dagger_search,
-                                     late_r_only=cfg.dagger_search_late == "r")
+                                     greedy=True, **search)
         note({"phase": f"dagger {rnd + 1}", "rows_added": added})
         packed, lab = _arrays(samples)
         losses += fit(net, packed, lab, feat, cfg.dagger_epochs, cfg, np_rng, f"dagger {rnd + 1}", note)

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from kg_schema.errors import BadInput
 from kg_schema.instructions import RuleExtractor
 from services.agent.backtracking import r_labels
 from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWorld
@@ -146,6 +147,8 @@ def test_the_option_is_off_by_default_and_read_from_the_cli() -> None:
     from cli import train as cli_train
 
     assert TrainConfig(data_dir=DATA_DIR, out=DATA_DIR / "x.pt").dagger_search is False
+    with pytest.raises(BadInput, match="dagger_search_late"):
+        TrainConfig(data_dir=DATA_DIR, out=DATA_DIR / "x.pt", dagger_search_late="R only")
     parser = argparse.ArgumentParser()
     cli_train.register(parser.add_subparsers())
     base = ["train", "action-model", "--out", "x.pt"]
