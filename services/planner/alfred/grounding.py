@@ -61,11 +61,21 @@ _TRANSFORM_BY_APPLIANCE = {"microwave": HEAT, "fridge": COOL, "sinkbasin": CLEAN
 # "in/on the X" after the object: the receptacle slot is what follows a placement preposition.
 _PLACEMENT = frozenset({"in", "on", "into", "onto", "inside", "to", "at", "under", "underneath", "within",
                         "upon", "atop", "beside", "next", "by", "near", "top", "towards", "toward"})
-_FILLED = re.compile(r"\b(?:fill|filled|full of water|with water|water in it)\b")
+# A container with water is ALFRED's clean task (filled at the sink), whatever else the goal says: in
+# train-fit 146 of the 149 goals that say so are clean tasks, "heat" or "cold" in them included.
+_FILLED = re.compile(r"\b(?:fill|filled|fills|full of water|with water|water in it|of water|containing water|"
+                     r"in water)\b")
+# "clean up the forks": tidying, not washing (0 of 20 train-fit goals with it are clean tasks).
+_TIDY = re.compile(r"\bclean up\b")
 _SOURCE = frozenset({"from", "off", "out"})  # "the pillow from the sofa": where it was, not where it goes
 # "to" that is part of a spatial phrase ("next to the sink", "in to the fridge"), not a destination.
 _SPATIAL_TO = frozenset({"next", "close", "closest", "nearest", "in", "on", "up", "into", "onto", "right", "left"})
 _ARTICLES = frozenset({"the", "a", "an"})
+# Phrases that place the object by a receptacle rather than in or on it, by their kind.
+_LANDMARKS = {("under",): "under", ("below",): "under", ("beneath",): "under", ("underneath",): "under",
+              ("next", "to"): "beside", ("beside",): "beside", ("by",): "beside", ("near",): "beside",
+              ("front", "of"): "beside", ("left", "of"): "beside", ("right", "of"): "beside",
+              ("side", "of"): "beside", ("between",): "beside", ("close", "to"): "beside", ("behind",): "beside"}
 
 
 @dataclass(frozen=True)
@@ -80,6 +90,9 @@ class TaskFrame:
     sliced: bool = False
     source: str | None = None  # where the goal says the object is ("the pillow from the sofa")
     knife: str | None = None   # a sliced goal's knife, when its similar train tasks say which (neighbours.py)
+    # The receptacle was named as a landmark ("under the sink", "next to the microwave"): "under" or
+    # "beside"; the plan model reads where such goals' objects went (`AlfredPlanModel.ground`).
+    landmark: str | None = None
 
 
 class PriorKey(NamedTuple):
@@ -134,11 +147,13 @@ def task_type_of(text: str, mentions: list[Mention]) -> tuple[str, bool]:
     names = [m.name for m in mentions]
     sliced = _has("sliced", norm)
     lamp = any(set(m.candidates) & LAMPS for m in mentions)
+    if _FILLED.search(norm):
+        return CLEAN, sliced
     if _has(HEAT, norm):
         return HEAT, sliced
     if _has(COOL, norm):
         return COOL, sliced
-    if _has(CLEAN, norm) or _FILLED.search(norm):
+    if _has(CLEAN, _TIDY.sub(" ", norm)):
         return CLEAN, sliced
     # "put the egg in the fridge, then in the microwave": an appliance that is not where the object
     # ends up (another receptacle follows it) is where it was transformed.
@@ -168,10 +183,11 @@ def _receptacle_after(mentions: list[Mention], words: list[str], exclude: set[st
     # "the desk drawer", "the sink cabinet": a receptacle word right before another one modifies it.
     receptacles = [m for m in receptacles if not any(n.start == m.end for n in receptacles)]
 
-    def after(m: Mention, kinds: frozenset[str]) -> bool:
-        return any(m.start > j and words[m.start - 1 - j] in kinds for j in range(2))
+    def after(m: Mention, kinds: frozenset[str], reach: int = 2) -> bool:
+        return any(m.start > j and words[m.start - 1 - j] in kinds for j in range(reach))
 
-    sources = [m for m in receptacles if after(m, _SOURCE)]
+    # As `source_mention` reads them: "from in the sink" is a source too.
+    sources = [m for m in receptacles if after(m, _SOURCE, 3)]
     placed = [m for m in receptacles if after(m, _PLACEMENT) and m not in sources]
     if len(placed) > 1 and _destination(placed[-1], words):
         return placed[-1]  # "the book on the bed to the desk": the earlier one is where it lies
@@ -187,6 +203,18 @@ def _destination(m: Mention, words: list[str]) -> bool:
     if j >= 0 and words[j] in _ARTICLES:
         j -= 1
     return j >= 0 and words[j] == "to" and (j == 0 or words[j - 1] not in _SPATIAL_TO)
+
+
+def landmark_kind(m: Mention, words: list[str]) -> str | None:
+    """"under" / "beside" when the mention follows a landmark phrase ("under the sink"), else None."""
+    j = m.start - 1
+    if j >= 0 and words[j] in _ARTICLES:
+        j -= 1
+    for phrase, kind in _LANDMARKS.items():
+        n = len(phrase)
+        if j - n + 1 >= 0 and tuple(words[j - n + 1:j + 1]) == phrase:
+            return kind
+    return None
 
 
 def ground(text: str, vocabulary: Vocabulary, priors: GroundingPriors | None = None,
@@ -242,7 +270,8 @@ def ground(text: str, vocabulary: Vocabulary, priors: GroundingPriors | None = N
     recep = pick(recep_m, "R", frame.obj)
     if recep is None and _THROW_AWAY.search(" ".join(words)):
         recep = "garbagecan"
-    return replace(frame, recep=recep, source=_source(mentions, words, pick, frame.obj))
+    return replace(frame, recep=recep, source=_source(mentions, words, pick, frame.obj),
+                   landmark=landmark_kind(recep_m, words) if recep_m is not None else None)
 
 
 def source_mention(mentions: list[Mention], words: list[str]) -> Mention | None:

@@ -25,6 +25,7 @@ from __future__ import annotations
 from collections import defaultdict
 from collections.abc import Sequence
 from dataclasses import replace
+from typing import Any
 
 from services.planner.alfred.grounding import TaskFrame
 from services.planner.alfred.plan_model import fetch_location
@@ -114,7 +115,8 @@ def agreed_roles(frame: TaskFrame, neighbours: Sequence[SimilarPlan], share: flo
         if mass and total > 0:
             value, weight = max(mass.items(), key=lambda kv: (kv[1], kv[0]))
             if weight >= share * total:
-                frame = replace(frame, **{name: value})
+                role: dict[str, Any] = {name: value}  # a str field; mypy cannot tell which
+                frame = replace(frame, **role)
     return frame
 
 

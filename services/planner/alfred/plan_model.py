@@ -33,6 +33,10 @@ from services.planner.alfred.scenes import ScenePrior
 from services.planner.alfred.vocabulary import KNIVES, Vocabulary, normalise
 
 MAX_LOOKAHEAD = 4
+# A receptacle named as a landmark ("under the sink") gives way to where train goals that said so put
+# the object (the cabinet), when at least this many did and they agree by half.
+LANDMARK_MIN = 5
+LANDMARK_SHARE = 0.5
 _ROLE_NAMES = frozenset({"O", "R", "M", "T", "K"})
 
 
@@ -77,6 +81,7 @@ class AlfredPlanModel:
         self.location: dict[tuple, Counter] = defaultdict(Counter)
         self.fillers: dict[tuple, Counter] = defaultdict(Counter)
         self.grounding = GroundingPriors(defaultdict(Counter), defaultdict(Counter))
+        self.landmarks: dict[tuple[str, str], Counter] = defaultdict(Counter)  # (kind, landmark) -> receptacle
         self.source_hits: Counter[bool] = Counter()
         self.scenes = ScenePrior()
         self.examples = 0
@@ -127,14 +132,17 @@ class AlfredPlanModel:
             self.fillers[("obj", task_type, None)][roles.obj] += 1
         if roles.toggle:
             self.fillers[("toggle", ex.scene)][roles.toggle] += 1
-        self._add_source(ex, roles)
+        read = ground(ex.text, self.vocabulary)
+        if read.landmark and read.recep and roles.recep:
+            self.landmarks[(read.landmark, read.recep)][roles.recep] += 1
+        self._add_source(ex, roles, read)
         self._add_grounding(ex, roles)
         self.scenes.add(ex.scene, ex.plan)
 
-    def _add_source(self, ex: PlanExample, roles: Roles) -> None:
+    def _add_source(self, ex: PlanExample, roles: Roles, read: TaskFrame) -> None:
         """How often the place a goal says the object comes from is where the agent went to fetch it;
         and which class an ambiguous source word ("from the table") meant: the fetch location (role S)."""
-        source = ground(ex.text, self.vocabulary).source
+        source = read.source
         fetch = fetch_location(ex.plan, roles.obj)
         if source is not None and fetch is not None:
             self.source_hits[fetch == source] += 1
@@ -180,7 +188,17 @@ class AlfredPlanModel:
     def ground(self, text: str, scene: str | None = None, hints: Mapping[str, float] | None = None,
                role_hints: Mapping[str, Mapping[str, float]] | None = None,
                task_type: str | None = None) -> TaskFrame:
-        return ground(text, self.vocabulary, self.grounding, scene, hints, role_hints, task_type)
+        return self._past_landmark(ground(text, self.vocabulary, self.grounding, scene, hints, role_hints, task_type))
+
+    def _past_landmark(self, frame: TaskFrame) -> TaskFrame:
+        """"Put the mug under the sink": the cabinet, where train goals that said so put it."""
+        if not frame.landmark or not frame.recep:
+            return frame
+        counts = self.landmarks.get((frame.landmark, frame.recep))
+        if not counts or sum(counts.values()) < LANDMARK_MIN:
+            return frame
+        best, share = _dist(counts)[0]
+        return replace(frame, recep=best) if best != frame.recep and share >= LANDMARK_SHARE else frame
 
     def roles_for(self, frame: TaskFrame, history: Sequence[Subgoal] = (), scene: str | None = None) -> Roles:
         """The frame's roles, completed from the history (what was actually done is evidence) and

@@ -107,3 +107,33 @@ def test_a_destination_after_to_is_the_receptacle_not_where_the_object_lies() ->
     # "next to", "close to": a spatial phrase, not where the object goes; the first placement stays.
     assert ground("Put the candle on the counter next to the bathtub.", VOCAB).recep == "countertop"
     assert ground("Put the mug on the desk close to the bed.", VOCAB).recep == "desk"
+
+
+def test_words_annotators_use_for_alfred_classes() -> None:
+    # Mined from train-fit goals the rules read wrong (docs/evaluation.md, ninth pass).
+    assert ground("Put two spray bottles on the metal rack.", VOCAB).recep == "cart"
+    assert ground("Put the chilled mug on the shelf rack", VOCAB).recep == "shelf"
+    assert ground("Put toilet paper on the holder.", VOCAB).recep == "toiletpaperhanger"
+    assert ground("Put two laptops on the foot rest.", VOCAB).recep == "ottoman"
+    assert ground("Put the trophy on the table.", VOCAB).obj == "statue"
+    assert ground("Put the empty tube in the trash.", VOCAB).obj == "toiletpaper"
+
+
+def test_a_container_with_water_is_a_clean_task_whatever_else_it_says() -> None:
+    assert ground("Put a bowl of water in the microwave.", VOCAB).task_type == g.CLEAN
+    assert ground("Put a cold bowl of water in the freezer.", VOCAB).task_type == g.CLEAN
+    assert ground("Heat a mug in the microwave.", VOCAB).task_type == g.HEAT
+
+
+def test_clean_up_is_tidying_not_washing() -> None:
+    assert ground("clean up forks and put them into the drawer", VOCAB).task_type == g.PICK_TWO
+    assert ground("clean the fork and put it in the drawer", VOCAB).task_type == g.CLEAN
+
+
+def test_a_receptacle_named_as_a_landmark_is_marked() -> None:
+    assert ground("Put the plunger under the sink.", VOCAB).landmark == "under"
+    assert ground("Place a clean knife in front of the microwave", VOCAB).landmark == "beside"
+    assert ground("Put the plunger in the sink.", VOCAB).landmark is None
+    # "from in the sink" is where the rag was, so the landmark after it is the receptacle read.
+    frame = ground("To move a rag from in the sink to the right of the sink.", VOCAB)
+    assert (frame.source, frame.recep, frame.landmark) == ("sinkbasin", "sinkbasin", "beside")

@@ -180,3 +180,22 @@ def test_an_ambiguous_source_word_means_where_train_goals_fetched_from() -> None
                                    put_on_table, put_on_table, put_on_table])
     assert model.ground("Move the keys from the table to the bed.").source == "sidetable"
     assert model.ground("Put the keys on the table.").recep == "diningtable"
+
+
+def _put(obj: str, recep: str) -> tuple:
+    # Fetched from the sink, so the vocabulary (the train args) knows the word.
+    return (("GotoLocation", ("sinkbasin",)), ("PickupObject", (obj,)), ("GotoLocation", (recep,)),
+            ("PutObject", (obj, recep)))
+
+
+def test_a_landmark_receptacle_gives_way_to_where_train_goals_put_the_object() -> None:
+    under = [PlanExample("Put the mug under the sink.", g.PICK_PLACE, _put("mug", "cabinet"))] * 4
+    below = PlanExample("Put a cup below the sink.", g.PICK_PLACE, _put("cup", "drawer"))
+    model = AlfredPlanModel.build([*under, below])
+    # Five train goals named the sink as a landmark ("under" it), four of them put the object in a cabinet.
+    assert model.landmarks[("under", "sinkbasin")] == {"cabinet": 4, "drawer": 1}
+    assert model.ground("Put the plunger under the sink.").recep == "cabinet"
+    assert model.ground("Put the plunger in the sink.").recep == "sinkbasin"
+    # Fewer than LANDMARK_MIN such goals: the landmark stays the receptacle.
+    few = AlfredPlanModel.build(under)
+    assert few.ground("Put the plunger under the sink.").recep == "sinkbasin"
