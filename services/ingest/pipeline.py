@@ -215,7 +215,8 @@ def _ingest_one(loader: Loader, data_dir: Path, dataset: Dataset, split: str, em
     try:
         t_embed = 0.0
         existing = loader.existing_events(dataset)
-        event_rows = [e.props() | {"concept_uid": e.concept_uid, "embedding": None} for e in rows.events.values()]
+        event_rows: list[dict[str, Any]] = [e.props() | {"concept_uid": e.concept_uid, "embedding": None}
+                                            for e in rows.events.values()]
         to_embed = [r for r in event_rows if existing.get(r["uid"]) != r["text"]]
         t0 = time.perf_counter()
         event_vectors = embed([r["text"] for r in to_embed], f"{dataset.value}: embed events")
