@@ -219,13 +219,15 @@ def landmark_kind(m: Mention, words: list[str]) -> str | None:
 
 def ground(text: str, vocabulary: Vocabulary, priors: GroundingPriors | None = None,
            scene: str | None = None, hints: Mapping[str, float] | None = None,
-           role_hints: Mapping[str, Mapping[str, float]] | None = None, task_type: str | None = None) -> TaskFrame:
+           role_hints: Mapping[str, Mapping[str, float]] | None = None, task_type: str | None = None,
+           mentions: list[Mention] | None = None) -> TaskFrame:
     """`hints`: weight per class from the goal's similar train tasks (`neighbours.word_hints`); a word
     naming several classes is read as the hinted one with the most weight, else by the priors.
     `role_hints`: the same per role the word plays here (O, R, M, T, S; `neighbours.role_hints`),
     asked first: the class the similar tasks used in that role. `task_type`: read the goal as this
-    type (the similar tasks' unanimous one) instead of the one its words say."""
-    mentions = vocabulary.mentions(text)
+    type (the similar tasks' unanimous one) instead of the one its words say. `mentions`: the text's
+    `vocabulary.mentions`, when the caller has them already."""
+    mentions = vocabulary.mentions(text) if mentions is None else mentions
     words = normalise(text).split()
     read_type, sliced = task_type_of(text, mentions)
     task_type = task_type or read_type

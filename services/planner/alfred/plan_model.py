@@ -30,7 +30,7 @@ from services.planner.alfred.roles import (
     roles_of_plan,
 )
 from services.planner.alfred.scenes import ScenePrior
-from services.planner.alfred.vocabulary import KNIVES, Vocabulary, normalise
+from services.planner.alfred.vocabulary import KNIVES, Mention, Vocabulary, normalise
 
 MAX_LOOKAHEAD = 4
 # A receptacle named as a landmark ("under the sink") gives way to where train goals that said so put
@@ -132,21 +132,23 @@ class AlfredPlanModel:
             self.fillers[("obj", task_type, None)][roles.obj] += 1
         if roles.toggle:
             self.fillers[("toggle", ex.scene)][roles.toggle] += 1
-        read = ground(ex.text, self.vocabulary)
+        # The goal's mentions once: finding them is a third of the build (docs/benchmarks.md).
+        mentions = self.vocabulary.mentions(ex.text)
+        read = ground(ex.text, self.vocabulary, mentions=mentions)
         if read.landmark and read.recep and roles.recep:
             self.landmarks[(read.landmark, read.recep)][roles.recep] += 1
-        self._add_source(ex, roles, read)
-        self._add_grounding(ex, roles)
+        self._add_source(ex, roles, read, mentions)
+        self._add_grounding(ex, roles, mentions)
         self.scenes.add(ex.scene, ex.plan)
 
-    def _add_source(self, ex: PlanExample, roles: Roles, read: TaskFrame) -> None:
+    def _add_source(self, ex: PlanExample, roles: Roles, read: TaskFrame, mentions: list[Mention]) -> None:
         """How often the place a goal says the object comes from is where the agent went to fetch it;
         and which class an ambiguous source word ("from the table") meant: the fetch location (role S)."""
         source = read.source
         fetch = fetch_location(ex.plan, roles.obj)
         if source is not None and fetch is not None:
             self.source_hits[fetch == source] += 1
-        m = source_mention(self.vocabulary.mentions(ex.text), normalise(ex.text).split())
+        m = source_mention(mentions, normalise(ex.text).split())
         if m is not None and fetch is not None and len(m.candidates) > 1 and fetch in m.candidates:
             # The role's own keys only: the role-free one is the other roles' back-off.
             for key in prior_keys("S", m.surface, roles.obj or "")[:2]:
@@ -154,11 +156,11 @@ class AlfredPlanModel:
                 if ex.scene:
                     self.grounding.scene_counts[key._replace(scene=ex.scene)][fetch] += 1  # type: ignore[index]
 
-    def _add_grounding(self, ex: PlanExample, roles: Roles) -> None:
+    def _add_grounding(self, ex: PlanExample, roles: Roles, mentions: list[Mention]) -> None:
         args = {a for _, sub_args in ex.plan for a in sub_args}
         by_value = {v: r for r, v in roles.by_role().items()}
         counts, scene_counts = self.grounding.counts, self.grounding.scene_counts
-        for m in self.vocabulary.mentions(ex.text):
+        for m in mentions:
             meant = [c for c in m.candidates if c in args]
             if len(m.candidates) < 2 or len(meant) != 1:
                 continue
