@@ -176,6 +176,15 @@ def task_type_of(text: str, mentions: list[Mention]) -> tuple[str, bool]:
     return PICK_PLACE, sliced
 
 
+def _follows(m: Mention, words: list[str], kinds: frozenset[str], reach: int) -> bool:
+    """One of `kinds` is among the `reach` words before the mention ("from in the sink": reach 3)."""
+    return any(m.start > j and words[m.start - 1 - j] in kinds for j in range(reach))
+
+
+def _is_source(m: Mention, words: list[str]) -> bool:
+    return _follows(m, words, _SOURCE, 3)
+
+
 def _receptacle_after(mentions: list[Mention], words: list[str], exclude: set[str]) -> Mention | None:
     """The last receptacle mention; preferring one right after a placement preposition."""
     receptacles = [m for m in mentions if any(c in RECEPTACLES or c in MOVABLE_RECEPTACLES
@@ -183,12 +192,8 @@ def _receptacle_after(mentions: list[Mention], words: list[str], exclude: set[st
     # "the desk drawer", "the sink cabinet": a receptacle word right before another one modifies it.
     receptacles = [m for m in receptacles if not any(n.start == m.end for n in receptacles)]
 
-    def after(m: Mention, kinds: frozenset[str], reach: int = 2) -> bool:
-        return any(m.start > j and words[m.start - 1 - j] in kinds for j in range(reach))
-
-    # As `source_mention` reads them: "from in the sink" is a source too.
-    sources = [m for m in receptacles if after(m, _SOURCE, 3)]
-    placed = [m for m in receptacles if after(m, _PLACEMENT) and m not in sources]
+    sources = [m for m in receptacles if _is_source(m, words)]
+    placed = [m for m in receptacles if _follows(m, words, _PLACEMENT, 2) and m not in sources]
     if len(placed) > 1 and _destination(placed[-1], words):
         return placed[-1]  # "the book on the bed to the desk": the earlier one is where it lies
     pool = placed or [m for m in receptacles if m not in sources] or receptacles
@@ -207,14 +212,9 @@ def _destination(m: Mention, words: list[str]) -> bool:
 
 def landmark_kind(m: Mention, words: list[str]) -> str | None:
     """"under" / "beside" when the mention follows a landmark phrase ("under the sink"), else None."""
-    j = m.start - 1
-    if j >= 0 and words[j] in _ARTICLES:
-        j -= 1
-    for phrase, kind in _LANDMARKS.items():
-        n = len(phrase)
-        if j - n + 1 >= 0 and tuple(words[j - n + 1:j + 1]) == phrase:
-            return kind
-    return None
+    end = m.start - 1 if m.start > 0 and words[m.start - 1] in _ARTICLES else m.start
+    return next((_LANDMARKS[p] for p in (tuple(words[max(end - 2, 0):end]), tuple(words[max(end - 1, 0):end]))
+                 if p in _LANDMARKS), None)
 
 
 def ground(text: str, vocabulary: Vocabulary, priors: GroundingPriors | None = None,
@@ -279,8 +279,7 @@ def ground(text: str, vocabulary: Vocabulary, priors: GroundingPriors | None = N
 def source_mention(mentions: list[Mention], words: list[str]) -> Mention | None:
     """The receptacle mention after "from"/"off"/"out of", if the goal names one."""
     for m in mentions:
-        after_source = any(m.start > j and words[m.start - 1 - j] in _SOURCE for j in range(3))
-        if after_source and any(c in RECEPTACLES for c in m.candidates):
+        if _is_source(m, words) and any(c in RECEPTACLES for c in m.candidates):
             return m
     return None
 

@@ -48,7 +48,7 @@ def plan_model_from_records(split: str = "train", limit: int | None = None) -> A
 def model_tables(model: AlfredPlanModel) -> tuple[Any, ...]:
     """Every count table of a plan model, for comparing two builds."""
     return (model.examples, model.vocabulary.names, dict(model.chain), dict(model.location), dict(model.fillers),
-            dict(model.grounding.counts), dict(model.grounding.scene_counts), model.source_hits)
+            dict(model.grounding.counts), dict(model.grounding.scene_counts), model.source_hits, dict(model.landmarks))
 
 
 def kg_api_settings(server: Neo4jServer) -> KgApiSettings:
