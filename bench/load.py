@@ -25,6 +25,10 @@ When the service sends `Server-Timing` (kg_api with `EVENTKG_SERVER_TIMING=true`
 has `stages_ms`: per stage, the distribution of its milliseconds over the 2xx answers, with `client`
 (the whole request as this client saw it) and `outside_app` (client minus the app's own time: HTTP,
 uvicorn, the client itself) beside the service's stages.
+
+With `peer="go"` every level is run a second time, right after, by the Go generator of
+`bench/loadgen` on the next texts (`peer_levels`, the same keys but no stages): how much of a
+figure is this generator's own cost on the shared cores.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ import contextlib
 import dataclasses
 import os
 import random
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -67,6 +72,7 @@ class LoadOptions:
     seed: int | None = None                 # the order of the requests; None: a new one each run
     honour_retry_after: bool = True         # a client told 503/429 + Retry-After waits before its next request
     watch_pids: tuple[int, ...] = ()        # processes whose CPU seconds each level reports (service, Neo4j)
+    peer: Literal["go"] | None = None       # also run each level by the Go generator (bench/load_go.py)
 
 
 def detect_mix(url: str, api_key: str | None = None) -> Mix:
@@ -199,8 +205,11 @@ def level_report(result: harness.LoadResult, load_before: list[float],
     }
 
 
-async def _run(opts: LoadOptions, mix: Mix, bodies: list[dict[str, Any]]) -> list[dict[str, Any]]:
+async def _run(opts: LoadOptions, mix: Mix, bodies: list[dict[str, Any]],
+               peer: tuple[Path, Path] | None = None) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """The levels, and with `peer` (the Go generator and its bodies file) each level again by it."""
     path = MIXES[mix]
+    peer_reports: list[dict[str, Any]] = []
     most = max(opts.clients)
     # One connection per client, each in its own pool: httpcore's pool scans every connection it
     # holds for each request, so one pool of 32 cost this generator 2.3x the CPU per answer of one of
@@ -241,7 +250,27 @@ async def _run(opts: LoadOptions, mix: Mix, bodies: list[dict[str, Any]]) -> lis
             cpu = cpu_used(cpu_before, cpu_snapshot(opts.watch_pids), result.completed)
             reports.append(level_report(result, before, list(timings), cpu))
             offset = (offset + result.completed + result.errors) % len(bodies)
-    return reports
+            if peer is not None:
+                report, sent = _peer_level(opts, path, peer, clients, offset)
+                peer_reports.append(report)
+                offset = (offset + sent) % len(bodies)
+    return reports, peer_reports
+
+
+def _peer_level(opts: LoadOptions, path: str, peer: tuple[Path, Path], clients: int,
+                offset: int) -> tuple[dict[str, Any], int]:
+    """One level by the Go generator: its report (its own CPU as the load generator's) and how many it sent."""
+    from bench import load_go
+
+    before, cpu_before = load_average(), cpu_snapshot(opts.watch_pids)
+    result, go_cpu_s = load_go.run_level(
+        peer[0], opts.url, path, peer[1], clients=clients, seconds=opts.seconds, offset=offset,
+        max_requests=opts.max_requests, timeout_s=opts.timeout_s, api_key=opts.api_key,
+        honour_retry_after=opts.honour_retry_after)
+    cpu_after = cpu_snapshot(opts.watch_pids)
+    cpu_before["load_generator"], cpu_after["load_generator"] = 0.0, go_cpu_s
+    return level_report(result, before, None, cpu_used(cpu_before, cpu_after, result.completed)), \
+        result.completed + result.errors
 
 
 def run_load(opts: LoadOptions) -> dict[str, Any]:
@@ -251,34 +280,52 @@ def run_load(opts: LoadOptions) -> dict[str, Any]:
     if opts.seed is None:  # a run after another against the same service must not find its texts cached
         opts = dataclasses.replace(opts, seed=random.SystemRandom().randrange(2**31))
     bodies = request_bodies(opts, mix)
-    levels = asyncio.run(_run(opts, mix, bodies))
+    with tempfile.TemporaryDirectory(prefix="eventkg-load-") as tmp:
+        peer = None
+        if opts.peer == "go":
+            from bench import load_go
+
+            peer = (load_go.loadgen_binary(), load_go.write_bodies(bodies, Path(tmp) / "bodies.jsonl"))
+        levels, peer_levels = asyncio.run(_run(opts, mix, bodies, peer))
     out = {"url": opts.url, "endpoint": f"POST {MIXES[mix]}", "mix": mix, "distinct_requests": len(bodies),
            "seed": opts.seed, "honour_retry_after": opts.honour_retry_after,
            "split": opts.split, "started_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(started)),
            "cpu_count": os.cpu_count(), "levels": levels}
+    if opts.peer:
+        out["peer"], out["peer_levels"] = opts.peer, peer_levels
     if len(levels) == 1:  # one client count: its keys at the top too (requests, errors, qps, ...)
         out.update(levels[0])
     return out
 
 
+def _by_generator(result: dict[str, Any]) -> list[tuple[str, dict[str, Any]]]:
+    """(generator, level) in the order run: with a peer, each level by this generator, then by the peer."""
+    if not result.get("peer_levels"):
+        return [("python", level) for level in result["levels"]]
+    return [pair for ours, theirs in zip(result["levels"], result["peer_levels"], strict=True)
+            for pair in (("python", ours), (result["peer"], theirs))]
+
+
 def format_table(result: dict[str, Any]) -> str:
+    rows = _by_generator(result)
     lines = [f"{result['endpoint']} at {result['url']} ({result['mix']}, {result['distinct_requests']:,} distinct "
              "requests)", "",
-             "| clients | requests | errors | q/s (2xx) | p50 ms | p99 ms | max ms | codes "
+             "| generator | clients | requests | errors | q/s (2xx) | p50 ms | p99 ms | max ms | codes "
              "| load avg (1 min) before/after |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    for level in result["levels"]:
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for generator, level in rows:
         lat = level["latency_ms"]
         codes = ", ".join(f"{code}: {n:,}" for code, n in level["codes"].items())
         load = level["load_average"]
-        lines.append(f"| {level['clients']} | {level['requests']:,} | {level['errors']:,} | {level['qps']} | "
-                     f"{lat.get('p50', '-')} | {lat.get('p99', '-')} | {lat.get('max', '-')} | {codes} | "
-                     f"{load['before'][0]} / {load['after'][0]} |")
-    if any(level.get("cpu_s") for level in result["levels"]):
+        lines.append(f"| {generator} | {level['clients']} | {level['requests']:,} | {level['errors']:,} | "
+                     f"{level['qps']} | {lat.get('p50', '-')} | {lat.get('p99', '-')} | {lat.get('max', '-')} | "
+                     f"{codes} | {load['before'][0]} / {load['after'][0]} |")
+    if any(level.get("cpu_s") for _, level in rows):
         lines += ["", "CPU per level (seconds, and milliseconds per 2xx answer):", "",
-                  "| clients | process | CPU s | CPU ms per answer |", "|---|---|---|---|"]
-        lines += [f"| {level['clients']} | {name} | {seconds} | {level['cpu_ms_per_answer'].get(name, '-')} |"
-                  for level in result["levels"] for name, seconds in level.get("cpu_s", {}).items()]
+                  "| generator | clients | process | CPU s | CPU ms per answer |", "|---|---|---|---|---|"]
+        lines += [f"| {generator} | {level['clients']} | {name} | {seconds} | "
+                  f"{level['cpu_ms_per_answer'].get(name, '-')} |"
+                  for generator, level in rows for name, seconds in level.get("cpu_s", {}).items()]
     for level in result["levels"]:
         if level.get("stages_ms"):
             lines += ["", f"stages at {level['clients']} clients (Server-Timing), ms:", "",

@@ -132,7 +132,8 @@ def _load(args: argparse.Namespace) -> int:
     opts = LoadOptions(url=args.url, clients=args.clients, seconds=args.seconds, mix=args.mix, data_dir=args.data,
                        split=args.split, datasets=tuple(args.datasets or Dataset), max_requests=args.max_requests,
                        warmup=args.warmup, timeout_s=args.timeout, api_key=args.api_key, seed=args.seed,
-                       honour_retry_after=not args.no_retry_after, watch_pids=tuple(args.watch_pid or ()))
+                       honour_retry_after=not args.no_retry_after, watch_pids=tuple(args.watch_pid or ()),
+                       peer=args.peer)
     result = run_load(opts)
     print(json.dumps(result, indent=2) if args.json else format_table(result))
     return 0
@@ -241,5 +242,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "service's query cache has not seen them)")
     ld.add_argument("--watch-pid", type=int, action="append", metavar="PID",
                     help="also report this process's CPU per level (the service's worker, Neo4j); repeatable")
+    ld.add_argument("--peer", choices=["go"],
+                    help="run every level again, right after, by the Go generator of bench/loadgen (needs go): "
+                    "how much of a figure is this generator's own CPU on the shared cores")
     ld.add_argument("--json", action="store_true")
     ld.set_defaults(handler=_load)

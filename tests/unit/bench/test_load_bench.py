@@ -60,7 +60,7 @@ def test_one_level_has_its_keys_at_the_top_and_counts_every_answer_by_status() -
     body = seen[-1]
     assert body["mode"] == "fused" and body["k"] == 5 and body["text"].startswith(FILLERS)
     json.dumps(result)
-    assert "| 2 | 30 | 10 |" in format_table(result)
+    assert "| python | 2 | 30 | 10 |" in format_table(result)
 
 
 def test_levels_run_in_order_and_go_on_through_the_texts() -> None:
@@ -109,7 +109,7 @@ def test_each_level_reports_the_cpu_of_the_generator_and_of_each_watched_process
     assert set(cpu) == set(per_answer) == {"load_generator", str(busy.pid)}  # the exited one is left out
     assert cpu[str(busy.pid)] > 0 and cpu["load_generator"] > 0  # a loop spinning for the whole level
     assert per_answer[str(busy.pid)] == pytest.approx(cpu[str(busy.pid)] * 1000 / result["codes"]["200"], rel=0.05)
-    assert f"| 2 | {busy.pid} |" in format_table(result)
+    assert f"| python | 2 | {busy.pid} |" in format_table(result)
 
 
 def test_cpu_used_is_the_difference_per_process_and_per_answer() -> None:
@@ -130,3 +130,33 @@ def test_the_cli_names_a_bad_argument() -> None:
     out = subprocess.run([sys.executable, "-m", "cli", "bench", "load", "--url", "http://127.0.0.1:9", "--clients",
                           "0"], cwd=PROJECT_ROOT, capture_output=True, text=True)
     assert out.returncode == 2 and "--clients" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_the_go_peer_runs_each_level_again_on_the_next_texts_and_is_summarised_alike() -> None:
+    app, seen = _stand_in("/v1/retrieve")
+    with serve_app_in_thread(app, what="the stand-in") as url:
+        result = run_load(_opts(url, clients=(1, 3), max_requests=12, warmup=0, peer="go",
+                                honour_retry_after=True, seconds=30.0))
+    assert result["peer"] == "go" and [level["clients"] for level in result["peer_levels"]] == [1, 3]
+    texts = [b["text"] for b in seen]
+    assert len(texts) == 48 and len(set(texts)) == 48  # python 1, go 1, python 3, go 3: never a text again
+    for level in result["peer_levels"]:
+        assert set(level) >= LEVEL_KEYS and level["requests"] == 12
+        assert sum(level["codes"].values()) == 12 and level["errors"] == level["codes"].get("503", 0)
+        assert level["latency_ms"]["n"] == level["codes"]["200"] and level["cpu_s"]["load_generator"] >= 0
+    # a 503 with Retry-After 1 held its Go client back for a second: the level lasted at least that long
+    assert max(level["seconds"] for level in result["peer_levels"]) >= 1.0
+    table = format_table(result)
+    assert "| python | 1 | 12 |" in table and "| go | 3 | 12 |" in table
+
+
+def test_the_go_peer_names_a_bad_bodies_file(tmp_path: Any) -> None:
+    from bench import load_go
+    from kg_schema.errors import ConfigError
+
+    bad = tmp_path / "bodies.jsonl"
+    bad.write_text('{"text": "a"}\nnot json\n')
+    with pytest.raises(ConfigError, match="line 2: not a JSON document"):
+        load_go.run_level(load_go.loadgen_binary(), "http://127.0.0.1:9", "/v1/retrieve", bad, clients=1,
+                          seconds=1.0, offset=0, max_requests=1, timeout_s=1.0, api_key=None,
+                          honour_retry_after=True)

@@ -1,0 +1,3 @@
+module github.com/vln-eventkg/vln-eventkg/bench/loadgen
+
+go 1.22
