@@ -38,6 +38,7 @@ import contextlib
 import dataclasses
 import os
 import random
+import re
 import tempfile
 import time
 from dataclasses import dataclass
@@ -89,6 +90,28 @@ def detect_mix(url: str, api_key: str | None = None) -> Mix:
 
 def _headers(api_key: str | None) -> dict[str, str]:
     return {"X-API-Key": api_key} if api_key else {}
+
+
+_SOURCE_SAMPLE = re.compile(r'^kg_api_embedding_texts_total\{source="(\w+)"\} ([0-9.e+]+)$', re.MULTILINE)
+
+
+def embedding_sources(url: str, api_key: str | None = None) -> dict[str, float] | None:
+    """kg_api's count of query texts by where their vector came from (model, cache, stored) so far,
+    from its /metrics; None for a service without that counter (the planner)."""
+    try:
+        response = httpx.get(url.rstrip("/") + "/metrics", headers=_headers(api_key), timeout=10)
+    except httpx.HTTPError:
+        return None
+    found = {source: float(n) for source, n in _SOURCE_SAMPLE.findall(response.text)} if response.is_success else {}
+    return found or None
+
+
+def sources_used(before: dict[str, float] | None, after: dict[str, float] | None) -> dict[str, Any]:
+    """The level's texts by source: a 'novel' text answered from the query cache shows here (a run
+    after another against the same server meets texts the last one sent)."""
+    if before is None or after is None:
+        return {}
+    return {"embedding_texts": {source: int(after[source] - before.get(source, 0.0)) for source in sorted(after)}}
 
 
 def novel_texts(held_out: dict[Dataset, list[str]], seed: int | None) -> list[str]:
@@ -183,7 +206,8 @@ def stage_summary(timings: list[tuple[float, dict[str, float]]]) -> dict[str, An
 
 def level_report(result: harness.LoadResult, load_before: list[float],
                  timings: list[tuple[float, dict[str, float]]] | None = None,
-                 cpu: dict[str, dict[str, float]] | None = None) -> dict[str, Any]:
+                 cpu: dict[str, dict[str, float]] | None = None,
+                 sources: dict[str, Any] | None = None) -> dict[str, Any]:
     """The keys of one level: requests (answered or failed), errors (non-2xx or no answer), qps (2xx
     per second), latency_ms over the 2xx, codes by status, the load average around it and, measured,
     the CPU it cost."""
@@ -201,6 +225,7 @@ def level_report(result: harness.LoadResult, load_before: list[float],
         "codes": dict(sorted(result.codes.items())),
         "load_average": {"before": load_before, "after": load_average()},
         **(cpu or {}),
+        **(sources or {}),
         **stages,
     }
 
@@ -245,10 +270,11 @@ async def _run(opts: LoadOptions, mix: Mix, bodies: list[dict[str, Any]],
             rotated = bodies[offset:] + bodies[:offset]
             before = load_average()
             timings.clear()
-            cpu_before = cpu_snapshot(opts.watch_pids)
+            cpu_before, sources_before = cpu_snapshot(opts.watch_pids), embedding_sources(opts.url, opts.api_key)
             result = await harness.closed_loop_async(one, rotated, clients, opts.max_requests, opts.seconds)
             cpu = cpu_used(cpu_before, cpu_snapshot(opts.watch_pids), result.completed)
-            reports.append(level_report(result, before, list(timings), cpu))
+            sources = sources_used(sources_before, embedding_sources(opts.url, opts.api_key))
+            reports.append(level_report(result, before, list(timings), cpu, sources))
             offset = (offset + result.completed + result.errors) % len(bodies)
             if peer is not None:
                 report, sent = _peer_level(opts, path, peer, clients, offset)
@@ -263,13 +289,15 @@ def _peer_level(opts: LoadOptions, path: str, peer: tuple[Path, Path], clients: 
     from bench import load_go
 
     before, cpu_before = load_average(), cpu_snapshot(opts.watch_pids)
+    sources_before = embedding_sources(opts.url, opts.api_key)
     result, go_cpu_s = load_go.run_level(
         peer[0], opts.url, path, peer[1], clients=clients, seconds=opts.seconds, offset=offset,
         max_requests=opts.max_requests, timeout_s=opts.timeout_s, api_key=opts.api_key,
         honour_retry_after=opts.honour_retry_after)
-    cpu_after = cpu_snapshot(opts.watch_pids)
+    cpu_after, sources = cpu_snapshot(opts.watch_pids), sources_used(sources_before, embedding_sources(opts.url,
+                                                                                                      opts.api_key))
     cpu_before["load_generator"], cpu_after["load_generator"] = 0.0, go_cpu_s
-    return level_report(result, before, None, cpu_used(cpu_before, cpu_after, result.completed)), \
+    return level_report(result, before, None, cpu_used(cpu_before, cpu_after, result.completed), sources), \
         result.completed + result.errors
 
 
@@ -326,6 +354,12 @@ def format_table(result: dict[str, Any]) -> str:
         lines += [f"| {generator} | {level['clients']} | {name} | {seconds} | "
                   f"{level['cpu_ms_per_answer'].get(name, '-')} |"
                   for generator, level in rows for name, seconds in level.get("cpu_s", {}).items()]
+    if any(level.get("embedding_texts") for _, level in rows):
+        lines += ["", "Query texts by where their vector came from (kg_api's /metrics; `cache`: not novel to it):", "",
+                  "| generator | clients | texts by source |", "|---|---|---|"]
+        lines += [f"| {generator} | {level['clients']} | "
+                  + ", ".join(f"{source}: {n:,}" for source, n in level.get("embedding_texts", {}).items()) + " |"
+                  for generator, level in rows]
     for level in result["levels"]:
         if level.get("stages_ms"):
             lines += ["", f"stages at {level['clients']} clients (Server-Timing), ms:", "",

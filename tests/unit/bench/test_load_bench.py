@@ -12,10 +12,10 @@ from typing import Any
 import httpx
 import pytest
 from fastapi import FastAPI
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, PlainTextResponse
 
 from bench.harness import serve_app_in_thread
-from bench.load import FILLERS, LoadOptions, _pause, detect_mix, format_table, novel_texts, run_load
+from bench.load import FILLERS, LoadOptions, _pause, detect_mix, embedding_sources, format_table, novel_texts, run_load
 from kg_schema.graph import Dataset
 from kg_schema.paths import PROJECT_ROOT
 from tests.conftest import DATA_DIR
@@ -160,3 +160,25 @@ def test_the_go_peer_names_a_bad_bodies_file(tmp_path: Any) -> None:
         load_go.run_level(load_go.loadgen_binary(), "http://127.0.0.1:9", "/v1/retrieve", bad, clients=1,
                           seconds=1.0, offset=0, max_requests=1, timeout_s=1.0, api_key=None,
                           honour_retry_after=True)
+
+
+def test_each_level_counts_kg_apis_query_texts_by_source_from_its_metrics() -> None:
+    app, seen = _stand_in("/v1/retrieve")
+
+    @app.get("/metrics")
+    async def metrics() -> PlainTextResponse:  # what kg_api's counter looks like there, one cache hit in four
+        cached = len(seen) // 4
+        return PlainTextResponse(f'# TYPE kg_api_embedding_texts_total counter\n'
+                                 f'kg_api_embedding_texts_total{{source="model"}} {float(len(seen) - cached)}\n'
+                                 f'kg_api_embedding_texts_total{{source="cache"}} {float(cached)}\n')
+
+    with serve_app_in_thread(app, what="the stand-in") as url:
+        assert embedding_sources(url) == {"model": 0.0, "cache": 0.0}
+        result = run_load(_opts(url, clients=(1, 2), max_requests=16, warmup=4))
+    first, second = (level["embedding_texts"] for level in result["levels"])
+    assert first == {"cache": 4, "model": 12} and second == {"cache": 4, "model": 12}
+    assert "| python | 2 | cache: 4, model: 12 |" in format_table(result)
+    planner, _ = _stand_in("/v1/plan/next")  # no such counter: no such key
+    with serve_app_in_thread(planner, what="the stand-in") as url:
+        assert embedding_sources(url) is None
+        assert "embedding_texts" not in run_load(_opts(url, max_requests=4, warmup=0))
