@@ -268,13 +268,10 @@ async def _run(opts: LoadOptions, mix: Mix, bodies: list[dict[str, Any]],
             # Each level goes on where the last one stopped: a text the service has just seen would
             # come from its query cache, not the model.
             rotated = bodies[offset:] + bodies[:offset]
-            before = load_average()
             timings.clear()
-            cpu_before, sources_before = cpu_snapshot(opts.watch_pids), embedding_sources(opts.url, opts.api_key)
+            around = _Around(opts)
             result = await harness.closed_loop_async(one, rotated, clients, opts.max_requests, opts.seconds)
-            cpu = cpu_used(cpu_before, cpu_snapshot(opts.watch_pids), result.completed)
-            sources = sources_used(sources_before, embedding_sources(opts.url, opts.api_key))
-            reports.append(level_report(result, before, list(timings), cpu, sources))
+            reports.append(around.report(result, list(timings)))
             offset = (offset + result.completed + result.errors) % len(bodies)
             if peer is not None:
                 report, sent = _peer_level(opts, path, peer, clients, offset)
@@ -283,22 +280,37 @@ async def _run(opts: LoadOptions, mix: Mix, bodies: list[dict[str, Any]],
     return reports, peer_reports
 
 
+class _Around:
+    """What a level reports beside its answers, read before it starts and after it ends: the load
+    average, the CPU of the generator and the watched processes, kg_api's query texts by source."""
+
+    def __init__(self, opts: LoadOptions) -> None:
+        self.opts = opts
+        self.load = load_average()
+        self.cpu = cpu_snapshot(opts.watch_pids)
+        self.sources = embedding_sources(opts.url, opts.api_key)
+
+    def report(self, result: harness.LoadResult, timings: list[tuple[float, dict[str, float]]] | None = None,
+               generator_cpu_s: float | None = None) -> dict[str, Any]:
+        """generator_cpu_s: the CPU of a generator in another process (the Go peer), instead of this one's."""
+        before, after = self.cpu, cpu_snapshot(self.opts.watch_pids)
+        if generator_cpu_s is not None:
+            before, after = before | {"load_generator": 0.0}, after | {"load_generator": generator_cpu_s}
+        sources = sources_used(self.sources, embedding_sources(self.opts.url, self.opts.api_key))
+        return level_report(result, self.load, timings, cpu_used(before, after, result.completed), sources)
+
+
 def _peer_level(opts: LoadOptions, path: str, peer: tuple[Path, Path], clients: int,
                 offset: int) -> tuple[dict[str, Any], int]:
     """One level by the Go generator: its report (its own CPU as the load generator's) and how many it sent."""
     from bench import load_go
 
-    before, cpu_before = load_average(), cpu_snapshot(opts.watch_pids)
-    sources_before = embedding_sources(opts.url, opts.api_key)
+    around = _Around(opts)
     result, go_cpu_s = load_go.run_level(
         peer[0], opts.url, path, peer[1], clients=clients, seconds=opts.seconds, offset=offset,
         max_requests=opts.max_requests, timeout_s=opts.timeout_s, api_key=opts.api_key,
         honour_retry_after=opts.honour_retry_after)
-    cpu_after, sources = cpu_snapshot(opts.watch_pids), sources_used(sources_before, embedding_sources(opts.url,
-                                                                                                      opts.api_key))
-    cpu_before["load_generator"], cpu_after["load_generator"] = 0.0, go_cpu_s
-    return level_report(result, before, None, cpu_used(cpu_before, cpu_after, result.completed), sources), \
-        result.completed + result.errors
+    return around.report(result, generator_cpu_s=go_cpu_s), result.completed + result.errors
 
 
 def run_load(opts: LoadOptions) -> dict[str, Any]:

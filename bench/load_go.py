@@ -25,7 +25,7 @@ SOURCE = PROJECT_ROOT / "bench" / "loadgen"
 
 def loadgen_binary(cache: Path = PROJECT_ROOT / ".cache" / "loadgen") -> Path:
     """The generator built from its source (once per version of the source)."""
-    go = shutil.which("go") or next((p for p in ("/usr/local/go/bin/go",) if Path(p).exists()), None)
+    go = shutil.which("go") or ("/usr/local/go/bin/go" if Path("/usr/local/go/bin/go").exists() else None)
     digest = hashlib.sha256(b"".join((SOURCE / name).read_bytes() for name in ("go.mod", "main.go"))).hexdigest()
     binary = cache / f"eventkg-loadgen-{digest[:12]}"
     if binary.exists():

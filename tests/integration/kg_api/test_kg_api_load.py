@@ -21,12 +21,15 @@ pytestmark = pytest.mark.integration
 
 def test_bench_load_against_the_live_service(kg_graph: GraphTruth, base_url: str) -> None:
     opts = LoadOptions(url=base_url, clients=(1, 4), seconds=60.0, max_requests=16, warmup=2, data_dir=DATA_DIR,
-                       datasets=(Dataset.ALFRED, Dataset.R2R))
+                       datasets=(Dataset.ALFRED, Dataset.R2R), peer="go")
     result = run_load(opts)
     assert result["mix"] == "retrieve" and result["endpoint"] == "POST /v1/retrieve"  # read from its OpenAPI
-    for level in result["levels"]:
+    assert [level["clients"] for level in result["peer_levels"]] == [1, 4]  # each level again, by the Go generator
+    for level in result["levels"] + result["peer_levels"]:
         assert level["requests"] == 16 and level["errors"] == 0 and level["codes"] == {"200": 16}
         assert level["latency_ms"]["n"] == 16 and level["qps"] > 0
+        # one query text per request, each counted by where its vector came from (kg_api's /metrics)
+        assert sum(level["embedding_texts"].values()) == 16 and "model" in level["embedding_texts"]
 
 
 async def _flood(url: str, n: int) -> tuple[list[httpx.Response], httpx.Response]:
