@@ -125,7 +125,7 @@ def _nav(args: argparse.Namespace) -> int:
                           done_needs_target=args.done_needs_target, ensemble_r=args.ensemble_r,
                           ensemble_s=args.ensemble_s, backtrack_max_step=args.backtrack_max_step,
                           max_backtracks=args.max_backtracks, backtrack_rule=args.backtrack_rule,
-                          threshold_by_move=args.threshold_by_move)
+                          threshold_by_move=args.threshold_by_move, rewind=args.rewind)
     result = run_nav_evaluation(opts, trajectories=args.trajectories, audit_moves=args.audit_moves)
     print(json.dumps(result, indent=2) if args.json else format_table(result))
     return 0
@@ -275,6 +275,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     nv.add_argument("--least-sure-below", type=float, metavar="M",
                     help="with --retry least-sure: return to the least sure decision only when its margin is "
                     "below M, else to the subtask's start (default: always there)")
+    nv.add_argument("--rewind", choices=["off", "best-stop"], default="off",
+                    help="when the move budget ends the episode before the model stopped: best-stop walks back "
+                    "along the last subtask's path to the viewpoint where the model's STOP probability was highest "
+                    "(on REVERIE only where the objects around name the target) and ends there; the walk counts "
+                    "in TL (needs --free-walk-back; default off; not the paper's rule)")
     nv.add_argument("--restore-heading", action="store_true",
                     help="after a walk back, turn in place to face the way the agent faced when it first stood there")
     nv.add_argument("--done-needs-target", action=argparse.BooleanOptionalAction, default=None,

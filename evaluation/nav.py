@@ -29,7 +29,7 @@ from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWor
 from services.agent.heuristic_model import HeuristicActionModel
 from services.agent.http_planner import HttpPlanner, WholeInstructionPlanner
 from services.agent.metrics import VLN_KEYS, vln_summary
-from services.agent.nav_episode import Retry, run_nav_episode
+from services.agent.nav_episode import Retry, Rewind, run_nav_episode
 from services.agent.nav_model.model import COMBINES as ENSEMBLE_COMBINES
 from services.agent.plan import Planner
 from services.agent.settings import AgentSettings
@@ -83,6 +83,8 @@ class NavEvalOptions:
     backtrack_rule: str | None = None
     # Per-move thresholds x_1..x_k (the k-th for later moves) instead of one x; None: one x (the paper's).
     threshold_by_move: tuple[float, ...] | None = None
+    # At the budget's end, walk back to where the model's STOP probability was highest (Rewind); not the paper's.
+    rewind: str = Rewind.OFF.value
 
     def __post_init__(self) -> None:
         if self.dataset not in DATASETS:
@@ -109,6 +111,10 @@ class NavEvalOptions:
                 raise BadInput("give --threshold or --threshold-by-move, not both")
             if not self.threshold_by_move or not all(0.0 <= x <= 1.0 for x in self.threshold_by_move):
                 raise BadInput(f"threshold-by-move must be one or more numbers in [0, 1], got {self.threshold_by_move}")
+        if self.rewind not in {r.value for r in Rewind}:
+            raise BadInput(f"rewind must be one of {', '.join(r.value for r in Rewind)}, got {self.rewind!r}")
+        if self.rewind != Rewind.OFF.value and self.walk_back_in_budget:
+            raise BadInput("--rewind walks back after the move budget is spent: it needs --free-walk-back")
         for flag, how in (("ensemble-r", self.ensemble_r), ("ensemble-s", self.ensemble_s)):
             if how not in ENSEMBLE_COMBINES:
                 raise BadInput(f"{flag} must be one of {', '.join(ENSEMBLE_COMBINES)}, got {how!r}")
@@ -366,7 +372,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
     paths: list[dict[str, Any]] = []
     base_rows: dict[str, list[dict[str, Any]]] = {b: [] for b in BASELINES}
     unpaired_rows: list[dict[str, Any]] = []
-    backtracks = replans = 0
+    backtracks = replans = rewinds = rewind_moves = 0
     stops: dict[str, int] = {}
     iterator: Any = runnable
     if opts.progress:
@@ -378,12 +384,13 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
                 result = run_nav_episode(ep, env, model, planner, controller, retry=Retry(rule.retry),
                                          restore_heading=opts.restore_heading,
                                          least_sure_below=opts.least_sure_below,
-                                         max_backtracks=rule.max_backtracks)
+                                         max_backtracks=rule.max_backtracks, rewind=Rewind(opts.rewind))
             except BadInput as exc:
                 errors.append(f"{ep.file}: {ep.instr_id}: {exc}")
                 continue
             if audit is not None:
-                without = run_nav_episode(ep, env, model, planner, unpaired) if unpaired is not None else None
+                without = (run_nav_episode(ep, env, model, planner, unpaired, rewind=Rewind(opts.rewind))
+                           if unpaired is not None else None)
                 audit.add(ep, env, result, without)
                 if without is not None:
                     unpaired_rows.append(without.metrics)
@@ -392,6 +399,8 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
             backtracks += result.backtracks
             replans += result.replans
             stops[result.stopped_by.value] = stops.get(result.stopped_by.value, 0) + 1
+            rewinds += result.rewound > 0
+            rewind_moves += result.rewound
             if opts.baselines:
                 base_rows["shortest"].append(run_shortest(env, ep))
                 base_rows["random"].append(run_random(env, ep, opts.seed))
@@ -415,6 +424,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         "environment": env.name, "stopped_by": stops, "walk_back_in_budget": env.walk_back_in_budget,
         "backtrack_rule": rule.name, "retry": rule.retry, "least_sure_below": opts.least_sure_below,
         "restore_heading": opts.restore_heading, "done_needs_target": gate,
+        "rewind": opts.rewind, "rewinds": rewinds, "rewind_moves": rewind_moves,
         "ensemble_r": opts.ensemble_r, "ensemble_s": opts.ensemble_s,
         "backtrack_max_step": rule.max_step, "max_backtracks": rule.max_backtracks,
         "errors": len(errors), "error_samples": errors[:MAX_ERRORS_SHOWN],
@@ -460,6 +470,9 @@ def format_table(result: dict[str, Any]) -> str:
         lines.append(f"backtrack rule {result['backtrack_rule']}: x {x}, retry {result['retry']}, "
                      f"R judged on {'every move' if step is None else f'the first {step} moves'} of a subtask, "
                      f"{'no limit' if most is None else f'at most {most}'} per episode")
+    if result["rewind"] != "off":
+        lines.append(f"rewind {result['rewind']} at the budget's end: {result['rewinds']} episodes, "
+                     f"{result['rewind_moves']} moves walked back")
     audit = result.get("backtrack_audit")
     if audit:
         lines.append(f"backtracks: {audit['on_course']} of {audit['backtracks']} fired with the attempt closer to "

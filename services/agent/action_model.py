@@ -9,7 +9,9 @@ model answers one `ActionChoice`:
 - `r`: in [0, 1], its probability that the subtask is going to be completed (output 2);
 - `margin`: optional, how sure the choice was: the top-1 minus the top-2 probability over the
   options it could take (the allowed candidates + STOP); a learned model reports it, a heuristic or
-  scripted one may leave it None (the `least-sure` retry then returns to the subtask's start).
+  scripted one may leave it None (the `least-sure` retry then returns to the subtask's start);
+- `stop_p`: optional, the probability the model gave STOP here ("done where I stand"), None where
+  STOP was ruled out (REVERIE's target gate) or the model has none; the `best-stop` rewind reads it.
 A choice with neither a move nor a stop must say S = 1 (the subtask is already done where it stands).
 
 `avoid` holds the candidate indices of moves that abandoned attempts of this subtask already made
@@ -33,6 +35,7 @@ class ActionChoice:
     r: float
     stop: bool = False
     margin: float | None = None
+    stop_p: float | None = None
 
     def __post_init__(self) -> None:
         if self.s not in (0, 1):
@@ -41,6 +44,8 @@ class ActionChoice:
             raise ValueError(f"R must be in [0, 1], got {self.r!r}")
         if self.margin is not None and not 0.0 <= self.margin <= 1.0:
             raise ValueError(f"the margin must be in [0, 1], got {self.margin!r}")
+        if self.stop_p is not None and not 0.0 <= self.stop_p <= 1.0:
+            raise ValueError(f"the STOP probability must be in [0, 1], got {self.stop_p!r}")
         if self.move is None and not self.stop and self.s != 1:
             raise ValueError("a choice without a move or a stop must say S = 1")
         if self.move is not None and self.stop:

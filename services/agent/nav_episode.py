@@ -32,11 +32,20 @@ Per subtask (planned by the planner, or the whole instruction in base mode):
   tell it failed), as in the no-backtracking ablation.
 The episode ends at STOP, when the planner says done, when the move budget is spent, or after
 `max_subtasks` executed subtasks (re-plans included).
+
+`rewind` (not the paper's; off by default): when the episode's last subtask ended without the
+model judging it done (EXHAUSTED, or the move budget spent), `best-stop` walks the agent back along
+that subtask's live path to the viewpoint where the model's STOP probability ("done where I stand",
+its S for the place itself) was highest (where it stands is asked too) and ends there: a tactical
+rewind in the manner of FAST (Ke et al., CVPR 2019). On REVERIE, whose target gate rules STOP out
+wherever the objects around do not name the target, only such viewpoints count. The walk counts in
+TL; it needs the walk back off the budget (the environment's `walk_back_in_budget` False), else
+the spent budget keeps the agent where it is.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from enum import StrEnum
 from typing import Any
 
@@ -53,13 +62,20 @@ class Retry(StrEnum):
     LEAST_SURE = "least-sure"        # back to the live path's least sure decision (smallest margin); resume there
 
 
+class Rewind(StrEnum):
+    OFF = "off"
+    BEST_STOP = "best-stop"   # at the budget's end: back to where the model's STOP probability was highest
+
+
 @dataclass(frozen=True)
 class _Mark:
-    """A viewpoint of the subtask's live path: where, R on arriving, and the heading the agent had."""
+    """A viewpoint of the subtask's live path: where, R on arriving, the heading the agent had, and
+    STOP's probability at the latest decision made there (None: not decided yet, or STOP ruled out)."""
 
     viewpoint: str
     r: float
     heading: float
+    stop_p: float | None = None
 
 
 class NavStop(StrEnum):
@@ -91,6 +107,7 @@ class NavResult:
     stopped_by: NavStop = NavStop.PLANNER_DONE
     metrics: dict[str, Any] = field(default_factory=dict)
     trajectory: list[str] = field(default_factory=list)
+    rewound: int = 0                 # moves of the rewind at the end (0: none)
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -100,7 +117,7 @@ def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: Actio
                     controller: BacktrackingController, *, max_subtasks: int = 30,
                     max_steps_per_subtask: int = 15, retry: Retry = Retry.START,
                     restore_heading: bool = False, least_sure_below: float | None = None,
-                    max_backtracks: int | None = None) -> NavResult:
+                    max_backtracks: int | None = None, rewind: Rewind = Rewind.OFF) -> NavResult:
     """Run one instruction to the end; see the module docstring for the rules."""
     if max_backtracks is not None and max_backtracks < 0:
         raise ValueError(f"max_backtracks must be >= 0, got {max_backtracks}")
@@ -114,6 +131,8 @@ def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: Actio
     tried: dict[str, frozenset[int]] = {}     # viewpoint -> moves abandoned attempts made from it (this subtask)
     resume: list[StepRecord] = []              # the live path's steps a best-r retry resumes after
     marks = [_Mark(env.state.trajectory[-1], R_START, env.heading)]
+    # The last attempt's live path as it left it (marks, steps, subtask): what a rewind walks back along.
+    ended: tuple[list[_Mark], list[StepRecord], str] = (marks, [], task)
 
     while True:
         if step.done:
@@ -140,6 +159,7 @@ def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: Actio
             if retry is Retry.UNVISITED and is_replan:
                 avoid = _unvisited_only(obs, avoid)
             choice = model.act(obs, step.text, task, steps, avoid)
+            marks[-1] = replace(marks[-1], stop_p=choice.stop_p)
             before = obs
             if choice.move is not None:
                 obs = env.move(choice.move)
@@ -174,6 +194,7 @@ def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: Actio
         readings = tuple(s.choice.r for s in new_steps if s.choice.move is not None)
         result.attempts.append(NavAttempt(step.text, outcome, moved, len(new_steps), reason, is_replan, walked,
                                           readings))
+        ended = (marks, resume if outcome == "backtracked" else steps, step.text)
 
         if outcome == "stopped":
             result.stopped_by = NavStop.STOP
@@ -194,6 +215,13 @@ def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: Actio
             step = planner.next(task, None, tuple(history), step)
             is_replan = False
 
+    if rewind is Rewind.BEST_STOP and result.attempts and result.attempts[-1].outcome in ("exhausted", "budget"):
+        path, path_steps, text = ended
+        here = model.act(obs, text, task, path_steps)      # asked where it stands too (no move made)
+        path = [*path[:-1], replace(path[-1], stop_p=here.stop_p)]
+        best = _rewind_point(path)
+        if best is not None and best < len(path) - 1:
+            result.rewound = env.retrace([m.viewpoint for m in path[best:-1][::-1]], past_budget=True)
     env.stop()
     result.metrics = env.measure()
     result.trajectory = env.trajectory
@@ -212,6 +240,12 @@ def _return_point(retry: Retry, marks: list[_Mark], steps: list[StepRecord], lea
         k = min(decided, key=lambda j: (margins[j], j))
         return k if least_sure_below is None or margins[k] < least_sure_below else 0
     return 0
+
+
+def _rewind_point(marks: list[_Mark]) -> int | None:
+    """The live path's mark with the highest STOP probability (the later one on a tie), None if none has one."""
+    scored = [(m.stop_p, j) for j, m in enumerate(marks) if m.stop_p is not None]
+    return max(scored)[1] if scored else None
 
 
 def _unvisited_only(obs: NavObservation, avoid: frozenset[int]) -> frozenset[int]:

@@ -377,13 +377,16 @@ class Mp3dGraphEnvironment:
             raise ValueError(f"position {position} is not on the trajectory")
         return self.retrace(st.trajectory[position:-1][::-1])  # the viewpoints to revisit, most recent first
 
-    def retrace(self, route: Sequence[str]) -> int:
+    def retrace(self, route: Sequence[str], past_budget: bool = False) -> int:
         """Walk back through `route` (viewpoints the agent came through, most recent first, each a
-        neighbour of the one before): moves of a walk back, counted as `walk_back` counts them."""
+        neighbour of the one before): moves of a walk back, counted as `walk_back` counts them.
+        `past_budget`: go on once the budget is spent when walking back is not in it (the rewind at
+        the budget's end); otherwise a walk back never starts or goes on with no moves left."""
         st = self.state
         made = 0
+        free = past_budget and not self.walk_back_in_budget
         for vp in route:
-            if self.moves_left == 0:
+            if self.moves_left == 0 and not free:
                 break
             if vp not in st.graph.neighbours(st.trajectory[-1]):
                 raise ValueError(f"{vp} is not a neighbour of {st.trajectory[-1]}: not a walk back")

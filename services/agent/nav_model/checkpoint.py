@@ -12,7 +12,8 @@ from typing import Any
 from kg_schema.errors import ConfigError
 
 FORMAT = "eventkg-nav-action-model"
-VERSION = 3   # 2: word attention, progress scalars, the learned vocabulary; 3: target / room / exploration features
+VERSION = 4   # 2: word attention, progress scalars, the learned vocabulary; 3: target / room / exploration features;
+#             4: the target reader of v4 (participles, pronouns, vague heads, parts, synonyms: features differ)
 
 
 class CheckpointError(ConfigError):

@@ -7,7 +7,8 @@ Per call it encodes the step (features.py), runs the network once, and answers:
 - a move reports S = 1 when sigmoid(S logit) of the chosen candidate is >= `s_threshold` (0.5), and
   R = sigmoid(R logit) of the chosen candidate;
 - every choice reports its margin (top-1 minus top-2 probability over the allowed candidates + STOP),
-  which the `least-sure` retry reads.
+  which the `least-sure` retry reads, and STOP's probability where STOP was allowed, which the
+  `best-stop` rewind reads.
 With no candidate at all it stops the episode (S = 1, R = 0).
 
 `EnsembleActionModel`: several checkpoints (other seeds) run on the same step; their action
@@ -149,9 +150,10 @@ def choose(probs: np.ndarray, s: np.ndarray, r: np.ndarray, observation: NavObse
     best = int(np.argmax(allowed))
     r_value = float(min(1.0, max(0.0, r[best])))
     margin = decision_margin(allowed, best)
+    stop_p = float(min(1.0, probs[STOP])) if probs[STOP] >= 0 else None   # < 0: ruled out (the target gate)
     if best == STOP:
-        return ActionChoice(None, 1, r_value, margin=margin)
-    return ActionChoice(best, int(s[best] >= s_threshold), r_value, margin=margin)
+        return ActionChoice(None, 1, r_value, margin=margin, stop_p=stop_p)
+    return ActionChoice(best, int(s[best] >= s_threshold), r_value, margin=margin, stop_p=stop_p)
 
 
 def decision_margin(allowed: np.ndarray, best: int) -> float:

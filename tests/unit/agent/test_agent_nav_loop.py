@@ -155,6 +155,69 @@ def test_a_free_walk_back_counts_in_tl_but_not_in_the_budget(data: Path) -> None
     assert tl_counted == pytest.approx(6.0) and tl_free == pytest.approx(7.5)   # the walk back is in TL
 
 
+def test_a_best_stop_rewind_walks_back_to_where_stop_was_likeliest_when_the_budget_ends(data: Path) -> None:
+    from services.agent.nav_episode import Rewind
+
+    def run(rewind: Rewind, at_end: float | None = 0.2, walk_back_in_budget: bool = False):  # type: ignore[no-untyped-def]
+        env = Mp3dGraphEnvironment(Mp3dWorld(data), max_moves=3, walk_back_in_budget=walk_back_in_budget)
+        env.reset(episode())
+        # Decided at s (STOP 0.1), a (0.7), b (0.3); the budget ends at c, where the model is asked once more.
+        model = RecordingModel([ActionChoice(hop(env, "s", "a"), 0, 0.8, stop_p=0.1),
+                                ActionChoice(hop(env, "a", "b"), 0, 0.8, stop_p=0.7),
+                                ActionChoice(hop(env, "b", "c"), 0, 0.8, stop_p=0.3),
+                                ActionChoice(0, 0, 0.8, stop_p=at_end)])
+        result = run_nav_episode(episode(), env, model, ListPlanner(["go"]), BacktrackingController(5), rewind=rewind)
+        return result, model
+
+    off, off_model = run(Rewind.OFF)
+    assert off.trajectory == [VP[k] for k in "sabc"] and off.rewound == 0 and len(off_model.calls) == 3
+    on, on_model = run(Rewind.BEST_STOP)
+    assert on.stopped_by is NavStop.MOVE_BUDGET
+    assert on.trajectory == [VP[k] for k in "sabcba"] and on.rewound == 2
+    assert on_model.calls[3] == ("go", 3, frozenset())                  # asked at c with the live path's history
+    assert on.metrics["TL"] == pytest.approx(off.metrics["TL"] + 2 * 1.5)   # the walk back is in TL
+    assert run(Rewind.BEST_STOP, at_end=0.9)[0].trajectory == [VP[k] for k in "sabc"]   # c itself is best: stays
+    # With the walk back in the budget the spent budget keeps the agent where it is.
+    counted, _ = run(Rewind.BEST_STOP, walk_back_in_budget=True)
+    assert counted.trajectory == [VP[k] for k in "sabc"] and counted.rewound == 0
+
+
+def test_a_rewind_reads_only_viewpoints_where_stop_was_allowed_and_never_follows_a_stop(data: Path) -> None:
+    from services.agent.nav_episode import Rewind
+
+    env = Mp3dGraphEnvironment(Mp3dWorld(data), max_moves=3, walk_back_in_budget=False)
+    env.reset(episode())
+    # STOP ruled out everywhere but at b (REVERIE's target gate): back to b, however low its probability.
+    gated = RecordingModel([ActionChoice(hop(env, "s", "a"), 0, 0.8), ActionChoice(hop(env, "a", "b"), 0, 0.8),
+                            ActionChoice(hop(env, "b", "c"), 0, 0.8, stop_p=0.05), ActionChoice(0, 0, 0.8)])
+    result = run_nav_episode(episode(), env, gated, ListPlanner(["go"]), BacktrackingController(5),
+                             rewind=Rewind.BEST_STOP)
+    assert result.trajectory == [VP[k] for k in "sabcb"] and result.rewound == 1
+    silent = RecordingModel([ActionChoice(hop(env, "s", "a"), 0, 0.8), ActionChoice(hop(env, "a", "b"), 0, 0.8),
+                             ActionChoice(hop(env, "b", "c"), 0, 0.8), ActionChoice(0, 0, 0.8)])
+    env.reset(episode())
+    none = run_nav_episode(episode(), env, silent, ListPlanner(["go"]), BacktrackingController(5),
+                           rewind=Rewind.BEST_STOP)
+    assert none.trajectory == [VP[k] for k in "sabc"] and none.rewound == 0     # no STOP probability: no rewind
+    stopper = RecordingModel([ActionChoice(hop(env, "s", "a"), 0, 0.8, stop_p=0.9),
+                              ActionChoice(None, 1, 0.8, stop=True, stop_p=0.4)])
+    env.reset(episode())
+    stopped = run_nav_episode(episode(), env, stopper, ListPlanner(["go"]), BacktrackingController(5),
+                              rewind=Rewind.BEST_STOP)
+    assert stopped.stopped_by is NavStop.STOP and stopped.trajectory == [VP[k] for k in "sa"]
+
+
+def test_the_rewind_needs_the_free_walk_back_and_is_reported(data: Path) -> None:
+    with pytest.raises(BadInput, match="needs --free-walk-back"):
+        NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", rewind="best-stop", walk_back_in_budget=True)
+    with pytest.raises(BadInput, match="rewind must be one of"):
+        NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", rewind="best-r")
+    out = run_nav_evaluation(NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", rewind="best-stop",
+                                            baselines=False, progress=False))
+    # The heuristic reports no STOP probability: asked for, the rewind never moves it.
+    assert (out["rewind"], out["rewinds"], out["rewind_moves"]) == ("best-stop", 0, 0)
+
+
 def test_the_backtrack_audit_pairs_each_episode_with_a_run_without_backtracking(env: Mp3dGraphEnvironment) -> None:
     from evaluation.nav_backtracks import BacktrackAudit, attempt_spans
 

@@ -349,10 +349,25 @@ def test_the_target_is_the_object_after_the_verb_not_the_last_words() -> None:
         "Go to the bathroom on first level and wipe and clean the circular mirror": "mirror",
         "go into the walk in closet and bring the stack of clothes from the top shelf": "clothe",
         "Go to the office on level 3 and bring me the pillow on the chair": "pillow",
+        # v4: a participle or adverb ends the phrase, a determiner opens the next one
+        "Go to the bathroom with wood paneling and bring me the towel hanging in front of the sink": "towel",
+        "Go to the office on level 1 and move the coffee table completely onto the carpet": "table",
+        "Go to the bathroom with the big white round bath tub and turn on the tv opposite the tub": "tv",
+        "Go up to the living room on level 2 and fetch me a pillow the one nearest the table lamp": "pillow",
+        # a pronoun object names it in the clause before; a vague head leaves it to the next phrase
+        "Go to the lounge and take down the picture closest to the door and bring it to me": "picture",
+        "Go inside of the office and remove the items from the shelf closest to the light switch": "shelf",
+        "Go to the far corner of the living room and bring me one of the blue cushions": "cushion",
+        # place phrases are passed over while the clause goes on
+        "Go to the bathroom in the hallway to the right of the landing open one of the bathroom cabinets": "cabinet",
     }
     for text, head in cases.items():
         t = read_target(text)
-        assert t.head == frozenset({head}), text
+        assert head in t.head and len(t.head) <= 4, (text, t.head)
+    # Synonyms the boxes use, a compound's joined form, and a part's object.
+    assert {"tv", "television"} <= read_target("Go to the den and turn off the television").head
+    assert {"top", "countertop"} <= read_target("Go to the kitchen and clear the counter top across from the sink").head
+    assert {"lid", "toilet"} <= read_target("Go to the bathroom and close the lid on the toilet").head
     rooms = read_target("Go to the laundry room and open the cabinet").rooms
     assert rooms and "washer" in rooms[0]        # a room word also matches its typical objects
 
@@ -518,6 +533,24 @@ def test_choose_never_picks_an_empty_slot_and_leaves_a_dead_end_when_stop_is_rul
     choice = choose(gated, s_gated, r, dead_end, [], frozenset({0}), 0.5)
     assert choice.move == 0 and not choice.stop
     assert choose(gated, s_gated, r, dead_end, [], frozenset(), 0.5).move == 0
+
+
+def test_choose_reports_stops_probability_unless_the_target_rule_ruled_stop_out() -> None:
+    from services.agent.environments.mp3d_graph import NavCandidate, NavObservation
+    from services.agent.nav_model.model import choose, done_only_at_target
+
+    goal = "Go to the living room and wipe the coffee table"
+    cands = (NavCandidate(0, 0.0, 0.0, 2.0, False, ("sofa",)), NavCandidate(1, 1.0, 0.0, 2.0, False, ("lamp",)))
+    probs = np.zeros(STOP + 1)
+    probs[[0, 1, STOP]] = [0.5, 0.2, 0.3]
+    s, r = np.full(STOP + 1, 0.1), np.full(STOP + 1, 0.6)
+    here = NavObservation(cands, ("coffee table",), 3, 12)
+    away = NavObservation(cands, ("sofa",), 3, 12)
+    assert choose(probs, s, r, away, [], frozenset(), 0.5).stop_p == pytest.approx(0.3)   # no target rule
+    gated, s_gated = done_only_at_target(probs, s, here, goal)
+    assert choose(gated, s_gated, r, here, [], frozenset(), 0.5).stop_p == pytest.approx(0.3)
+    gated, s_gated = done_only_at_target(probs, s, away, goal)
+    assert choose(gated, s_gated, r, away, [], frozenset(), 0.5).stop_p is None           # STOP ruled out here
 
 
 def test_choose_reports_the_margin_over_the_allowed_options_only() -> None:
