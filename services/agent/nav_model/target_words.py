@@ -3,15 +3,24 @@
 REVERIE's coarse goals say where to go, then what to do with which object ("Go to the laundry room
 and open the cabinet above the washing machine"): the target is the first noun phrase after the
 action's verb, not the last words (the heuristic's goal phrase, `read_subtask(...).goal`, names
-the target in 23% of REVERIE train goals; this rule's head word in 68%, any word of its phrase in
-78%, measured on the train hold-out, see docs/navigation.md). R2R routes end in "... and stop at
-the X": the same rule reads the last clause.
+the target in 23% of REVERIE train goals). Over the 10,312 REVERIE train goals whose target is
+annotated at the goal, this reader's head word group names the target in 76.0% (the v3 reader, the
+first noun phrase and its last word only: 66.7%; `scripts/target_reader_accuracy.py`, see
+docs/navigation.md, Session 16). R2R routes end in "... and stop at the X": the same rule reads the
+last clause.
 
-- The action part: the text after the last " and " (REVERIE's "go to ... and <action>"; "wipe and
-  clean the mirror" keeps its object), else the whole text.
-- Its first noun phrase: the words after a determiner within its first four words (else after the
-  verb) up to a preposition, relative word or punctuation, leading modifiers ("first", "small")
-  skipped, "the stack of X" read as X; the head is its last word ("the two person chair" -> chair).
+- The action part: the last clause split at " and " (REVERIE's "go to ... and <action>"; "wipe and
+  clean the mirror" keeps its object), else the whole text; when its object is a pronoun ("and
+  bring it to me") the clause before it.
+- Its object phrase: the words after a determiner within its first four words (else after the
+  verb) up to a preposition, relative word, participle or adverb ("the towel hanging on ...", "the
+  table completely onto ..."), punctuation or another determiner, leading modifiers ("first",
+  "small") skipped, "the stack of X" read as X; place phrases ("the bathroom", "level 2") passed
+  over while the clause goes on; a vague head ("the items on the shelf", "one of the cushions")
+  replaced by the next phrase.
+- The head group: the last word, the names the boxes use for it ("painting" -> picture, "tv" <->
+  television), a compound's joined form ("counter top" -> countertop); for a part ("the lid of the
+  toilet", "the cabinet doors") also the word before it and the next phrase's head.
 - The room: room words of the text (the heuristic's `ROOM_OBJECTS` keys, which also match the
   objects typical of the room).
 """
@@ -136,7 +145,7 @@ def read_target(text: str) -> TargetReading:
     words: list[str] = []
     after: list[str] = []
     # The last clause's object, unless it is a pronoun ("and bring it to me"): then the clause before.
-    for clause in reversed(clauses if len(clauses) > 1 else [low]):
+    for clause in reversed(clauses):
         words, after = _object_phrase(_TOKEN.findall(clause))
         if words and not set(words) <= _PRONOUNS:
             break

@@ -570,6 +570,21 @@ def test_done_needs_target_defaults_on_for_reverie_with_a_learned_model(data: Pa
         done_gate(opts("r2r", asked=True), learned=False)
 
 
+def test_target_reader_accuracy_counts_goals_whose_target_the_head_names(data: Path,
+                                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    import importlib.util
+
+    script = Path(__file__).parents[3] / "scripts" / "target_reader_accuracy.py"
+    spec = importlib.util.spec_from_file_location("target_reader_accuracy", script)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert module.main(["--data", str(data), "--split", "val_seen", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    # "... wipe the coffee table": object 7 at the goal is a "coffee#table".
+    assert (out["goals"], out["head_names_target"], out["phrase_word_names_target"]) == (1, 1.0, 1.0)
+
+
 def test_nav_failures_reads_where_an_episode_ended(data: Path, tmp_path: Path,
                                                    capsys: pytest.CaptureFixture[str]) -> None:
     import importlib.util
