@@ -570,15 +570,21 @@ def test_done_needs_target_defaults_on_for_reverie_with_a_learned_model(data: Pa
         done_gate(opts("r2r", asked=True), learned=False)
 
 
-def test_target_reader_accuracy_counts_goals_whose_target_the_head_names(data: Path,
-                                                                         capsys: pytest.CaptureFixture[str]) -> None:
+def load_script(name: str) -> Any:
+    """A module of scripts/ (not a package), loaded from its file."""
     import importlib.util
 
-    script = Path(__file__).parents[3] / "scripts" / "target_reader_accuracy.py"
-    spec = importlib.util.spec_from_file_location("target_reader_accuracy", script)
+    script = Path(__file__).parents[3] / "scripts" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, script)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
+    return module
+
+
+def test_target_reader_accuracy_counts_goals_whose_target_the_head_names(data: Path,
+                                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    module = load_script("target_reader_accuracy")
     assert module.main(["--data", str(data), "--split", "val_seen", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     # "... wipe the coffee table": object 7 at the goal is a "coffee#table".
@@ -587,13 +593,7 @@ def test_target_reader_accuracy_counts_goals_whose_target_the_head_names(data: P
 
 def test_nav_failures_reads_where_an_episode_ended(data: Path, tmp_path: Path,
                                                    capsys: pytest.CaptureFixture[str]) -> None:
-    import importlib.util
-
-    script = Path(__file__).parents[3] / "scripts" / "nav_failures.py"
-    spec = importlib.util.spec_from_file_location("nav_failures", script)
-    assert spec is not None and spec.loader is not None
-    nav_failures = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(nav_failures)
+    nav_failures = load_script("nav_failures")
     world = Mp3dWorld(data)
     ep = episode("Go to the living room and wipe the coffee table", "reverie")
     facts = nav_failures.episode_facts(world, ep, [VP[k] for k in "sabc"])      # ends at c, where 7 is seen
