@@ -276,9 +276,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                     help="with --retry least-sure: return to the least sure decision only when its margin is "
                     "below M, else to the subtask's start (default: always there)")
     nv.add_argument("--rewind", choices=["off", "best-stop"], default="off",
-                    help="when the move budget ends the episode before the model stopped: best-stop walks back "
-                    "along the last subtask's path to the viewpoint where the model's STOP probability was highest "
-                    "(on REVERIE only where the objects around name the target) and ends there; the walk counts "
+                    help="when the episode's last subtask ends without the model judging it done (its steps or "
+                    "the move budget spent): best-stop walks back along that subtask's path to the viewpoint "
+                    "where the model's STOP probability was highest (on REVERIE only where the objects around "
+                    "name the target) and ends there; the walk counts "
                     "in TL (needs --free-walk-back; default off; not the paper's rule)")
     nv.add_argument("--restore-heading", action="store_true",
                     help="after a walk back, turn in place to face the way the agent faced when it first stood there")

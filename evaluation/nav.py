@@ -83,7 +83,8 @@ class NavEvalOptions:
     backtrack_rule: str | None = None
     # Per-move thresholds x_1..x_k (the k-th for later moves) instead of one x; None: one x (the paper's).
     threshold_by_move: tuple[float, ...] | None = None
-    # At the budget's end, walk back to where the model's STOP probability was highest (Rewind); not the paper's.
+    # At the end of a subtask the model never judged done, walk back to where its STOP probability was
+    # highest (Rewind); not the paper's.
     rewind: str = Rewind.OFF.value
 
     def __post_init__(self) -> None:
@@ -114,7 +115,7 @@ class NavEvalOptions:
         if self.rewind not in {r.value for r in Rewind}:
             raise BadInput(f"rewind must be one of {', '.join(r.value for r in Rewind)}, got {self.rewind!r}")
         if self.rewind != Rewind.OFF.value and self.walk_back_in_budget:
-            raise BadInput("--rewind walks back after the move budget is spent: it needs --free-walk-back")
+            raise BadInput("--rewind walks back when the move budget may be spent: it needs --free-walk-back")
         for flag, how in (("ensemble-r", self.ensemble_r), ("ensemble-s", self.ensemble_s)):
             if how not in ENSEMBLE_COMBINES:
                 raise BadInput(f"{flag} must be one of {', '.join(ENSEMBLE_COMBINES)}, got {how!r}")
@@ -471,7 +472,7 @@ def format_table(result: dict[str, Any]) -> str:
                      f"R judged on {'every move' if step is None else f'the first {step} moves'} of a subtask, "
                      f"{'no limit' if most is None else f'at most {most}'} per episode")
     if result["rewind"] != "off":
-        lines.append(f"rewind {result['rewind']} at the budget's end: {result['rewinds']} episodes, "
+        lines.append(f"rewind {result['rewind']} at an unfinished last subtask: {result['rewinds']} episodes, "
                      f"{result['rewind_moves']} moves walked back")
     audit = result.get("backtrack_audit")
     if audit:

@@ -64,7 +64,7 @@ class Retry(StrEnum):
 
 class Rewind(StrEnum):
     OFF = "off"
-    BEST_STOP = "best-stop"   # at the budget's end: back to where the model's STOP probability was highest
+    BEST_STOP = "best-stop"   # at an unfinished last subtask: back to where the model's STOP probability was highest
 
 
 @dataclass(frozen=True)

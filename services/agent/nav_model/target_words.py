@@ -49,15 +49,17 @@ _PHRASE_END = frozenset(_PHRASE_END_TEXT.split())
 # Words that open a phrase but are not the object ("the stack of clothes", "the top of the sink").
 _CONTAINERS_TEXT = "stack pile photo top bottom side end front back set pair bunch couple row roll"
 _CONTAINERS = frozenset(_CONTAINERS_TEXT.split())
+# (A participle before the noun, "the hanging towel", is skipped as a leading phrase end.)
 _MODIFIERS_TEXT = ("lowest highest first second third fourth last top bottom middle small large big little "
-                   "hanging sitting standing located two three four five six")
+                   "two three four five six")
 _MODIFIERS = frozenset(_MODIFIERS_TEXT.split())
 # An action part whose object is one of these names it elsewhere: "... and bring it to me".
 _PRONOUNS_TEXT = "me us him her them it this everything anything something nothing"
 _PRONOUNS = frozenset(_PRONOUNS_TEXT.split())
 # Heads that say "some object" and leave the annotated one to the next phrase ("the items on the
-# shelf" is a shelf in REVERIE's boxes; "one of the cushions"; "the water in the sink").
-_VAGUE_TEXT = "item object thing stuff one what water content brightness reflection yourself"
+# shelf" is a shelf in REVERIE's boxes; "one of the cushions"; "the water in the sink"; "what is
+# in the cabinet" needs no entry: "what" ends a phrase, so the reader passes over it).
+_VAGUE_TEXT = "item object thing stuff one water content brightness reflection yourself"
 _VAGUE = frozenset(_VAGUE_TEXT.split())
 # Parts of an object that the boxes annotate as the object ("the lid of the toilet", "the cabinet
 # doors", "the bulb in the lamp"): the head also matches the word before it and the next phrase's head.
@@ -144,11 +146,13 @@ def read_target(text: str) -> TargetReading:
     clauses = [c for c in low.split(" and ") if c.strip()] or [low]
     words: list[str] = []
     after: list[str] = []
+    named = False
     # The last clause's object, unless it is a pronoun ("and bring it to me"): then the clause before.
     for clause in reversed(clauses):
         words, after = _object_phrase(_TOKEN.findall(clause))
-        if words and not set(words) <= _PRONOUNS:
+        named = bool(words) and not set(words) <= _PRONOUNS
+        if named:
             break
-    head = _head_group(words, after) if words and not set(words) <= _PRONOUNS else frozenset()
+    head = _head_group(words, after) if named else frozenset()
     rooms = tuple(landmark_group(w) for w in dict.fromkeys(stem(t) for t in _TOKEN.findall(low)) if w in ROOM_OBJECTS)
     return TargetReading(head, tuple(frozenset({stem(w)}) for w in words), rooms)

@@ -1,7 +1,7 @@
 """The learned action model in the full loop: a tiny model trained here on R2R train (the default
 text input, the learned vocabulary the checkpoint carries), loaded by `eval nav --model PATH`, with
 the real Neo4j, kg_api and planner over HTTP (the fixtures of conftest.py), on real val_seen
-episodes with backtracking."""
+episodes with backtracking, and the end-of-episode rewind."""
 
 from __future__ import annotations
 
@@ -39,3 +39,23 @@ def test_the_learned_model_runs_the_loop_over_http(nav_kg_url: str, nav_planner_
     assert out["planner_calls"] >= out["episodes"] + out["replans"]
     assert out["replans"] == out["backtracks"]
     assert 0.0 <= out["sr"] <= 1.0 and out["tl"] > 0  # it moved
+
+
+def test_the_rewind_ends_unfinished_episodes_where_stop_was_likeliest_over_http(
+        nav_kg_url: str, nav_planner_url: str, tiny_checkpoint: Path) -> None:
+    def run(rewind: str) -> dict:
+        return run_nav_evaluation(NavEvalOptions(
+            data_dir=DATA_DIR, dataset="r2r", split="val_seen", mode="planF", backtrack=True, limit=6,
+            model=str(tiny_checkpoint), kg_url=nav_kg_url, planner_url=nav_planner_url, progress=False,
+            baselines=False, rewind=rewind, max_moves=3), AgentSettings(_env_file=None))  # type: ignore[call-arg]
+
+    # 3 moves: most episodes end on the budget before the tiny model stops, where a rewind may act.
+    off, on = run("off"), run("best-stop")
+    assert (off["rewind"], off["rewinds"], off["rewind_moves"]) == ("off", 0, 0)
+    assert on["rewind"] == "best-stop" and on["errors"] == 0
+    # The rewind acts after the episode's last decision: the planner's work and the backtracks are the same.
+    assert (on["backtracks"], on["replans"], on["stopped_by"]) == (off["backtracks"], off["replans"], off["stopped_by"])
+    assert 0 < on["rewinds"] <= on["rewind_moves"]          # the seeded tiny model rewinds 2 of 6 here
+    # Its walk is in TL, and only its walk: TL grows exactly when it moved.
+    assert (on["tl"] > off["tl"] + 1e-9) == (on["rewind_moves"] > 0)
+    assert on["planner_calls"] == off["planner_calls"]
