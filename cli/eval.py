@@ -125,7 +125,8 @@ def _nav(args: argparse.Namespace) -> int:
                           done_needs_target=args.done_needs_target, ensemble_r=args.ensemble_r,
                           ensemble_s=args.ensemble_s, backtrack_max_step=args.backtrack_max_step,
                           max_backtracks=args.max_backtracks, backtrack_rule=args.backtrack_rule,
-                          threshold_by_move=args.threshold_by_move, rewind=args.rewind)
+                          threshold_by_move=args.threshold_by_move, rewind=args.rewind,
+                          oracle_r=args.oracle_r, r_reading=args.r_reading)
     result = run_nav_evaluation(opts, trajectories=args.trajectories, audit_moves=args.audit_moves)
     print(json.dumps(result, indent=2) if args.json else format_table(result))
     return 0
@@ -281,6 +282,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "where the model's STOP probability was highest (on REVERIE only where the objects around "
                     "name the target) and ends there; the walk counts "
                     "in TL (needs --free-walk-back; default off; not the paper's rule)")
+    nv.add_argument("--r-reading", choices=["head", "policy"], default="head",
+                    help="learned models: what the backtracking rule reads as R: the R head (the paper's) or "
+                    "policy, the policy's probability of the move it made (its R head barely tells its own "
+                    "wrong turns from right ones; docs/navigation.md, Session 17)")
+    nv.add_argument("--oracle-r", action="store_true",
+                    help="ORACLE ablation, with --backtrack: the model's moves and S, but R read from the goal "
+                    "(0.9 after a move that brings the agent closer to the gold path's end, else 0.1), so the "
+                    "rule fires on every wrong turn: what backtracking could gain with a perfect R")
     nv.add_argument("--restore-heading", action="store_true",
                     help="after a walk back, turn in place to face the way the agent faced when it first stood there")
     nv.add_argument("--done-needs-target", action=argparse.BooleanOptionalAction, default=None,

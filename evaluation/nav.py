@@ -31,6 +31,7 @@ from services.agent.http_planner import HttpPlanner, WholeInstructionPlanner
 from services.agent.metrics import VLN_KEYS, vln_summary
 from services.agent.nav_episode import Retry, Rewind, run_nav_episode
 from services.agent.nav_model.model import COMBINES as ENSEMBLE_COMBINES
+from services.agent.nav_model.model import R_READINGS
 from services.agent.plan import Planner
 from services.agent.settings import AgentSettings
 from services.ingest.readers.common import vln_split
@@ -86,6 +87,11 @@ class NavEvalOptions:
     # At the end of a subtask the model never judged done, walk back to where its STOP probability was
     # highest (Rewind); not the paper's.
     rewind: str = Rewind.OFF.value
+    # ORACLE ablation (evaluation.nav_oracle): R read from the goal, to bound what backtracking can gain.
+    oracle_r: bool = False
+    # What a learned model reports as R (nav_model.model.R_READINGS): its R head (the paper's) or the
+    # policy's probability of the move it made.
+    r_reading: str = "head"
 
     def __post_init__(self) -> None:
         if self.dataset not in DATASETS:
@@ -114,6 +120,10 @@ class NavEvalOptions:
                 raise BadInput(f"threshold-by-move must be one or more numbers in [0, 1], got {self.threshold_by_move}")
         if self.rewind not in {r.value for r in Rewind}:
             raise BadInput(f"rewind must be one of {', '.join(r.value for r in Rewind)}, got {self.rewind!r}")
+        if self.r_reading not in R_READINGS:
+            raise BadInput(f"r-reading must be one of {', '.join(R_READINGS)}, got {self.r_reading!r}")
+        if self.oracle_r and not self.backtrack:
+            raise BadInput("--oracle-r replaces the R the backtracking rule reads: it needs --backtrack")
         if self.rewind != Rewind.OFF.value and self.walk_back_in_budget:
             raise BadInput("--rewind walks back when the move budget may be spent: it needs --free-walk-back")
         for flag, how in (("ensemble-r", self.ensemble_r), ("ensemble-s", self.ensemble_s)):
@@ -347,6 +357,13 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
     gate = done_gate(opts, learned)
     if gate:
         model.done_needs_target = True  # type: ignore[attr-defined]  # a learned model (hasattr above)
+    if opts.r_reading != "head":
+        if not learned:
+            raise BadInput(f"--r-reading {opts.r_reading} reads a learned model's policy: give --model a checkpoint")
+        model.r_reading = opts.r_reading  # type: ignore[attr-defined]  # a learned model (hasattr above)
+    if opts.oracle_r:
+        from evaluation.nav_oracle import OracleR
+        model = OracleR(model, env)
     planner: Planner
     http: HttpPlanner | None = None
     if opts.mode == "base":
@@ -425,6 +442,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         "environment": env.name, "stopped_by": stops, "walk_back_in_budget": env.walk_back_in_budget,
         "backtrack_rule": rule.name, "retry": rule.retry, "least_sure_below": opts.least_sure_below,
         "restore_heading": opts.restore_heading, "done_needs_target": gate,
+        "oracle_r": opts.oracle_r, "r_reading": opts.r_reading,
         "rewind": opts.rewind, "rewinds": rewinds, "rewind_moves": rewind_moves,
         "ensemble_r": opts.ensemble_r, "ensemble_s": opts.ensemble_s,
         "backtrack_max_step": rule.max_step, "max_backtracks": rule.max_backtracks,
@@ -468,9 +486,14 @@ def format_table(result: dict[str, Any]) -> str:
         most = result["max_backtracks"]
         by_move = result.get("threshold_by_move")
         x = result["threshold"] if by_move is None else f"by move {','.join(f'{v:g}' for v in by_move)}"
+        if result.get("r_reading", "head") != "head":
+            x = f"{x} on R read from the {result['r_reading']}"
         lines.append(f"backtrack rule {result['backtrack_rule']}: x {x}, retry {result['retry']}, "
                      f"R judged on {'every move' if step is None else f'the first {step} moves'} of a subtask, "
                      f"{'no limit' if most is None else f'at most {most}'} per episode")
+        if result.get("oracle_r"):
+            lines.append("ORACLE R: read from the goal (high after a move closer to the gold path's end), "
+                         "not the model's: a bound, not a result")
     if result["rewind"] != "off":
         lines.append(f"rewind {result['rewind']} at an unfinished last subtask: {result['rewinds']} episodes, "
                      f"{result['rewind_moves']} moves walked back")

@@ -43,6 +43,7 @@ class _ChoosesFromOutputs:
     s_threshold: float
     dataset: str
     done_needs_target: bool = False    # S = 1 and STOP only with the instruction's target in view (REVERIE)
+    r_reading: str = "head"            # what a choice reports as R (R_READINGS)
 
     def outputs_many(self, steps: Sequence[StepInput]) -> Outputs:
         raise NotImplementedError
@@ -63,7 +64,7 @@ class _ChoosesFromOutputs:
         probs, s, r = self.outputs(observation, subtask, instruction, history, avoid)
         if self.done_needs_target:
             probs, s = done_only_at_target(probs, s, observation, instruction)
-        return choose(probs, s, r, observation, history, avoid, self.s_threshold)
+        return choose(probs, s, r, observation, history, avoid, self.s_threshold, self.r_reading)
 
 
 def done_only_at_target(probs: np.ndarray, s: np.ndarray, observation: NavObservation,
@@ -133,12 +134,22 @@ class LearnedActionModel(_ChoosesFromOutputs):
         return outputs(self.net, packed, np.arange(len(packed)), *self.featurizer.tables(), batch=BATCH)
 
 
+# What a choice reports as R for the backtracking rule: the R head at the chosen slot (the paper's),
+# or the policy's own probability of the chosen move ("policy"): on the agent's own first moves the
+# R head, trained on expert against random moves, barely tells a wrong turn from a right one, while
+# the policy's confidence in its move does better (docs/navigation.md, Session 17).
+R_READINGS = ("head", "policy")
+
+
 def choose(probs: np.ndarray, s: np.ndarray, r: np.ndarray, observation: NavObservation,
-           history: Sequence[StepRecord], avoid: frozenset[int], s_threshold: float) -> ActionChoice:
-    """The argmax over candidates + STOP (never an avoided move), with S and R at it. A slot without
-    a candidate is never chosen. When every move is avoided and STOP is ruled out too
-    (`done_only_at_target` in a dead end the retry must leave by its only exit), the avoided move is
-    allowed again: it is the only way to go on searching."""
+           history: Sequence[StepRecord], avoid: frozenset[int], s_threshold: float,
+           r_reading: str = "head") -> ActionChoice:
+    """The argmax over candidates + STOP (never an avoided move), with S and R at it (R as
+    `r_reading` says). A slot without a candidate is never chosen. When every move is avoided and
+    STOP is ruled out too (`done_only_at_target` in a dead end the retry must leave by its only
+    exit), the avoided move is allowed again: it is the only way to go on searching."""
+    if r_reading not in R_READINGS:
+        raise ValueError(f"r_reading must be one of {', '.join(R_READINGS)}, got {r_reading!r}")
     probs = probs.copy()
     probs[len(observation.candidates):STOP] = -np.inf
     allowed = probs.copy()
@@ -148,7 +159,7 @@ def choose(probs: np.ndarray, s: np.ndarray, r: np.ndarray, observation: NavObse
     if allowed.max() < 0:
         allowed = probs
     best = int(np.argmax(allowed))
-    r_value = float(min(1.0, max(0.0, r[best])))
+    r_value = float(min(1.0, max(0.0, (r if r_reading == "head" else probs)[best])))
     margin = decision_margin(allowed, best)
     stop_p = float(min(1.0, probs[STOP])) if probs[STOP] >= 0 else None   # < 0: ruled out (the target gate)
     if best == STOP:

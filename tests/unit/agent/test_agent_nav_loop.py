@@ -11,7 +11,14 @@ from typing import Any
 import httpx
 import pytest
 
-from evaluation.nav import BACKTRACK_RULES, BacktrackRule, NavEvalOptions, read_episodes, run_nav_evaluation
+from evaluation.nav import (
+    BACKTRACK_RULES,
+    BacktrackRule,
+    NavEvalOptions,
+    format_table,
+    read_episodes,
+    run_nav_evaluation,
+)
 from evaluation.nav_baselines import forward_candidate, run_random, run_shortest, run_stop
 from kg_schema.errors import BadInput
 from services.agent.action_model import ActionChoice, ScriptedActionModel
@@ -709,3 +716,25 @@ def test_the_result_names_the_backtrack_rule_it_ran(data: Path, capsys: pytest.C
     assert main([*args, "--backtrack-rule", "cautious"]) == 0
     assert "backtrack rule cautious: x 0.25, retry start-unvisited, R judged on the first 2 moves" in \
         capsys.readouterr().out
+
+
+def test_the_oracle_r_keeps_the_models_moves_and_reads_r_from_the_goal(env: Mp3dGraphEnvironment,
+                                                                       data: Path) -> None:
+    from evaluation.nav_oracle import HIGH, LOW, OracleR
+
+    # The model's own R says the wrong turn s -> r is fine (0.9) and the right one s -> a is failing
+    # (0.1); the oracle reads the goal c instead: the wrong turn backtracks, the retry goes on.
+    script = [ActionChoice(hop(env, "s", "r"), 0, 0.9), ActionChoice(hop(env, "s", "a"), 0, 0.1),
+              ActionChoice(hop(env, "a", "b"), 0, 0.1), ActionChoice(None, 0, 0.1, stop=True)]
+    inner = ScriptedActionModel(script)
+    oracle = OracleR(inner, env)
+    result = run_nav_episode(episode(), env, oracle, ListPlanner(["go"], replans=["go"]), BacktrackingController(5))
+    assert result.trajectory == [VP[k] for k in "srsab"] and result.backtracks == 1
+    assert result.attempts[0].readings == (LOW,) and result.attempts[1].readings == (HIGH, HIGH)
+    assert oracle.name == "scripted+oracle-r" and len(inner.calls) == 4
+    with pytest.raises(BadInput, match="needs --backtrack"):
+        NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", oracle_r=True)
+    out = run_nav_evaluation(NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", backtrack=True,
+                                            oracle_r=True, baselines=False, progress=False))
+    assert out["oracle_r"] is True and out["model"].endswith("+oracle-r")
+    assert "ORACLE R" in format_table(out)

@@ -569,3 +569,30 @@ def test_choose_reports_the_margin_over_the_allowed_options_only() -> None:
     only = np.zeros(STOP + 1)
     only[[0, STOP]] = [0.8, -1.0]                                                          # STOP ruled out
     assert choose(only, s, r, one, [], frozenset(), 0.5).margin == pytest.approx(0.8)      # a single option
+
+
+def test_the_r_reading_policy_reports_the_chosen_moves_probability(tiny: tuple[Path, dict, list],
+                                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    from services.agent.environments.mp3d_graph import NavCandidate, NavObservation
+    from services.agent.nav_model.model import choose
+
+    cands = tuple(NavCandidate(i, float(i), 0.0, 2.0, False, ()) for i in range(3))
+    obs = NavObservation(cands, (), 3, 12)
+    probs = np.zeros(STOP + 1)
+    probs[[0, 1, 2, STOP]] = [0.5, 0.3, 0.15, 0.05]
+    s, r = np.zeros(STOP + 1), np.full(STOP + 1, 0.6)
+    assert choose(probs, s, r, obs, [], frozenset(), 0.5).r == pytest.approx(0.6)                 # the R head
+    assert choose(probs, s, r, obs, [], frozenset(), 0.5, "policy").r == pytest.approx(0.5)
+    assert choose(probs, s, r, obs, [], frozenset({0}), 0.5, "policy").r == pytest.approx(0.3)    # the move made
+    with pytest.raises(ValueError, match="r_reading must be one of"):
+        choose(probs, s, r, obs, [], frozenset(), 0.5, "margin")
+    # Through eval nav: a learned model reads it; the heuristic has no policy to read (one-line error).
+    out, _, _ = tiny
+    code = cli_main(["eval", "nav", "--data", str(DATA_DIR), "--dataset", "r2r", "--split", "val_seen",
+                     "--model", str(out), "--backtrack", "--r-reading", "policy", "--limit", "2", "--quiet",
+                     "--no-baselines", "--json"])
+    assert code == 0 and json.loads(capsys.readouterr().out)["r_reading"] == "policy"
+    code = cli_main(["eval", "nav", "--data", str(DATA_DIR), "--dataset", "r2r", "--split", "val_seen",
+                     "--model", "heuristic", "--r-reading", "policy", "--limit", "1", "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and "reads a learned model's policy" in err and err.count("\n") == 1
