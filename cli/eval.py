@@ -282,10 +282,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "where the model's STOP probability was highest (on REVERIE only where the objects around "
                     "name the target) and ends there; the walk counts "
                     "in TL (needs --free-walk-back; default off; not the paper's rule)")
-    nv.add_argument("--r-reading", choices=["head", "policy"], default="head",
-                    help="learned models: what the backtracking rule reads as R: the R head (the paper's) or "
-                    "policy, the policy's probability of the move it made (its R head barely tells its own "
-                    "wrong turns from right ones; docs/navigation.md, Session 17)")
+    nv.add_argument("--r-reading", choices=["head", "policy", "back"], default="head",
+                    help="learned models: what the backtracking rule reads as R: the R head (the paper's), "
+                    "policy (the policy's probability of the move it made) or back (one less the policy's "
+                    "probability of going back where it came from, judging the move before); the R head "
+                    "barely tells the agent's own wrong turns from right ones (docs/navigation.md, Session 17)")
     nv.add_argument("--oracle-r", action="store_true",
                     help="ORACLE ablation, with --backtrack: the model's moves and S, but R read from the goal "
                     "(0.9 after a move that brings the agent closer to the gold path's end, else 0.1), so the "

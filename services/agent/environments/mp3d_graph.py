@@ -247,6 +247,7 @@ class NavObservation:
     around: tuple[str, ...]     # every object name seen from here, sorted, unique
     moves: int                  # moves made so far
     moves_left: int
+    back: int | None = None     # the candidate leading to the viewpoint the agent just came from (None at the start)
 
     def text(self) -> str:
         lines = [f"objects around: {', '.join(self.around) if self.around else 'none annotated'}",
@@ -344,8 +345,10 @@ class Mp3dGraphEnvironment:
             candidates.append(NavCandidate(
                 index=i, heading=wrap_angle(absolute - st.heading), elevation=st.graph.elevation(here, vp),
                 distance=st.graph.edge_length(here, vp), visited=vp in visited, objects=names))
+        came_from = st.trajectory[-2] if len(st.trajectory) > 1 else None
+        back = st.neighbours.index(came_from) if came_from in st.neighbours else None
         return NavObservation(tuple(candidates), tuple(sorted({o.name for o in objects})), self.budget_used,
-                              self.moves_left)
+                              self.moves_left, back)
 
     # --- actions ---
 

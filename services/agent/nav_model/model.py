@@ -135,10 +135,11 @@ class LearnedActionModel(_ChoosesFromOutputs):
 
 
 # What a choice reports as R for the backtracking rule: the R head at the chosen slot (the paper's),
-# or the policy's own probability of the chosen move ("policy"): on the agent's own first moves the
-# R head, trained on expert against random moves, barely tells a wrong turn from a right one, while
-# the policy's confidence in its move does better (docs/navigation.md, Session 17).
-R_READINGS = ("head", "policy")
+# the policy's own probability of the chosen move ("policy"), or one less the policy's probability
+# of going back where it just came from ("back": read at the decision after a move, it judges that
+# move). On the agent's own first moves the R head, trained on expert against random moves, barely
+# tells a wrong turn from a right one (docs/navigation.md, Session 17).
+R_READINGS = ("head", "policy", "back")
 
 
 def choose(probs: np.ndarray, s: np.ndarray, r: np.ndarray, observation: NavObservation,
@@ -159,7 +160,11 @@ def choose(probs: np.ndarray, s: np.ndarray, r: np.ndarray, observation: NavObse
     if allowed.max() < 0:
         allowed = probs
     best = int(np.argmax(allowed))
-    r_value = float(min(1.0, max(0.0, (r if r_reading == "head" else probs)[best])))
+    if r_reading == "back":
+        back = observation.back
+        r_value = 1.0 - float(max(0.0, probs[back])) if back is not None else 1.0
+    else:
+        r_value = float(min(1.0, max(0.0, (r if r_reading == "head" else probs)[best])))
     margin = decision_margin(allowed, best)
     stop_p = float(min(1.0, probs[STOP])) if probs[STOP] >= 0 else None   # < 0: ruled out (the target gate)
     if best == STOP:

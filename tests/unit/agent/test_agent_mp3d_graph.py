@@ -76,10 +76,11 @@ def test_observation_directions_objects_and_visited(world: Mp3dWorld) -> None:
     assert by_heading[-90].objects == ("kitchen cabinet",)  # '#' joins words in the files
     assert by_heading[0].objects == ()
     assert obs.around == ("kitchen cabinet", "sofa")
-    assert obs.moves == 0 and obs.moves_left == 15
+    assert obs.moves == 0 and obs.moves_left == 15 and obs.back is None   # nowhere to go back to at the start
     obs = env.move(by_heading[90].index)                    # to r; now facing east
     back = obs.candidates[0]
     assert back.visited and math.degrees(abs(back.heading)) == pytest.approx(180)
+    assert obs.back == back.index                           # the way back to s
     assert obs.around == () and back.objects == ()        # r has no BBox file: nothing annotated
     assert "objects around: none annotated" in obs.text() and "visited: nothing annotated" in obs.text()
 

@@ -571,7 +571,7 @@ def test_choose_reports_the_margin_over_the_allowed_options_only() -> None:
     assert choose(only, s, r, one, [], frozenset(), 0.5).margin == pytest.approx(0.8)      # a single option
 
 
-def test_the_r_reading_policy_reports_the_chosen_moves_probability(tiny: tuple[Path, dict, list],
+def test_the_r_readings_report_the_policys_probabilities(tiny: tuple[Path, dict, list],
                                                                     capsys: pytest.CaptureFixture[str]) -> None:
     from services.agent.environments.mp3d_graph import NavCandidate, NavObservation
     from services.agent.nav_model.model import choose
@@ -584,6 +584,9 @@ def test_the_r_reading_policy_reports_the_chosen_moves_probability(tiny: tuple[P
     assert choose(probs, s, r, obs, [], frozenset(), 0.5).r == pytest.approx(0.6)                 # the R head
     assert choose(probs, s, r, obs, [], frozenset(), 0.5, "policy").r == pytest.approx(0.5)
     assert choose(probs, s, r, obs, [], frozenset({0}), 0.5, "policy").r == pytest.approx(0.3)    # the move made
+    came = NavObservation(cands, (), 3, 12, back=2)
+    assert choose(probs, s, r, came, [], frozenset(), 0.5, "back").r == pytest.approx(0.85)       # 1 - p(back)
+    assert choose(probs, s, r, obs, [], frozenset(), 0.5, "back").r == 1.0                        # at the start
     with pytest.raises(ValueError, match="r_reading must be one of"):
         choose(probs, s, r, obs, [], frozenset(), 0.5, "margin")
     # Through eval nav: a learned model reads it; the heuristic has no policy to read (one-line error).
