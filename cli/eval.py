@@ -126,7 +126,7 @@ def _nav(args: argparse.Namespace) -> int:
                           ensemble_s=args.ensemble_s, backtrack_max_step=args.backtrack_max_step,
                           max_backtracks=args.max_backtracks, backtrack_rule=args.backtrack_rule,
                           threshold_by_move=args.threshold_by_move, rewind=args.rewind,
-                          oracle_r=args.oracle_r, r_reading=args.r_reading)
+                          oracle_r=args.oracle_r, oracle_flip=args.oracle_flip, r_reading=args.r_reading)
     result = run_nav_evaluation(opts, trajectories=args.trajectories, audit_moves=args.audit_moves)
     print(json.dumps(result, indent=2) if args.json else format_table(result))
     return 0
@@ -291,6 +291,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                     help="ORACLE ablation, with --backtrack: the model's moves and S, but R read from the goal "
                     "(0.9 after a move that brings the agent closer to the gold path's end, else 0.1), so the "
                     "rule fires on every wrong turn: what backtracking could gain with a perfect R")
+    nv.add_argument("--oracle-flip", type=float, default=0.0, metavar="F",
+                    help="with --oracle-r: turn each reading over with probability F (seeded by --seed), an R "
+                    "of AUC 1 - F: what a learned R must reach for a gain (default 0)")
     nv.add_argument("--restore-heading", action="store_true",
                     help="after a walk back, turn in place to face the way the agent faced when it first stood there")
     nv.add_argument("--done-needs-target", action=argparse.BooleanOptionalAction, default=None,

@@ -89,6 +89,7 @@ class NavEvalOptions:
     rewind: str = Rewind.OFF.value
     # ORACLE ablation (evaluation.nav_oracle): R read from the goal, to bound what backtracking can gain.
     oracle_r: bool = False
+    oracle_flip: float = 0.0          # with oracle_r: each reading turned over with this probability (AUC 1 - F)
     # What a learned model reports as R (nav_model.model.R_READINGS): its R head (the paper's) or the
     # policy's probability of the move it made.
     r_reading: str = "head"
@@ -124,6 +125,10 @@ class NavEvalOptions:
             raise BadInput(f"r-reading must be one of {', '.join(R_READINGS)}, got {self.r_reading!r}")
         if self.oracle_r and not self.backtrack:
             raise BadInput("--oracle-r replaces the R the backtracking rule reads: it needs --backtrack")
+        if self.oracle_flip and not self.oracle_r:
+            raise BadInput("--oracle-flip turns the ORACLE R's readings over: it needs --oracle-r")
+        if not 0.0 <= self.oracle_flip <= 1.0:
+            raise BadInput(f"oracle-flip must be in [0, 1], got {self.oracle_flip}")
         if self.rewind != Rewind.OFF.value and self.walk_back_in_budget:
             raise BadInput("--rewind walks back when the move budget may be spent: it needs --free-walk-back")
         for flag, how in (("ensemble-r", self.ensemble_r), ("ensemble-s", self.ensemble_s)):
@@ -363,7 +368,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         model.r_reading = opts.r_reading  # type: ignore[attr-defined]  # a learned model (hasattr above)
     if opts.oracle_r:
         from evaluation.nav_oracle import OracleR
-        model = OracleR(model, env)
+        model = OracleR(model, env, opts.oracle_flip, opts.seed)
     planner: Planner
     http: HttpPlanner | None = None
     if opts.mode == "base":
@@ -442,7 +447,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         "environment": env.name, "stopped_by": stops, "walk_back_in_budget": env.walk_back_in_budget,
         "backtrack_rule": rule.name, "retry": rule.retry, "least_sure_below": opts.least_sure_below,
         "restore_heading": opts.restore_heading, "done_needs_target": gate,
-        "oracle_r": opts.oracle_r, "r_reading": opts.r_reading,
+        "oracle_r": opts.oracle_r, "oracle_flip": opts.oracle_flip, "r_reading": opts.r_reading,
         "rewind": opts.rewind, "rewinds": rewinds, "rewind_moves": rewind_moves,
         "ensemble_r": opts.ensemble_r, "ensemble_s": opts.ensemble_s,
         "backtrack_max_step": rule.max_step, "max_backtracks": rule.max_backtracks,
@@ -492,8 +497,10 @@ def format_table(result: dict[str, Any]) -> str:
                      f"R judged on {'every move' if step is None else f'the first {step} moves'} of a subtask, "
                      f"{'no limit' if most is None else f'at most {most}'} per episode")
         if result.get("oracle_r"):
-            lines.append("ORACLE R: read from the goal (high after a move closer to the gold path's end), "
-                         "not the model's: a bound, not a result")
+            flip = f", each reading turned over with probability {result['oracle_flip']:g}" if result.get(
+                "oracle_flip") else ""
+            lines.append("ORACLE R: read from the goal (high after a move closer to the gold path's end"
+                         f"{flip}), not the model's: a bound, not a result")
     if result["rewind"] != "off":
         lines.append(f"rewind {result['rewind']} at an unfinished last subtask: {result['rewinds']} episodes, "
                      f"{result['rewind_moves']} moves walked back")

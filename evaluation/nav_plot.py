@@ -5,7 +5,8 @@ drawn from `eventkg eval nav --json` outputs (one file per row).
 
 ROWS_DIR holds `<dataset>_<row>.json` files; rows: base, base_bt, planD, planS, planF, planD_bt,
 planS_bt, planF_bt, bt_x015, base_bt (x = 0.25), bt_x035. Missing files are left out of the figure; without a base
-file the base row is the one a `--backtrack --audit` base_bt run paired with. EXTRA_DIR (another
+file the base row is the one a `--backtrack --audit` base_bt run paired with; a row no dataset has is
+not drawn. EXTRA_DIR (another
 model's rows, e.g. a seed ensemble's base and sweep rows) is drawn in the sweep panel as LABEL.
 """
 
@@ -41,9 +42,11 @@ def plot(rows: Path, out: Path, extra: Path | None = None, extra_label: str = ""
 
     fig, axes = plt.subplots(1, 2, figsize=(12.5, 4), gridspec_kw={"width_ratios": [2.2, 1]})
     width = 0.38
+    # Only the rows some dataset has, side by side (a missing row leaves no gap).
+    shown = [(name, text) for name, text in ABLATION if any(_row(rows, ds, name) for ds, _ in DATASETS)]
     for k, (ds, label) in enumerate(DATASETS):
         xs, ys, names = [], [], []
-        for i, (name, text) in enumerate(ABLATION):
+        for i, (name, text) in enumerate(shown):
             r = _row(rows, ds, name)
             if r is not None:
                 xs.append(i + (k - 0.5) * width)
@@ -73,7 +76,7 @@ def plot(rows: Path, out: Path, extra: Path | None = None, extra_label: str = ""
             if extra_base is not None:
                 axes[1].axhline(100 * extra_base["sr"], color=f"C{k}", ls=":", lw=0.8,
                                 label=f"{label} {extra_label} base")
-    axes[0].set_xticks(range(len(ABLATION)), [t for _, t in ABLATION], fontsize=8)
+    axes[0].set_xticks(range(len(shown)), [t for _, t in shown], fontsize=8)
     axes[0].set_ylabel("SR (%) val_seen")
     axes[0].set_title("Ablation (text-only Matterport3D graphs)")
     axes[0].set_ylim(0, axes[0].get_ylim()[1] * 1.35)

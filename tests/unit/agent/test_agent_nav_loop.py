@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -738,3 +739,31 @@ def test_the_oracle_r_keeps_the_models_moves_and_reads_r_from_the_goal(env: Mp3d
                                             oracle_r=True, baselines=False, progress=False))
     assert out["oracle_r"] is True and out["model"].endswith("+oracle-r")
     assert "ORACLE R" in format_table(out)
+
+
+def test_a_noisy_oracle_turns_readings_over_at_its_rate_and_repeats_itself(env: Mp3dGraphEnvironment,
+                                                                          data: Path) -> None:
+    from evaluation.nav_oracle import HIGH, LOW, OracleR
+
+    # One wrong turn s -> r (truth LOW) and the way back r -> s (truth HIGH), over many episodes:
+    # flipped with probability 0.3 each, the same way for the same seed.
+    def readings(flip: float, seed: int) -> list[float]:
+        oracle = OracleR(ScriptedActionModel([]), env, flip, seed)
+        out = []
+        for i in range(400):
+            env.reset(replace(episode(), instr_id=f"{i}_0"))
+            oracle.model = ScriptedActionModel([ActionChoice(hop(env, "s", "r"), 0, 0.5)])
+            out.append(oracle.act(env.observation(), "go", "go", []).r)
+        return out
+
+    assert set(readings(0.0, 0)) == {LOW}
+    noisy = readings(0.3, 0)
+    assert 0.22 < noisy.count(HIGH) / len(noisy) < 0.38 and set(noisy) == {LOW, HIGH}
+    assert noisy == readings(0.3, 0) and noisy != readings(0.3, 1)
+    with pytest.raises(ValueError, match="flip probability"):
+        OracleR(ScriptedActionModel([]), env, 1.5)
+    with pytest.raises(BadInput, match="needs --oracle-r"):
+        NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", backtrack=True, oracle_flip=0.2)
+    out = run_nav_evaluation(NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", backtrack=True,
+                                            oracle_r=True, oracle_flip=0.2, baselines=False, progress=False))
+    assert out["oracle_flip"] == 0.2 and "probability 0.2" in format_table(out)
