@@ -59,3 +59,25 @@ def test_the_rewind_ends_unfinished_episodes_where_stop_was_likeliest_over_http(
     # Its walk is in TL, and only its walk: TL grows exactly when it moved.
     assert (on["tl"] > off["tl"] + 1e-9) == (on["rewind_moves"] > 0)
     assert on["planner_calls"] == off["planner_calls"]
+
+
+def test_the_oracle_r_and_the_policy_readings_drive_backtracking_over_http(
+        nav_kg_url: str, nav_planner_url: str, tiny_checkpoint: Path) -> None:
+    def run(**kw: object) -> dict:
+        return run_nav_evaluation(NavEvalOptions(
+            data_dir=DATA_DIR, dataset="r2r", split="val_seen", mode="planF", backtrack=True, audit=True, limit=6,
+            model=str(tiny_checkpoint), kg_url=nav_kg_url, planner_url=nav_planner_url, progress=False,
+            baselines=False, **kw), AgentSettings(_env_file=None))  # type: ignore[arg-type, call-arg]
+
+    oracle = run(oracle_r=True)
+    assert oracle["errors"] == 0 and oracle["model"] == "learned+oracle-r" and oracle["oracle_r"] is True
+    # The ORACLE R is 0.9 or 0.1, never falling by steps: it backtracks below x only, on a wrong
+    # turn, and every backtrack is re-planned by the planner over HTTP.
+    audit = oracle["backtrack_audit"]
+    assert oracle["backtracks"] > 0 and set(audit["reasons"]) == {"r_below_threshold"}
+    assert oracle["replans"] == oracle["backtracks"] and oracle["planner_calls"] >= 6 + oracle["replans"]
+    # The paired run without backtracking is the model's own: the oracle changes R, not the moves.
+    assert audit["paired"]["without_backtracking"] == run()["backtrack_audit"]["paired"]["without_backtracking"]
+    for reading in ("policy", "back"):
+        out = run(r_reading=reading)
+        assert out["errors"] == 0 and out["r_reading"] == reading and out["replans"] == out["backtracks"]
