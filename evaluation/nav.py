@@ -123,8 +123,10 @@ class NavEvalOptions:
             raise BadInput(f"rewind must be one of {', '.join(r.value for r in Rewind)}, got {self.rewind!r}")
         if self.r_reading not in R_READINGS:
             raise BadInput(f"r-reading must be one of {', '.join(R_READINGS)}, got {self.r_reading!r}")
-        if self.oracle_r and not self.backtrack:
-            raise BadInput("--oracle-r replaces the R the backtracking rule reads: it needs --backtrack")
+        if self.threshold is not None and not 0.0 <= self.threshold <= 1.0:
+            raise BadInput(f"threshold must be in [0, 1], got {self.threshold}")
+        if self.max_moves is not None and self.max_moves < 1:
+            raise BadInput(f"max-moves must be >= 1, got {self.max_moves}")
         if self.oracle_flip and not self.oracle_r:
             raise BadInput("--oracle-flip turns the ORACLE R's readings over: it needs --oracle-r")
         if not 0.0 <= self.oracle_flip <= 1.0:
@@ -134,6 +136,26 @@ class NavEvalOptions:
         for flag, how in (("ensemble-r", self.ensemble_r), ("ensemble-s", self.ensemble_s)):
             if how not in ENSEMBLE_COMBINES:
                 raise BadInput(f"{flag} must be one of {', '.join(ENSEMBLE_COMBINES)}, got {how!r}")
+        if not self.backtrack and (given := self._backtracking_options()):
+            acts = "acts" if len(given) == 1 else "act"
+            raise BadInput(f"{', '.join(given)} {acts} only on backtracking, which is off: give --backtrack too")
+        if self.r_reading != "head" and self.ensemble_r != "mean":
+            raise BadInput(f"--ensemble-r combines the members' R heads, which --r-reading {self.r_reading} does "
+                           "not read: give one of them")
+        if self.oracle_r and (self.r_reading != "head" or self.ensemble_r != "mean"):
+            raise BadInput("--oracle-r replaces R whatever the model reads: drop --r-reading / --ensemble-r")
+
+    def _backtracking_options(self) -> list[str]:
+        """The options given away from their defaults that only act through the backtracking rule."""
+        shaping = (("--threshold", self.threshold, None), ("--threshold-by-move", self.threshold_by_move, None),
+                   ("--audit", self.audit, False), ("--retry", self.retry, None),
+                   ("--least-sure-below", self.least_sure_below, None),
+                   ("--restore-heading", self.restore_heading, False),
+                   ("--backtrack-rule", self.backtrack_rule, None),
+                   ("--backtrack-max-step", self.backtrack_max_step, None),
+                   ("--max-backtracks", self.max_backtracks, None), ("--r-reading", self.r_reading, "head"),
+                   ("--ensemble-r", self.ensemble_r, "mean"), ("--oracle-r", self.oracle_r, False))
+        return [flag for flag, value, default in shaping if value != default]
 
 
 # --- reading the split ---
@@ -333,6 +355,9 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
     if audit_moves is not None and not (opts.backtrack and opts.audit):
         raise BadInput("--audit-moves needs --backtrack --audit (the moves are those of the paired run without "
                        "backtracking)")
+    for out_file in (trajectories, audit_moves):
+        if out_file is not None and not Path(out_file).parent.is_dir():
+            raise BadInput(f"{out_file}: its folder does not exist (checked before the run, not after it)")
     from evaluation.nav_baselines import run_random, run_shortest, run_stop
     from services.agent.settings import get_agent_settings
 
@@ -340,7 +365,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
     started = time.perf_counter()
     episodes, errors = read_episodes(opts.data_dir, opts.dataset, opts.split)
     world = Mp3dWorld(opts.data_dir)
-    env = Mp3dGraphEnvironment(world, max_moves=opts.max_moves or settings.max_moves,
+    env = Mp3dGraphEnvironment(world, max_moves=settings.max_moves if opts.max_moves is None else opts.max_moves,
                                walk_back_in_budget=opts.walk_back_in_budget)
     priors = train_priors(Path(opts.data_dir), opts.dataset, opts.train_split)
     d_avg, d_avg_source = priors["d_avg"], f"{opts.train_split} split (project reader)"
@@ -433,7 +458,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
             http.close()
 
     if trajectories is not None:
-        Path(trajectories).write_text(json.dumps(paths))
+        _write_json(Path(trajectories), paths)
     out: dict[str, Any] = {
         **_summary(agent_rows, backtracks, replans),
         "baselines": {b: _summary(rows) for b, rows in base_rows.items()} if opts.baselines else {},
@@ -456,7 +481,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
     }
     if audit is not None:
         if audit_moves is not None:
-            Path(audit_moves).write_text(json.dumps(audit.moves()))
+            _write_json(Path(audit_moves), audit.moves())
         out["backtrack_audit"] = audit.as_dict(paired=unpaired is not None)
         if unpaired is not None:
             out["backtrack_audit"]["paired"]["without_backtracking"] = _summary(unpaired_rows)
@@ -464,6 +489,13 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         out["planner_calls"] = http.calls
         out["planner_fallbacks"] = http.fallbacks
     return out
+
+
+def _write_json(path: Path, value: Any) -> None:
+    try:
+        path.write_text(json.dumps(value))
+    except OSError as exc:
+        raise BadInput(f"{path}: cannot write it: {exc.strerror or exc}") from None
 
 
 def format_table(result: dict[str, Any]) -> str:

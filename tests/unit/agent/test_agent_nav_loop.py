@@ -668,6 +668,39 @@ def test_least_sure_below_needs_the_least_sure_retry(data: Path) -> None:
         ActionChoice(0, 0, 0.5, margin=1.5)
 
 
+@pytest.mark.parametrize("given, flag", [({"threshold": 0.3}, "--threshold"), ({"audit": True}, "--audit"),
+                                         ({"retry": "best-r"}, "--retry"), ({"max_backtracks": 2}, "--max-backtracks"),
+                                         ({"backtrack_rule": "cautious"}, "--backtrack-rule"),
+                                         ({"r_reading": "policy"}, "--r-reading"),
+                                         ({"ensemble_r": "min"}, "--ensemble-r"),
+                                         ({"threshold_by_move": (0.2, 0.3)}, "--threshold-by-move")])
+def test_options_that_only_shape_backtracking_are_refused_without_it(data: Path, given: dict[str, Any],
+                                                                     flag: str) -> None:
+    # Without --backtrack R is never read: the option would change nothing and still be echoed in the JSON.
+    with pytest.raises(BadInput, match=f"{flag}.*give --backtrack too"):
+        NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", **given)
+    NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", backtrack=True, **given)
+
+
+def test_r_options_that_would_be_ignored_together_and_bad_numbers_are_refused(data: Path, tmp_path: Path) -> None:
+    base = {"data_dir": data, "dataset": "r2r", "split": "val_seen", "backtrack": True}
+    with pytest.raises(BadInput, match="--ensemble-r combines"):
+        NavEvalOptions(**base, r_reading="back", ensemble_r="min")
+    for extra in ({"r_reading": "policy"}, {"ensemble_r": "min"}):
+        with pytest.raises(BadInput, match="--oracle-r replaces R"):
+            NavEvalOptions(**base, oracle_r=True, **extra)
+    for threshold in (-0.1, 5.0):
+        with pytest.raises(BadInput, match="threshold must be in"):
+            NavEvalOptions(**base, threshold=threshold)
+    for moves in (0, -3):
+        with pytest.raises(BadInput, match="max-moves must be >= 1"):
+            NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", max_moves=moves)
+    # An output file whose folder is missing is refused before the episodes run, not after.
+    with pytest.raises(BadInput, match="its folder does not exist"):
+        run_nav_evaluation(NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", progress=False),
+                           trajectories=tmp_path / "no" / "t.json")
+
+
 def test_backtrack_limits_are_checked_and_reported(data: Path) -> None:
     with pytest.raises(BadInput, match="backtrack-max-step"):
         NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", backtrack_max_step=0)
@@ -733,7 +766,7 @@ def test_the_oracle_r_keeps_the_models_moves_and_reads_r_from_the_goal(env: Mp3d
     assert result.trajectory == [VP[k] for k in "srsab"] and result.backtracks == 1
     assert result.attempts[0].readings == (LOW,) and result.attempts[1].readings == (HIGH, HIGH)
     assert oracle.name == "scripted+oracle-r" and len(inner.calls) == 4
-    with pytest.raises(BadInput, match="needs --backtrack"):
+    with pytest.raises(BadInput, match="give --backtrack too"):
         NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", oracle_r=True)
     out = run_nav_evaluation(NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", backtrack=True,
                                             oracle_r=True, baselines=False, progress=False))

@@ -511,7 +511,7 @@ def test_eval_nav_rejects_an_unknown_or_single_model_ensemble_combine(tiny: tupl
     with pytest.raises(BadInput, match="ensemble-r must be one of"):
         NavEvalOptions(data_dir=DATA_DIR, dataset="r2r", split="val_seen", ensemble_r="mode")
     code = cli_main(["eval", "nav", "--data", str(DATA_DIR), "--dataset", "r2r", "--split", "val_seen",
-                     "--model", str(out), "--ensemble-r", "min", "--limit", "1", "--quiet"])
+                     "--model", str(out), "--backtrack", "--ensemble-r", "min", "--limit", "1", "--quiet"])
     err = capsys.readouterr().err
     assert code == 2 and "combine an ensemble" in err and err.count("\n") == 1
 
@@ -596,6 +596,6 @@ def test_the_r_readings_report_the_policys_probabilities(tiny: tuple[Path, dict,
                      "--no-baselines", "--json"])
     assert code == 0 and json.loads(capsys.readouterr().out)["r_reading"] == "policy"
     code = cli_main(["eval", "nav", "--data", str(DATA_DIR), "--dataset", "r2r", "--split", "val_seen",
-                     "--model", "heuristic", "--r-reading", "policy", "--limit", "1", "--quiet"])
+                     "--model", "heuristic", "--backtrack", "--r-reading", "policy", "--limit", "1", "--quiet"])
     err = capsys.readouterr().err
     assert code == 2 and "reads a learned model's policy" in err and err.count("\n") == 1
