@@ -145,6 +145,10 @@ def _calibration(args: argparse.Namespace) -> int:
                 "r_mean_own_off"):
         value = result[key]
         print(f"  {key:<24}{'-' if value is None else f'{value:.3f}'}")
+    if result["errors"]:
+        print(f"{result['errors']} records skipped:")
+        for line in result["error_samples"]:
+            print(f"  {line}")
     return 0
 
 

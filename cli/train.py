@@ -12,15 +12,15 @@ from kg_schema.paths import DEFAULT_DATA_DIR
 
 
 def _action_model(args: argparse.Namespace) -> int:
-    from evaluation.nav import train_priors
     from kg_schema.errors import BadInput
     from kg_schema.settings import EmbeddingConfig
     from services.agent.nav_model.training import TrainConfig, train
+    from services.agent.nav_split import train_priors
 
     datasets = tuple(d.strip() for d in args.datasets.split(",") if d.strip())
     if args.split in ("val_unseen", "test", "valid_unseen"):
         raise BadInput(f"the action model trains on train (or val_seen for a check), not {args.split}")
-    priors = {d: dict(train_priors(Path(args.data), d, args.split)) for d in datasets if d in ("r2r", "reverie")}
+    priors = {d: train_priors(Path(args.data), d, args.split).as_dict() for d in datasets if d in ("r2r", "reverie")}
     cfg = TrainConfig(data_dir=args.data, out=args.out, datasets=datasets, split=args.split, epochs=args.epochs,
                       dagger_rounds=args.dagger_rounds, dagger_units=args.dagger_units, seed=args.seed,
                       holdout=args.holdout, text=args.text, dagger_greedy=args.dagger_greedy,
@@ -44,6 +44,11 @@ def _action_model(args: argparse.Namespace) -> int:
         print(f"  held-in: expert action accuracy {held['expert_action_acc']:.3f}, S fires at the sub-path end "
               f"{held['s_fires_at_end']:.3f} (before it {held['s_fires_before_end']:.3f}), R AUC expert vs random "
               f"{held['r_auc_expert_vs_random']:.3f}")
+    skipped = card["skipped"]
+    if skipped["records"]:
+        print(f"{skipped['records']} records skipped (the card lists the first {len(skipped['samples'])}):")
+        for line in skipped["samples"]:
+            print(f"  {line}")
     return 0
 
 

@@ -13,10 +13,8 @@ cannot be reached) are reported with their file and id, counted in `errors`, and
 from __future__ import annotations
 
 import json
-import math
 import time
 from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +30,7 @@ from services.agent.metrics import VLN_KEYS, vln_summary
 from services.agent.nav_episode import Retry, Rewind, run_nav_episode
 from services.agent.nav_model.model import COMBINES as ENSEMBLE_COMBINES
 from services.agent.nav_model.model import R_READINGS
+from services.agent.nav_split import read_episodes, train_priors
 from services.agent.plan import Planner
 from services.agent.settings import AgentSettings
 from services.ingest.readers.common import vln_split
@@ -158,95 +157,6 @@ class NavEvalOptions:
         return [flag for flag, value, default in shaping if value != default]
 
 
-# --- reading the split ---
-
-def split_file(data_dir: Path, dataset: str, split: str) -> Path:
-    split = vln_split(split)
-    name = "r2r/R2R" if dataset == "r2r" else "reverie/REVERIE"
-    path = Path(data_dir) / f"{name}_{split}.json"
-    if not path.is_file():
-        raise BadInput(f"no {dataset} split {split!r}: {path} does not exist")
-    return path
-
-
-def read_episodes(data_dir: Path, dataset: str, split: str) -> tuple[list[NavEpisode], list[str]]:
-    """Every instruction of the split as a NavEpisode, and one error line per record that cannot be read."""
-    path = split_file(data_dir, dataset, split)
-    try:
-        items = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise BadInput(f"{path} is not valid JSON: {exc}") from exc
-    if not isinstance(items, list):
-        raise BadInput(f"{path} does not hold a JSON list of path records")
-    file = str(path)
-    id_key = "path_id" if dataset == "r2r" else "id"
-    episodes: list[NavEpisode] = []
-    errors: list[str] = []
-    for n, item in enumerate(items):
-        label = str(item.get(id_key, f"#{n}")) if isinstance(item, dict) else f"#{n}"
-        try:
-            episodes.extend(_episodes_of(item, dataset, id_key, file))
-        except (KeyError, TypeError, ValueError) as exc:
-            errors.append(f"{file}: record {label}: malformed ({exc})")
-    return episodes, errors
-
-
-def _episodes_of(item: Any, dataset: str, id_key: str, file: str) -> list[NavEpisode]:
-    if not isinstance(item, dict):
-        raise TypeError("not a JSON object")
-    record_id = item[id_key]
-    scan, path, heading = item["scan"], item["path"], float(item["heading"])
-    if not isinstance(scan, str) or not scan:
-        raise ValueError("scan is not a non-empty string")
-    if not isinstance(path, list) or not path or not all(isinstance(v, str) for v in path):
-        raise ValueError("path is not a non-empty list of viewpoint ids")
-    if not math.isfinite(heading):
-        raise ValueError("heading is not finite")
-    instructions = item["instructions"]
-    if not isinstance(instructions, list) or not instructions:
-        raise ValueError("instructions is not a non-empty list")
-    obj_id = str(item["objId"]) if dataset == "reverie" else None
-    out = []
-    for i, text in enumerate(instructions):
-        if not isinstance(text, str) or not text.strip():
-            raise ValueError(f"instruction {i} is not a non-empty string")
-        out.append(NavEpisode(dataset=dataset, instr_id=f"{record_id}_{i}", scan=scan, path=tuple(path),
-                              heading=heading, instruction=" ".join(text.split()), obj_id=obj_id, file=file))
-    return out
-
-
-# --- priors from the train split: D_avg (for W) and the heuristic's moves per clause ---
-
-@lru_cache(maxsize=8)
-def train_priors(data_dir: Path, dataset: str, split: str = "train") -> dict[str, float]:
-    """D_avg = mean path edges per extracted subtask, as the graph's STEP n_actions hold it (the
-    project's reader); moves_per_clause = mean path edges per extracted clause of the instruction
-    the agent follows (R2R: the route paragraph, the same as D_avg; REVERIE: the coarse goal)."""
-    from services.ingest.readers.r2r import read_r2r
-    from services.ingest.readers.reverie import read_reverie
-
-    reader = read_r2r if dataset == "r2r" else read_reverie
-    tasks, _ = reader(Path(data_dir), split)
-    subtasks = edges = 0
-    for task in tasks:
-        subtasks += len(task.subtasks)
-        edges += sum(int(s.n_actions or 0) for s in task.subtasks)
-    if subtasks == 0:
-        raise BadInput(f"no {dataset} {split} subtasks under {data_dir} to measure D_avg")
-    d_avg = edges / subtasks
-    if dataset == "r2r":
-        return {"d_avg": d_avg, "moves_per_clause": d_avg}
-    extractor = RuleExtractor()
-    items = json.loads(split_file(data_dir, dataset, split).read_text())
-    clauses = goal_edges = 0
-    for item in items:
-        for goal in item.get("instructions") or []:
-            if isinstance(goal, str) and goal.strip():
-                clauses += max(1, len(extractor.split(goal)))
-                goal_edges += len(item["path"]) - 1
-    return {"d_avg": d_avg, "moves_per_clause": goal_edges / max(1, clauses)}
-
-
 def graph_d_avg(kg_url: str, dataset: str) -> float | None:
     """The graph's D_avg from kg_api GET /v1/stats (None when it has none for the dataset)."""
     import httpx
@@ -368,13 +278,13 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
     env = Mp3dGraphEnvironment(world, max_moves=settings.max_moves if opts.max_moves is None else opts.max_moves,
                                walk_back_in_budget=opts.walk_back_in_budget)
     priors = train_priors(Path(opts.data_dir), opts.dataset, opts.train_split)
-    d_avg, d_avg_source = priors["d_avg"], f"{opts.train_split} split (project reader)"
+    d_avg, d_avg_source = priors.d_avg, f"{opts.train_split} split (project reader)"
     if opts.kg_url:
         from_graph = graph_d_avg(opts.kg_url, opts.dataset)
         if from_graph is not None:
             d_avg, d_avg_source = from_graph, f"kg_api {opts.kg_url} /v1/stats"
     model_name = opts.model or settings.action_model
-    model = make_model(model_name, priors["moves_per_clause"], opts.dataset, opts.ensemble_r, opts.ensemble_s)
+    model = make_model(model_name, priors.moves_per_clause, opts.dataset, opts.ensemble_r, opts.ensemble_s)
     learned = hasattr(model, "done_needs_target")
     rule = backtrack_rule(opts, learned)
     threshold = settings.backtrack_threshold if opts.threshold is None else opts.threshold
@@ -468,7 +378,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         "backtrack": opts.backtrack, "window": controller.window, "threshold": controller.threshold,
         "threshold_by_move": None if controller.by_move is None else list(controller.by_move),
         "d_avg": round(d_avg, 4), "d_avg_source": d_avg_source,
-        "moves_per_clause": round(priors["moves_per_clause"], 4), "max_moves": env.max_moves,
+        "moves_per_clause": round(priors.moves_per_clause, 4), "max_moves": env.max_moves,
         "environment": env.name, "stopped_by": stops, "walk_back_in_budget": env.walk_back_in_budget,
         "backtrack_rule": rule.name, "retry": rule.retry, "least_sure_below": opts.least_sure_below,
         "restore_heading": opts.restore_heading, "done_needs_target": gate,
@@ -477,6 +387,8 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         "ensemble_r": opts.ensemble_r, "ensemble_s": opts.ensemble_s,
         "backtrack_max_step": rule.max_step, "max_backtracks": rule.max_backtracks,
         "errors": len(errors), "error_samples": errors[:MAX_ERRORS_SHOWN],
+        # Records of the train split the priors (D_avg, moves per clause) could not read.
+        "train_split_errors": len(priors.skipped), "train_split_error_samples": list(priors.skipped[:MAX_ERRORS_SHOWN]),
         "seconds": round(time.perf_counter() - started, 1),
     }
     if audit is not None:
@@ -549,5 +461,8 @@ def format_table(result: dict[str, Any]) -> str:
     if result["errors"]:
         lines.append(f"{result['errors']} records skipped:")
         lines += [f"  {e}" for e in result["error_samples"]]
+    if result.get("train_split_errors"):
+        lines.append(f"{result['train_split_errors']} records of the train split skipped for D_avg:")
+        lines += [f"  {e}" for e in result["train_split_error_samples"]]
     lines.append(f"{result['seconds']} s")
     return "\n".join(lines)

@@ -38,20 +38,30 @@ from services.agent.nav_model.training import (
     dagger_rollouts,
     expert_and_negatives,
     labels_of,
-    read_split,
     row_metrics,
 )
+from services.agent.nav_split import read_episodes
 
 
 def _fgr2r_units(file: Path) -> dict[str, list[Unit]]:
     """instr_id -> the human sub-instructions over their chunk_view sub-paths (0-based)."""
     out: dict[str, list[Unit]] = {}
-    for item in json.loads(Path(file).read_text()):
-        splits = ast.literal_eval(item["new_instructions"])
-        for i, (subs, chunks) in enumerate(zip(splits, item["chunk_view"], strict=False)):
-            if len(subs) == len(chunks):
-                out[f"{item['path_id']}_{i}"] = [Unit(" ".join(t), a - 1, b - 1) for t, (a, b) in
-                                                 zip(subs, chunks, strict=True)]
+    try:
+        items = json.loads(Path(file).read_text())
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise BadInput(f"{file}: cannot read it as JSON: {exc}") from None
+    if not isinstance(items, list):
+        raise BadInput(f"{file} does not hold a JSON list of FGR2R records")
+    for n, item in enumerate(items):
+        try:
+            splits = ast.literal_eval(item["new_instructions"])
+            for i, (subs, chunks) in enumerate(zip(splits, item["chunk_view"], strict=False)):
+                if len(subs) == len(chunks):
+                    out[f"{item['path_id']}_{i}"] = [Unit(" ".join(t), a - 1, b - 1) for t, (a, b) in
+                                                     zip(subs, chunks, strict=True)]
+        except (KeyError, TypeError, ValueError, SyntaxError) as exc:
+            label = item.get("path_id", f"#{n}") if isinstance(item, dict) else f"#{n}"
+            raise BadInput(f"{file}: record {label}: not an FGR2R record ({exc!r})") from None
     return out
 
 
@@ -79,8 +89,14 @@ def calibrate(model_spec: str | Path, data_dir: Path, dataset: str, split: str, 
     """`model_spec`: a checkpoint or comma-separated checkpoints (their outputs averaged, as the
     agent averages them: `EnsembleActionModel.outputs_many`)."""
     started = time.perf_counter()
+    if limit is not None and limit < 1:
+        raise BadInput(f"limit must be >= 1, got {limit}")
+    if fgr2r is not None and dataset != "r2r":
+        raise BadInput(f"--fgr2r holds R2R sub-instructions: it cannot calibrate on {dataset}")
+    if str(model_spec).strip().lower() == "heuristic":
+        raise BadInput("calibration reads a learned model's S and R heads: give --model a checkpoint")
     model, window = load_models(str(model_spec), dataset)
-    episodes = read_split(data_dir, dataset, split)
+    episodes, errors = read_episodes(data_dir, dataset, split)
     if limit is not None:
         episodes = episodes[:limit]
     human = _fgr2r_units(fgr2r) if fgr2r is not None else None
@@ -104,7 +120,8 @@ def calibrate(model_spec: str | Path, data_dir: Path, dataset: str, split: str, 
     for ep in episodes:
         try:
             env.check(ep)
-        except BadInput:
+        except BadInput as exc:
+            errors.append(f"{ep.file}: {ep.instr_id}: {exc}")
             continue
         units = None
         if human is not None:
@@ -115,10 +132,14 @@ def calibrate(model_spec: str | Path, data_dir: Path, dataset: str, split: str, 
         dagger_rollouts(policy, steps, env, [(ep, u) for u in done if u.end > u.start], rng, samples,
                         False, {dataset: window}, greedy=True)
         used += 1
+    if used == 0:
+        raise BadInput(f"no {dataset} {split} instruction could be calibrated ({len(errors)} records skipped"
+                       + (f", the first: {errors[0]}" if errors else "") + ")")
     for m in members_of(model):
         m.vectors.save()
     idx = np.arange(len(samples))
     metrics = row_metrics(model.outputs_many(samples.rows), labels_of(samples), idx)
     return {"model": str(model_spec), "dataset": dataset, "split": split, "instructions": used,
             "units": "fgr2r chunk_view" if human is not None else "rule pieces + aligner (as training)",
-            "window": window, **metrics, "seconds": round(time.perf_counter() - started, 1)}
+            "window": window, **metrics, "errors": len(errors), "error_samples": errors[:20],
+            "seconds": round(time.perf_counter() - started, 1)}

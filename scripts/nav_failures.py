@@ -29,10 +29,10 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from evaluation.nav import read_episodes
 from services.agent.environments.mp3d_graph import Mp3dWorld, NavEpisode
 from services.agent.heuristic_model import landmark_match
 from services.agent.nav_model.target_words import read_target
+from services.agent.nav_split import read_episodes
 
 SUCCESS_METRES = 3.0
 

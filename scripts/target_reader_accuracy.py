@@ -19,10 +19,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from evaluation.nav import read_episodes
 from services.agent.environments.mp3d_graph import Mp3dWorld
 from services.agent.heuristic_model import landmark_match
 from services.agent.nav_model.target_words import read_target
+from services.agent.nav_split import read_episodes
 
 
 def main(argv: list[str] | None = None) -> int:

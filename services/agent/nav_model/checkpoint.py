@@ -20,6 +20,12 @@ class CheckpointError(ConfigError):
     """The checkpoint is missing, unreadable, or not one this code can run."""
 
 
+def first_line(exc: BaseException, limit: int = 160) -> str:
+    """An exception's first line, cut to `limit` characters: enough to name the problem on one line."""
+    text = (str(exc).strip().splitlines() or [""])[0]
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 @dataclass
 class Checkpoint:
     state_dict: dict[str, Any]
@@ -49,17 +55,25 @@ class Checkpoint:
 def load_checkpoint(path: Path, expect_dim: int | None = None) -> Checkpoint:
     """Read and check a checkpoint; `expect_dim` is the text embedding's dimension at run time."""
     import pickle
+    import zipfile
 
     import torch
 
     path = Path(path)
+    if path.is_dir():
+        raise CheckpointError(f"{path} is a folder, not an action model checkpoint")
     if not path.is_file():
         raise CheckpointError(f"action model checkpoint {path} does not exist "
                               "(train one: eventkg train action-model --out PATH)")
+    if not zipfile.is_zipfile(path):
+        raise CheckpointError(f"{path} is not an action model checkpoint (not a torch checkpoint file); "
+                              "write one with eventkg train action-model")
     try:
         raw = torch.load(path, map_location="cpu", weights_only=True)
     except (OSError, RuntimeError, EOFError, pickle.UnpicklingError, ValueError) as exc:
-        raise CheckpointError(f"{path} is not a readable action model checkpoint: {exc}") from exc
+        # torch's own text runs to a page (and suggests weights_only=False, wrong for a stray file).
+        raise CheckpointError(f"{path} is not a readable action model checkpoint ({type(exc).__name__}: "
+                              f"{first_line(exc)}); write one with eventkg train action-model") from exc
     if not isinstance(raw, dict) or raw.get("format") != FORMAT:
         raise CheckpointError(f"{path} is not an action model checkpoint (format {FORMAT!r})")
     if raw.get("version") != VERSION:

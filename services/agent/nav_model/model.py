@@ -28,7 +28,7 @@ import numpy as np
 from services.agent.action_model import ActionChoice, StepRecord
 from services.agent.environments.mp3d_graph import NavObservation
 from services.agent.heuristic_model import landmark_match
-from services.agent.nav_model.checkpoint import Checkpoint, CheckpointError, load_checkpoint
+from services.agent.nav_model.checkpoint import Checkpoint, CheckpointError, first_line, load_checkpoint
 from services.agent.nav_model.features import STOP, Featurizer, StepInput, chosen_of, pack
 from services.agent.nav_model.target_words import read_target
 from services.agent.nav_model.text import DEFAULT_CACHE, TextVectors, Vocabulary
@@ -114,13 +114,16 @@ class LearnedActionModel(_ChoosesFromOutputs):
         try:
             self.net.load_state_dict(checkpoint.state_dict)
         except RuntimeError as exc:
-            raise CheckpointError(f"the checkpoint's weights do not fit this network: {exc}") from exc
+            raise CheckpointError(f"the checkpoint's weights do not fit this network ({first_line(exc)})") from exc
         self.net.eval()
 
     @classmethod
     def load(cls, path: Path, dataset: str, vectors: TextVectors | None = None) -> LearnedActionModel:
         ckpt = load_checkpoint(path, expect_dim=vectors.dim if vectors is not None else None)
-        return cls(ckpt, dataset, vectors)
+        try:
+            return cls(ckpt, dataset, vectors)
+        except CheckpointError as exc:
+            raise CheckpointError(f"{path}: {exc}") from exc
 
     def warm(self, texts: Sequence[str]) -> None:
         """Embed many texts at once (faster than one by one on first use)."""

@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import pytest
 
-from evaluation.nav import NavEvalOptions, read_episodes, run_nav_evaluation
+from evaluation.nav import NavEvalOptions, run_nav_evaluation
 from kg_schema.instructions import RuleExtractor
 from services.agent.action_model import ActionChoice, ScriptedActionModel
 from services.agent.backtracking import BacktrackingController
 from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWorld
 from services.agent.http_planner import HttpPlanner
 from services.agent.nav_episode import run_nav_episode
+from services.agent.nav_split import read_episodes
 from services.agent.settings import AgentSettings
 from tests.conftest import DATA_DIR
 

@@ -24,11 +24,11 @@ from services.agent.nav_model.training import (
     distance_to_any,
     is_target_search,
     next_hop_any,
-    read_split,
     search_r_labels,
     success_viewpoints,
     units_of,
 )
+from services.agent.nav_split import read_episodes
 from tests.unit.agent.conftest import DATA_DIR
 
 needs_data = pytest.mark.skipif(not (DATA_DIR / "reverie" / "REVERIE_train.json").is_file(),
@@ -82,7 +82,7 @@ def world() -> Mp3dWorld:
 
 @needs_data
 def test_search_rollouts_run_the_budget_and_label_r_by_progress_to_the_target(world: Mp3dWorld) -> None:
-    episodes = read_split(DATA_DIR, "reverie", "train")[:12]
+    episodes = read_episodes(DATA_DIR, "reverie", "train")[0][:12]
     env = Mp3dGraphEnvironment(world, max_moves=15)
     late_progress = 0
     for k, ep in enumerate(episodes):
@@ -107,8 +107,8 @@ def test_search_rollouts_run_the_budget_and_label_r_by_progress_to_the_target(wo
 
 @needs_data
 def test_flag_off_and_other_units_keep_todays_rows(world: Mp3dWorld) -> None:
-    reverie = read_split(DATA_DIR, "reverie", "train")[:8]
-    r2r = read_split(DATA_DIR, "r2r", "train")[:8]
+    reverie = read_episodes(DATA_DIR, "reverie", "train")[0][:8]
+    r2r = read_episodes(DATA_DIR, "r2r", "train")[0][:8]
     pos, neg = r_labels(2, True), r_labels(2, False)
     for k, ep in enumerate(reverie):
         whole = Unit(ep.instruction, 0, len(ep.path) - 1)
@@ -171,7 +171,7 @@ def test_search_rollouts_stop_only_where_the_agent_may(world: Mp3dWorld) -> None
     from services.agent.heuristic_model import landmark_match
     from services.agent.nav_model.target_words import read_target
 
-    episodes = read_split(DATA_DIR, "reverie", "train")[:12]
+    episodes = read_episodes(DATA_DIR, "reverie", "train")[0][:12]
     longer = 0
     for ep in episodes:
         whole = Unit(ep.instruction, 0, len(ep.path) - 1)
@@ -195,7 +195,7 @@ def test_search_rollouts_stop_only_where_the_agent_may(world: Mp3dWorld) -> None
 
 @needs_data
 def test_late_r_only_drops_the_action_label_past_edges_plus_three_and_keeps_s_and_r(world: Mp3dWorld) -> None:
-    for k, ep in enumerate(read_split(DATA_DIR, "reverie", "train")[:8]):
+    for k, ep in enumerate(read_episodes(DATA_DIR, "reverie", "train")[0][:8]):
         whole = Unit(ep.instruction, 0, len(ep.path) - 1)
         full, late = _rollout(world, ep, whole, True, k), _rollout(world, ep, whole, True, k, late_r_only=True)
         usual = len(ep.path) - 1 + 3
@@ -203,6 +203,6 @@ def test_late_r_only_drops_the_action_label_past_edges_plus_three_and_keeps_s_an
         assert late.act[:usual] == full.act[:usual]
         assert late.act[usual:] == [NONE] * (len(full) - usual) and len(full) > usual
     # Only the search's late moves: without --dagger-search the flag changes nothing.
-    ep = read_split(DATA_DIR, "reverie", "train")[0]
+    ep = read_episodes(DATA_DIR, "reverie", "train")[0][0]
     whole = Unit(ep.instruction, 0, len(ep.path) - 1)
     assert _rollout(world, ep, whole, False, 0, late_r_only=True).act == _rollout(world, ep, whole, False, 0).act

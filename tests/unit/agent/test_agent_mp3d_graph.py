@@ -10,7 +10,6 @@ from typing import Any
 
 import pytest
 
-from evaluation.nav import read_episodes
 from kg_schema.errors import BadInput
 from services.agent.environments.mp3d_graph import (
     Mp3dGraphEnvironment,
@@ -21,6 +20,7 @@ from services.agent.environments.mp3d_graph import (
     read_scan_graph,
     wrap_angle,
 )
+from services.agent.nav_split import read_episodes
 from tests.unit.agent.conftest import DATA_DIR
 from tests.unit.agent.nav_world import SCAN, VP, write_world
 

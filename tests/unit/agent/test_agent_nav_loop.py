@@ -17,7 +17,6 @@ from evaluation.nav import (
     BacktrackRule,
     NavEvalOptions,
     format_table,
-    read_episodes,
     run_nav_evaluation,
 )
 from evaluation.nav_baselines import forward_candidate, run_random, run_shortest, run_stop
@@ -28,6 +27,7 @@ from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWor
 from services.agent.heuristic_model import HeuristicActionModel, landmark_match, read_subtask
 from services.agent.http_planner import HttpPlanner, WholeInstructionPlanner
 from services.agent.nav_episode import NavStop, run_nav_episode
+from services.agent.nav_split import read_episodes
 from services.agent.plan import PlanStep
 from services.agent.settings import AgentSettings
 from tests.unit.agent.nav_world import R2R_INSTRUCTION, SCAN, VP, write_world
@@ -432,6 +432,26 @@ def test_eval_nav_keys_and_bad_records_are_reported_and_skipped(data: Path) -> N
     assert keys <= set(out) and set(out["baselines"]) == {"shortest", "random", "stop"}
     assert all(keys <= set(v) for v in out["baselines"].values())
     assert out["baselines"]["shortest"]["sr"] == 1.0 and out["baselines"]["stop"]["tl"] == 0.0
+
+
+def test_malformed_train_records_are_reported_by_the_priors_never_a_traceback(data: Path) -> None:
+    from services.agent.nav_split import train_priors
+
+    # The train split feeds D_avg and moves per clause: a bad record there is named in the run's output.
+    for name, bad in (("reverie/REVERIE_train.json", [{"id": "9_9", "scan": SCAN, "heading": 0, "objId": 7,
+                                                      "instructions": ["go"]}, None]),
+                      ("r2r/R2R_train.json", [{"path_id": 99, "scan": SCAN, "heading": 0, "instructions": ["go"]}])):
+        items = json.loads((data / name).read_text()) + bad
+        (data / name).write_text(json.dumps(items))
+    train_priors.cache_clear()
+    for dataset in ("reverie", "r2r"):
+        out = run_nav_evaluation(NavEvalOptions(data_dir=data, dataset=dataset, split="val_seen", progress=False),
+                                 AgentSettings(_env_file=None))  # type: ignore[call-arg]
+        assert out["errors"] == 0 and out["train_split_errors"] >= 1
+        assert all("_train.json" in line for line in out["train_split_error_samples"])
+        assert "records of the train split skipped" in format_table(out)
+    assert any("9_9" in line for line in train_priors(data, "reverie").skipped)
+    train_priors.cache_clear()
 
 
 def test_eval_nav_reverie_on_the_hand_made_world(data: Path) -> None:

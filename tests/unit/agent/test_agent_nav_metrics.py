@@ -101,9 +101,9 @@ def test_scores_of_real_trajectories_equal_the_official_rules(dataset: str) -> N
 
     import networkx as nx
 
-    from evaluation.nav import read_episodes
     from evaluation.nav_baselines import run_random
     from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment
+    from services.agent.nav_split import read_episodes
 
     world = Mp3dWorld(DATA_DIR)
     env = Mp3dGraphEnvironment(world)

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import json
 import random
+import re
+import zipfile
 import zlib
 from collections.abc import Iterable
 from pathlib import Path
@@ -19,6 +21,7 @@ import pytest
 
 from cli.main import main as cli_main
 from evaluation.nav_baselines import run_random
+from kg_schema.errors import BadInput
 from kg_schema.instructions import RuleExtractor
 from services.agent.backtracking import BacktrackingController, r_labels
 from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWorld
@@ -38,10 +41,10 @@ from services.agent.nav_model.training import (
     expert_and_negatives,
     net_policy,
     next_hop,
-    read_split,
     train,
     units_of,
 )
+from services.agent.nav_split import read_episodes
 from tests.unit.agent.conftest import DATA_DIR
 
 pytestmark = pytest.mark.skipif(not (DATA_DIR / "r2r" / "R2R_train.json").is_file(), reason="needs the R2R data")
@@ -72,7 +75,7 @@ def world() -> Mp3dWorld:
 
 @pytest.fixture(scope="module")
 def r2r_train() -> list:
-    return read_split(DATA_DIR, "r2r", "train")
+    return read_episodes(DATA_DIR, "r2r", "train")[0]
 
 
 # --- labels ---
@@ -238,8 +241,22 @@ def test_missing_or_incompatible_checkpoints_fail_clearly(tmp_path: Path, tiny_v
         load_checkpoint(tmp_path / "none.pt")
     junk = tmp_path / "junk.pt"
     junk.write_bytes(b"not a checkpoint")
-    with pytest.raises(CheckpointError, match="not a readable"):
+    with pytest.raises(CheckpointError, match="not a torch checkpoint file"):
         load_checkpoint(junk)
+    with pytest.raises(CheckpointError, match="is a folder"):
+        load_checkpoint(tmp_path)
+    cut = tmp_path / "cut.pt"                         # cut short: its zip directory is gone
+    cut.write_bytes(out.read_bytes()[:-200])
+    with pytest.raises(CheckpointError, match="not a torch checkpoint file"):
+        load_checkpoint(cut)
+    other = tmp_path / "other.zip"                    # a zip torch cannot read: one line, not torch's page
+    with zipfile.ZipFile(other, "w") as z:
+        z.writestr("a.txt", "hello")
+    with pytest.raises(CheckpointError, match="not a readable") as err:
+        load_checkpoint(other)
+    assert "\n" not in str(err.value)
+    with pytest.raises(CheckpointError, match=f"^{re.escape(str(out))}.*32-dimensional"):
+        LearnedActionModel.load(out, "r2r", vectors=HashVectors(dim=16))
     ckpt = load_checkpoint(out)
     with pytest.raises(CheckpointError, match="32-dimensional"):
         load_checkpoint(out, expect_dim=384)
@@ -256,6 +273,41 @@ def test_missing_or_incompatible_checkpoints_fail_clearly(tmp_path: Path, tiny_v
                ckpt.windows, version=1).save(first)
     with pytest.raises(CheckpointError, match="version 1; this build reads version"):
         load_checkpoint(first)
+
+
+@pytest.mark.parametrize("field, value, message", [("holdout", -5, "holdout must be >= 0"),
+                                                   ("dagger_rounds", -1, "dagger-rounds must be >= 0"),
+                                                   ("dagger_units", 0, "dagger-units must be >= 1"),
+                                                   ("threads", 0, "threads must be >= 1"),
+                                                   ("max_episodes", -1, "max-episodes must be >= 1")])
+def test_bad_training_numbers_are_refused_before_any_work(tmp_path: Path, field: str, value: int,
+                                                          message: str) -> None:
+    with pytest.raises(BadInput, match=message):
+        TrainConfig(data_dir=DATA_DIR, out=tmp_path / "x.pt", **{field: value})
+
+
+def test_a_holdout_leaving_nothing_to_train_on_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(BadInput, match="leaves none of the"):
+        train(TrainConfig(data_dir=DATA_DIR, out=tmp_path / "x.pt", datasets=("r2r",), holdout=100_000,
+                          progress=False))
+
+
+def test_calibration_refuses_what_it_cannot_measure(tmp_path: Path, tiny: tuple[Path, dict, list]) -> None:
+    from evaluation.nav_calibration import calibrate
+
+    out, _, _ = tiny
+    with pytest.raises(BadInput, match="limit must be >= 1"):
+        calibrate(out, DATA_DIR, "r2r", "val_seen", limit=0)
+    with pytest.raises(BadInput, match="cannot calibrate on reverie"):
+        calibrate(out, DATA_DIR, "reverie", "val_seen", fgr2r=DATA_DIR / "fgr2r" / "FGR2R_val_seen.json")
+    with pytest.raises(BadInput, match="learned model"):
+        calibrate("heuristic", DATA_DIR, "r2r", "val_seen")
+    with pytest.raises(BadInput, match="cannot read it as JSON"):
+        calibrate(out, DATA_DIR, "r2r", "val_seen", limit=2, fgr2r=tmp_path / "missing.json")
+    fake = tmp_path / "fake.json"
+    fake.write_text(json.dumps([{"path_id": 5, "new_instructions": "not python ["}]))
+    with pytest.raises(BadInput, match="record 5: not an FGR2R record"):
+        calibrate(out, DATA_DIR, "r2r", "val_seen", limit=2, fgr2r=fake)
 
 
 def test_eval_nav_with_a_missing_checkpoint_is_a_one_line_error(tmp_path: Path,
@@ -375,7 +427,7 @@ def test_the_target_is_the_object_after_the_verb_not_the_last_words() -> None:
 def test_reverie_dagger_relabels_toward_any_viewpoint_that_sees_the_target(world: Mp3dWorld) -> None:
     from services.agent.nav_model.training import Unit, next_hop_any, success_viewpoints
 
-    episodes = read_split(DATA_DIR, "reverie", "train")[:30]
+    episodes = read_episodes(DATA_DIR, "reverie", "train")[0][:30]
     env = Mp3dGraphEnvironment(world)
     wider = 0
     for ep in episodes:
