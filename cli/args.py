@@ -40,11 +40,16 @@ def setting_assignment(value: str) -> tuple[str, str]:
     return name, setting
 
 
-def add_serve_args(p: argparse.ArgumentParser, host_setting: str, port_default: int,
+def add_serve_args(p: argparse.ArgumentParser, host_setting: str | None, port_default: int,
                    workers: bool = True, openapi: bool = True) -> None:
-    """--host/--port (defaults from the service's settings), --workers, --log-level, --print-openapi."""
-    p.add_argument("--host", help=f"interface to bind (default {host_setting}_HOST, 127.0.0.1)")
-    p.add_argument("--port", type=int, help=f"port to bind (default {host_setting}_PORT, {port_default})")
+    """--host/--port (defaults from the service's settings `<host_setting>_HOST` / `_PORT`, or fixed
+    ones when it has none), --workers, --log-level, --print-openapi."""
+    if host_setting is None:
+        p.add_argument("--host", help="interface to bind (default 127.0.0.1)")
+        p.add_argument("--port", type=int, help=f"port to bind (default {port_default})")
+    else:
+        p.add_argument("--host", help=f"interface to bind (default {host_setting}_HOST, 127.0.0.1)")
+        p.add_argument("--port", type=int, help=f"port to bind (default {host_setting}_PORT, {port_default})")
     if workers:
         p.add_argument("--workers", type=int, default=1, help="worker processes (each with its own clients)")
     p.add_argument("--log-level", default="info", choices=LOG_LEVELS)

@@ -7,6 +7,8 @@ import importlib
 import os
 import sys
 
+from pydantic import ValidationError
+
 from kg_schema.errors import EventKGError
 
 
@@ -30,6 +32,15 @@ if (_policy := openmp_wait_policy(os.environ, os.getloadavg()[0], os.cpu_count()
 _COMMANDS = ["neo4j", "migrate", "ingest", "kg", "serve", "eval", "train", "bench"]
 
 
+def settings_problem(exc: ValidationError) -> str:
+    """One line per invalid value, named as the environment variable (or .env line) that sets it."""
+    prefix = "EVENTKG_"
+    problems = [f"{prefix}{'_'.join(str(p) for p in e['loc']).upper()}={e.get('input')!r}: {e['msg']}"
+                for e in exc.errors()]
+    return f"invalid setting{'s' if len(problems) > 1 else ''} ({exc.title}, from the environment or .env): " \
+        + "; ".join(problems)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="eventkg", description="VLN-EventKG: build, serve and evaluate")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -45,6 +56,12 @@ def main(argv: list[str] | None = None) -> int:
     except EventKGError as exc:
         print(f"eventkg: error: {exc}", file=sys.stderr)
         return 2
+    except ValidationError as exc:   # a setting from the environment or .env (pydantic-settings)
+        print(f"eventkg: error: {settings_problem(exc)}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:          # `eventkg ... --json | head`: the reader left; say nothing more
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except KeyboardInterrupt:
         print("eventkg: interrupted", file=sys.stderr)
         return 130

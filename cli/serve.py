@@ -82,7 +82,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_serve_args(planner, "EVENTKG_PLANNER", 8300)
     planner.set_defaults(handler=_planner)
     llm = serve.add_parser("llm", help="the offline SmolLM2-135M chat server (OpenAI-compatible)")
-    add_serve_args(llm, "the local LLM's", LOCAL_LLM_PORT, workers=False, openapi=False)
+    add_serve_args(llm, None, LOCAL_LLM_PORT, workers=False, openapi=False)
     llm.set_defaults(handler=_llm)
     mcp = serve.add_parser("mcp", help="MCP tool server: the knowledge service and planner as LLM tools")
     mcp.add_argument("--transport", choices=["stdio", "streamable-http"], default="stdio",

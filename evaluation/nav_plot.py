@@ -90,6 +90,21 @@ def plot(rows: Path, out: Path, extra: Path | None = None, extra_label: str = ""
     fig.savefig(out, dpi=110)
 
 
+def main(argv: list[str]) -> int:
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m evaluation.nav_plot",
+                                     description=__doc__.split("\n\n")[0] if __doc__ else None)
+    parser.add_argument("rows", type=Path, help="folder of <dataset>_<row>.json files (eval nav --json)")
+    parser.add_argument("out", type=Path, help="the PNG to write")
+    parser.add_argument("extra", type=Path, nargs="?", help="another model's rows, drawn in the sweep panel")
+    parser.add_argument("label", nargs="?", default="", help="EXTRA's label")
+    args = parser.parse_args(argv)
+    if not args.rows.is_dir():
+        parser.error(f"{args.rows} is not a folder")
+    plot(args.rows, args.out, args.extra, args.label)
+    return 0
+
+
 if __name__ == "__main__":
-    plot(Path(sys.argv[1]), Path(sys.argv[2]), Path(sys.argv[3]) if len(sys.argv) > 3 else None,
-         sys.argv[4] if len(sys.argv) > 4 else "")
+    sys.exit(main(sys.argv[1:]))
