@@ -115,12 +115,14 @@ class NavResult:
 
 def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: ActionModel, planner: Planner,
                     controller: BacktrackingController, *, max_subtasks: int = 30,
-                    max_steps_per_subtask: int = 15, retry: Retry = Retry.START,
+                    max_steps_per_subtask: int | None = None, retry: Retry = Retry.START,
                     restore_heading: bool = False, least_sure_below: float | None = None,
                     max_backtracks: int | None = None, rewind: Rewind = Rewind.OFF) -> NavResult:
-    """Run one instruction to the end; see the module docstring for the rules."""
+    """Run one instruction to the end; see the module docstring for the rules. A subtask makes at most
+    `max_steps_per_subtask` decisions (None: the episode's move budget, so `--max-moves` is the limit)."""
     if max_backtracks is not None and max_backtracks < 0:
         raise ValueError(f"max_backtracks must be >= 0, got {max_backtracks}")
+    step_cap = env.max_moves if max_steps_per_subtask is None else max_steps_per_subtask
     live = controller  # once the episode's backtracks reach max_backtracks: one that judges S only
     obs = env.reset(episode)
     result = NavResult(instr_id=episode.instr_id, environment=env.name)
@@ -150,9 +152,12 @@ def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: Actio
         moves_before = env.moves
         steps: list[StepRecord] = list(resume)
         outcome, reason = "exhausted", None
-        while len(steps) < max_steps_per_subtask:
+        while True:
+            # The budget first: a subtask that spends the episode's last move ends by the budget.
             if env.moves_left == 0:
                 outcome = "budget"
+                break
+            if len(steps) >= step_cap:
                 break
             # The abandoned moves are avoided at the retry's first decision, where it resumes.
             avoid = tried.get(marks[-1].viewpoint, frozenset()) if len(steps) == len(resume) else frozenset()
@@ -173,6 +178,11 @@ def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: Actio
                 outcome = "done"
                 break
             if decision.verdict is Verdict.BACKTRACK:
+                if env.moves_left == 0:
+                    # No move is left to retry with: the budget ends the attempt, not R (no re-plan,
+                    # and a rewind may still walk back).
+                    outcome = "budget"
+                    break
                 outcome, reason = "backtracked", decision.reason.value if decision.reason else None
                 break
         moved = env.moves - moves_before

@@ -163,6 +163,33 @@ def test_a_free_walk_back_counts_in_tl_but_not_in_the_budget(data: Path) -> None
     assert tl_counted == pytest.approx(6.0) and tl_free == pytest.approx(7.5)   # the walk back is in TL
 
 
+def test_a_backtrack_on_the_budgets_last_move_is_the_budget_ending_not_a_re_plan(data: Path) -> None:
+    from services.agent.nav_episode import Rewind
+
+    # R falls below x on move 2 of a 2-move budget: nothing is left to retry with.
+    env = Mp3dGraphEnvironment(Mp3dWorld(data), max_moves=2, walk_back_in_budget=False)
+    env.reset(episode())
+    model = RecordingModel([ActionChoice(hop(env, "s", "a"), 0, 0.9, stop_p=0.6),
+                            ActionChoice(hop(env, "a", "b"), 0, 0.1, stop_p=0.1), ActionChoice(0, 0, 0.9, stop_p=0.1)])
+    planner = ListPlanner(["go"], replans=["go"])
+    result = run_nav_episode(episode(), env, model, planner, BacktrackingController(5), rewind=Rewind.BEST_STOP)
+    assert result.backtracks == 0 and result.replans == 0 and result.stopped_by is NavStop.MOVE_BUDGET
+    assert result.attempts[-1].outcome == "budget" and not any(c[0] == "replan" for c in planner.calls)
+    # The rewind still runs: back to s, where STOP was likeliest (0.6).
+    assert result.trajectory == [VP[k] for k in "sabas"] and result.rewound == 2
+
+
+def test_a_subtask_may_use_the_whole_move_budget_and_ends_by_it(data: Path) -> None:
+    # 18 moves back and forth with R high and S low: --max-moves 18 is the limit, not a fixed 15 per subtask.
+    env = Mp3dGraphEnvironment(Mp3dWorld(data), max_moves=18)
+    env.reset(episode())
+    there, back = hop(env, "s", "a"), hop(env, "a", "s")
+    model = ScriptedActionModel([ActionChoice(there if i % 2 == 0 else back, 0, 0.9) for i in range(20)])
+    result = run_nav_episode(episode(), env, model, ListPlanner(["go"]), BacktrackingController(5))
+    assert len(result.trajectory) == 19 and result.stopped_by is NavStop.MOVE_BUDGET
+    assert result.attempts[-1].outcome == "budget"
+
+
 def test_a_best_stop_rewind_walks_back_to_where_stop_was_likeliest_when_the_budget_ends(data: Path) -> None:
     from services.agent.nav_episode import Rewind
 
