@@ -292,8 +292,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
                                         threshold=threshold, backtracking=opts.backtrack,
                                         max_step=rule.max_step, by_move=opts.threshold_by_move)
     audit = BacktrackAudit() if opts.backtrack else None
-    unpaired = (BacktrackingController(controller.window, threshold, backtracking=False)
-                if opts.backtrack and opts.audit else None)
+    unpaired = controller.judging_s_only() if opts.backtrack and opts.audit else None
     gate = done_gate(opts, learned)
     if gate:
         model.done_needs_target = True  # type: ignore[attr-defined]  # a learned model (hasattr above)

@@ -32,8 +32,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, NavEpisode
+from services.agent.metrics import auc
 from services.agent.nav_episode import NavResult, NavStop
-from services.agent.nav_model.training import auc
 
 R_CUTS = (0.05, 0.10, 0.15, 0.25)   # thresholds x whose firing share `own_by_step` reports
 BACKTRACK_MOVES = (2, 3)             # the moves where R2R's backtracks fire (docs/navigation.md, Session 9)
@@ -91,7 +91,7 @@ class BacktrackAudit:
             self.by_step[attempt.moves] += 1
             self.by_order[order] += 1
             self.walked_back += attempt.walked_back
-            if graph.distance(trajectory[b], goal) < graph.distance(trajectory[a], goal):
+            if graph.closer(trajectory[b], trajectory[a], goal):
                 self.on_course += 1
                 self.on_course_by_reason[reason] += 1
                 self.on_course_by_step[attempt.moves] += 1
@@ -106,8 +106,8 @@ class BacktrackAudit:
             for i, r in enumerate(attempt.readings):
                 self.own_r.append(r)
                 self.own_step.append(i + 1)
-                self.own_closer.append(graph.distance(path[a + i + 1], goal) < graph.distance(path[a + i], goal))
-                self.own_progress.append(graph.distance(path[a + i + 1], goal) < graph.distance(path[a], goal))
+                self.own_closer.append(graph.closer(path[a + i + 1], path[a + i], goal))
+                self.own_progress.append(graph.closer(path[a + i + 1], path[a], goal))
                 self.own_success.append(success)
                 self.own_where.append((episode.instr_id, path[a + i + 1]))
         if with_bt.backtracks == 0:

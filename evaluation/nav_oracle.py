@@ -50,7 +50,7 @@ class OracleR:
             return choice
         state = self.env.state
         here, there, goal = state.trajectory[-1], state.neighbours[choice.move], state.episode.path[-1]
-        closer = state.graph.distance(there, goal) < state.graph.distance(here, goal)
+        closer = state.graph.closer(there, here, goal)
         if self.flip and random.Random(f"{self.seed}:{state.episode.instr_id}:{len(state.trajectory)}:{there}"
                                        ).random() < self.flip:
             closer = not closer

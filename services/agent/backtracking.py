@@ -94,6 +94,11 @@ class BacktrackingController:
         return cls(window=settings.window(dataset, d_avg), threshold=settings.backtrack_threshold,
                    backtracking=settings.backtracking)
 
+    def judging_s_only(self) -> BacktrackingController:
+        """The same W and x with priority 2 off: S alone ends subtasks (a run without backtracking,
+        or an episode past its backtrack limit)."""
+        return BacktrackingController(self.window, self.threshold, backtracking=False)
+
     def reset(self) -> None:
         self._previous: float | None = None
         self._falls = 0

@@ -1,4 +1,5 @@
-"""Evaluation metrics: ALFRED's SR, GC, PLWSR, PLWGC and the R2R/REVERIE TL, NE, SR, SPL, OSR.
+"""Evaluation metrics: ALFRED's SR, GC, PLWSR, PLWGC, the R2R/REVERIE TL, NE, SR, SPL, OSR, and the AUC
+the S and R calibration reads.
 
 Pure functions over numbers. ALFRED aggregation follows the official evaluation
 (askforalfred/alfred `models/eval/eval_task.py`): SR is the mean of episode successes, GC is
@@ -10,6 +11,8 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
+
+import numpy as np
 
 SUCCESS_DISTANCE_M = 3.0  # R2R/REVERIE: success is stopping within 3 m of the goal
 
@@ -157,3 +160,24 @@ def vln_summary(episodes: Iterable[Mapping[str, float]]) -> dict[str, float]:
     if not rows:
         raise ValueError("no episodes to aggregate")
     return {"episodes": len(rows), **{k: sum(float(r[k]) for r in rows) / len(rows) for k in VLN_KEYS}}
+
+
+def auc(scores: Sequence[float], positive: Sequence[bool]) -> float | None:
+    """Area under the ROC curve (ties count half); None without both classes."""
+    pos = [s for s, p in zip(scores, positive, strict=True) if p]
+    neg = [s for s, p in zip(scores, positive, strict=True) if not p]
+    if not pos or not neg:
+        return None
+    allv = np.array(pos + neg)
+    order = allv.argsort(kind="mergesort")
+    ranks = np.empty(len(allv))
+    sorted_v = allv[order]
+    i = 0
+    while i < len(allv):
+        j = i
+        while j + 1 < len(allv) and sorted_v[j + 1] == sorted_v[i]:
+            j += 1
+        ranks[order[i:j + 1]] = (i + j) / 2 + 1
+        i = j + 1
+    r_pos = ranks[:len(pos)].sum()
+    return float((r_pos - len(pos) * (len(pos) + 1) / 2) / (len(pos) * len(neg)))

@@ -147,7 +147,7 @@ def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: Actio
             result.stopped_by = NavStop.MAX_SUBTASKS
             break
         if max_backtracks is not None and result.backtracks >= max_backtracks and live is controller:
-            live = BacktrackingController(controller.window, controller.threshold, backtracking=False)
+            live = controller.judging_s_only()
         live.reset()
         moves_before = env.moves
         steps: list[StepRecord] = list(resume)

@@ -114,6 +114,11 @@ class ScanGraph:
         self.require(a)
         return float(self.distances_to(b).get(a, math.inf))
 
+    def closer(self, there: str, here: str, goal: str) -> bool:
+        """Whether `there` is nearer `goal` than `here` by shortest path: what "a move brought the agent
+        closer" means for the backtracking audit and the ORACLE R."""
+        return self.distance(there, goal) < self.distance(here, goal)
+
     def shortest_path(self, a: str, b: str) -> list[str]:
         self.require(a)
         self.require(b)

@@ -7,7 +7,7 @@ Per step:
 - per candidate (at most `MAX_CANDIDATES`): the object names in its direction (likewise) and
   `GEOM` numbers: sin/cos of its relative heading, elevation, distance, visited, how many objects,
   the share of the subtask's / instruction's landmark words among its objects, whether it turns
-  back, whether it is an avoided first move, and the heuristic model's direction / elevation /
+  back, a slot kept at 0 (see `UNUSED_SLOT`), and the heuristic model's direction / elevation /
   landmark / next-landmark / leave agreements for this step (services.agent.heuristic_model), and
   whether its objects name the instruction's target object (head word; any word of its phrase) or
   its room (`target_words.py`: REVERIE's goal names the object after the verb, not at the end);
@@ -91,6 +91,13 @@ class StepRecorder:
         return StepInput(obs, subtask, instruction, tuple(history), dataset, avoid)
 
 
+# Was "this candidate is an avoided first move": training never passes `avoid`, so the checkpoints
+# learnt nothing for it (its weights stayed at their initial values) and at run time it only moved
+# the avoided slot's logit, which `choose` masks anyway, and with it the softmax that margins, STOP
+# probabilities and `--r-reading policy` read. Kept at 0, as trained, so checkpoints stay readable.
+UNUSED_SLOT = 0.0
+
+
 class Featurizer:
     def __init__(self, vectors: TextVectors | Vocabulary, moves_per_clause: dict[str, float]) -> None:
         self.vectors = vectors
@@ -131,7 +138,7 @@ class Featurizer:
     # --- one step ---
 
     def step(self, obs: NavObservation, subtask: str, instruction: str, history: Sequence[Chosen],
-             dataset: str, avoid: frozenset[int] = frozenset()) -> StepRow:
+             dataset: str) -> StepRow:
         if dataset not in DATASETS:
             raise ValueError(f"dataset must be one of {DATASETS}, got {dataset!r}")
         if len(obs.candidates) > MAX_CANDIDATES:
@@ -154,7 +161,7 @@ class Featurizer:
                 math.sin(c.heading), math.cos(c.heading), math.sin(c.elevation), c.elevation,
                 min(c.distance, 6.0) / 3.0, float(c.visited), min(len(c.objects), 20) / 10.0,
                 landmark_match(reading.landmarks, c.objects), landmark_match(whole.landmarks, c.objects),
-                float(abs(c.heading) > math.radians(135)), float(n_step == 0 and c.index in avoid),
+                float(abs(c.heading) > math.radians(135)), UNUSED_SLOT,
                 d, e, landmark_match(clause.landmarks, c.objects), landmark_match(nxt, c.objects),
                 landmark_match(clause.away, c.objects), float(cue is not None and cue.kind == "turn" and first),
                 landmark_match(reading.goal, c.objects),
@@ -187,7 +194,7 @@ class Featurizer:
                        scalars=scalars)
 
     def encode(self, step: StepInput) -> StepRow:
-        return self.step(step.observation, step.subtask, step.instruction, step.history, step.dataset, step.avoid)
+        return self.step(step.observation, step.subtask, step.instruction, step.history, step.dataset)
 
 
 @dataclass

@@ -52,6 +52,7 @@ from kg_schema.errors import BadInput
 from kg_schema.instructions import RuleExtractor
 from services.agent.backtracking import r_labels
 from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWorld, NavEpisode
+from services.agent.metrics import auc
 from services.agent.nav_model.align import align
 from services.agent.nav_model.checkpoint import Checkpoint
 from services.agent.nav_model.features import (
@@ -374,27 +375,6 @@ def fit(net: Any, packed: Packed, lab: dict[str, np.ndarray], feat: Featurizer, 
              "train_acc": round(acc_total / max(1, acc_n), 4)})
     net.eval()
     return losses
-
-
-def auc(scores: Sequence[float], positive: Sequence[bool]) -> float | None:
-    """Area under the ROC curve (ties count half); None without both classes."""
-    pos = [s for s, p in zip(scores, positive, strict=True) if p]
-    neg = [s for s, p in zip(scores, positive, strict=True) if not p]
-    if not pos or not neg:
-        return None
-    allv = np.array(pos + neg)
-    order = allv.argsort(kind="mergesort")
-    ranks = np.empty(len(allv))
-    sorted_v = allv[order]
-    i = 0
-    while i < len(allv):
-        j = i
-        while j + 1 < len(allv) and sorted_v[j + 1] == sorted_v[i]:
-            j += 1
-        ranks[order[i:j + 1]] = (i + j) / 2 + 1
-        i = j + 1
-    r_pos = ranks[:len(pos)].sum()
-    return float((r_pos - len(pos) * (len(pos) + 1) / 2) / (len(pos) * len(neg)))
 
 
 def net_outputs(net: Any, packed: Packed, feat: Featurizer, idx: np.ndarray

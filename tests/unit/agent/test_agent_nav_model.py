@@ -26,6 +26,7 @@ from kg_schema.instructions import RuleExtractor
 from services.agent.backtracking import BacktrackingController, r_labels
 from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWorld
 from services.agent.http_planner import WholeInstructionPlanner
+from services.agent.metrics import auc
 from services.agent.nav_episode import run_nav_episode
 from services.agent.nav_model.align import accuracy_vs_fgr2r, align, edge_counts
 from services.agent.nav_model.checkpoint import VERSION, Checkpoint, CheckpointError, load_checkpoint
@@ -36,7 +37,6 @@ from services.agent.nav_model.training import (
     Samples,
     TrainConfig,
     _r_label,
-    auc,
     dagger_rollouts,
     expert_and_negatives,
     net_policy,
