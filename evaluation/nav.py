@@ -324,6 +324,10 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
             continue
         runnable.append(ep)
 
+    # REVERIE episodes whose target is not among the goal viewpoint's boxes can never succeed (154 of
+    # the 10,466 train instructions, none of val_seen): run and counted, and said so in the output.
+    target_unseen = [ep.instr_id for ep in runnable
+                     if ep.obj_id is not None and not world.target_visible(ep.scan, ep.path[-1], ep.obj_id)]
     _warm(model, runnable)
     agent_rows: list[dict[str, Any]] = []
     paths: list[dict[str, Any]] = []
@@ -386,6 +390,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         "ensemble_r": opts.ensemble_r, "ensemble_s": opts.ensemble_s,
         "backtrack_max_step": rule.max_step, "max_backtracks": rule.max_backtracks,
         "errors": len(errors), "error_samples": errors[:MAX_ERRORS_SHOWN],
+        "target_unseen_at_goal": len(target_unseen), "target_unseen_samples": target_unseen[:MAX_ERRORS_SHOWN],
         # Records of the train split the priors (D_avg, moves per clause) could not read.
         "train_split_errors": len(priors.skipped), "train_split_error_samples": list(priors.skipped[:MAX_ERRORS_SHOWN]),
         "seconds": round(time.perf_counter() - started, 1),
@@ -460,6 +465,9 @@ def format_table(result: dict[str, Any]) -> str:
     if result["errors"]:
         lines.append(f"{result['errors']} records skipped:")
         lines += [f"  {e}" for e in result["error_samples"]]
+    if result.get("target_unseen_at_goal"):
+        lines.append(f"{result['target_unseen_at_goal']} episodes cannot succeed: their target is not among the "
+                     f"goal viewpoint's boxes (e.g. {', '.join(result['target_unseen_samples'][:3])})")
     if result.get("train_split_errors"):
         lines.append(f"{result['train_split_errors']} records of the train split skipped for D_avg:")
         lines += [f"  {e}" for e in result["train_split_error_samples"]]

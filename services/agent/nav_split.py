@@ -42,12 +42,23 @@ def read_episodes(data_dir: Path, dataset: str, split: str) -> tuple[list[NavEpi
     id_key = "path_id" if dataset == "r2r" else "id"
     episodes: list[NavEpisode] = []
     errors: list[str] = []
+    seen: set[str] = set()
     for n, item in enumerate(items):
         label = str(item.get(id_key, f"#{n}")) if isinstance(item, dict) else f"#{n}"
         try:
-            episodes.extend(_episodes_of(item, dataset, id_key, file))
-        except (KeyError, TypeError, ValueError) as exc:
+            found = _episodes_of(item, dataset, id_key, file)
+        except KeyError as exc:
+            errors.append(f"{file}: record {label}: malformed (missing key {exc})")
+            continue
+        except (TypeError, ValueError) as exc:
             errors.append(f"{file}: record {label}: malformed ({exc})")
+            continue
+        if any(ep.instr_id in seen for ep in found):
+            # A repeated id would be scored twice and written twice to the official result file.
+            errors.append(f"{file}: record {label}: its id repeats an earlier record's (the first is kept)")
+            continue
+        seen.update(ep.instr_id for ep in found)
+        episodes.extend(found)
     return episodes, errors
 
 

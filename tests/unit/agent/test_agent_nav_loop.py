@@ -443,14 +443,16 @@ def test_eval_nav_keys_and_bad_records_are_reported_and_skipped(data: Path) -> N
     bad = [{"path_id": 2, "scan": "noSuchScan", "path": [VP["s"], VP["a"]], "heading": 0, "instructions": ["go"]},
            {"path_id": 3, "scan": SCAN, "path": [VP["s"], "f" * 32], "heading": 0, "instructions": ["go"]},
            {"path_id": 4, "scan": SCAN, "heading": 0, "instructions": ["go"]},
-           "not a record"]
+           "not a record", {"path_id": 1, "scan": SCAN, "path": [VP["s"], VP["a"]], "heading": 0,
+                            "instructions": ["again"]}]
     items = json.loads((data / "r2r" / "R2R_val_seen.json").read_text()) + bad
     (data / "r2r" / "R2R_val_seen.json").write_text(json.dumps(items))
     episodes, read_errors = read_episodes(data, "r2r", "val_seen")
-    assert len(episodes) == 4 and len(read_errors) == 2
+    assert len(episodes) == 4 and len(read_errors) == 3
+    assert "missing key 'path'" in read_errors[0] and "repeats an earlier record" in read_errors[2]
     out = run_nav_evaluation(NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", progress=False),
                              AgentSettings(_env_file=None))  # type: ignore[call-arg]
-    assert out["episodes"] == 2 and out["errors"] == 4
+    assert out["episodes"] == 2 and out["errors"] == 5
     text = "\n".join(out["error_samples"])
     for record in ("record 4", "record #4", "2_0", "3_0", "noSuchScan", "f" * 32):
         assert record in text
@@ -486,12 +488,20 @@ def test_eval_nav_reverie_on_the_hand_made_world(data: Path) -> None:
     out = run_nav_evaluation(NavEvalOptions(data_dir=data, dataset="reverie", split="val_seen", progress=False,
                                             backtrack=True),
                              AgentSettings(_env_file=None), trajectories=written)  # type: ignore[call-arg]
-    assert out["episodes"] == 1 and out["errors"] == 0
+    assert out["episodes"] == 1 and out["errors"] == 0 and out["target_unseen_at_goal"] == 0
     (row,) = json.loads(written.read_text())
     assert row["instr_id"] == "1_7_0" and row["trajectory"][0] == [VP["s"], 0.0, 0.0]
     assert out["baselines"]["shortest"]["sr"] == 1.0
     with pytest.raises(BadInput):
         NavEvalOptions(data_dir=data, dataset="alfred", split="val_seen")
+    # A target no box of the goal viewpoint holds: the episode runs, and the output says it cannot succeed.
+    items = json.loads((data / "reverie" / "REVERIE_val_seen.json").read_text())
+    items.append({**items[0], "id": "2_999", "objId": 999})
+    (data / "reverie" / "REVERIE_val_seen.json").write_text(json.dumps(items))
+    out = run_nav_evaluation(NavEvalOptions(data_dir=data, dataset="reverie", split="val_seen", progress=False,
+                                            baselines=False), AgentSettings(_env_file=None))  # type: ignore[call-arg]
+    assert out["episodes"] == 2 and out["target_unseen_at_goal"] == 1 and out["target_unseen_samples"] == ["2_999_0"]
+    assert "1 episodes cannot succeed" in format_table(out)
 
 
 def test_the_cli_runs_eval_nav_and_prints_json(data: Path, capsys: pytest.CaptureFixture[str]) -> None:
