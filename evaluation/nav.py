@@ -256,6 +256,41 @@ def _warm(model: ActionModel, episodes: list[NavEpisode]) -> None:
     warm(sorted(texts))
 
 
+def _agent_model(opts: NavEvalOptions, model_name: str, moves_per_clause: float,
+                 env: Mp3dGraphEnvironment) -> tuple[ActionModel, bool, bool]:
+    """The action model as the options set it up: (model, learned, target gate on)."""
+    model = make_model(model_name, moves_per_clause, opts.dataset, opts.ensemble_r, opts.ensemble_s)
+    learned = hasattr(model, "done_needs_target")
+    gate = done_gate(opts, learned)
+    if gate:
+        model.done_needs_target = True  # type: ignore[attr-defined]  # a learned model (hasattr above)
+    if opts.r_reading != "head":
+        if not learned:
+            raise BadInput(f"--r-reading {opts.r_reading} reads a learned model's policy: give --model a checkpoint")
+        model.r_reading = opts.r_reading  # type: ignore[attr-defined]  # a learned model (hasattr above)
+    if opts.oracle_r:
+        from evaluation.nav_oracle import OracleR
+        model = OracleR(model, env, opts.oracle_flip, opts.seed)
+    return model, learned, gate
+
+
+def _runnable(episodes: list[NavEpisode], env: Mp3dGraphEnvironment, limit: int | None,
+              errors: list[str]) -> list[NavEpisode]:
+    """The first `limit` episodes that can be run; every record is checked before any runs, so that a
+    bad one is reported once (into `errors`), whatever runs it."""
+    runnable: list[NavEpisode] = []
+    for ep in episodes:
+        if limit is not None and len(runnable) >= limit:
+            break
+        try:
+            env.check(ep)
+        except BadInput as exc:
+            errors.append(str(exc))
+            continue
+        runnable.append(ep)
+    return runnable
+
+
 def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = None,
                        trajectories: Path | None = None, audit_moves: Path | None = None) -> dict[str, Any]:
     """Run the split (see the module docstring); `trajectories` receives the agent's paths in the
@@ -284,8 +319,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         if from_graph is not None:
             d_avg, d_avg_source = from_graph, f"kg_api {opts.kg_url} /v1/stats"
     model_name = opts.model or settings.action_model
-    model = make_model(model_name, priors.moves_per_clause, opts.dataset, opts.ensemble_r, opts.ensemble_s)
-    learned = hasattr(model, "done_needs_target")
+    model, learned, gate = _agent_model(opts, model_name, priors.moves_per_clause, env)
     rule = backtrack_rule(opts, learned)
     threshold = settings.backtrack_threshold if opts.threshold is None else opts.threshold
     controller = BacktrackingController(window=settings.window(opts.dataset, d_avg),
@@ -293,36 +327,13 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
                                         max_step=rule.max_step, by_move=opts.threshold_by_move)
     audit = BacktrackAudit() if opts.backtrack else None
     unpaired = controller.judging_s_only() if opts.backtrack and opts.audit else None
-    gate = done_gate(opts, learned)
-    if gate:
-        model.done_needs_target = True  # type: ignore[attr-defined]  # a learned model (hasattr above)
-    if opts.r_reading != "head":
-        if not learned:
-            raise BadInput(f"--r-reading {opts.r_reading} reads a learned model's policy: give --model a checkpoint")
-        model.r_reading = opts.r_reading  # type: ignore[attr-defined]  # a learned model (hasattr above)
-    if opts.oracle_r:
-        from evaluation.nav_oracle import OracleR
-        model = OracleR(model, env, opts.oracle_flip, opts.seed)
-    planner: Planner
     http: HttpPlanner | None = None
-    if opts.mode == "base":
-        planner = WholeInstructionPlanner()
-    else:
+    planner: Planner = WholeInstructionPlanner()
+    if opts.mode != "base":
         http = HttpPlanner(opts.planner_url or settings.planner_url, opts.dataset, opts.mode, opts.policy, k=opts.k)
         http.ready()
         planner = http
-
-    # Check every record first so that a bad one is reported once, whatever runs it.
-    runnable: list[NavEpisode] = []
-    for ep in episodes:
-        if opts.limit is not None and len(runnable) >= opts.limit:
-            break
-        try:
-            env.check(ep)
-        except BadInput as exc:
-            errors.append(str(exc))
-            continue
-        runnable.append(ep)
+    runnable = _runnable(episodes, env, opts.limit, errors)
 
     # REVERIE episodes whose target is not among the goal viewpoint's boxes can never succeed (154 of
     # the 10,466 train instructions, none of val_seen): run and counted, and said so in the output.

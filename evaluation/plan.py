@@ -453,8 +453,8 @@ async def run_evaluation(opts: EvalOptions, settings: PlannerSettings) -> dict[s
                               retry=RetryPolicy(overload_wait_s=300.0))
     chat = chat_client(settings) if opts.policy == PolicyName.LLM.value else None
     try:
+        episodes = load_episodes(opts)  # the data first: a wrong folder is named before any service is asked
         await client.ready()  # fail early and clearly when kg_api is not there
-        episodes = load_episodes(opts)
         await check_provenance(client, opts, episodes)  # before the plan model: a leak fails fast
         plan_model = None
         if opts.policy not in (NEAREST_GOAL, ORACLE_MODE_PLAN):
