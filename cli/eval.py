@@ -153,6 +153,28 @@ def _calibration(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("eval", help="evaluations (subtask extraction, ALFRED plans and goal grounding, "
+                       "R2R/REVERIE navigation)")
+    evals = p.add_subparsers(dest="eval_command", required=True)
+    _add_extraction(evals)
+    _add_plan(evals)
+    _add_grounding(evals)
+    _add_nav(evals)
+    _add_calibration(evals)
+
+
+def _add_extraction(evals: argparse._SubParsersAction) -> None:
+    """`eval extraction`."""
+    ex = evals.add_parser("extraction", help="boundary precision/recall/F1 of subtask extraction vs FGR2R")
+    ex.add_argument("--fgr2r", required=True, type=Path,
+                    help="FGR2R file with human splits, e.g. ../shared/data/fgr2r/FGR2R_val_seen.json")
+    ex.add_argument("--extractor", choices=["rule", "punct"], default="rule", help="splitter to score")
+    ex.add_argument("--json", action="store_true", help="print the scores as JSON")
+    ex.set_defaults(handler=_extraction)
+
+
+def _add_plan(evals: argparse._SubParsersAction) -> None:
+    """`eval plan`."""
     from evaluation.plan_baselines import NEAREST_GOAL, ORACLE_MODE_PLAN
     from services.planner.settings import (
         CHAIN_K,
@@ -164,17 +186,6 @@ def register(sub: argparse._SubParsersAction) -> None:
         SCENE_VOTE,
         SOURCE_EVERY_FETCH,
     )
-
-    p = sub.add_parser("eval", help="evaluations (subtask extraction, ALFRED plans and goal grounding, "
-                       "R2R/REVERIE navigation)")
-    evals = p.add_subparsers(dest="eval_command", required=True)
-
-    ex = evals.add_parser("extraction", help="boundary precision/recall/F1 of subtask extraction vs FGR2R")
-    ex.add_argument("--fgr2r", required=True, type=Path,
-                    help="FGR2R file with human splits, e.g. ../shared/data/fgr2r/FGR2R_val_seen.json")
-    ex.add_argument("--extractor", choices=["rule", "punct"], default="rule", help="splitter to score")
-    ex.add_argument("--json", action="store_true", help="print the scores as JSON")
-    ex.set_defaults(handler=_extraction)
 
     pl = evals.add_parser("plan", help="ALFRED plan accuracy from the goal alone (HLP) and replay episodes")
     pl.add_argument("--alfred", type=Path, default=DEFAULT_DATA_DIR,
@@ -232,6 +243,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "(JSON lines; scripts/plan_errors.py FILE prints where the plans go wrong)")
     pl.set_defaults(handler=_plan)
 
+
+def _add_grounding(evals: argparse._SubParsersAction) -> None:
+    """`eval grounding`."""
     gr = evals.add_parser("grounding", help="the kg policy's reading of ALFRED goals vs their pddl_params")
     gr.add_argument("--alfred", type=Path, default=DEFAULT_DATA_DIR,
                     help="data root (or ALFRED folder) holding json_2.1.0/<split>")
@@ -242,6 +256,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     gr.add_argument("--json", action="store_true", help="print the result as JSON")
     gr.set_defaults(handler=_grounding)
 
+
+def _add_nav(evals: argparse._SubParsersAction) -> None:
+    """`eval nav`."""
     nv = evals.add_parser("nav", help="R2R/REVERIE navigation on the Matterport3D graphs (agent + baselines)")
     nv.add_argument("--data", type=Path, default=DEFAULT_DATA_DIR,
                    help="data root holding r2r/, reverie/ (with BBox/) and mp3d/connectivity/")
@@ -253,9 +270,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     nv.add_argument("--model", help="the action model: heuristic, or a checkpoint written by "
                     "eventkg train action-model, or several comma-separated (an ensemble: outputs averaged; "
                     "default EVENTKG_ACTION_MODEL, heuristic)")
-    nv.add_argument("--threshold", type=float,
+    # Each needs --backtrack (NavEvalOptions refuses them without it: they would change nothing).
+    bt = nv.add_argument_group("backtracking (each needs --backtrack)")
+    bt.add_argument("--threshold", type=float,
                     help="backtracking threshold x (default EVENTKG_BACKTRACK_THRESHOLD, 0.25)")
-    nv.add_argument("--threshold-by-move", type=_thresholds, metavar="X1,X2,...",
+    bt.add_argument("--threshold-by-move", type=_thresholds, metavar="X1,X2,...",
                     help="backtracking thresholds per move of a subtask instead of one x: X1 on its first move, "
                     "X2 on its second, ..., the last one on every later move (R's level rises with the move "
                     "index; default: one x, --threshold)")
@@ -263,13 +282,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     nv.add_argument("--free-walk-back", action=argparse.BooleanOptionalAction, default=True,
                     help="a walk back after a backtrack counts in TL but not in the --max-moves budget, which then "
                     "limits the agent's own moves (default); --no-free-walk-back: it spends the budget too")
-    nv.add_argument("--backtrack-rule", choices=["paper", "cautious"],
+    bt.add_argument("--backtrack-rule", choices=["paper", "cautious"],
                     help="with --backtrack: the paper's rule (R judged on every move, retry from the subtask's start, "
                     "no limit) or cautious (R judged on a subtask's first 2 moves, at most 1 backtrack per "
                     "episode, start-unvisited retry); --retry, --backtrack-max-step and --max-backtracks override "
                     "its parts (default: cautious for a learned model on REVERIE, where the paper's rule "
                     "loses 6.5 SR points on val_seen, else paper)")
-    nv.add_argument("--retry", choices=["start", "best-r", "start-unvisited", "least-sure"],
+    bt.add_argument("--retry", choices=["start", "best-r", "start-unvisited", "least-sure"],
                     help="where a backtrack returns to (default: the backtrack rule's): start (the subtask's "
                     "start, avoiding the failed first "
                     "moves), best-r (the viewpoint of the subtask's path where R was highest, resuming from there "
@@ -277,7 +296,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "retry never steps onto a viewpoint already visited) or least-sure (as best-r, at the "
                     "decision whose top-1 minus top-2 action probability was smallest; a model without margins: "
                     "start)")
-    nv.add_argument("--least-sure-below", type=float, metavar="M",
+    bt.add_argument("--least-sure-below", type=float, metavar="M",
                     help="with --retry least-sure: return to the least sure decision only when its margin is "
                     "below M, else to the subtask's start (default: always there)")
     nv.add_argument("--rewind", choices=["off", "best-stop"], default="off",
@@ -286,19 +305,19 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "where the model's STOP probability was highest (on REVERIE only where the objects around "
                     "name the target) and ends there; the walk counts "
                     "in TL (needs --free-walk-back; default off; not the paper's rule)")
-    nv.add_argument("--r-reading", choices=["head", "policy", "back"], default="head",
+    bt.add_argument("--r-reading", choices=["head", "policy", "back"], default="head",
                     help="learned models: what the backtracking rule reads as R: the R head (the paper's), "
                     "policy (the policy's probability of the move it made) or back (one less the policy's "
                     "probability of going back where it came from, judging the move before); the R head "
                     "barely tells the agent's own wrong turns from right ones (docs/navigation.md, Session 17)")
-    nv.add_argument("--oracle-r", action="store_true",
+    bt.add_argument("--oracle-r", action="store_true",
                     help="ORACLE ablation, with --backtrack: the model's moves and S, but R read from the goal "
                     "(0.9 after a move that brings the agent closer to the gold path's end, else 0.1), so the "
                     "rule fires on every wrong turn: what backtracking could gain with a perfect R")
-    nv.add_argument("--oracle-flip", type=float, default=0.0, metavar="F",
+    bt.add_argument("--oracle-flip", type=float, default=0.0, metavar="F",
                     help="with --oracle-r: turn each reading over with probability F (seeded by --seed), an R "
                     "of AUC 1 - F: what a learned R must reach for a gain (default 0)")
-    nv.add_argument("--restore-heading", action="store_true",
+    bt.add_argument("--restore-heading", action="store_true",
                     help="after a walk back, turn in place to face the way the agent faced when it first stood there")
     nv.add_argument("--done-needs-target", action=argparse.BooleanOptionalAction, default=None,
                     help="learned models: STOP only where the objects around name the instruction's target word, "
@@ -306,23 +325,23 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "default: on for REVERIE with a learned model, off otherwise)")
     from services.agent.nav_model.model import COMBINES
 
-    nv.add_argument("--ensemble-r", default="mean", choices=COMBINES,
+    bt.add_argument("--ensemble-r", default="mean", choices=COMBINES,
                     help="an ensemble's R for the backtracking rule: the members' mean (default), min, median, "
                     "max, mean-std (the mean less their standard deviation: low where they disagree), or mean-agree "
                     "(the mean times the share of members whose own choice is the chosen move)")
     nv.add_argument("--ensemble-s", default="mean", choices=COMBINES,
                     help="an ensemble's S (subtask done at >= 0.5): combined across members as --ensemble-r "
                     "(median: a majority vote)")
-    nv.add_argument("--backtrack-max-step", type=int, metavar="N",
+    bt.add_argument("--backtrack-max-step", type=int, metavar="N",
                     help="with --backtrack: judge R (below x, or falling W times) only on the first N moves of a "
                     "subtask; later moves never backtrack (default: the backtrack rule's)")
-    nv.add_argument("--max-backtracks", type=int, metavar="K",
+    bt.add_argument("--max-backtracks", type=int, metavar="K",
                     help="with --backtrack: at most K backtracks per episode, then R is no longer judged "
                     "(default: the backtrack rule's)")
-    nv.add_argument("--audit", action="store_true",
+    bt.add_argument("--audit", action="store_true",
                     help="with --backtrack: also run every episode without backtracking and report, paired, the "
                     "episodes backtracking recovered and broke (JSON backtrack_audit.paired)")
-    nv.add_argument("--audit-moves", type=Path, metavar="FILE",
+    bt.add_argument("--audit-moves", type=Path, metavar="FILE",
                     help="with --backtrack --audit: write the paired run without backtracking's moves here (JSON: "
                     "instr_id, move index, viewpoint, R, closer, on course, success per move)")
     nv.add_argument("--limit", type=int, help="at most this many instructions")
@@ -340,6 +359,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     nv.add_argument("--json", action="store_true", help="print the result as JSON")
     nv.set_defaults(handler=_nav)
 
+
+def _add_calibration(evals: argparse._SubParsersAction) -> None:
+    """`eval calibration`."""
     ca = evals.add_parser("calibration", help="S and R calibration of a learned action model on gold paths")
     ca.add_argument("--model", required=True,
                     help="checkpoint written by eventkg train action-model, or several comma-separated "

@@ -24,9 +24,13 @@ def test_an_invalid_setting_from_the_environment_is_one_line_naming_the_variable
     from cli.main import main
     from tests.conftest import DATA_DIR
 
+    from services.agent.settings import get_agent_settings
+
     monkeypatch.setenv("EVENTKG_MAX_MOVES", "abc")
+    get_agent_settings.cache_clear()            # settings are read once per process
     code = main(["eval", "nav", "--data", str(DATA_DIR), "--dataset", "r2r", "--split", "val_seen",
                  "--limit", "1", "--quiet", "--no-baselines"])
+    get_agent_settings.cache_clear()
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1
     assert "EVENTKG_MAX_MOVES='abc'" in err and "valid integer" in err
