@@ -22,9 +22,8 @@ def test_missing_password_is_one_line_error(tmp_path):
 
 def test_an_invalid_setting_from_the_environment_is_one_line_naming_the_variable(monkeypatch, capsys):
     from cli.main import main
-    from tests.conftest import DATA_DIR
-
     from services.agent.settings import get_agent_settings
+    from tests.conftest import DATA_DIR
 
     monkeypatch.setenv("EVENTKG_MAX_MOVES", "abc")
     get_agent_settings.cache_clear()            # settings are read once per process
