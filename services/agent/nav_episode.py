@@ -28,8 +28,10 @@ Per subtask (planned by the planner, or the whole instruction in base mode):
   direction of the instruction around;
 - `max_backtracks` K (optional, not the paper's; None by default): after K backtracks in an episode
   the controller's priority 2 is off for the rest of it (S still ends subtasks);
-- EXHAUSTED: `max_steps_per_subtask` steps without a decision; treated as done (the agent cannot
-  tell it failed), as in the no-backtracking ablation.
+- EXHAUSTED: `max_steps_per_subtask` steps (by default the move budget) without a decision;
+  treated as done (the agent cannot tell it failed), as in the no-backtracking ablation;
+- the move budget spent (a BACKTRACK on its last move included: nothing is left to retry with)
+  ends the episode.
 The episode ends at STOP, when the planner says done, when the move budget is spent, or after
 `max_subtasks` executed subtasks (re-plans included).
 
@@ -150,56 +152,15 @@ def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: Actio
             live = controller.judging_s_only()
         live.reset()
         moves_before = env.moves
-        steps: list[StepRecord] = list(resume)
-        outcome, reason = "exhausted", None
-        while True:
-            # The budget first: a subtask that spends the episode's last move ends by the budget.
-            if env.moves_left == 0:
-                outcome = "budget"
-                break
-            if len(steps) >= step_cap:
-                break
-            # The abandoned moves are avoided at the retry's first decision, where it resumes.
-            avoid = tried.get(marks[-1].viewpoint, frozenset()) if len(steps) == len(resume) else frozenset()
-            if retry is Retry.UNVISITED and is_replan:
-                avoid = _unvisited_only(obs, avoid)
-            choice = model.act(obs, step.text, task, steps, avoid)
-            marks[-1] = replace(marks[-1], stop_p=choice.stop_p)
-            before = obs
-            if choice.move is not None:
-                obs = env.move(choice.move)
-                marks.append(_Mark(env.state.trajectory[-1], choice.r, env.heading))
-            steps.append(StepRecord(before, choice))
-            if choice.stop:
-                outcome = "stopped"
-                break
-            decision = live.observe(choice.s, choice.r)
-            if decision.verdict is Verdict.DONE:
-                outcome = "done"
-                break
-            if decision.verdict is Verdict.BACKTRACK:
-                if env.moves_left == 0:
-                    # No move is left to retry with: the budget ends the attempt, not R (no re-plan,
-                    # and a rewind may still walk back).
-                    outcome = "budget"
-                    break
-                outcome, reason = "backtracked", decision.reason.value if decision.reason else None
-                break
+        # The abandoned moves are avoided at the retry's first decision, where it resumes.
+        avoid_first = tried.get(marks[-1].viewpoint, frozenset())
+        outcome, reason, steps, obs = _attempt(env, model, live, step.text, task, obs, marks, resume,
+                                               avoid_first, retry is Retry.UNVISITED and is_replan, step_cap)
         moved = env.moves - moves_before
         walked = 0
         new_steps = steps[len(resume):]
         if outcome == "backtracked":
-            # marks[k] is where steps[k] was decided (marks[0] the subtask's start; the last mark,
-            # where R fired, is never a return point).
-            k = _return_point(retry, marks, steps, least_sure_below)
-            abandoned = steps[k].choice.move
-            if abandoned is not None:
-                tried[marks[k].viewpoint] = tried.get(marks[k].viewpoint, frozenset()) | {abandoned}
-            # (When the budget ends on the way back, the episode ends there: the next round stops.)
-            walked = env.retrace([m.viewpoint for m in marks[k:-1][::-1]])
-            marks, resume = marks[:k + 1], steps[:k]
-            if restore_heading:
-                env.turn(marks[-1].heading - env.heading)
+            walked, marks, resume = _walk_back(env, retry, marks, steps, tried, least_sure_below, restore_heading)
             obs = env.observation()
         readings = tuple(s.choice.r for s in new_steps if s.choice.move is not None)
         result.attempts.append(NavAttempt(step.text, outcome, moved, len(new_steps), reason, is_replan, walked,
@@ -236,6 +197,62 @@ def run_nav_episode(episode: NavEpisode, env: Mp3dGraphEnvironment, model: Actio
     result.metrics = env.measure()
     result.trajectory = env.trajectory
     return result
+
+
+def _attempt(env: Mp3dGraphEnvironment, model: ActionModel, live: BacktrackingController, subtask: str,
+             task: str, obs: NavObservation, marks: list[_Mark], resume: list[StepRecord],
+             avoid_first: frozenset[int], unvisited_only: bool, step_cap: int,
+             ) -> tuple[str, str | None, list[StepRecord], NavObservation]:
+    """One attempt at a subtask, from where it starts (or resumes after `resume`): the model's moves
+    until STOP, DONE, BACKTRACK, the step cap or the budget. Appends a mark per move to `marks`;
+    returns (outcome, the backtrack's reason, the steps including `resume`, the observation)."""
+    steps: list[StepRecord] = list(resume)
+    while True:
+        # The budget first: a subtask that spends the episode's last move ends by the budget.
+        if env.moves_left == 0:
+            return "budget", None, steps, obs
+        if len(steps) >= step_cap:
+            return "exhausted", None, steps, obs
+        avoid = avoid_first if len(steps) == len(resume) else frozenset()
+        if unvisited_only:
+            avoid = _unvisited_only(obs, avoid)
+        choice = model.act(obs, subtask, task, steps, avoid)
+        marks[-1] = replace(marks[-1], stop_p=choice.stop_p)
+        before = obs
+        if choice.move is not None:
+            obs = env.move(choice.move)
+            marks.append(_Mark(env.state.trajectory[-1], choice.r, env.heading))
+        steps.append(StepRecord(before, choice))
+        if choice.stop:
+            return "stopped", None, steps, obs
+        decision = live.observe(choice.s, choice.r)
+        if decision.verdict is Verdict.DONE:
+            return "done", None, steps, obs
+        if decision.verdict is Verdict.BACKTRACK:
+            if env.moves_left == 0:
+                # No move is left to retry with: the budget ends the attempt, not R (no re-plan,
+                # and a rewind may still walk back).
+                return "budget", None, steps, obs
+            return "backtracked", decision.reason.value if decision.reason else None, steps, obs
+
+
+def _walk_back(env: Mp3dGraphEnvironment, retry: Retry, marks: list[_Mark], steps: list[StepRecord],
+               tried: dict[str, frozenset[int]], least_sure_below: float | None, restore_heading: bool,
+               ) -> tuple[int, list[_Mark], list[StepRecord]]:
+    """After a backtrack: back along the live path to the retry's return point, the move abandoned
+    there added to `tried`. Returns (moves walked, the live path's marks and the steps it resumes after)."""
+    # marks[k] is where steps[k] was decided (marks[0] the subtask's start; the last mark, where R
+    # fired, is never a return point).
+    k = _return_point(retry, marks, steps, least_sure_below)
+    abandoned = steps[k].choice.move
+    if abandoned is not None:
+        tried[marks[k].viewpoint] = tried.get(marks[k].viewpoint, frozenset()) | {abandoned}
+    # (When the budget ends on the way back, the episode ends there: the next round stops.)
+    walked = env.retrace([m.viewpoint for m in marks[k:-1][::-1]])
+    marks = marks[:k + 1]
+    if restore_heading:
+        env.turn(marks[-1].heading - env.heading)
+    return walked, marks, steps[:k]
 
 
 def _return_point(retry: Retry, marks: list[_Mark], steps: list[StepRecord], least_sure_below: float | None) -> int:
