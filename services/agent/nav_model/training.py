@@ -510,6 +510,83 @@ def _search_probs(probs: np.ndarray, o: Any, instruction: str) -> np.ndarray:
     return out
 
 
+@dataclass
+class _Chosen:
+    """The instructions a training run learns from, per dataset, with the priors it reads."""
+
+    chosen: dict[str, list[NavEpisode]] = field(default_factory=dict)
+    windows: dict[str, int] = field(default_factory=dict)
+    moves_per_clause: dict[str, float] = field(default_factory=dict)
+    d_avgs: dict[str, float] = field(default_factory=dict)
+    skipped: list[str] = field(default_factory=list)   # records that cannot be read or run (the card has them)
+
+
+def _choose_episodes(cfg: TrainConfig, settings: AgentSettings, rng: random.Random) -> _Chosen:
+    """Per dataset: the split's instructions less the hold-out's paths, a seeded sample of
+    `max_episodes`, and W and the moves per clause from the priors."""
+    out = _Chosen()
+    for ds in cfg.datasets:
+        episodes, errors = read_episodes(cfg.data_dir, ds, cfg.split)
+        out.skipped += errors
+        if not episodes:
+            raise BadInput(f"no {ds} {cfg.split} instructions under {cfg.data_dir}")
+        if cfg.holdout >= len(episodes):
+            raise BadInput(f"--holdout {cfg.holdout} leaves none of the {len(episodes)} {ds} {cfg.split} "
+                           "instructions to train on")
+        p = (cfg.priors or {}).get(ds) or train_priors(Path(cfg.data_dir), ds, cfg.split).as_dict()
+        out.d_avgs[ds] = p["d_avg"]
+        out.windows[ds] = settings.window(ds, p["d_avg"])
+        out.moves_per_clause[ds] = p["moves_per_clause"]
+        held_paths = {(e.scan, e.path) for e in episodes[:cfg.holdout]}
+        picked = [e for e in episodes if (e.scan, e.path) not in held_paths]
+        if cfg.max_episodes is not None and len(picked) > cfg.max_episodes:
+            picked = rng.sample(picked, cfg.max_episodes)
+        out.chosen[ds] = picked
+    return out
+
+
+def _expert_samples(chosen: dict[str, list[NavEpisode]], env: Mp3dGraphEnvironment, feat: Featurizer,
+                    windows: dict[str, int], rng: random.Random, extractor: RuleExtractor, skipped: list[str],
+                    progress: bool) -> tuple[Samples, list[tuple[NavEpisode, Unit]]]:
+    """The teacher-forcing rows (expert moves and random negatives, `expert_and_negatives`) and the
+    units DAgger rolls out from; an episode the environment cannot run goes to `skipped`."""
+    samples = Samples()
+    all_units: list[tuple[NavEpisode, Unit]] = []
+    for ds, eps in chosen.items():
+        bar: Any = eps
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(eps, desc=f"samples {ds}", unit="instr")
+        for ep in bar:
+            try:
+                env.check(ep)
+            except BadInput as exc:
+                skipped.append(f"{ep.file}: {ep.instr_id}: {exc}")
+                continue
+            units = expert_and_negatives(ep, env, feat, windows[ds], rng, samples, extractor)
+            all_units += [(ep, u) for u in units if u.end > u.start]
+    return samples, all_units
+
+
+def _dagger_round(cfg: TrainConfig, net: Any, feat: Featurizer, env: Mp3dGraphEnvironment,
+                  all_units: list[tuple[NavEpisode, Unit]], rng: random.Random, samples: Samples,
+                  windows: dict[str, int]) -> int:
+    """One DAgger round: `dagger_units` units per dataset rolled out by the current net, relabelled by
+    the shortest path, added to `samples`; returns the rows added."""
+    per_ds: dict[str, list[tuple[NavEpisode, Unit]]] = {}
+    for ep, u in all_units:
+        per_ds.setdefault(ep.dataset, []).append((ep, u))
+    picked_units = [x for group in per_ds.values() for x in rng.sample(group, min(cfg.dagger_units, len(group)))]
+    policy = net_policy(net, feat)
+    search = {"search": cfg.dagger_search, "late_r_only": cfg.dagger_search_late == "r"}
+    added = dagger_rollouts(policy, feat, env, picked_units, rng, samples, cfg.progress, windows, **search)
+    if cfg.dagger_greedy:
+        # The agent's own wrong turns are the argmax's: R must learn to read those, not only sampled ones.
+        added += dagger_rollouts(policy, feat, env, picked_units, rng, samples, cfg.progress, windows,
+                                 greedy=True, **search)
+    return added
+
+
 def train(cfg: TrainConfig, settings: AgentSettings | None = None,
           log: Callable[[dict[str, Any]], None] | None = None,
           vectors: TextVectors | Vocabulary | None = None) -> dict[str, Any]:
@@ -536,28 +613,8 @@ def train(cfg: TrainConfig, settings: AgentSettings | None = None,
     world = Mp3dWorld(cfg.data_dir)
     env = Mp3dGraphEnvironment(world, max_moves=settings.max_moves)
 
-    chosen: dict[str, list[NavEpisode]] = {}
-    windows: dict[str, int] = {}
-    moves_per_clause: dict[str, float] = {}
-    d_avgs: dict[str, float] = {}
-    skipped: list[str] = []         # records that cannot be read or run, one line each (the card has them)
-    for ds in cfg.datasets:
-        episodes, errors = read_episodes(cfg.data_dir, ds, cfg.split)
-        skipped += errors
-        if not episodes:
-            raise BadInput(f"no {ds} {cfg.split} instructions under {cfg.data_dir}")
-        if cfg.holdout >= len(episodes):
-            raise BadInput(f"--holdout {cfg.holdout} leaves none of the {len(episodes)} {ds} {cfg.split} "
-                           "instructions to train on")
-        p = (cfg.priors or {}).get(ds) or train_priors(Path(cfg.data_dir), ds, cfg.split).as_dict()
-        d_avgs[ds] = p["d_avg"]
-        windows[ds] = settings.window(ds, p["d_avg"])
-        moves_per_clause[ds] = p["moves_per_clause"]
-        held_paths = {(e.scan, e.path) for e in episodes[:cfg.holdout]}
-        picked = [e for e in episodes if (e.scan, e.path) not in held_paths]
-        if cfg.max_episodes is not None and len(picked) > cfg.max_episodes:
-            picked = rng.sample(picked, cfg.max_episodes)
-        chosen[ds] = picked
+    picked = _choose_episodes(cfg, settings, rng)
+    chosen, windows, moves_per_clause, skipped = picked.chosen, picked.windows, picked.moves_per_clause, picked.skipped
 
     texts: set[str] = set()
     for eps in chosen.values():
@@ -577,22 +634,8 @@ def train(cfg: TrainConfig, settings: AgentSettings | None = None,
           "seconds": round(time.perf_counter() - t0, 1)})
 
     feat = Featurizer(vectors, moves_per_clause)
-    samples = Samples()
-    all_units: list[tuple[NavEpisode, Unit]] = []
     t0 = time.perf_counter()
-    for ds, eps in chosen.items():
-        bar: Any = eps
-        if cfg.progress:
-            from tqdm import tqdm
-            bar = tqdm(eps, desc=f"samples {ds}", unit="instr")
-        for ep in bar:
-            try:
-                env.check(ep)
-            except BadInput as exc:
-                skipped.append(f"{ep.file}: {ep.instr_id}: {exc}")
-                continue
-            units = expert_and_negatives(ep, env, feat, windows[ds], rng, samples, extractor)
-            all_units += [(ep, u) for u in units if u.end > u.start]
+    samples, all_units = _expert_samples(chosen, env, feat, windows, rng, extractor, skipped, cfg.progress)
     vectors.save()
     note({"phase": "samples", "rows": len(samples), "units": len(all_units),
           "seconds": round(time.perf_counter() - t0, 1)})
@@ -602,18 +645,7 @@ def train(cfg: TrainConfig, settings: AgentSettings | None = None,
     held = np_rng.choice(len(packed), size=min(5000, len(packed)), replace=False)
     losses = fit(net, packed, lab, feat, cfg.epochs, cfg, np_rng, "teacher forcing", note)
     for rnd in range(cfg.dagger_rounds):
-        per_ds: dict[str, list[tuple[NavEpisode, Unit]]] = {}
-        for ep, u in all_units:
-            per_ds.setdefault(ep.dataset, []).append((ep, u))
-        picked_units = [x for group in per_ds.values()
-                        for x in rng.sample(group, min(cfg.dagger_units, len(group)))]
-        policy = net_policy(net, feat)
-        search = {"search": cfg.dagger_search, "late_r_only": cfg.dagger_search_late == "r"}
-        added = dagger_rollouts(policy, feat, env, picked_units, rng, samples, cfg.progress, windows, **search)
-        if cfg.dagger_greedy:
-            # The agent's own wrong turns are the argmax's: R must learn to read those, not only sampled ones.
-            added += dagger_rollouts(policy, feat, env, picked_units, rng, samples, cfg.progress, windows,
-                                     greedy=True, **search)
+        added = _dagger_round(cfg, net, feat, env, all_units, rng, samples, windows)
         note({"phase": f"dagger {rnd + 1}", "rows_added": added})
         packed, lab = _arrays(samples)
         losses += fit(net, packed, lab, feat, cfg.dagger_epochs, cfg, np_rng, f"dagger {rnd + 1}", note)
@@ -627,7 +659,7 @@ def train(cfg: TrainConfig, settings: AgentSettings | None = None,
         "seed": cfg.seed, "epochs": cfg.epochs, "dagger_rounds": cfg.dagger_rounds, "rows": len(samples),
         "parameters": parameter_count(net), "embedding_model": vectors.model, "text_dim": vectors.dim,
         "text_kind": vectors.kind, "holdout": cfg.holdout,
-        "d_avg": {d: round(v, 4) for d, v in d_avgs.items()}, "windows": windows,
+        "d_avg": {d: round(v, 4) for d, v in picked.d_avgs.items()}, "windows": windows,
         "moves_per_clause": {d: round(v, 4) for d, v in moves_per_clause.items()},
         "losses": [round(x, 4) for x in losses], "held_in": metrics, "threads": cfg.threads,
         "seconds": seconds, "history": history,
