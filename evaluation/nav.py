@@ -30,7 +30,7 @@ from services.agent.metrics import VLN_KEYS, vln_summary
 from services.agent.nav_episode import Retry, Rewind, run_nav_episode
 from services.agent.nav_model.model import COMBINES as ENSEMBLE_COMBINES
 from services.agent.nav_model.model import R_READINGS
-from services.agent.nav_split import read_episodes, train_priors
+from services.agent.nav_split import read_episodes, runnable_episodes, train_priors
 from services.agent.plan import Planner
 from services.agent.settings import AgentSettings
 from services.ingest.readers.common import vln_split
@@ -274,23 +274,6 @@ def _agent_model(opts: NavEvalOptions, model_name: str, moves_per_clause: float,
     return model, learned, gate
 
 
-def _runnable(episodes: list[NavEpisode], env: Mp3dGraphEnvironment, limit: int | None,
-              errors: list[str]) -> list[NavEpisode]:
-    """The first `limit` episodes that can be run; every record is checked before any runs, so that a
-    bad one is reported once (into `errors`), whatever runs it."""
-    runnable: list[NavEpisode] = []
-    for ep in episodes:
-        if limit is not None and len(runnable) >= limit:
-            break
-        try:
-            env.check(ep)
-        except BadInput as exc:
-            errors.append(str(exc))
-            continue
-        runnable.append(ep)
-    return runnable
-
-
 def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = None,
                        trajectories: Path | None = None, audit_moves: Path | None = None) -> dict[str, Any]:
     """Run the split (see the module docstring); `trajectories` receives the agent's paths in the
@@ -333,7 +316,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         http = HttpPlanner(opts.planner_url or settings.planner_url, opts.dataset, opts.mode, opts.policy, k=opts.k)
         http.ready()
         planner = http
-    runnable = _runnable(episodes, env, opts.limit, errors)
+    runnable = runnable_episodes(episodes, env, errors, opts.limit)
 
     # REVERIE episodes whose target is not among the goal viewpoint's boxes can never succeed (154 of
     # the 10,466 train instructions, none of val_seen): run and counted, and said so in the output.

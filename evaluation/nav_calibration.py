@@ -40,7 +40,7 @@ from services.agent.nav_model.training import (
     labels_of,
     row_metrics,
 )
-from services.agent.nav_split import read_episodes
+from services.agent.nav_split import read_episodes, runnable_episodes
 
 
 def _fgr2r_units(file: Path) -> dict[str, list[Unit]]:
@@ -117,12 +117,7 @@ def calibrate(model_spec: str | Path, data_dir: Path, dataset: str, split: str, 
     samples = Samples()
     rng = random.Random(seed)
     used = 0
-    for ep in episodes:
-        try:
-            env.check(ep)
-        except BadInput as exc:
-            errors.append(f"{ep.file}: {ep.instr_id}: {exc}")
-            continue
+    for ep in runnable_episodes(episodes, env, errors):
         units = None
         if human is not None:
             units = human.get(ep.instr_id)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -16,7 +17,7 @@ from typing import Any
 
 from kg_schema.errors import BadInput
 from kg_schema.instructions import RuleExtractor
-from services.agent.environments.mp3d_graph import NavEpisode
+from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, NavEpisode
 from services.ingest.readers.common import vln_split
 
 
@@ -124,3 +125,18 @@ def train_priors(data_dir: Path, dataset: str, split: str = "train") -> TrainPri
     return TrainPriors(d_avg, goal_edges / max(1, clauses), tuple(report.skipped) + tuple(errors))
 
 
+def runnable_episodes(episodes: Iterable[NavEpisode], env: Mp3dGraphEnvironment, errors: list[str],
+                      limit: int | None = None) -> list[NavEpisode]:
+    """The first `limit` episodes the environment can run and score; each one it cannot goes to
+    `errors` as `<file>: <instr_id>: <reason>`. Checked before any runs, so a bad one is reported once."""
+    runnable: list[NavEpisode] = []
+    for ep in episodes:
+        if limit is not None and len(runnable) >= limit:
+            break
+        try:
+            env.check(ep)
+        except BadInput as exc:
+            errors.append(str(exc))
+            continue
+        runnable.append(ep)
+    return runnable

@@ -67,7 +67,7 @@ from services.agent.nav_model.features import (
 )
 from services.agent.nav_model.model import done_only_at_target
 from services.agent.nav_model.text import DEFAULT_CACHE, TextVectors, Vocabulary
-from services.agent.nav_split import read_episodes, train_priors
+from services.agent.nav_split import read_episodes, runnable_episodes, train_priors
 from services.agent.settings import AgentSettings
 
 DATASETS = ("r2r", "reverie")
@@ -553,16 +553,11 @@ def _expert_samples(chosen: dict[str, list[NavEpisode]], env: Mp3dGraphEnvironme
     samples = Samples()
     all_units: list[tuple[NavEpisode, Unit]] = []
     for ds, eps in chosen.items():
-        bar: Any = eps
+        bar: Any = runnable_episodes(eps, env, skipped)
         if progress:
             from tqdm import tqdm
-            bar = tqdm(eps, desc=f"samples {ds}", unit="instr")
+            bar = tqdm(bar, desc=f"samples {ds}", unit="instr")
         for ep in bar:
-            try:
-                env.check(ep)
-            except BadInput as exc:
-                skipped.append(f"{ep.file}: {ep.instr_id}: {exc}")
-                continue
             units = expert_and_negatives(ep, env, feat, windows[ds], rng, samples, extractor)
             all_units += [(ep, u) for u in units if u.end > u.start]
     return samples, all_units
