@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -274,6 +275,20 @@ def _agent_model(opts: NavEvalOptions, model_name: str, moves_per_clause: float,
     return model, learned, gate
 
 
+def trained_on(model: ActionModel, dataset: str, split: str, instr_ids: Iterable[str]) -> int:
+    """How many of `instr_ids` a learned model (any member of an ensemble) trained on, by the
+    `episode_ids` its checkpoint's card lists for `split`: figures over those are held-in, not
+    held-out (a hold-out run, `--split train --limit N` against `--holdout N`, has none)."""
+    inner = getattr(model, "model", model)          # the ORACLE R wraps the model it reads
+    members = getattr(inner, "members", None) or ([inner] if hasattr(inner, "checkpoint") else [])
+    ids: set[str] = set()
+    for member in members:
+        card = member.checkpoint.card
+        if vln_split(str(card.get("split", ""))) == vln_split(split):
+            ids.update(card.get("episode_ids", {}).get(dataset, []))
+    return sum(i in ids for i in instr_ids)
+
+
 def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = None,
                        trajectories: Path | None = None, audit_moves: Path | None = None) -> dict[str, Any]:
     """Run the split (see the module docstring); `trajectories` receives the agent's paths in the
@@ -322,6 +337,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
     # the 10,466 train instructions, none of val_seen): run and counted, and said so in the output.
     target_unseen = [ep.instr_id for ep in runnable
                      if ep.obj_id is not None and not world.target_visible(ep.scan, ep.path[-1], ep.obj_id)]
+    held_in = trained_on(model, opts.dataset, opts.split, (ep.instr_id for ep in runnable))
     _warm(model, runnable)
     agent_rows: list[dict[str, Any]] = []
     paths: list[dict[str, Any]] = []
@@ -384,6 +400,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         "ensemble_r": opts.ensemble_r, "ensemble_s": opts.ensemble_s,
         "backtrack_max_step": rule.max_step, "max_backtracks": rule.max_backtracks,
         "errors": len(errors), "error_samples": errors[:MAX_ERRORS_SHOWN],
+        "trained_on_episodes": held_in,
         "target_unseen_at_goal": len(target_unseen), "target_unseen_samples": target_unseen[:MAX_ERRORS_SHOWN],
         # Records of the train split the priors (D_avg, moves per clause) could not read.
         "train_split_errors": len(priors.skipped), "train_split_error_samples": list(priors.skipped[:MAX_ERRORS_SHOWN]),
@@ -459,6 +476,9 @@ def format_table(result: dict[str, Any]) -> str:
     if result["errors"]:
         lines.append(f"{result['errors']} records skipped:")
         lines += [f"  {e}" for e in result["error_samples"]]
+    if result.get("trained_on_episodes"):
+        lines.append(f"{result['trained_on_episodes']} of the {result['episodes']} episodes are ones the model was "
+                     "trained on (its card's episode_ids): these are held-in figures")
     if result.get("target_unseen_at_goal"):
         lines.append(f"{result['target_unseen_at_goal']} episodes cannot succeed: their target is not among the "
                      f"goal viewpoint's boxes (e.g. {', '.join(result['target_unseen_samples'][:3])})")

@@ -25,6 +25,7 @@ from kg_schema.errors import BadInput
 from kg_schema.instructions import RuleExtractor
 from services.agent.backtracking import BacktrackingController, r_labels
 from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWorld
+from services.agent.heuristic_model import HeuristicActionModel
 from services.agent.http_planner import WholeInstructionPlanner
 from services.agent.metrics import auc
 from services.agent.nav_episode import run_nav_episode
@@ -308,6 +309,20 @@ def test_calibration_refuses_what_it_cannot_measure(tmp_path: Path, tiny: tuple[
     fake.write_text(json.dumps([{"path_id": 5, "new_instructions": "not python ["}]))
     with pytest.raises(BadInput, match="record 5: not an FGR2R record"):
         calibrate(out, DATA_DIR, "r2r", "val_seen", limit=2, fgr2r=fake)
+
+
+def test_episodes_the_model_trained_on_are_counted_as_held_in(tiny: tuple[Path, dict, list]) -> None:
+    from evaluation.nav import trained_on
+    from services.agent.nav_model.model import EnsembleActionModel
+
+    out, _, _ = tiny
+    model = LearnedActionModel.load(out, "r2r")
+    ids = model.checkpoint.card["episode_ids"]["r2r"][:3]
+    assert trained_on(model, "r2r", "train", [*ids, "no_such_0"]) == 3
+    assert trained_on(model, "r2r", "val_seen", ids) == 0          # the card's ids are of its own split
+    pair = EnsembleActionModel([model, LearnedActionModel.load(out, "r2r")])
+    assert trained_on(pair, "r2r", "train", ids) == 3
+    assert trained_on(HeuristicActionModel(), "r2r", "train", ids) == 0
 
 
 def test_eval_nav_with_a_missing_checkpoint_is_a_one_line_error(tmp_path: Path,
