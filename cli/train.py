@@ -12,10 +12,10 @@ from kg_schema.paths import DEFAULT_DATA_DIR
 
 
 def _action_model(args: argparse.Namespace) -> int:
+    from evaluation.nav_priors import train_priors
     from kg_schema.errors import BadInput
     from kg_schema.settings import EmbeddingConfig
     from services.agent.nav_model.training import TrainConfig, train
-    from services.agent.nav_split import train_priors
 
     datasets = tuple(d.strip() for d in args.datasets.split(",") if d.strip())
     if args.split in ("val_unseen", "test", "valid_unseen"):

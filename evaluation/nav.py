@@ -20,8 +20,10 @@ from pathlib import Path
 from typing import Any
 
 from evaluation.nav_backtracks import BacktrackAudit
+from evaluation.nav_priors import train_priors
 from kg_schema.errors import BadInput, EventKGError
 from kg_schema.instructions import RuleExtractor
+from kg_schema.splits import vln_split
 from services.agent.action_model import ActionModel
 from services.agent.backtracking import BacktrackingController
 from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWorld, NavEpisode
@@ -31,10 +33,9 @@ from services.agent.metrics import VLN_KEYS, vln_summary
 from services.agent.nav_episode import Retry, Rewind, run_nav_episode
 from services.agent.nav_model.model import COMBINES as ENSEMBLE_COMBINES
 from services.agent.nav_model.model import R_READINGS
-from services.agent.nav_split import read_episodes, runnable_episodes, train_priors
+from services.agent.nav_split import read_episodes, runnable_episodes
 from services.agent.plan import Planner
 from services.agent.settings import AgentSettings
-from services.ingest.readers.common import vln_split
 
 DATASETS = ("r2r", "reverie")
 MODES = ("base", "planD", "planS", "planF")

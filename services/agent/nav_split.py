@@ -1,8 +1,9 @@
-"""R2R / REVERIE splits for navigation: every instruction as a `NavEpisode`, and what the agent takes
-from the train split (D_avg, for the backtracking window W; the heuristic's moves per clause).
+"""R2R / REVERIE splits for navigation: every instruction as a `NavEpisode`, and the ones the
+environment can run.
 
 One reader for `eval nav`, `eval calibration` and `train action-model`: a record that cannot be read
-is reported as `<file>: record <id>: <reason>` and never silently dropped.
+is reported as `<file>: record <id>: <reason>` and never silently dropped. (What the agent takes from
+the train split, D_avg and the moves per clause, is measured with ingest's reader: evaluation.nav_priors.)
 """
 
 from __future__ import annotations
@@ -10,15 +11,12 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Iterable
-from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 from kg_schema.errors import BadInput
-from kg_schema.instructions import RuleExtractor
+from kg_schema.splits import vln_split
 from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, NavEpisode
-from services.ingest.readers.common import vln_split
 
 
 def split_file(data_dir: Path, dataset: str, split: str) -> Path:
@@ -85,44 +83,6 @@ def _episodes_of(item: Any, dataset: str, id_key: str, file: str) -> list[NavEpi
         out.append(NavEpisode(dataset=dataset, instr_id=f"{record_id}_{i}", scan=scan, path=tuple(path),
                               heading=heading, instruction=" ".join(text.split()), obj_id=obj_id, file=file))
     return out
-
-
-@dataclass(frozen=True)
-class TrainPriors:
-    d_avg: float              # mean path edges per extracted subtask (the graph's STEP n_actions)
-    moves_per_clause: float   # mean path edges per extracted clause of the instruction the agent follows
-    skipped: tuple[str, ...]  # the split's records that could not be read, one line each
-
-    def as_dict(self) -> dict[str, float]:
-        return {"d_avg": self.d_avg, "moves_per_clause": self.moves_per_clause}
-
-
-@lru_cache(maxsize=8)
-def train_priors(data_dir: Path, dataset: str, split: str = "train") -> TrainPriors:
-    """D_avg = mean path edges per extracted subtask, as the graph's STEP n_actions hold it (the
-    project's reader); moves_per_clause = mean path edges per extracted clause of the instruction
-    the agent follows (R2R: the route paragraph, the same as D_avg; REVERIE: the coarse goal)."""
-    from services.ingest.readers.r2r import read_r2r
-    from services.ingest.readers.reverie import read_reverie
-
-    reader = read_r2r if dataset == "r2r" else read_reverie
-    tasks, report = reader(Path(data_dir), split)
-    subtasks = edges = 0
-    for task in tasks:
-        subtasks += len(task.subtasks)
-        edges += sum(int(s.n_actions or 0) for s in task.subtasks)
-    if subtasks == 0:
-        raise BadInput(f"no {dataset} {split} subtasks under {data_dir} to measure D_avg")
-    d_avg = edges / subtasks
-    if dataset == "r2r":
-        return TrainPriors(d_avg, d_avg, tuple(report.skipped))
-    extractor = RuleExtractor()
-    episodes, errors = read_episodes(Path(data_dir), dataset, split)
-    clauses = goal_edges = 0
-    for ep in episodes:
-        clauses += max(1, len(extractor.split(ep.instruction)))
-        goal_edges += len(ep.path) - 1
-    return TrainPriors(d_avg, goal_edges / max(1, clauses), tuple(report.skipped) + tuple(errors))
 
 
 def runnable_episodes(episodes: Iterable[NavEpisode], env: Mp3dGraphEnvironment, errors: list[str],

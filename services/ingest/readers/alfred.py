@@ -39,9 +39,9 @@ from typing import Any
 from kg_schema.errors import BadInput
 from kg_schema.graph import Dataset
 from kg_schema.records import Subtask, TaskRecord
+from kg_schema.splits import alfred_split
 from services.ingest.readers.common import (
     Malformed,
-    alfred_split,
     display_path,
     limited,
     locate,

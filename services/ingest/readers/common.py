@@ -1,4 +1,4 @@
-"""What every reader shares: locating input files, loading JSON, split names, the limit."""
+"""What every reader shares: locating input files, loading JSON, the limit (split names: kg_schema.splits)."""
 
 from __future__ import annotations
 
@@ -10,20 +10,6 @@ from typing import Any
 
 from kg_schema.errors import BadInput
 from kg_schema.records import TaskRecord
-
-# ALFRED names its evaluation splits valid_*, R2R/REVERIE val_*; each reader accepts both spellings.
-_TO_VAL = {"valid_seen": "val_seen", "valid_unseen": "val_unseen"}
-_TO_VALID = {v: k for k, v in _TO_VAL.items()}
-
-
-def vln_split(split: str) -> str:
-    """R2R/REVERIE file name of a split: `valid_seen` -> `val_seen`, `valid_unseen` -> `val_unseen`."""
-    return _TO_VAL.get(split, split)
-
-
-def alfred_split(split: str) -> str:
-    """ALFRED folder name of a split: `val_seen` -> `valid_seen`, `val_unseen` -> `valid_unseen`."""
-    return _TO_VALID.get(split, split)
 
 
 def locate(data_dir: Path, candidates: list[str], what: str) -> Path:

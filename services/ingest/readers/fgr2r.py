@@ -24,6 +24,7 @@ from typing import Any
 from kg_schema.graph import Dataset
 from kg_schema.instructions import word_spans, words
 from kg_schema.records import Subtask, TaskRecord
+from kg_schema.splits import vln_split
 from services.ingest.readers.common import (
     Malformed,
     display_path,
@@ -31,7 +32,6 @@ from services.ingest.readers.common import (
     locate,
     non_empty_str,
     record_label,
-    vln_split,
 )
 from services.ingest.readers.r2r import distribute_edges, goal_task, list_field, load_items, path_fields
 from services.ingest.records import ReadReport

@@ -27,6 +27,7 @@ from kg_schema.errors import BadInput
 from kg_schema.graph import Dataset
 from kg_schema.instructions import Extractor, RuleExtractor
 from kg_schema.records import Subtask, TaskRecord
+from kg_schema.splits import vln_split
 from services.ingest.readers.common import (
     Malformed,
     display_path,
@@ -36,7 +37,6 @@ from services.ingest.readers.common import (
     non_empty_str,
     record_label,
     str_list,
-    vln_split,
 )
 from services.ingest.records import ReadReport
 

@@ -22,6 +22,7 @@ from typing import Any
 from kg_schema.graph import Dataset
 from kg_schema.instructions import Extractor, RuleExtractor
 from kg_schema.records import TaskRecord
+from kg_schema.splits import vln_split
 from services.ingest.readers.common import (
     Malformed,
     display_path,
@@ -29,7 +30,6 @@ from services.ingest.readers.common import (
     locate,
     non_empty_str,
     record_label,
-    vln_split,
 )
 from services.ingest.readers.r2r import list_field, load_items, path_fields, route_subtasks
 from services.ingest.records import ReadReport

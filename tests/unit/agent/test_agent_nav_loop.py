@@ -464,7 +464,7 @@ def test_eval_nav_keys_and_bad_records_are_reported_and_skipped(data: Path) -> N
 
 
 def test_malformed_train_records_are_reported_by_the_priors_never_a_traceback(data: Path) -> None:
-    from services.agent.nav_split import train_priors
+    from evaluation.nav_priors import train_priors
 
     # The train split feeds D_avg and moves per clause: a bad record there is named in the run's output.
     for name, bad in (("reverie/REVERIE_train.json", [{"id": "9_9", "scan": SCAN, "heading": 0, "objId": 7,
