@@ -19,8 +19,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from evaluation.leak_guard import refuse_environments, refuse_loads
 from evaluation.nav_backtracks import BacktrackAudit
-from evaluation.nav_priors import train_priors
+from evaluation.nav_priors import TrainPriors, train_priors
 from kg_schema.errors import BadInput, EventKGError
 from kg_schema.instructions import RuleExtractor
 from kg_schema.splits import vln_split
@@ -36,6 +37,7 @@ from services.agent.nav_model.model import R_READINGS
 from services.agent.nav_split import read_episodes, runnable_episodes
 from services.agent.plan import Planner
 from services.agent.settings import AgentSettings
+from services.kg_api.schemas import LoadRef
 
 DATASETS = ("r2r", "reverie")
 MODES = ("base", "planD", "planS", "planF")
@@ -276,18 +278,48 @@ def _agent_model(opts: NavEvalOptions, model_name: str, moves_per_clause: float,
     return model, learned, gate
 
 
+def _members(model: ActionModel) -> list[Any]:
+    """The learned checkpoints behind a model: an ensemble's members, one model, or none (heuristic)."""
+    inner = getattr(model, "model", model)          # the ORACLE R wraps the model it reads
+    return list(getattr(inner, "members", None) or ([inner] if hasattr(inner, "checkpoint") else []))
+
+
 def trained_on(model: ActionModel, dataset: str, split: str, instr_ids: Iterable[str]) -> int:
     """How many of `instr_ids` a learned model (any member of an ensemble) trained on, by the
     `episode_ids` its checkpoint's card lists for `split`: figures over those are held-in, not
     held-out (a hold-out run, `--split train --limit N` against `--holdout N`, has none)."""
-    inner = getattr(model, "model", model)          # the ORACLE R wraps the model it reads
-    members = getattr(inner, "members", None) or ([inner] if hasattr(inner, "checkpoint") else [])
     ids: set[str] = set()
-    for member in members:
+    for member in _members(model):
         card = member.checkpoint.card
         if vln_split(str(card.get("split", ""))) == vln_split(split):
             ids.update(card.get("episode_ids", {}).get(dataset, []))
     return sum(i in ids for i in instr_ids)
+
+
+def graph_loads(kg_url: str) -> list[LoadRef]:
+    """Every (:Load) of the graph behind a kg_api (GET /v1/stats), the leak guard's input."""
+    import httpx
+
+    try:
+        response = httpx.get(kg_url.rstrip("/") + "/v1/stats", timeout=60)
+        response.raise_for_status()
+    except httpx.HTTPError as exc:
+        raise EventKGError(f"kg_api at {kg_url}: /v1/stats failed: {exc}") from exc
+    return [LoadRef.model_validate(ld) for ld in response.json().get("loads") or []]
+
+
+def refuse_leaks(opts: NavEvalOptions, priors: TrainPriors, model: ActionModel, model_name: str,
+                 graphs: Iterable[str]) -> None:
+    """An evaluation on held-out houses refuses priors, checkpoints and graphs built in one of them
+    (evaluation.leak_guard); a checkpoint trained on the evaluated split's records is counted
+    instead (`trained_on`), as a hold-out check may do that on purpose."""
+    refuse_environments(f"the priors of --train-split {opts.train_split}", opts.dataset, opts.split,
+                        priors.environments)
+    paths = [p.strip() for p in model_name.split(",") if p.strip()]
+    for path, member in zip(paths, _members(model), strict=False):
+        refuse_environments(f"checkpoint {path}", opts.dataset, opts.split, member.checkpoint.card.get("environments"))
+    for url in dict.fromkeys(graphs):
+        refuse_loads(graph_loads(url), DATASETS, opts.split, url)
 
 
 def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = None,
@@ -328,10 +360,18 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
     unpaired = controller.judging_s_only() if opts.backtrack and opts.audit else None
     http: HttpPlanner | None = None
     planner: Planner = WholeInstructionPlanner()
+    graphs = [opts.kg_url] if opts.kg_url else []
     if opts.mode != "base":
         http = HttpPlanner(opts.planner_url or settings.planner_url, opts.dataset, opts.mode, opts.policy, k=opts.k)
-        http.ready()
+        ready = http.ready()
+        graphs += [u for u in [ready.get("checks", {}).get("kg_api_url")] if u and u != "unknown"]
         planner = http
+    try:
+        refuse_leaks(opts, priors, model, model_name, graphs)
+    except BadInput:
+        if http is not None:
+            http.close()
+        raise
     runnable = runnable_episodes(episodes, env, errors, opts.limit)
 
     # REVERIE episodes whose target is not among the goal viewpoint's boxes can never succeed (154 of

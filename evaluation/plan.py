@@ -33,6 +33,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
+from evaluation.leak_guard import SplitLeak, refuse_environments, refuse_loads
 from evaluation.plan_baselines import (
     NEAREST_GOAL,
     ORACLE_MODE_PLAN,
@@ -43,9 +44,9 @@ from evaluation.plan_baselines import (
     gold_frame,
 )
 from evaluation.plan_errors import episode_row
-from kg_schema.errors import BadInput
 from kg_schema.graph import Dataset, task_uid
 from kg_schema.records import Subgoal, Subtask, TaskRecord, normalise_subgoal
+from kg_schema.splits import CARVED_SPLITS, splits_overlap
 from services.agent.backtracking import BacktrackingController
 from services.agent.environments.alfred_replay import (
     STRICT_DEFINITION,
@@ -58,9 +59,8 @@ from services.agent.metrics import alfred_summary
 from services.agent.plan import PlanStep
 from services.agent.settings import AgentSettings
 from services.ingest.readers import read_dataset
-from services.ingest.readers.alfred import splits_overlap, subgoals
+from services.ingest.readers.alfred import subgoals
 from services.kg_api.client import AsyncKgApiClient, KgApiNotFound, RetryPolicy
-from services.kg_api.schemas import LoadRef
 from services.planner.alfred.plan_model import AlfredPlanModel
 from services.planner.alfred.source import load_plan_model
 from services.planner.core import PlannerCore, from_wire, query_of, to_wire
@@ -90,10 +90,6 @@ HLP_GOLD = "plan.high_pddl without NoOp (raw)"
 SR_DEFINITION = ("all gold subgoals done in order; a wrong subtask that is not backtracked joins the "
                  "history and the gold pointer stays, so without backtracking this is 'the gold sequence "
                  "is an ordered subsequence of the executed plan'")
-
-
-class SplitLeak(BadInput):
-    """The evaluated split's tasks are in what the planner learns from (plan model or graph)."""
 
 
 @dataclass(frozen=True)
@@ -222,25 +218,16 @@ def load_episodes(opts: EvalOptions) -> list[Episode]:
 def check_splits(opts: EvalOptions) -> None:
     """Refuse a plan model learnt from the evaluated tasks (`--train-split` overlapping `--split`)."""
     if splits_overlap(opts.train_split, opts.split):
-        hint = " (use --train-split train-fit for train-holdout)" if opts.split == "train-holdout" else ""
+        hint = " (use --train-split train-fit)" if opts.split in CARVED_SPLITS else ""
         raise SplitLeak(f"--train-split {opts.train_split} holds the tasks of the evaluated split "
                         f"{opts.split}{hint}")
-
-
-def leaking_loads(loads: Sequence[LoadRef], split: str) -> list[LoadRef]:
-    """The ALFRED loads whose split shares tasks with `split`."""
-    return [ld for ld in loads if (ld.dataset or "").lower() == Dataset.ALFRED.value
-            and ld.split is not None and splits_overlap(ld.split, split)]
 
 
 async def check_provenance(client: AsyncKgApiClient, opts: EvalOptions, episodes: Sequence[Episode]) -> None:
     """Refuse a graph that holds tasks of the evaluated split: by its Load provenance (`/v1/stats`),
     then by looking a few evaluated tasks up by uid under every split name that would hold them."""
     stats = await client.stats()
-    bad = leaking_loads(stats.loads, opts.split)
-    if bad:
-        names = ", ".join(f"{ld.uid or '?'} (dataset {ld.dataset}, split {ld.split}, {ld.status})" for ld in bad)
-        raise SplitLeak(f"the graph at {opts.kg_url} holds tasks of the evaluated split {opts.split}: load {names}")
+    refuse_loads(stats.loads, [Dataset.ALFRED.value], opts.split, opts.kg_url)
     splits = {opts.split, *(ld.split for ld in stats.loads if ld.split)}
     for ep in episodes[:PROVENANCE_PROBES]:
         for split in sorted(s for s in splits if splits_overlap(s, opts.split)):
@@ -458,7 +445,10 @@ async def run_evaluation(opts: EvalOptions, settings: PlannerSettings) -> dict[s
         await check_provenance(client, opts, episodes)  # before the plan model: a leak fails fast
         plan_model = None
         if opts.policy not in (NEAREST_GOAL, ORACLE_MODE_PLAN):
-            plan_model = (await load_plan_model(client, opts.train_split, limit=opts.train_limit)).model
+            loaded = await load_plan_model(client, opts.train_split, limit=opts.train_limit)
+            refuse_environments(f"the plan model of the graph's {opts.train_split} tasks", Dataset.ALFRED.value,
+                                opts.split, loaded.environments)
+            plan_model = loaded.model
         frames = gold_frames(opts) if opts.oracle_grounding or opts.policy == ORACLE_MODE_PLAN else {}
         core, policy = build_core(opts, settings, client, plan_model, chat, frames)
         result = await evaluate_async(opts, core, policy, episodes)

@@ -83,7 +83,7 @@ DELETE_ORPHAN_CONCEPTS = (
 
 START_LOAD = """
 CREATE (l:Load {uid: $uid, dataset: $dataset, split: $split, files: $files, model: $model, method: $method,
-                started_at: datetime(), status: 'running'})
+                environments: $environments, started_at: datetime(), status: 'running'})
 """
 FINISH_LOAD = """
 MATCH (l:Load {uid: $uid})

@@ -227,13 +227,15 @@ type StatsResponse struct {
 	Loads         []LoadRef               `json:"loads"`
 }
 
-// LoadRef is one (:Load) node: which dataset and split a build read (the graph's provenance).
+// LoadRef is one (:Load) node: which dataset, split and environments a build read (the graph's provenance).
 type LoadRef struct {
 	UID        string  `json:"uid"`
 	Dataset    *string `json:"dataset"`
 	Split      *string `json:"split"`
 	Status     *string `json:"status"`
 	FinishedAt *string `json:"finished_at"`
+	// Environments are ALFRED floor plans or Matterport3D scans; nil when the load did not record them.
+	Environments []string `json:"environments"`
 }
 
 // Readiness of either service: Status is "ready" or "unavailable", Checks says why.

@@ -15,14 +15,15 @@ from pathlib import Path
 from typing import Any
 
 from kg_schema.errors import BadInput
-from kg_schema.splits import vln_split
+from kg_schema.splits import source_split, vln_items_of, vln_split
 from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, NavEpisode
 
 
 def split_file(data_dir: Path, dataset: str, split: str) -> Path:
+    """The file a split is read from (the train file for the splits carved from it)."""
     split = vln_split(split)
     name = "r2r/R2R" if dataset == "r2r" else "reverie/REVERIE"
-    path = Path(data_dir) / f"{name}_{split}.json"
+    path = Path(data_dir) / f"{name}_{source_split(split)}.json"
     if not path.is_file():
         raise BadInput(f"no {dataset} split {split!r}: {path} does not exist")
     return path
@@ -37,6 +38,7 @@ def read_episodes(data_dir: Path, dataset: str, split: str) -> tuple[list[NavEpi
         raise BadInput(f"{path} is not valid JSON: {exc}") from exc
     if not isinstance(items, list):
         raise BadInput(f"{path} does not hold a JSON list of path records")
+    items = vln_items_of(items, vln_split(split))
     file = str(path)
     id_key = "path_id" if dataset == "r2r" else "id"
     episodes: list[NavEpisode] = []

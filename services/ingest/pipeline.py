@@ -180,9 +180,17 @@ class BuildEmbeddings:
         return np.stack([self._known[t] for t in texts])
 
 
+@dataclass(frozen=True)
+class _Read:
+    """What a Load records of its input: the files, and the environments its tasks come from."""
+
+    files: list[str]
+    environments: list[str]
+
+
 def _prepare(data_dir: Path, dataset: Dataset, split: str, limit: int | None, extractor: Extractor | None,
-             progress: BuildProgress) -> tuple[DatasetSummary, GraphRows, list[str]]:
-    """Read + extract + conceptualise one dataset: its summary so far, its rows, its files."""
+             progress: BuildProgress) -> tuple[DatasetSummary, GraphRows, _Read]:
+    """Read + extract + conceptualise one dataset: its summary so far, its rows, its input."""
     progress.phase(f"{dataset.value}/{split}: read and extract")
     started = time.perf_counter()
     summary = DatasetSummary(dataset.value, split)
@@ -196,7 +204,9 @@ def _prepare(data_dir: Path, dataset: Dataset, split: str, limit: int | None, ex
     summary.subtasks = sum(len(t.steps) for t in rows.tasks)
     progress.phase(f"{dataset.value}/{split}: {summary.tasks_read:,} tasks, {summary.subtasks:,} subtasks, "
                    f"{summary.events:,} events, {summary.concepts:,} concepts ({summary.seconds['read_extract']} s)")
-    return summary, rows, sorted(report.files)
+    # The leak guard compares these with an evaluated split's environments (kg_schema.splits).
+    environments = sorted({e for r in records if (e := r.scene or r.scan)})
+    return summary, rows, _Read(sorted(report.files), environments)
 
 
 def _load_uid(dataset: Dataset, split: str) -> str:
@@ -207,10 +217,10 @@ def _ingest_one(loader: Loader, data_dir: Path, dataset: Dataset, split: str, em
                 limit: int | None, progress: BuildProgress, extractor: Extractor | None,
                 embed: BuildEmbeddings) -> DatasetSummary:
     started = time.perf_counter()
-    summary, rows, files = _prepare(data_dir, dataset, split, limit, extractor, progress)
+    summary, rows, read = _prepare(data_dir, dataset, split, limit, extractor, progress)
     load_uid = _load_uid(dataset, split)
-    loader.run(cypher.START_LOAD, uid=load_uid, dataset=dataset.value, split=split, files=files[:1000],
-               model=emb.embedding_model, method="cypher")
+    loader.run(cypher.START_LOAD, uid=load_uid, dataset=dataset.value, split=split, files=read.files[:1000],
+               model=emb.embedding_model, method="cypher", environments=read.environments)
     status = "failed"
     try:
         t_embed = 0.0
@@ -256,7 +266,7 @@ def _build_by_import(driver: neo4j.Driver, database: str, server: LocalNeo4j, da
     seconds: dict[str, float] = {"read_extract": 0.0, "embed": 0.0}
     embed = BuildEmbeddings(emb, progress, dimension)
     for dataset in datasets:
-        summary, rows, files = _prepare(data_dir, dataset, split, limit, extractor, progress)
+        summary, rows, read = _prepare(data_dir, dataset, split, limit, extractor, progress)
         t0 = time.perf_counter()
         event_vectors = embed([e.text for e in rows.events.values()], f"{dataset.value}: embed events")
         task_vectors = embed([t.text for t in rows.tasks], f"{dataset.value}: embed tasks")
@@ -266,7 +276,7 @@ def _build_by_import(driver: neo4j.Driver, database: str, server: LocalNeo4j, da
         seconds["embed"] += summary.seconds["embed"]
         parts.append(bulk_import.DatasetImport(dataset, rows, event_vectors, task_vectors))
         summaries.append(summary)
-        files_read[dataset] = files
+        files_read[dataset] = read
 
     folder = server.home / "import" / "eventkg-build"
     t0 = time.perf_counter()
@@ -288,8 +298,8 @@ def _build_by_import(driver: neo4j.Driver, database: str, server: LocalNeo4j, da
         summary.seconds["load"] = round(seconds["load"], 2)  # one import for all datasets
         uid = _load_uid(dataset, split)
         driver.execute_query(cypher.START_LOAD, uid=uid, dataset=dataset.value, split=split,
-                             files=files_read[dataset][:1000], model=emb.embedding_model, method="import",
-                             database_=database)
+                             files=files_read[dataset].files[:1000], model=emb.embedding_model,
+                             method="import", environments=files_read[dataset].environments, database_=database)
         driver.execute_query(cypher.FINISH_LOAD, uid=uid, status="complete", counts=json.dumps(summary.counts()),
                              duration_s=round(sum(seconds.values()), 2), database_=database)
     bulk_import.finish(server, folder)

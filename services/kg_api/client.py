@@ -264,6 +264,10 @@ class KgApiClient:
         self._http = httpx.Client(base_url=_base_url(base_url), headers=_headers(_api_key(api_key)),
                                   timeout=timeout, transport=transport)
 
+    @property
+    def base_url(self) -> str:
+        return str(self._http.base_url).rstrip("/")
+
     def _send(self, call: _Call[M]) -> M:
         attempts = _Attempts(self.retry, call)
         while True:
@@ -332,6 +336,10 @@ class AsyncKgApiClient:
         self.retry = retry or RetryPolicy()
         self._http = httpx.AsyncClient(base_url=_base_url(base_url), headers=_headers(_api_key(api_key)),
                                        timeout=timeout, transport=transport)
+
+    @property
+    def base_url(self) -> str:
+        return str(self._http.base_url).rstrip("/")
 
     async def _send(self, call: _Call[M]) -> M:
         attempts = _Attempts(self.retry, call)

@@ -119,7 +119,7 @@ ORDER BY uid
 LATEST_LOAD = """
 MATCH (l:Load) WITH l ORDER BY l.started_at DESC, l.uid LIMIT 1
 RETURN l.uid AS uid, l.dataset AS dataset, l.split AS split, l.status AS status,
-       toString(l.finished_at) AS finished_at
+       toString(l.finished_at) AS finished_at, l.environments AS environments
 """
 
 # Stored embeddings of events whose text equals a query text (index event_text).
@@ -180,7 +180,7 @@ RETURN c {_CONCEPT} AS concept, out_count, successors
 STATS_LOADS = """
 MATCH (l:Load)
 RETURN l.uid AS uid, l.dataset AS dataset, l.split AS split, l.status AS status, l.model AS model,
-       l.counts AS counts, toString(l.finished_at) AS finished_at
+       l.counts AS counts, toString(l.finished_at) AS finished_at, l.environments AS environments
 ORDER BY finished_at DESC
 """
 

@@ -298,6 +298,9 @@ class LoadRef(BaseModel):
     split: str | None = Field(default=None, description="the split it loaded")
     status: str | None = Field(default=None, description="its status (running, complete, failed)")
     finished_at: str | None = Field(default=None, description="when it finished (ISO 8601), null while running")
+    environments: list[str] | None = Field(
+        default=None, description="the environments its tasks come from: ALFRED floor plans (FloorPlan<n>), "
+        "Matterport3D scans (R2R, REVERIE); null for a load that did not record them")
 
 
 class TaskPage(BaseModel):

@@ -63,9 +63,15 @@ async def stats_response(store: GraphStore, model_name: str, dimension: int) -> 
     graph_models = {str(load["model"]) for load in loads if load.get("model")}
     model = ModelInfo(name=model_name, dimension=dimension, index_dimension=index_dim,
                       graph_model=", ".join(sorted(graph_models)) or None)
-    provenance = [LoadRef(**{k: None if load.get(k) is None else str(load[k]) for k in LoadRef.model_fields})
-                  for load in loads if load.get("uid")]  # every Load has one (a constraint)
+    provenance = [load_ref(load) for load in loads if load.get("uid")]  # every Load has one (a constraint)
     return StatsResponse(labels=labels, relationships=rels, model=model, datasets=datasets, loads=provenance)
+
+
+def load_ref(row: Any) -> LoadRef:
+    """A Load row as the API shows it: scalars as text, the environment list as a list."""
+    fields = {k: None if row.get(k) is None else str(row[k]) for k in LoadRef.model_fields if k != "environments"}
+    envs = row.get("environments")
+    return LoadRef(**fields, environments=None if envs is None else [str(e) for e in envs])
 
 
 async def readiness(store: GraphStore, dimension: int | None) -> Readiness:

@@ -68,6 +68,8 @@ async def readyz(request: Request) -> JSONResponse:
     knowledge = getattr(request.app.state, "knowledge", None)
     checks["plan_model"] = knowledge.status if knowledge is not None else "not loaded"
     checks["knowledge_load"] = knowledge.load_uid if knowledge is not None else "none"
+    # Whoever evaluates through the planner checks that graph's provenance (the leak guard).
+    checks["kg_api_url"] = core.knowledge.client.base_url if core is not None else "unknown"
     ok = checks.get("kg_api") == "ok"
     return JSONResponse(Readiness(status="ready" if ok else "unavailable", checks=checks).model_dump(),
                         status_code=200 if ok else 503)

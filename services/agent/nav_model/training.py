@@ -653,6 +653,8 @@ def train(cfg: TrainConfig, settings: AgentSettings | None = None,
         "model": "learned (services/agent/nav_model)", "data": str(cfg.data_dir), "split": cfg.split,
         "datasets": list(cfg.datasets), "instructions": {d: len(e) for d, e in chosen.items()},
         "episode_ids": {d: [e.instr_id for e in eps] for d, eps in chosen.items()},
+        # The scans it trained in: an evaluation on held-out houses refuses a checkpoint that saw one.
+        "environments": sorted({e.scan for eps in chosen.values() for e in eps}),
         "seed": cfg.seed, "epochs": cfg.epochs, "dagger_rounds": cfg.dagger_rounds, "rows": len(samples),
         "parameters": parameter_count(net), "embedding_model": vectors.model, "text_dim": vectors.dim,
         "text_kind": vectors.kind, "holdout": cfg.holdout,

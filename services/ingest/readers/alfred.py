@@ -19,16 +19,13 @@ When an annotation has m high_descs for k subgoals (m != k):
 A trajectory file that is not valid JSON or lacks the plan is skipped as one record (reported with its
 file), so one corrupt file does not stop a 6,574-file read.
 
-Two splits are carved from `train` for tuning without touching the evaluation splits
-(docs/evaluation.md, "Hold-out"): `train-holdout` is a fixed 1/20 of the train trajectories (every
-annotation of a trajectory whose `<task folder>/<trial folder>` id hashes to 0 mod 20, sha1), and
-`train-fit` is the rest. A graph and plan model built from `train-fit` have never seen a
-`train-holdout` task. Their records carry the virtual split name (task uids differ from `train`'s).
+The splits carved from `train` (`dev-unseen`, `train-holdout`, `train-fit`: kg_schema.splits) are
+read from the train folder, each trajectory going to one of them by its floor plan and id. Their
+records carry the carved split's name (task uids differ from `train`'s).
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
 from collections import Counter
 from collections.abc import Iterator
@@ -39,7 +36,7 @@ from typing import Any
 from kg_schema.errors import BadInput
 from kg_schema.graph import Dataset
 from kg_schema.records import Subtask, TaskRecord
-from kg_schema.splits import alfred_split
+from kg_schema.splits import CARVED_SPLITS, alfred_carved_split, alfred_split, source_split
 from services.ingest.readers.common import (
     Malformed,
     display_path,
@@ -50,24 +47,6 @@ from services.ingest.readers.common import (
 from services.ingest.records import ReadReport
 
 TRAJ_FILE = "traj_data.json"
-HOLDOUT_SPLIT = "train-holdout"  # a fixed 1/HOLDOUT_MODULUS of the train trajectories
-FIT_SPLIT = "train-fit"          # train without the hold-out
-HOLDOUT_MODULUS = 20
-CARVED_FROM = {HOLDOUT_SPLIT: "train", FIT_SPLIT: "train"}  # virtual split -> the folder it is carved from
-
-
-def in_holdout(traj_id: str) -> bool:
-    """Whether the trajectory `<task folder>/<trial folder>` belongs to `train-holdout`."""
-    return int(hashlib.sha1(traj_id.encode("utf-8")).hexdigest()[:8], 16) % HOLDOUT_MODULUS == 0
-
-
-def splits_overlap(a: str, b: str) -> bool:
-    """Whether two ALFRED split names share tasks: the same split, or a carved split and the split it
-    is carved from (`train-holdout` and `train`); `train-holdout` and `train-fit` are disjoint."""
-    a, b = alfred_split(a), alfred_split(b)
-    if a == b:
-        return True
-    return CARVED_FROM.get(a, a) == CARVED_FROM.get(b, b) and not (a in CARVED_FROM and b in CARVED_FROM)
 
 
 def _traj_id(path: Path) -> str:
@@ -235,9 +214,8 @@ def read_alfred(data_dir: Path, split: str, limit: int | None = None,
                 ) -> tuple[Iterator[TaskRecord], ReadReport]:
     """Tasks of one ALFRED split, lazily; the report is complete once the iterator is exhausted."""
     split = alfred_split(split)
-    files = _trajectory_files(_split_dir(Path(data_dir), CARVED_FROM.get(split, split)))
-    if split in CARVED_FROM:
-        holdout = split == HOLDOUT_SPLIT
-        files = [f for f in files if in_holdout(_traj_id(f)) == holdout]
+    files = _trajectory_files(_split_dir(Path(data_dir), source_split(split)))
+    if split in CARVED_SPLITS:
+        files = [f for f in files if alfred_carved_split(_traj_id(f)) == split]
     report = ReadReport(Dataset.ALFRED, split, files=[display_path(f, data_dir) for f in files])
     return limited(_records(files, Path(data_dir), split, report), limit), report

@@ -27,7 +27,7 @@ from kg_schema.errors import BadInput
 from kg_schema.graph import Dataset
 from kg_schema.instructions import Extractor, RuleExtractor
 from kg_schema.records import Subtask, TaskRecord
-from kg_schema.splits import vln_split
+from kg_schema.splits import source_split, vln_items_of, vln_split
 from services.ingest.readers.common import (
     Malformed,
     display_path,
@@ -115,11 +115,12 @@ def list_field(item: dict[str, Any], key: str) -> list[Any]:
     return value
 
 
-def load_items(file: Path) -> list[Any]:
+def load_items(file: Path, split: str | None = None) -> list[Any]:
+    """The path records of a file; with `split`, only those of that split when it is carved from train."""
     items = load_json(file)
     if not isinstance(items, list):
         raise BadInput(f"{file} does not hold a JSON list of path records")
-    return items
+    return items if split is None else vln_items_of(items, split)
 
 
 def _records(items: list[Any], file: str, split: str, extractor: Extractor,
@@ -153,8 +154,9 @@ def read_r2r(data_dir: Path, split: str, limit: int | None = None, extractor: Ex
              ) -> tuple[Iterator[TaskRecord], ReadReport]:
     """Tasks of one R2R split, lazily; the report is complete once the iterator is exhausted."""
     split = vln_split(split)
-    path = locate(Path(data_dir), [f"r2r/R2R_{split}.json", f"R2R_{split}.json"], f"R2R split {split!r}")
-    items = load_items(path)
+    source = source_split(split)
+    path = locate(Path(data_dir), [f"r2r/R2R_{source}.json", f"R2R_{source}.json"], f"R2R split {source!r}")
+    items = load_items(path, split)
     file = display_path(path, data_dir)
     report = ReadReport(Dataset.R2R, split, files=[file])
     return limited(_records(items, file, split, extractor or RuleExtractor(), report), limit), report

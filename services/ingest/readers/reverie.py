@@ -22,7 +22,7 @@ from typing import Any
 from kg_schema.graph import Dataset
 from kg_schema.instructions import Extractor, RuleExtractor
 from kg_schema.records import TaskRecord
-from kg_schema.splits import vln_split
+from kg_schema.splits import source_split, vln_split
 from services.ingest.readers.common import (
     Malformed,
     display_path,
@@ -70,9 +70,10 @@ def read_reverie(data_dir: Path, split: str, limit: int | None = None, extractor
                  ) -> tuple[Iterator[TaskRecord], ReadReport]:
     """Tasks of one REVERIE split, lazily; the report is complete once the iterator is exhausted."""
     split = vln_split(split)
-    path = locate(Path(data_dir), [f"reverie/REVERIE_{split}.json", f"REVERIE_{split}.json"],
-                  f"REVERIE split {split!r}")
-    items = load_items(path)
+    source = source_split(split)
+    path = locate(Path(data_dir), [f"reverie/REVERIE_{source}.json", f"REVERIE_{source}.json"],
+                  f"REVERIE split {source!r}")
+    items = load_items(path, split)
     file = display_path(path, data_dir)
     report = ReadReport(Dataset.REVERIE, split, files=[file])
     return limited(_records(items, file, split, extractor or RuleExtractor(), report), limit), report

@@ -35,6 +35,7 @@ class LoadedModel:
     split: str
     load: LoadRef | None
     seconds: float
+    environments: frozenset[str] = frozenset()  # the floor plans of the plans it learnt from
 
     def describe(self) -> str:
         load = f"load {self.load.uid} ({self.load.status}, finished {self.load.finished_at})" if self.load \
@@ -78,8 +79,10 @@ async def load_plan_model(client: AsyncKgApiClient, split: str = "train", page_s
             if attempt == attempts - 1:
                 raise
             log.info("the graph changed while reading; reading again")
-    model = await asyncio.to_thread(AlfredPlanModel.build, examples[:limit] if limit is not None else examples)
-    loaded = LoadedModel(model, split, load, time.perf_counter() - started)
+    examples = examples[:limit] if limit is not None else examples
+    model = await asyncio.to_thread(AlfredPlanModel.build, examples)
+    environments = frozenset(ex.scene for ex in examples if ex.scene)
+    loaded = LoadedModel(model, split, load, time.perf_counter() - started, environments)
     log.info("ALFRED plan model: %s", loaded.describe())
     return loaded
 

@@ -14,9 +14,9 @@ import pytest
 
 from kg_schema.graph import Dataset, task_uid
 from kg_schema.settings import EmbeddingConfig
+from kg_schema.splits import TRAIN_FIT, alfred_carved_split
 from services.ingest.pipeline import ingest
 from services.ingest.readers import read_dataset
-from services.ingest.readers.alfred import in_holdout
 from services.kg_api.client import AsyncKgApiClient
 from services.kg_api.schemas import PlanPage
 from services.planner.alfred.source import load_plan_model
@@ -57,7 +57,7 @@ def test_plans_of_the_train_fit_split_are_its_records_and_nothing_else(fit_url: 
     assert [p["uid"] for p in plans] == sorted(by_uid)
     for plan in plans:
         record = by_uid[plan["uid"]]
-        assert not in_holdout(record.source_id.rsplit("/", 1)[0])  # <task folder>/<trial folder>
+        assert alfred_carved_split(record.source_id.rsplit("/", 1)[0]) == TRAIN_FIT  # <task folder>/<trial folder>
         assert (plan["text"], plan["task_type"], plan["scene"]) == (record.text, record.task_type, record.scene)
         assert plan["plan"] == [[s.action, *(s.args or ())] for s in record.subtasks if s.action]
     # The hold-out was never loaded, and the train split is still the package's own.

@@ -9,6 +9,7 @@ from typing import Any
 
 import pytest
 
+from evaluation.leak_guard import leaking_loads
 from evaluation.plan import (
     HLP_GOLD,
     Episode,
@@ -16,20 +17,16 @@ from evaluation.plan import (
     SplitLeak,
     check_provenance,
     check_splits,
-    leaking_loads,
     summarise,
 )
 from kg_schema.graph import Dataset
 from kg_schema.records import Subtask, TaskRecord
+from kg_schema.splits import ALFRED_HOLDOUT_MODULUS as HOLDOUT_MODULUS
+from kg_schema.splits import DEV_UNSEEN, alfred_carved_split, splits_overlap
+from kg_schema.splits import TRAIN_FIT as FIT_SPLIT
+from kg_schema.splits import TRAIN_HOLDOUT as HOLDOUT_SPLIT
 from services.agent.environments.alfred_replay import STRICT_DEFINITION, SignalNoise
-from services.ingest.readers.alfred import (
-    FIT_SPLIT,
-    HOLDOUT_MODULUS,
-    HOLDOUT_SPLIT,
-    in_holdout,
-    read_alfred,
-    splits_overlap,
-)
+from services.ingest.readers.alfred import read_alfred
 from services.kg_api.client import KgApiNotFound
 from services.kg_api.schemas import LoadRef
 
@@ -139,7 +136,7 @@ def test_a_graph_of_other_splits_passes_and_each_probe_is_looked_up() -> None:
     assert client.looked_up == ["alfred:valid_seen:pick_and_place-Apple-None-Fridge-1/trial_1/ann0"]
     fit = FakeKgApi([_load(FIT_SPLIT)])
     asyncio.run(check_provenance(fit, _opts(split=HOLDOUT_SPLIT), _episodes()))  # type: ignore[arg-type]
-    assert leaking_loads([_load(FIT_SPLIT)], HOLDOUT_SPLIT) == []
+    assert leaking_loads([_load(FIT_SPLIT)], ["alfred"], HOLDOUT_SPLIT) == []
 
 
 def test_a_task_of_the_evaluated_split_without_a_load_is_refused() -> None:
@@ -159,15 +156,18 @@ def _traj(tmp: Path, task_folder: str, trial: str) -> None:
         ' "turk_annotations": {"anns": [{"task_desc": "pick up an apple", "high_descs": ["take the apple"]}]}}')
 
 
-def test_the_holdout_is_a_fixed_slice_of_train_disjoint_from_train_fit(tmp_path: Path) -> None:
+def test_the_carved_splits_partition_train_by_floor_plan_and_id(tmp_path: Path) -> None:
     ids = [(f"pick_up-Apple-None-None-{i}", "trial_T1") for i in range(3 * HOLDOUT_MODULUS)]
     for task_folder, trial in ids:
         _traj(tmp_path, task_folder, trial)
     held = {r.source_id for r in read_alfred(tmp_path, HOLDOUT_SPLIT)[0]}
     fit = {r.source_id for r in read_alfred(tmp_path, FIT_SPLIT)[0]}
+    unseen = {r.source_id for r in read_alfred(tmp_path, DEV_UNSEEN)[0]}
     train = {r.source_id for r in read_alfred(tmp_path, "train")[0]}
-    assert held and fit and not held & fit and held | fit == train
-    assert held == {f"{a}/{b}/ann0" for a, b in ids if in_holdout(f"{a}/{b}")}
+    assert held and fit and not held & fit and not unseen & (held | fit) and held | fit | unseen == train
+    assert held == {f"{a}/{b}/ann0" for a, b in ids if alfred_carved_split(f"{a}/{b}") == HOLDOUT_SPLIT}
+    # floor plans 6, 18, 26 of this range are dev-unseen kitchens: every record of them, and only them
+    assert unseen == {f"pick_up-Apple-None-None-{i}/trial_T1/ann0" for i in (6, 18, 26)}
     assert {r.split for r in read_alfred(tmp_path, HOLDOUT_SPLIT)[0]} == {HOLDOUT_SPLIT}
 
 

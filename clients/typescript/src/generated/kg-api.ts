@@ -565,6 +565,11 @@ export interface components {
              * @description when it finished (ISO 8601), null while running
              */
             finished_at?: string | null;
+            /**
+             * Environments
+             * @description the environments its tasks come from: ALFRED floor plans (FloorPlan<n>), Matterport3D scans (R2R, REVERIE); null for a load that did not record them
+             */
+            environments?: string[] | null;
         };
         /**
          * Mode
