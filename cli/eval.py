@@ -191,10 +191,11 @@ def _add_plan(evals: argparse._SubParsersAction) -> None:
     pl.add_argument("--alfred", type=Path, default=DEFAULT_DATA_DIR,
                     help="data root (or ALFRED folder) holding json_2.1.0/<split>")
     pl.add_argument("--split", required=True,
-                    help="split to evaluate, e.g. valid_seen, or train-holdout (a fixed 1/20 of train, for tuning)")
+                    help="split to evaluate: valid_seen, or one carved from train: dev-unseen (held-out floor "
+                    "plans), train-holdout (a fixed 1/20 of train's trajectories in seen floor plans)")
     pl.add_argument("--train-split", default="train",
                     help="split the kg policy's plan model learns from (must not overlap --split: "
-                    "train-fit for --split train-holdout)")
+                    "train-fit for the splits carved from train)")
     pl.add_argument("--train-limit", type=int, help="at most this many train annotations for the plan model")
     pl.add_argument("--policy", default="kg", choices=["kg", "llm", NEAREST_GOAL, ORACLE_MODE_PLAN],
                     help=f"planner policy; baselines: {NEAREST_GOAL} (copy the most similar train goal's plan), "
@@ -263,7 +264,9 @@ def _add_nav(evals: argparse._SubParsersAction) -> None:
     nv.add_argument("--data", type=Path, default=DEFAULT_DATA_DIR,
                    help="data root holding r2r/, reverie/ (with BBox/) and mp3d/connectivity/")
     nv.add_argument("--dataset", required=True, choices=["r2r", "reverie"])
-    nv.add_argument("--split", required=True, help="split to evaluate, e.g. val_seen")
+    nv.add_argument("--split", required=True,
+                    help="split to evaluate: val_seen, or one carved from train: dev-unseen (held-out houses), "
+                    "train-holdout (held-out records, seen houses), train-fit")
     nv.add_argument("--mode", default="base", choices=["base", "planD", "planS", "planF"],
                    help="base: no planner (the whole instruction is the one subtask); plan*: the planner service")
     nv.add_argument("--policy", default="kg", choices=["kg", "llm"], help="the planner's policy (plan modes)")
@@ -350,7 +353,8 @@ def _add_nav(evals: argparse._SubParsersAction) -> None:
     nv.add_argument("--max-moves", type=int, help="moves per episode (default EVENTKG_MAX_MOVES, 15)")
     nv.add_argument("--k", type=int, default=5, help="similar subtasks the planner retrieves per step")
     nv.add_argument("--seed", type=int, default=0, help="seed of the random baseline")
-    nv.add_argument("--train-split", default="train", help="split D_avg and the heuristic's prior are measured on")
+    nv.add_argument("--train-split", default="train",
+                    help="split D_avg and the heuristic's prior are measured on (train-fit for the carved splits)")
     nv.add_argument("--no-baselines", action="store_true", help="skip the shortest/random/stop rows")
     nv.add_argument("--trajectories", type=Path,
                    help="write the agent's trajectories here, in the R2R/REVERIE result format "

@@ -1,0 +1,109 @@
+"""dev-unseen end to end: `eval plan` and `eval nav` on the held-out environments against a
+train-fit graph, plan model, checkpoint and priors over HTTP, and the leak guard refusing a graph (its
+real Neo4j Load records), a checkpoint and priors that hold one of dev-unseen's environments."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from pathlib import Path
+
+import neo4j
+import pytest
+
+from cli.main import main
+from evaluation.leak_guard import SplitLeak
+from evaluation.nav import NavEvalOptions, run_nav_evaluation
+from kg_schema.splits import DEV_UNSEEN, TRAIN_FIT, VLN_DEV_UNSEEN_SCANS
+from services.agent.settings import AgentSettings
+from tests.conftest import DATA_DIR, Neo4jServer
+from tests.integration.dev_unseen.conftest import tiny_checkpoint
+
+pytestmark = pytest.mark.integration
+
+
+def _nav(kg_url: str, planner_url: str, model: Path, mode: str, **kw: object) -> dict:
+    options: dict[str, object] = {"train_split": TRAIN_FIT, **kw}
+    return run_nav_evaluation(NavEvalOptions(
+        data_dir=DATA_DIR, dataset="r2r", split=DEV_UNSEEN, mode=mode, backtrack=True, limit=4, model=str(model),
+        kg_url=kg_url, planner_url=planner_url, progress=False, baselines=False,
+        **options), AgentSettings(_env_file=None))  # type: ignore[arg-type, call-arg]
+
+
+def test_eval_plan_runs_on_dev_unseen_against_a_train_fit_graph(capsys: pytest.CaptureFixture[str],
+                                                                fit_kg_url: str) -> None:
+    for goal_k in ("5", "0"):  # the similar-task retrieval on and off
+        code = main(["eval", "plan", "--alfred", str(DATA_DIR), "--split", DEV_UNSEEN, "--train-split", TRAIN_FIT,
+                     "--limit", "6", "--kg-url", fit_kg_url, "--policy", "kg", "--mode", "planS",
+                     "--goal-k", goal_k, "--json", "--quiet"])
+        assert code == 0
+        result = json.loads(capsys.readouterr().out)
+        assert result["split"] == DEV_UNSEEN and result["train_split"] == TRAIN_FIT and result["episodes"] == 6
+        assert 0.0 <= result["hlp_accuracy"] <= 1.0
+
+
+@pytest.mark.parametrize("mode", ["base", "planF"])
+def test_eval_nav_runs_on_dev_unseen_over_http(fit_kg_url: str, fit_planner_url: str, fit_checkpoint: Path,
+                                               mode: str) -> None:
+    out = _nav(fit_kg_url, fit_planner_url, fit_checkpoint, mode)
+    assert out["split"] == DEV_UNSEEN and out["episodes"] == 4 and out["errors"] == 0
+    assert out["trained_on_episodes"] == 0 and out["d_avg_source"].startswith("kg_api")
+    if mode == "planF":
+        assert out["planner_calls"] >= out["episodes"]
+
+
+def test_the_eval_nav_cli_names_the_split_and_runs(capsys: pytest.CaptureFixture[str], fit_kg_url: str,
+                                                   fit_checkpoint: Path) -> None:
+    code = main(["eval", "nav", "--data", str(DATA_DIR), "--dataset", "r2r", "--split", DEV_UNSEEN,
+                 "--train-split", TRAIN_FIT, "--model", str(fit_checkpoint), "--kg-url", fit_kg_url,
+                 "--limit", "3", "--no-baselines", "--quiet", "--json"])
+    assert code == 0
+    assert json.loads(capsys.readouterr().out)["episodes"] == 3
+
+
+def test_a_checkpoint_trained_in_a_dev_unseen_house_is_refused(fit_kg_url: str, fit_planner_url: str,
+                                                               tmp_path: Path) -> None:
+    leaky = tiny_checkpoint(tmp_path / "unseen.pt", DEV_UNSEEN)
+    with pytest.raises(SplitLeak, match=rf"split dev-unseen: checkpoint {leaky} was built from scan \w+"):
+        _nav(fit_kg_url, fit_planner_url, leaky, "base")
+
+
+def test_priors_measured_on_train_are_refused(fit_kg_url: str, fit_planner_url: str, fit_checkpoint: Path) -> None:
+    with pytest.raises(SplitLeak, match="the priors of --train-split train was built from scan"):
+        _nav(fit_kg_url, fit_planner_url, fit_checkpoint, "base", train_split="train")
+
+
+@pytest.fixture
+def loads_edited(session_driver: neo4j.Driver, neo4j_server: Neo4jServer) -> Iterator[neo4j.Driver]:
+    """The graph's Load records, restored after a test has changed what they say."""
+    records, _, _ = session_driver.execute_query("MATCH (l:Load) RETURN l.uid AS uid, l.environments AS envs",
+                                                 database_=neo4j_server.database)
+    yield session_driver
+    for r in records:
+        session_driver.execute_query("MATCH (l:Load {uid: $uid}) SET l.environments = $envs",
+                                     uid=r["uid"], envs=r["envs"], database_=neo4j_server.database)
+
+
+def test_a_graph_holding_a_dev_unseen_house_is_refused_by_eval_nav(
+        loads_edited: neo4j.Driver, neo4j_server: Neo4jServer, fit_kg_url: str, fit_planner_url: str,
+        fit_checkpoint: Path) -> None:
+    house = sorted(VLN_DEV_UNSEEN_SCANS)[0]
+    loads_edited.execute_query("MATCH (l:Load {dataset: 'reverie'}) SET l.environments = l.environments + $house",
+                               house=[house], database_=neo4j_server.database)
+    with pytest.raises(SplitLeak, match=rf"split dev-unseen: the graph at {fit_kg_url} \(load reverie:{TRAIN_FIT}:"
+                                        rf"\S+\) was built from scan {house}, which dev-unseen holds out"):
+        _nav(fit_kg_url, fit_planner_url, fit_checkpoint, "planF")
+
+
+def test_a_graph_that_does_not_record_its_environments_is_refused_by_both_evaluations(
+        capsys: pytest.CaptureFixture[str], loads_edited: neo4j.Driver, neo4j_server: Neo4jServer,
+        fit_kg_url: str, fit_planner_url: str, fit_checkpoint: Path) -> None:
+    # A load written before environments were recorded, as every train-fit graph built before was.
+    loads_edited.execute_query("MATCH (l:Load) REMOVE l.environments", database_=neo4j_server.database)
+    with pytest.raises(SplitLeak, match="does not record the scans it was built from"):
+        _nav(fit_kg_url, fit_planner_url, fit_checkpoint, "planF")
+    code = main(["eval", "plan", "--alfred", str(DATA_DIR), "--split", DEV_UNSEEN, "--train-split", TRAIN_FIT,
+                 "--limit", "3", "--kg-url", fit_kg_url, "--json", "--quiet"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "split dev-unseen: the graph at" in err and "does not record the floor plans it was built from" in err
