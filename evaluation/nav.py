@@ -28,10 +28,11 @@ from kg_schema.splits import vln_split
 from services.agent.action_model import ActionModel
 from services.agent.backtracking import BacktrackingController
 from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWorld, NavEpisode
+from services.agent.environments.mp3d_navigation import NAV_MAX_SUBTASKS, Mp3dNavigation, Retry, Rewind
+from services.agent.episode import run_episode
 from services.agent.heuristic_model import HeuristicActionModel
 from services.agent.http_planner import HttpPlanner, WholeInstructionPlanner
 from services.agent.metrics import VLN_KEYS, vln_summary
-from services.agent.nav_episode import Retry, Rewind, run_nav_episode
 from services.agent.nav_model.model import COMBINES as ENSEMBLE_COMBINES
 from services.agent.nav_model.model import R_READINGS
 from services.agent.nav_split import read_episodes, runnable_episodes
@@ -68,7 +69,7 @@ class NavEvalOptions:
     # agent's own moves; chosen on the R2R train hold-out in every comparison (docs/navigation.md, sessions 4-8).
     walk_back_in_budget: bool = False
     audit: bool = False               # with backtrack: also run each episode without it, paired (nav_backtracks)
-    # Where a backtrack returns to (services.agent.nav_episode.Retry); None: the backtrack rule's.
+    # Where a backtrack returns to (services.agent.environments.mp3d_navigation.Retry); None: the backtrack rule's.
     retry: str | None = None
     restore_heading: bool = False     # there, face the way the agent faced when it first stood there
     least_sure_below: float | None = None   # least-sure retry: go there only below this margin, else the start
@@ -386,6 +387,9 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
     unpaired_rows: list[dict[str, Any]] = []
     backtracks = replans = rewinds = rewind_moves = 0
     stops: dict[str, int] = {}
+    navigation = Mp3dNavigation(env, model, retry=Retry(rule.retry), restore_heading=opts.restore_heading,
+                                least_sure_below=opts.least_sure_below, rewind=Rewind(opts.rewind))
+    plain = Mp3dNavigation(env, model, rewind=Rewind(opts.rewind))  # the paired run without backtracking
     iterator: Any = runnable
     if opts.progress:
         from tqdm import tqdm
@@ -393,15 +397,13 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
     try:
         for ep in iterator:
             try:
-                result = run_nav_episode(ep, env, model, planner, controller, retry=Retry(rule.retry),
-                                         restore_heading=opts.restore_heading,
-                                         least_sure_below=opts.least_sure_below,
-                                         max_backtracks=rule.max_backtracks, rewind=Rewind(opts.rewind))
+                result = run_episode(planner, navigation, ep, controller, max_subtasks=NAV_MAX_SUBTASKS,
+                                     max_backtracks=rule.max_backtracks)
             except BadInput as exc:
                 errors.append(f"{ep.file}: {ep.instr_id}: {exc}")
                 continue
             if audit is not None:
-                without = (run_nav_episode(ep, env, model, planner, unpaired, rewind=Rewind(opts.rewind))
+                without = (run_episode(planner, plain, ep, unpaired, max_subtasks=NAV_MAX_SUBTASKS)
                            if unpaired is not None else None)
                 audit.add(ep, env, result, without)
                 if without is not None:

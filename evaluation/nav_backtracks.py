@@ -31,20 +31,21 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
+from services.agent.environments.base import SubtaskOutcome
 from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, NavEpisode
+from services.agent.episode import EpisodeResult, StopReason
 from services.agent.metrics import auc
-from services.agent.nav_episode import NavResult, NavStop
 
 R_CUTS = (0.05, 0.10, 0.15, 0.25)   # thresholds x whose firing share `own_by_step` reports
 BACKTRACK_MOVES = (2, 3)             # the moves where R2R's backtracks fire (docs/navigation.md, Session 9)
 
 
-def attempt_spans(result: NavResult) -> list[tuple[int, int]]:
+def attempt_spans(result: EpisodeResult) -> list[tuple[int, int]]:
     """(start, end) trajectory indices of each attempt's own moves (the walks back follow them)."""
     spans, at = [], 0
     for attempt in result.attempts:
-        spans.append((at, at + attempt.moves))
-        at += attempt.moves + attempt.walked_back
+        spans.append((at, at + attempt.actions))
+        at += attempt.actions + attempt.walked_back
     return spans
 
 
@@ -74,32 +75,32 @@ class BacktrackAudit:
     by_order: Counter[int] = field(default_factory=Counter)             # the episode's k-th backtrack (4 = 4+)
     on_course_by_order: Counter[int] = field(default_factory=Counter)
 
-    def add(self, episode: NavEpisode, env: Mp3dGraphEnvironment, with_bt: NavResult,
-            without_bt: NavResult | None) -> None:
+    def add(self, episode: NavEpisode, env: Mp3dGraphEnvironment, with_bt: EpisodeResult,
+            without_bt: EpisodeResult | None) -> None:
         self.episodes += 1
         graph = env.world.graph(episode.scan)
         goal = episode.path[-1]
         trajectory = with_bt.trajectory
         order = 0
         for attempt, (a, b) in zip(with_bt.attempts, attempt_spans(with_bt), strict=True):
-            if attempt.outcome != "backtracked":
+            if attempt.outcome is not SubtaskOutcome.BACKTRACKED:
                 continue
             reason = attempt.reason or ""
             self.backtracks += 1
             order = min(order + 1, 4)
             self.reasons[reason] += 1
-            self.by_step[attempt.moves] += 1
+            self.by_step[attempt.actions] += 1
             self.by_order[order] += 1
             self.walked_back += attempt.walked_back
             if graph.closer(trajectory[b], trajectory[a], goal):
                 self.on_course += 1
                 self.on_course_by_reason[reason] += 1
-                self.on_course_by_step[attempt.moves] += 1
+                self.on_course_by_step[attempt.actions] += 1
                 self.on_course_by_order[order] += 1
-        self.budget_with += with_bt.stopped_by is NavStop.MOVE_BUDGET
+        self.budget_with += with_bt.stopped_by is StopReason.BUDGET
         if without_bt is None:
             return
-        self.budget_without += without_bt.stopped_by is NavStop.MOVE_BUDGET
+        self.budget_without += without_bt.stopped_by is StopReason.BUDGET
         path = without_bt.trajectory
         success = bool(without_bt.metrics["SR"])
         for attempt, (a, _) in zip(without_bt.attempts, attempt_spans(without_bt), strict=True):

@@ -17,7 +17,7 @@ from typing import Any
 from kg_schema.graph import Dataset
 from kg_schema.records import NOOP, Subtask, TaskRecord, normalise_subgoal
 from services.agent.backtracking import r_labels
-from services.agent.environments.base import ActionSignal, Environment, Observation, SubtaskOutcome
+from services.agent.environments.base import ActionSignal, Environment, Observation, Settled, SubtaskOutcome
 from services.agent.metrics import alfred_episode
 from services.agent.plan import PlanStep
 
@@ -57,7 +57,7 @@ def gold_subgoals(task: TaskRecord) -> list[Subtask]:
     return [s for s in task.subtasks if (s.action or "").strip().lower() != NOOP]
 
 
-class AlfredReplayEnvironment(Environment):
+class AlfredReplayEnvironment(Environment[TaskRecord]):
     """alfred-subgoal-replay (expert subgoals, not the AI2-THOR simulator).
 
     - A proposed subtask succeeds when its (action, args) equal the next gold subgoal's (normalised
@@ -114,7 +114,8 @@ class AlfredReplayEnvironment(Environment):
         return self.observation()
 
     def observation(self) -> Observation:
-        return Observation(task=self._require_task().text, caption=None)
+        task = self._require_task()
+        return Observation(task=task.text, caption=None, episode_id=task.source_id)
 
     @property
     def actions_used(self) -> int:
@@ -137,15 +138,16 @@ class AlfredReplayEnvironment(Environment):
         self._active = attempt
         return self._stream(attempt)
 
-    def settle(self, outcome: SubtaskOutcome) -> None:
+    def settle(self, outcome: SubtaskOutcome) -> Settled:
         attempt = self._active
         if attempt is None:
             raise RuntimeError("settle() without a subtask being executed")
         self._active = None
         if outcome is SubtaskOutcome.BACKTRACKED:
-            return  # back at the subtask's start: its progress is undone
+            return Settled()  # back at the subtask's start: its progress is undone
         if attempt.matched and attempt.progress == attempt.length:
             self._done += 1
+        return Settled()
 
     def measure(self) -> dict[str, Any]:
         task = self._require_task()

@@ -10,8 +10,9 @@ from kg_schema.instructions import RuleExtractor
 from services.agent.action_model import ActionChoice, ScriptedActionModel
 from services.agent.backtracking import BacktrackingController
 from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWorld
+from services.agent.environments.mp3d_navigation import NAV_MAX_SUBTASKS, Mp3dNavigation
+from services.agent.episode import run_episode
 from services.agent.http_planner import HttpPlanner
-from services.agent.nav_episode import run_nav_episode
 from services.agent.nav_split import read_episodes
 from services.agent.settings import AgentSettings
 from tests.conftest import DATA_DIR
@@ -58,7 +59,8 @@ def test_the_planner_decomposes_the_instruction_and_replans_with_the_graph(nav_p
             return step
 
         planner.replan = recording_replan  # type: ignore[method-assign]
-        result = run_nav_episode(ep, env, model, planner, BacktrackingController(3))
+        result = run_episode(planner, Mp3dNavigation(env, model), ep, BacktrackingController(3),
+                             max_subtasks=NAV_MAX_SUBTASKS)
     subtasks = [a.subtask for a in result.attempts]
     assert subtasks[0] == pieces[0]
     assert result.attempts[0].outcome == "backtracked" and result.attempts[0].walked_back == 1

@@ -178,7 +178,7 @@ def test_action_limit_cuts_the_episode(alfred_task_one: TaskRecord) -> None:
     assert first >= 2
     result = run_episode(ScriptedPlanner(gold_plan(task)), AlfredReplayEnvironment(), task, controller(),
                          max_actions=first - 1)
-    assert result.stopped_by is StopReason.MAX_ACTIONS and not result.success
+    assert result.stopped_by is StopReason.BUDGET and not result.success
     assert result.actions == first - 1 and len(result.attempts) == 1
     assert result.attempts[-1].outcome is SubtaskOutcome.CUT
 

@@ -24,9 +24,11 @@ from kg_schema.errors import BadInput
 from services.agent.action_model import ActionChoice, ScriptedActionModel
 from services.agent.backtracking import BacktrackingController
 from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWorld, NavEpisode, NavObservation
+from services.agent.environments.mp3d_navigation import NAV_MAX_SUBTASKS, Mp3dNavigation, Retry, Rewind
+from services.agent.episode import EpisodeResult, run_episode
+from services.agent.episode import StopReason as NavStop
 from services.agent.heuristic_model import HeuristicActionModel, landmark_match, read_subtask
 from services.agent.http_planner import HttpPlanner, WholeInstructionPlanner
-from services.agent.nav_episode import NavStop, run_nav_episode
 from services.agent.nav_split import read_episodes
 from services.agent.plan import PlanStep
 from services.agent.settings import AgentSettings
@@ -67,6 +69,17 @@ class ListPlanner:
     def replan(self, task, caption, history, last_subtask, failed_subtask, reason):  # type: ignore[no-untyped-def]
         self.calls.append(("replan", len(history), reason))
         return PlanStep(self.replans.pop(0)) if self.replans else PlanStep("", done=True)
+
+
+def run_nav_episode(ep: NavEpisode, env: Mp3dGraphEnvironment, model: Any, planner: Any,
+                    controller: BacktrackingController, *, max_steps_per_subtask: int | None = None,
+                    retry: Retry = Retry.START, restore_heading: bool = False, least_sure_below: float | None = None,
+                    max_backtracks: int | None = None, rewind: Rewind = Rewind.OFF) -> EpisodeResult:
+    """One episode on the graph through the engine, as `eval nav` runs it."""
+    navigation = Mp3dNavigation(env, model, retry=retry, restore_heading=restore_heading,
+                                least_sure_below=least_sure_below, rewind=rewind, step_cap=max_steps_per_subtask)
+    return run_episode(planner, navigation, ep, controller, max_subtasks=NAV_MAX_SUBTASKS,
+                       max_backtracks=max_backtracks)
 
 
 # --- the loop ---
@@ -138,7 +151,7 @@ def test_the_move_budget_ends_the_episode(data: Path) -> None:
     right = index_towards(obs, 90)
     model = ScriptedActionModel([ActionChoice(right, 0, 0.8), ActionChoice(0, 0, 0.8), ActionChoice(0, 0, 0.8)])
     result = run_nav_episode(episode(), env, model, ListPlanner(["wander"]), BacktrackingController(5))
-    assert result.stopped_by is NavStop.MOVE_BUDGET
+    assert result.stopped_by is NavStop.BUDGET
     assert result.metrics["moves"] == 2
 
 
@@ -158,13 +171,12 @@ def test_a_free_walk_back_counts_in_tl_but_not_in_the_budget(data: Path) -> None
 
     counted, tl_counted, stop_counted = run(True)
     free, tl_free, stop_free = run(False)
-    assert counted == [VP[k] for k in "srsa"] and stop_counted is NavStop.MOVE_BUDGET
-    assert free == [VP[k] for k in "srsab"] and stop_free is NavStop.MOVE_BUDGET
+    assert counted == [VP[k] for k in "srsa"] and stop_counted is NavStop.BUDGET
+    assert free == [VP[k] for k in "srsab"] and stop_free is NavStop.BUDGET
     assert tl_counted == pytest.approx(6.0) and tl_free == pytest.approx(7.5)   # the walk back is in TL
 
 
 def test_a_backtrack_on_the_budgets_last_move_is_the_budget_ending_not_a_re_plan(data: Path) -> None:
-    from services.agent.nav_episode import Rewind
 
     # R falls below x on move 2 of a 2-move budget: nothing is left to retry with.
     env = Mp3dGraphEnvironment(Mp3dWorld(data), max_moves=2, walk_back_in_budget=False)
@@ -173,8 +185,8 @@ def test_a_backtrack_on_the_budgets_last_move_is_the_budget_ending_not_a_re_plan
                             ActionChoice(hop(env, "a", "b"), 0, 0.1, stop_p=0.1), ActionChoice(0, 0, 0.9, stop_p=0.1)])
     planner = ListPlanner(["go"], replans=["go"])
     result = run_nav_episode(episode(), env, model, planner, BacktrackingController(5), rewind=Rewind.BEST_STOP)
-    assert result.backtracks == 0 and result.replans == 0 and result.stopped_by is NavStop.MOVE_BUDGET
-    assert result.attempts[-1].outcome == "budget" and not any(c[0] == "replan" for c in planner.calls)
+    assert result.backtracks == 0 and result.replans == 0 and result.stopped_by is NavStop.BUDGET
+    assert result.attempts[-1].outcome == "cut" and not any(c[0] == "replan" for c in planner.calls)
     # The rewind still runs: back to s, where STOP was likeliest (0.6).
     assert result.trajectory == [VP[k] for k in "sabas"] and result.rewound == 2
 
@@ -186,12 +198,11 @@ def test_a_subtask_may_use_the_whole_move_budget_and_ends_by_it(data: Path) -> N
     there, back = hop(env, "s", "a"), hop(env, "a", "s")
     model = ScriptedActionModel([ActionChoice(there if i % 2 == 0 else back, 0, 0.9) for i in range(20)])
     result = run_nav_episode(episode(), env, model, ListPlanner(["go"]), BacktrackingController(5))
-    assert len(result.trajectory) == 19 and result.stopped_by is NavStop.MOVE_BUDGET
-    assert result.attempts[-1].outcome == "budget"
+    assert len(result.trajectory) == 19 and result.stopped_by is NavStop.BUDGET
+    assert result.attempts[-1].outcome == "cut"
 
 
 def test_a_best_stop_rewind_walks_back_to_where_stop_was_likeliest_when_the_budget_ends(data: Path) -> None:
-    from services.agent.nav_episode import Rewind
 
     def run(rewind: Rewind, at_end: float | None = 0.2, walk_back_in_budget: bool = False):  # type: ignore[no-untyped-def]
         env = Mp3dGraphEnvironment(Mp3dWorld(data), max_moves=3, walk_back_in_budget=walk_back_in_budget)
@@ -207,7 +218,7 @@ def test_a_best_stop_rewind_walks_back_to_where_stop_was_likeliest_when_the_budg
     off, off_model = run(Rewind.OFF)
     assert off.trajectory == [VP[k] for k in "sabc"] and off.rewound == 0 and len(off_model.calls) == 3
     on, on_model = run(Rewind.BEST_STOP)
-    assert on.stopped_by is NavStop.MOVE_BUDGET
+    assert on.stopped_by is NavStop.BUDGET
     assert on.trajectory == [VP[k] for k in "sabcba"] and on.rewound == 2
     assert on_model.calls[3] == ("go", 3, frozenset())                  # asked at c with the live path's history
     assert on.metrics["TL"] == pytest.approx(off.metrics["TL"] + 2 * 1.5)   # the walk back is in TL
@@ -218,7 +229,6 @@ def test_a_best_stop_rewind_walks_back_to_where_stop_was_likeliest_when_the_budg
 
 
 def test_a_rewind_reads_only_viewpoints_where_stop_was_allowed_and_never_follows_a_stop(data: Path) -> None:
-    from services.agent.nav_episode import Rewind
 
     env = Mp3dGraphEnvironment(Mp3dWorld(data), max_moves=3, walk_back_in_budget=False)
     env.reset(episode())
@@ -543,7 +553,6 @@ class RecordingModel(ScriptedActionModel):
 
 
 def test_a_best_r_retry_returns_to_where_r_was_highest_and_resumes_there(env: Mp3dGraphEnvironment) -> None:
-    from services.agent.nav_episode import Retry
 
     # s -> a (R 0.8), a -> u (R 0.1: backtrack). R was highest at a (0.8 > the start's 0.5): walk back
     # u -> a only, keep s -> a as the retry's history, avoid a -> u there; then a -> b and stop.
@@ -553,7 +562,7 @@ def test_a_best_r_retry_returns_to_where_r_was_highest_and_resumes_there(env: Mp
     result = run_nav_episode(episode(), env, model, ListPlanner(["go"], replans=["go"]), BacktrackingController(3),
                              retry=Retry.BEST_R)
     assert result.trajectory == [VP[k] for k in "sauab"]
-    assert [(a.outcome, a.moves, a.walked_back, a.steps) for a in result.attempts] == [
+    assert [(a.outcome, a.actions, a.walked_back, a.decisions) for a in result.attempts] == [
         ("backtracked", 2, 1, 2), ("stopped", 1, 0, 2)]
     assert result.attempts[1].readings == (0.9,)
     assert model.calls[2] == ("go", 1, frozenset({hop(env, "a", "u")}))   # resumes with its history, avoids a -> u
@@ -570,7 +579,6 @@ def test_a_best_r_retry_returns_to_where_r_was_highest_and_resumes_there(env: Mp
 
 
 def test_restore_heading_faces_the_way_the_agent_first_faced_there(env: Mp3dGraphEnvironment) -> None:
-    from services.agent.nav_episode import Retry
 
     script = [ActionChoice(hop(env, "s", "a"), 0, 0.8), ActionChoice(hop(env, "a", "u"), 0, 0.1),
               ActionChoice(hop(env, "a", "b"), 0, 0.9), ActionChoice(None, 1, 0.9, stop=True)]
@@ -598,7 +606,6 @@ def test_retrace_walks_back_only_along_edges(env: Mp3dGraphEnvironment) -> None:
 
 
 def test_a_start_unvisited_retry_never_steps_back_onto_visited_viewpoints(env: Mp3dGraphEnvironment) -> None:
-    from services.agent.nav_episode import Retry
 
     # s -> r (R 0.1: backtrack), back to s; the retry goes s -> a -> b and stops. On the retry every
     # candidate leading to a visited viewpoint is avoided (r and s), on the first attempt none is.
@@ -611,7 +618,7 @@ def test_a_start_unvisited_retry_never_steps_back_onto_visited_viewpoints(env: M
     assert [avoid for _, _, avoid in model.calls] == [
         frozenset(), frozenset({hop(env, "s", "r")}), frozenset({hop(env, "a", "s")}), frozenset({hop(env, "b", "a")})]
     # Where every candidate was visited, nothing more is avoided (r's only neighbour is s).
-    from services.agent.nav_episode import _unvisited_only
+    from services.agent.environments.mp3d_navigation import _unvisited_only
 
     env.reset(episode())
     env.move(hop(env, "s", "r"))
@@ -684,7 +691,6 @@ def test_nav_failures_reads_where_an_episode_ended(data: Path, tmp_path: Path,
 
 
 def test_a_least_sure_retry_returns_to_the_smallest_margin_and_resumes_there(env: Mp3dGraphEnvironment) -> None:
-    from services.agent.nav_episode import Retry
 
     # s -> a (margin 0.6), a -> b (margin 0.05, the least sure), b -> c (R 0.1: backtrack). Walk back
     # c -> b -> a, keep s -> a as the retry's history, avoid a -> b there; then a -> u and stop.

@@ -25,10 +25,11 @@ from kg_schema.errors import BadInput
 from kg_schema.instructions import RuleExtractor
 from services.agent.backtracking import BacktrackingController, r_labels
 from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWorld
+from services.agent.environments.mp3d_navigation import NAV_MAX_SUBTASKS, Mp3dNavigation
+from services.agent.episode import run_episode
 from services.agent.heuristic_model import HeuristicActionModel
 from services.agent.http_planner import WholeInstructionPlanner
 from services.agent.metrics import auc
-from services.agent.nav_episode import run_nav_episode
 from services.agent.nav_model.align import accuracy_vs_fgr2r, align, edge_counts
 from services.agent.nav_model.checkpoint import VERSION, Checkpoint, CheckpointError, load_checkpoint
 from services.agent.nav_model.features import STOP, Featurizer
@@ -188,7 +189,8 @@ def test_the_trained_tiny_model_beats_the_random_agent_on_its_episodes(world: Mp
     learned = random_sr = 0.0
     for ep in episodes:
         controller = BacktrackingController(3, backtracking=False)
-        result = run_nav_episode(ep, env, model, WholeInstructionPlanner(), controller)
+        result = run_episode(WholeInstructionPlanner(), Mp3dNavigation(env, model), ep, controller,
+                             max_subtasks=NAV_MAX_SUBTASKS)
         learned += result.metrics["SR"]
         random_sr += run_random(env, ep, 0)["SR"]
     assert learned > random_sr + 0.05 * len(episodes)
