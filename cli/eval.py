@@ -83,17 +83,6 @@ def _signal_noise(text: str) -> tuple[float, float]:
     return s_flip, r_std
 
 
-def _thresholds(text: str) -> tuple[float, ...]:
-    """`X1,X2,...`, e.g. `0.25,0.25,0.25,0.6`."""
-    try:
-        values = tuple(float(x) for x in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
-    if not all(0.0 <= x <= 1.0 for x in values):
-        raise argparse.ArgumentTypeError(f"every threshold must be in [0, 1], got {text!r}")
-    return values
-
-
 def _plan_table(r: dict[str, Any]) -> str:
     rp = r["replay"]
     return (f"{r['split']} {r['policy']} {r['mode']}{' +backtrack' if r['backtrack'] else ''}"
@@ -113,21 +102,17 @@ def _plan_table(r: dict[str, Any]) -> str:
 
 def _nav(args: argparse.Namespace) -> int:
     from evaluation.nav import NavEvalOptions, format_table, run_nav_evaluation
+    from evaluation.run_config import build
 
-    opts = NavEvalOptions(data_dir=args.data, dataset=args.dataset, split=args.split, mode=args.mode,
-                          policy=args.policy, model=args.model, threshold=args.threshold, backtrack=args.backtrack,
-                          limit=args.limit,
-                          kg_url=args.kg_url, planner_url=args.planner_url, max_moves=args.max_moves, k=args.k,
-                          seed=args.seed, train_split=args.train_split, progress=not args.quiet,
-                          baselines=not args.no_baselines, walk_back_in_budget=not args.free_walk_back,
-                          audit=args.audit, retry=args.retry, restore_heading=args.restore_heading,
-                          least_sure_below=args.least_sure_below,
-                          done_needs_target=args.done_needs_target, ensemble_r=args.ensemble_r,
-                          ensemble_s=args.ensemble_s, backtrack_max_step=args.backtrack_max_step,
-                          max_backtracks=args.max_backtracks, backtrack_rule=args.backtrack_rule,
-                          threshold_by_move=args.threshold_by_move, rewind=args.rewind,
-                          oracle_r=args.oracle_r, oracle_flip=args.oracle_flip, r_reading=args.r_reading)
-    result = run_nav_evaluation(opts, trajectories=args.trajectories, audit_moves=args.audit_moves)
+    given = {k: v for k, v in {"mode": args.mode, "policy": args.policy, "model": args.model,
+                               "backtrack": args.backtrack, "limit": args.limit, "kg_url": args.kg_url,
+                               "planner_url": args.planner_url, "train_split": args.train_split}.items()
+             if v is not None}
+    if args.quiet:
+        given["progress"] = False
+    opts = build(NavEvalOptions, "nav", {"data_dir": args.data, "dataset": args.dataset, "split": args.split},
+                 preset=args.preset, config=args.config, given=given, sets=args.set)
+    result = run_nav_evaluation(opts, trajectories=args.trajectories)
     print(json.dumps(result, indent=2) if args.json else format_table(result))
     return 0
 
@@ -259,106 +244,39 @@ def _add_grounding(evals: argparse._SubParsersAction) -> None:
 
 
 def _add_nav(evals: argparse._SubParsersAction) -> None:
-    """`eval nav`."""
-    nv = evals.add_parser("nav", help="R2R/REVERIE navigation on the Matterport3D graphs (agent + baselines)")
+    """`eval nav`: the run's main options here; every other knob in a preset, a config file or --set."""
+    from evaluation.run_config import preset_names
+    from kg_schema.modes import NavDataset, NavMode, PolicyName, values
+
+    nv = evals.add_parser("nav", help="R2R/REVERIE navigation on the Matterport3D graphs (agent + baselines)",
+                          epilog="Every other option (threshold, retry, rewind, max_moves, k, baselines, seed, "
+                          "the ORACLE and audit ablations, ...) is a key of --config / --preset / --set: "
+                          "docs/navigation.md, \"Configuration\".")
     nv.add_argument("--data", type=Path, default=DEFAULT_DATA_DIR,
-                   help="data root holding r2r/, reverie/ (with BBox/) and mp3d/connectivity/")
-    nv.add_argument("--dataset", required=True, choices=["r2r", "reverie"])
+                    help="data root holding r2r/, reverie/ (with BBox/) and mp3d/connectivity/")
+    nv.add_argument("--dataset", required=True, choices=values(NavDataset))
     nv.add_argument("--split", required=True,
                     help="split to evaluate: val_seen, or one carved from train: dev-unseen (held-out houses), "
                     "train-holdout (held-out records, seen houses), train-fit")
-    nv.add_argument("--mode", default="base", choices=["base", "planD", "planS", "planF"],
-                   help="base: no planner (the whole instruction is the one subtask); plan*: the planner service")
-    nv.add_argument("--policy", default="kg", choices=["kg", "llm"], help="the planner's policy (plan modes)")
-    nv.add_argument("--model", help="the action model: heuristic, or a checkpoint written by "
-                    "eventkg train action-model, or several comma-separated (an ensemble: outputs averaged; "
-                    "default EVENTKG_ACTION_MODEL, heuristic)")
-    # Each needs --backtrack (NavEvalOptions refuses them without it: they would change nothing).
-    bt = nv.add_argument_group("backtracking (each needs --backtrack)")
-    bt.add_argument("--threshold", type=float,
-                    help="backtracking threshold x (default EVENTKG_BACKTRACK_THRESHOLD, 0.25)")
-    bt.add_argument("--threshold-by-move", type=_thresholds, metavar="X1,X2,...",
-                    help="backtracking thresholds per move of a subtask instead of one x: X1 on its first move, "
-                    "X2 on its second, ..., the last one on every later move (R's level rises with the move "
-                    "index; default: one x, --threshold)")
-    nv.add_argument("--backtrack", action="store_true", help="enable the backtracking controller's priority 2")
-    nv.add_argument("--free-walk-back", action=argparse.BooleanOptionalAction, default=True,
-                    help="a walk back after a backtrack counts in TL but not in the --max-moves budget, which then "
-                    "limits the agent's own moves (default); --no-free-walk-back: it spends the budget too")
-    bt.add_argument("--backtrack-rule", choices=["paper", "cautious"],
-                    help="with --backtrack: the paper's rule (R judged on every move, retry from the subtask's start, "
-                    "no limit) or cautious (R judged on a subtask's first 2 moves, at most 1 backtrack per "
-                    "episode, start-unvisited retry); --retry, --backtrack-max-step and --max-backtracks override "
-                    "its parts (default: cautious for a learned model on REVERIE, where the paper's rule "
-                    "loses 6.5 SR points on val_seen, else paper)")
-    bt.add_argument("--retry", choices=["start", "best-r", "start-unvisited", "least-sure"],
-                    help="where a backtrack returns to (default: the backtrack rule's): start (the subtask's "
-                    "start, avoiding the failed first "
-                    "moves), best-r (the viewpoint of the subtask's path where R was highest, resuming from there "
-                    "and avoiding the move the abandoned attempt made there), start-unvisited (start, and the "
-                    "retry never steps onto a viewpoint already visited) or least-sure (as best-r, at the "
-                    "decision whose top-1 minus top-2 action probability was smallest; a model without margins: "
-                    "start)")
-    bt.add_argument("--least-sure-below", type=float, metavar="M",
-                    help="with --retry least-sure: return to the least sure decision only when its margin is "
-                    "below M, else to the subtask's start (default: always there)")
-    nv.add_argument("--rewind", choices=["off", "best-stop"], default="off",
-                    help="when the episode's last subtask ends without the model judging it done (its steps or "
-                    "the move budget spent): best-stop walks back along that subtask's path to the viewpoint "
-                    "where the model's STOP probability was highest (on REVERIE only where the objects around "
-                    "name the target) and ends there; the walk counts "
-                    "in TL (needs --free-walk-back; default off; not the paper's rule)")
-    bt.add_argument("--r-reading", choices=["head", "policy", "back"], default="head",
-                    help="learned models: what the backtracking rule reads as R: the R head (the paper's), "
-                    "policy (the policy's probability of the move it made) or back (one less the policy's "
-                    "probability of going back where it came from, judging the move before); the R head "
-                    "barely tells the agent's own wrong turns from right ones (docs/navigation.md, Session 17)")
-    bt.add_argument("--oracle-r", action="store_true",
-                    help="ORACLE ablation, with --backtrack: the model's moves and S, but R read from the goal "
-                    "(0.9 after a move that brings the agent closer to the gold path's end, else 0.1), so the "
-                    "rule fires on every wrong turn: what backtracking could gain with a perfect R")
-    bt.add_argument("--oracle-flip", type=float, default=0.0, metavar="F",
-                    help="with --oracle-r: turn each reading over with probability F (seeded by --seed), an R "
-                    "of AUC 1 - F: what a learned R must reach for a gain (default 0)")
-    bt.add_argument("--restore-heading", action="store_true",
-                    help="after a walk back, turn in place to face the way the agent faced when it first stood there")
-    nv.add_argument("--done-needs-target", action=argparse.BooleanOptionalAction, default=None,
-                    help="learned models: STOP only where the objects around name the instruction's target word, "
-                    "S = 1 only on a move toward it, else search on (REVERIE: success is seeing the target; "
-                    "default: on for REVERIE with a learned model, off otherwise)")
-    from services.agent.nav_model.model import COMBINES
-
-    bt.add_argument("--ensemble-r", default="mean", choices=COMBINES,
-                    help="an ensemble's R for the backtracking rule: the members' mean (default), min, median, "
-                    "max, mean-std (the mean less their standard deviation: low where they disagree), or mean-agree "
-                    "(the mean times the share of members whose own choice is the chosen move)")
-    nv.add_argument("--ensemble-s", default="mean", choices=COMBINES,
-                    help="an ensemble's S (subtask done at >= 0.5): combined across members as --ensemble-r "
-                    "(median: a majority vote)")
-    bt.add_argument("--backtrack-max-step", type=int, metavar="N",
-                    help="with --backtrack: judge R (below x, or falling W times) only on the first N moves of a "
-                    "subtask; later moves never backtrack (default: the backtrack rule's)")
-    bt.add_argument("--max-backtracks", type=int, metavar="K",
-                    help="with --backtrack: at most K backtracks per episode, then R is no longer judged "
-                    "(default: the backtrack rule's)")
-    bt.add_argument("--audit", action="store_true",
-                    help="with --backtrack: also run every episode without backtracking and report, paired, the "
-                    "episodes backtracking recovered and broke (JSON backtrack_audit.paired)")
-    bt.add_argument("--audit-moves", type=Path, metavar="FILE",
-                    help="with --backtrack --audit: write the paired run without backtracking's moves here (JSON: "
-                    "instr_id, move index, viewpoint, R, closer, on course, success per move)")
+    nv.add_argument("--mode", choices=values(NavMode),
+                    help="base (default): no planner, the whole instruction is the one subtask; plan*: the planner")
+    nv.add_argument("--policy", choices=values(PolicyName), help="the planner's policy in plan modes (default kg)")
+    nv.add_argument("--model", help="the action model: heuristic, or a checkpoint written by eventkg train "
+                    "action-model, or several comma-separated (an ensemble; default EVENTKG_ACTION_MODEL)")
+    nv.add_argument("--backtrack", action="store_true", default=None,
+                    help="the backtracking controller's priority 2 (the rule: the presets paper / cautious)")
     nv.add_argument("--limit", type=int, help="at most this many instructions")
     nv.add_argument("--kg-url", help="kg_api URL: take D_avg (for W) from its /v1/stats instead of the train split")
     nv.add_argument("--planner-url", help="planner service URL (default EVENTKG_PLANNER_URL, http://127.0.0.1:8300)")
-    nv.add_argument("--max-moves", type=int, help="moves per episode (default EVENTKG_MAX_MOVES, 15)")
-    nv.add_argument("--k", type=int, default=5, help="similar subtasks the planner retrieves per step")
-    nv.add_argument("--seed", type=int, default=0, help="seed of the random baseline")
-    nv.add_argument("--train-split", default="train",
-                    help="split D_avg and the heuristic's prior are measured on (train-fit for the carved splits)")
-    nv.add_argument("--no-baselines", action="store_true", help="skip the shortest/random/stop rows")
+    nv.add_argument("--train-split", help="split D_avg and the heuristic's prior are measured on (default train; "
+                    "train-fit for the splits carved from train)")
+    nv.add_argument("--config", type=Path, metavar="FILE", help="a TOML file of run options (flat keys)")
+    nv.add_argument("--preset", choices=preset_names("nav"), help="a named configuration shipped in the repo")
+    nv.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="one run option, over the preset and the config file (repeatable; VALUE in TOML)")
     nv.add_argument("--trajectories", type=Path,
-                   help="write the agent's trajectories here, in the R2R/REVERIE result format "
-                   "([{instr_id, trajectory: [[viewpoint, heading, elevation], ...]}]) for the official scripts")
+                    help="write the agent's trajectories here, in the R2R/REVERIE result format "
+                    "([{instr_id, trajectory: [[viewpoint, heading, elevation], ...]}]) for the official scripts")
     nv.add_argument("--quiet", action="store_true", help="no progress bar (it goes to stderr)")
     nv.add_argument("--json", action="store_true", help="print the result as JSON")
     nv.set_defaults(handler=_nav)

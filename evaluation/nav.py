@@ -19,147 +19,68 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from pydantic import Field, model_validator
+
 from evaluation.leak_guard import refuse_environments, refuse_loads
 from evaluation.nav_backtracks import BacktrackAudit
 from evaluation.nav_priors import TrainPriors, train_priors
 from kg_schema.errors import BadInput, EventKGError
 from kg_schema.instructions import RuleExtractor
+from kg_schema.modes import NavDataset, NavMode, PolicyName, values
 from kg_schema.splits import vln_split
 from services.agent.action_model import ActionModel
 from services.agent.backtracking import BacktrackingController
+from services.agent.config import Combine, NavAgentConfig, RReading
 from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWorld, NavEpisode
 from services.agent.environments.mp3d_navigation import NAV_MAX_SUBTASKS, Mp3dNavigation, Retry, Rewind
 from services.agent.episode import run_episode
 from services.agent.heuristic_model import HeuristicActionModel
 from services.agent.http_planner import HttpPlanner, WholeInstructionPlanner
 from services.agent.metrics import VLN_KEYS, vln_summary
-from services.agent.nav_model.model import COMBINES as ENSEMBLE_COMBINES
-from services.agent.nav_model.model import R_READINGS
 from services.agent.nav_split import read_episodes, runnable_episodes
 from services.agent.plan import Planner
 from services.agent.settings import AgentSettings
 from services.kg_api.schemas import LoadRef
 
-DATASETS = ("r2r", "reverie")
-MODES = ("base", "planD", "planS", "planF")
+DATASETS = values(NavDataset)
+MODES = values(NavMode)
 BASELINES = ("shortest", "random", "stop")
 MAX_ERRORS_SHOWN = 20
 
 
-@dataclass
-class NavEvalOptions:
+class NavEvalOptions(NavAgentConfig):
+    """One `eventkg eval nav` run: the agent's configuration (NavAgentConfig), what it runs on, and
+    the experiments' ablations (the paired audit, the ORACLE R), which only presets and config files set."""
+
     data_dir: Path
-    dataset: str
+    dataset: NavDataset
     split: str
-    mode: str = "base"
-    policy: str = "kg"
-    model: str | None = None          # "heuristic" or a learned checkpoint's path; None: EVENTKG_ACTION_MODEL
-    threshold: float | None = None    # backtracking x; None: EVENTKG_BACKTRACK_THRESHOLD (0.25)
-    backtrack: bool = False
-    limit: int | None = None
-    kg_url: str | None = None         # D_avg from the graph's /v1/stats when given
-    planner_url: str | None = None    # plan modes; default EVENTKG_PLANNER_URL
-    max_moves: int | None = None      # default EVENTKG_MAX_MOVES (15)
-    k: int = 5
-    seed: int = 0
-    train_split: str = "train"        # where D_avg and the heuristic's moves-per-clause prior come from
+    mode: NavMode = NavMode.BASE
+    policy: PolicyName = PolicyName.KG
+    model: str | None = Field(default=None, description="heuristic or checkpoint paths; None: EVENTKG_ACTION_MODEL")
+    limit: int | None = Field(default=None, ge=0)
+    kg_url: str | None = Field(default=None, description="D_avg from the graph's /v1/stats when given")
+    planner_url: str | None = Field(default=None, description="plan modes; default EVENTKG_PLANNER_URL")
+    seed: int = Field(default=0, description="seed of the random baseline and of the ORACLE R's flips")
+    train_split: str = Field(default="train", description="where D_avg and the heuristic's moves-per-clause come from")
     progress: bool = True
-    baselines: bool = True
-    # False (the default): a walk back counts in TL but not in the move budget, which then limits the
-    # agent's own moves; chosen on the R2R train hold-out in every comparison (docs/navigation.md, sessions 4-8).
-    walk_back_in_budget: bool = False
-    audit: bool = False               # with backtrack: also run each episode without it, paired (nav_backtracks)
-    # Where a backtrack returns to (services.agent.environments.mp3d_navigation.Retry); None: the backtrack rule's.
-    retry: str | None = None
-    restore_heading: bool = False     # there, face the way the agent faced when it first stood there
-    least_sure_below: float | None = None   # least-sure retry: go there only below this margin, else the start
-    # Learned models: S = 1 / STOP only with the instruction's target in view (`done_only_at_target`);
-    # None: on for REVERIE (chosen on the train hold-out, docs/navigation.md), else off.
-    done_needs_target: bool | None = None
-    # An ensemble's S and R per step: how the members' values are combined (nav_model.model.COMBINES).
-    ensemble_r: str = "mean"
-    ensemble_s: str = "mean"
-    # Plain limits on the backtracking rule (None: the backtrack rule's): judge priority 2 only on
-    # the first N moves of a subtask; at most K backtracks per episode (docs/navigation.md, Session 9).
-    backtrack_max_step: int | None = None
-    max_backtracks: int | None = None
-    # The rule whose retry and limits apply where the three above are None (BACKTRACK_RULES); None:
-    # cautious for a learned model on REVERIE, else the paper's.
-    backtrack_rule: str | None = None
-    # Per-move thresholds x_1..x_k (the k-th for later moves) instead of one x; None: one x (the paper's).
-    threshold_by_move: tuple[float, ...] | None = None
-    # At the end of a subtask the model never judged done, walk back to where its STOP probability was
-    # highest (Rewind); not the paper's.
-    rewind: str = Rewind.OFF.value
-    # ORACLE ablation (evaluation.nav_oracle): R read from the goal, to bound what backtracking can gain.
-    oracle_r: bool = False
-    oracle_flip: float = 0.0          # with oracle_r: each reading turned over with this probability (AUC 1 - F)
-    # What a learned model reports as R (nav_model.model.R_READINGS): its R head (the paper's) or the
-    # policy's probability of the move it made.
-    r_reading: str = "head"
+    baselines: bool = Field(default=True, description="also run the shortest / random / stop baselines")
+    audit: bool = Field(default=False, description="with backtrack: also run each episode without it, paired")
+    oracle_r: bool = Field(default=False, description="ORACLE ablation: R read from the goal (evaluation.nav_oracle)")
+    oracle_flip: float = Field(default=0.0, ge=0.0, le=1.0,
+                               description="with oracle_r: each reading turned over with this probability")
+    audit_moves: Path | None = Field(default=None, description="with audit: the paired run's moves, written here")
 
-    def __post_init__(self) -> None:
-        if self.dataset not in DATASETS:
-            raise BadInput(f"dataset must be one of {', '.join(DATASETS)}, got {self.dataset!r}")
-        if self.mode not in MODES:
-            raise BadInput(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
-        if self.limit is not None and self.limit < 0:
-            raise BadInput(f"limit must be >= 0, got {self.limit}")
-        if self.backtrack_rule is not None and self.backtrack_rule not in BACKTRACK_RULES:
-            raise BadInput(f"backtrack-rule must be one of {', '.join(BACKTRACK_RULES)}, got {self.backtrack_rule!r}")
-        if self.retry is not None and self.retry not in {r.value for r in Retry}:
-            raise BadInput(f"retry must be one of {', '.join(r.value for r in Retry)}, got {self.retry!r}")
-        if self.least_sure_below is not None:
-            if self.retry != Retry.LEAST_SURE.value:
-                raise BadInput(f"--least-sure-below needs --retry {Retry.LEAST_SURE.value}, not {self.retry!r}")
-            if not 0.0 <= self.least_sure_below <= 1.0:
-                raise BadInput(f"least-sure-below must be in [0, 1], got {self.least_sure_below}")
-        if self.backtrack_max_step is not None and self.backtrack_max_step < 1:
-            raise BadInput(f"backtrack-max-step must be >= 1, got {self.backtrack_max_step}")
-        if self.max_backtracks is not None and self.max_backtracks < 0:
-            raise BadInput(f"max-backtracks must be >= 0, got {self.max_backtracks}")
-        if self.threshold_by_move is not None:
-            if self.threshold is not None:
-                raise BadInput("give --threshold or --threshold-by-move, not both")
-            if not self.threshold_by_move or not all(0.0 <= x <= 1.0 for x in self.threshold_by_move):
-                raise BadInput(f"threshold-by-move must be one or more numbers in [0, 1], got {self.threshold_by_move}")
-        if self.rewind not in {r.value for r in Rewind}:
-            raise BadInput(f"rewind must be one of {', '.join(r.value for r in Rewind)}, got {self.rewind!r}")
-        if self.r_reading not in R_READINGS:
-            raise BadInput(f"r-reading must be one of {', '.join(R_READINGS)}, got {self.r_reading!r}")
-        if self.threshold is not None and not 0.0 <= self.threshold <= 1.0:
-            raise BadInput(f"threshold must be in [0, 1], got {self.threshold}")
-        if self.max_moves is not None and self.max_moves < 1:
-            raise BadInput(f"max-moves must be >= 1, got {self.max_moves}")
+    @model_validator(mode="after")
+    def _experiments(self) -> NavEvalOptions:
         if self.oracle_flip and not self.oracle_r:
-            raise BadInput("--oracle-flip turns the ORACLE R's readings over: it needs --oracle-r")
-        if not 0.0 <= self.oracle_flip <= 1.0:
-            raise BadInput(f"oracle-flip must be in [0, 1], got {self.oracle_flip}")
-        if self.rewind != Rewind.OFF.value and self.walk_back_in_budget:
-            raise BadInput("--rewind walks back when the move budget may be spent: it needs --free-walk-back")
-        for flag, how in (("ensemble-r", self.ensemble_r), ("ensemble-s", self.ensemble_s)):
-            if how not in ENSEMBLE_COMBINES:
-                raise BadInput(f"{flag} must be one of {', '.join(ENSEMBLE_COMBINES)}, got {how!r}")
-        if not self.backtrack and (given := self._backtracking_options()):
+            raise BadInput("oracle_flip turns the ORACLE R's readings over: it needs oracle_r")
+        if not self.backtrack and (given := [n for n in ("audit", "oracle_r") if getattr(self, n)]):
             acts = "acts" if len(given) == 1 else "act"
-            raise BadInput(f"{', '.join(given)} {acts} only on backtracking, which is off: give --backtrack too")
-        if self.r_reading != "head" and self.ensemble_r != "mean":
-            raise BadInput(f"--ensemble-r combines the members' R heads, which --r-reading {self.r_reading} does "
-                           "not read: give one of them")
-        if self.oracle_r and (self.r_reading != "head" or self.ensemble_r != "mean"):
-            raise BadInput("--oracle-r replaces R whatever the model reads: drop --r-reading / --ensemble-r")
-
-    def _backtracking_options(self) -> list[str]:
-        """The options given away from their defaults that only act through the backtracking rule."""
-        shaping = (("--threshold", self.threshold, None), ("--threshold-by-move", self.threshold_by_move, None),
-                   ("--audit", self.audit, False), ("--retry", self.retry, None),
-                   ("--least-sure-below", self.least_sure_below, None),
-                   ("--restore-heading", self.restore_heading, False),
-                   ("--backtrack-rule", self.backtrack_rule, None),
-                   ("--backtrack-max-step", self.backtrack_max_step, None),
-                   ("--max-backtracks", self.max_backtracks, None), ("--r-reading", self.r_reading, "head"),
-                   ("--ensemble-r", self.ensemble_r, "mean"), ("--oracle-r", self.oracle_r, False))
-        return [flag for flag, value, default in shaping if value != default]
+            raise BadInput(f"{', '.join(given)} {acts} only on backtracking, which is off: turn backtrack on too")
+        if self.oracle_r and (self.r_reading is not RReading.HEAD or self.ensemble_r is not Combine.MEAN):
+            raise BadInput("oracle_r replaces R whatever the model reads: drop r_reading / ensemble_r")
+        return self
 
 
 def graph_d_avg(kg_url: str, dataset: str) -> float | None:
@@ -329,6 +250,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
     benchmarks' result format (headings and elevations are written as 0: the scripts read only the
     viewpoints); with the paired audit, `audit_moves` receives the run without backtracking's moves
     (`BacktrackAudit.moves`: instr_id, move index, viewpoint, R, closer, on course, success)."""
+    audit_moves = audit_moves or opts.audit_moves
     if audit_moves is not None and not (opts.backtrack and opts.audit):
         raise BadInput("--audit-moves needs --backtrack --audit (the moves are those of the paired run without "
                        "backtracking)")
@@ -448,6 +370,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         # Records of the train split the priors (D_avg, moves per clause) could not read.
         "train_split_errors": len(priors.skipped), "train_split_error_samples": list(priors.skipped[:MAX_ERRORS_SHOWN]),
         "seconds": round(time.perf_counter() - started, 1),
+        "config": opts.model_dump(mode="json", exclude={"progress"}),
     }
     if audit is not None:
         if audit_moves is not None:

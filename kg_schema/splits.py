@@ -19,7 +19,7 @@ the benchmarks' evaluation splits (docs/evaluation.md, "Splits"):
 The environment lists were drawn once and are fixed here: `random.Random(2024)`, ALFRED 3 floor
 plans from each room kind's sorted train floor plans in the order kitchens, living rooms, bedrooms,
 bathrooms (12 of 108, as 10% of 27 per kind rounds to 3); R2R/REVERIE 8 scans sampled from the
-sorted 60 scans that both train files hold. `tests/unit/test_splits.py` redraws them from the data.
+sorted 60 scans that both train files hold. `tests/unit/ingest/test_splits.py` redraws them from the data.
 """
 
 from __future__ import annotations

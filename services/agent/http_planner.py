@@ -13,9 +13,10 @@ from typing import Any
 import httpx
 
 from kg_schema.errors import BadInput, StoreUnavailable
+from kg_schema.modes import PlanMode, values
 from services.agent.plan import PlanStep
 
-PLAN_MODES = ("planD", "planS", "planF")
+PLAN_MODES = values(PlanMode)
 
 
 def _subtask(step: PlanStep) -> dict[str, Any]:

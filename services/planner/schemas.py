@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from enum import StrEnum
 from typing import Annotated
 
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints
 
 from kg_schema.graph import Dataset
+from kg_schema.modes import PlanMode
 from services.kg_api.schemas import DEFAULT_MAX_TEXT_LENGTH, NOT_BLANK, JsonInt
 from services.planner.settings import PolicyName
 
@@ -17,12 +17,6 @@ Text = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max
 QueryText = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1,
                                              max_length=DEFAULT_MAX_TEXT_LENGTH), NOT_BLANK]
 SceneId = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=100), NOT_BLANK]
-
-
-class PlanMode(StrEnum):
-    PLAN_D = "planD"  # no graph
-    PLAN_S = "planS"  # the task's own dataset's graph
-    PLAN_F = "planF"  # every dataset's graph (fused)
 
 
 class Subtask(BaseModel):

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from enum import StrEnum
 from functools import lru_cache
 
 from pydantic import Field, SecretStr
 from pydantic_settings import SettingsConfigDict
 
+from kg_schema.modes import PolicyName
 from kg_schema.paths import LOCAL_ENV_FILE
 from services.local_llm import LOCAL_LLM_URL, MODEL_ALIAS
 from services.web.admission import AdmissionConfig
@@ -24,11 +24,6 @@ SCENE_K = 0   # scenes guessed when none is given (0: off; measured: lowers HLP 
 SCENE_VOTE = 1.0  # how much the similar tasks' scenes weigh against the goal's classes in that guess
 SCENE_SHARE = 1.0  # share of the location prior the guessed scenes' priors take (the rest: scene-free)
 SOURCE_EVERY_FETCH = False  # a source the goal names: mixed into every fetch of the object, not only the first
-
-
-class PolicyName(StrEnum):
-    KG = "kg"
-    LLM = "llm"
 
 
 class PlannerSettings(AdmissionConfig):

@@ -56,7 +56,7 @@ def test_the_eval_nav_cli_names_the_split_and_runs(capsys: pytest.CaptureFixture
                                                    fit_checkpoint: Path) -> None:
     code = main(["eval", "nav", "--data", str(DATA_DIR), "--dataset", "r2r", "--split", DEV_UNSEEN,
                  "--train-split", TRAIN_FIT, "--model", str(fit_checkpoint), "--kg-url", fit_kg_url,
-                 "--limit", "3", "--no-baselines", "--quiet", "--json"])
+                 "--limit", "3", "--set", "baselines=false", "--quiet", "--json"])
     assert code == 0
     assert json.loads(capsys.readouterr().out)["episodes"] == 3
 

@@ -11,6 +11,7 @@ from typing import Any
 
 import httpx
 import pytest
+from pydantic import ValidationError
 
 from evaluation.nav import (
     BACKTRACK_RULES,
@@ -253,9 +254,9 @@ def test_a_rewind_reads_only_viewpoints_where_stop_was_allowed_and_never_follows
 
 
 def test_the_rewind_needs_the_free_walk_back_and_is_reported(data: Path) -> None:
-    with pytest.raises(BadInput, match="needs --free-walk-back"):
+    with pytest.raises(BadInput, match="needs walk_back_in_budget false"):
         NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", rewind="best-stop", walk_back_in_budget=True)
-    with pytest.raises(BadInput, match="rewind must be one of"):
+    with pytest.raises(ValidationError, match="rewind"):
         NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", rewind="best-r")
     out = run_nav_evaluation(NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", rewind="best-stop",
                                             baselines=False, progress=False))
@@ -328,17 +329,17 @@ def test_threshold_by_move_is_checked_reported_and_read_from_the_cli(data: Path,
 
     with pytest.raises(BadInput, match="not both"):
         NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", threshold=0.2, threshold_by_move=(0.2,))
-    with pytest.raises(BadInput, match="threshold-by-move"):
+    with pytest.raises(BadInput, match="threshold_by_move must be"):
         NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", threshold_by_move=(0.2, 1.5))
     out = run_nav_evaluation(NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", backtrack=True,
                                             threshold_by_move=(0.25, 0.25, 0.6), progress=False, baselines=False))
     assert out["threshold_by_move"] == [0.25, 0.25, 0.6] and out["threshold"] == 0.25
-    assert main(["eval", "nav", "--data", str(data), "--dataset", "r2r", "--split", "val_seen", "--no-baselines",
-                 "--quiet", "--backtrack", "--threshold-by-move", "0.25,0.2,0.6"]) == 0
+    assert main(["eval", "nav", "--data", str(data), "--dataset", "r2r", "--split", "val_seen",
+                 "--set", "baselines=false", "--quiet", "--backtrack", "--set", "threshold_by_move=[0.25,0.2,0.6]"]) == 0
     assert "x by move 0.25,0.2,0.6" in capsys.readouterr().out
-    with pytest.raises(SystemExit):
-        main(["eval", "nav", "--data", str(data), "--dataset", "r2r", "--split", "val_seen",
-              "--threshold-by-move", "0.2,x"])
+    assert main(["eval", "nav", "--data", str(data), "--dataset", "r2r", "--split", "val_seen", "--backtrack",
+                 "--set", "threshold_by_move=[0.2,x]"]) == 2
+    assert "threshold_by_move (from --set)" in capsys.readouterr().err
 
 
 def test_audit_moves_needs_the_paired_audit_and_lists_its_moves(data: Path, tmp_path: Path) -> None:
@@ -502,7 +503,7 @@ def test_eval_nav_reverie_on_the_hand_made_world(data: Path) -> None:
     (row,) = json.loads(written.read_text())
     assert row["instr_id"] == "1_7_0" and row["trajectory"][0] == [VP["s"], 0.0, 0.0]
     assert out["baselines"]["shortest"]["sr"] == 1.0
-    with pytest.raises(BadInput):
+    with pytest.raises(ValidationError, match="dataset"):
         NavEvalOptions(data_dir=data, dataset="alfred", split="val_seen")
     # A target no box of the goal viewpoint holds: the episode runs, and the output says it cannot succeed.
     items = json.loads((data / "reverie" / "REVERIE_val_seen.json").read_text())
@@ -531,10 +532,10 @@ def test_the_cli_runs_eval_nav_and_prints_json(data: Path, capsys: pytest.Captur
 def test_the_cli_walks_back_off_the_budget_unless_told(data: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from cli.main import main
 
-    args = ["eval", "nav", "--data", str(data), "--dataset", "r2r", "--split", "val_seen", "--quiet", "--no-baselines"]
+    args = ["eval", "nav", "--data", str(data), "--dataset", "r2r", "--split", "val_seen", "--quiet", "--set", "baselines=false"]
     assert main([*args, "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["walk_back_in_budget"] is False
-    assert main([*args, "--json", "--no-free-walk-back"]) == 0
+    assert main([*args, "--json", "--set", "walk_back_in_budget=true"]) == 0
     assert json.loads(capsys.readouterr().out)["walk_back_in_budget"] is True
     assert main(args) == 0
     assert "(walks back not in it)" in capsys.readouterr().out
@@ -723,40 +724,40 @@ def test_a_least_sure_retry_returns_to_the_smallest_margin_and_resumes_there(env
 
 
 def test_least_sure_below_needs_the_least_sure_retry(data: Path) -> None:
-    with pytest.raises(BadInput, match="needs --retry least-sure"):
+    with pytest.raises(BadInput, match="needs retry least-sure"):
         NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", least_sure_below=0.1)
-    with pytest.raises(BadInput, match="in \\[0, 1\\]"):
+    with pytest.raises(ValidationError, match="least_sure_below"):
         NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", retry="least-sure", least_sure_below=2.0)
     with pytest.raises(ValueError, match="margin"):
         ActionChoice(0, 0, 0.5, margin=1.5)
 
 
-@pytest.mark.parametrize("given, flag", [({"threshold": 0.3}, "--threshold"), ({"audit": True}, "--audit"),
-                                         ({"retry": "best-r"}, "--retry"), ({"max_backtracks": 2}, "--max-backtracks"),
-                                         ({"backtrack_rule": "cautious"}, "--backtrack-rule"),
-                                         ({"r_reading": "policy"}, "--r-reading"),
-                                         ({"ensemble_r": "min"}, "--ensemble-r"),
-                                         ({"threshold_by_move": (0.2, 0.3)}, "--threshold-by-move")])
+@pytest.mark.parametrize("given, flag", [({"threshold": 0.3}, "threshold"), ({"audit": True}, "audit"),
+                                         ({"retry": "best-r"}, "retry"), ({"max_backtracks": 2}, "max_backtracks"),
+                                         ({"backtrack_rule": "cautious"}, "backtrack_rule"),
+                                         ({"r_reading": "policy"}, "r_reading"),
+                                         ({"ensemble_r": "min"}, "ensemble_r"),
+                                         ({"threshold_by_move": (0.2, 0.3)}, "threshold_by_move")])
 def test_options_that_only_shape_backtracking_are_refused_without_it(data: Path, given: dict[str, Any],
                                                                      flag: str) -> None:
     # Without --backtrack R is never read: the option would change nothing and still be echoed in the JSON.
-    with pytest.raises(BadInput, match=f"{flag}.*give --backtrack too"):
+    with pytest.raises(BadInput, match=f"{flag}.*turn backtrack on too"):
         NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", **given)
     NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", backtrack=True, **given)
 
 
 def test_r_options_that_would_be_ignored_together_and_bad_numbers_are_refused(data: Path, tmp_path: Path) -> None:
     base = {"data_dir": data, "dataset": "r2r", "split": "val_seen", "backtrack": True}
-    with pytest.raises(BadInput, match="--ensemble-r combines"):
+    with pytest.raises(BadInput, match="ensemble_r combines"):
         NavEvalOptions(**base, r_reading="back", ensemble_r="min")
     for extra in ({"r_reading": "policy"}, {"ensemble_r": "min"}):
-        with pytest.raises(BadInput, match="--oracle-r replaces R"):
+        with pytest.raises(BadInput, match="oracle_r replaces R"):
             NavEvalOptions(**base, oracle_r=True, **extra)
     for threshold in (-0.1, 5.0):
-        with pytest.raises(BadInput, match="threshold must be in"):
+        with pytest.raises(ValidationError, match="threshold"):
             NavEvalOptions(**base, threshold=threshold)
     for moves in (0, -3):
-        with pytest.raises(BadInput, match="max-moves must be >= 1"):
+        with pytest.raises(ValidationError, match="max_moves"):
             NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", max_moves=moves)
     # An output file whose folder is missing is refused before the episodes run, not after.
     with pytest.raises(BadInput, match="its folder does not exist"):
@@ -765,9 +766,9 @@ def test_r_options_that_would_be_ignored_together_and_bad_numbers_are_refused(da
 
 
 def test_backtrack_limits_are_checked_and_reported(data: Path) -> None:
-    with pytest.raises(BadInput, match="backtrack-max-step"):
+    with pytest.raises(ValidationError, match="backtrack_max_step"):
         NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", backtrack_max_step=0)
-    with pytest.raises(BadInput, match="max-backtracks"):
+    with pytest.raises(ValidationError, match="max_backtracks"):
         NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", max_backtracks=-1)
     out = run_nav_evaluation(NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", backtrack=True,
                                             audit=True, backtrack_max_step=3, max_backtracks=1, progress=False,
@@ -793,24 +794,24 @@ def test_the_backtrack_rule_is_cautious_for_a_learned_model_on_reverie_and_the_p
     # an explicit part overrides the rule's
     assert backtrack_rule(opts("reverie", retry="start", max_backtracks=3), learned=True) == \
         BacktrackRule("cautious", "start", max_step=2, max_backtracks=3)
-    with pytest.raises(BadInput, match="backtrack-rule"):
+    with pytest.raises(ValidationError, match="backtrack_rule"):
         opts("r2r", backtrack_rule="greedy")
 
 
 def test_the_result_names_the_backtrack_rule_it_ran(data: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from cli.main import main
 
-    args = ["eval", "nav", "--data", str(data), "--dataset", "r2r", "--split", "val_seen", "--quiet", "--no-baselines",
+    args = ["eval", "nav", "--data", str(data), "--dataset", "r2r", "--split", "val_seen", "--quiet", "--set", "baselines=false",
             "--backtrack"]
     assert main([*args, "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert (out["backtrack_rule"], out["retry"], out["backtrack_max_step"], out["max_backtracks"]) == \
         ("paper", "start", None, None)
-    assert main([*args, "--json", "--backtrack-rule", "cautious", "--max-backtracks", "2"]) == 0
+    assert main([*args, "--json", "--preset", "cautious", "--set", "max_backtracks=2"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert (out["backtrack_rule"], out["retry"], out["backtrack_max_step"], out["max_backtracks"]) == \
         ("cautious", "start-unvisited", 2, 2)
-    assert main([*args, "--backtrack-rule", "cautious"]) == 0
+    assert main([*args, "--preset", "cautious"]) == 0
     assert "backtrack rule cautious: x 0.25, retry start-unvisited, R judged on the first 2 moves" in \
         capsys.readouterr().out
 
@@ -829,7 +830,7 @@ def test_the_oracle_r_keeps_the_models_moves_and_reads_r_from_the_goal(env: Mp3d
     assert result.trajectory == [VP[k] for k in "srsab"] and result.backtracks == 1
     assert result.attempts[0].readings == (LOW,) and result.attempts[1].readings == (HIGH, HIGH)
     assert oracle.name == "scripted+oracle-r" and len(inner.calls) == 4
-    with pytest.raises(BadInput, match="give --backtrack too"):
+    with pytest.raises(BadInput, match="turn backtrack on too"):
         NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", oracle_r=True)
     out = run_nav_evaluation(NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", backtrack=True,
                                             oracle_r=True, baselines=False, progress=False))
@@ -858,7 +859,7 @@ def test_a_noisy_oracle_turns_readings_over_at_its_rate_and_repeats_itself(env: 
     assert noisy == readings(0.3, 0) and noisy != readings(0.3, 1)
     with pytest.raises(ValueError, match="flip probability"):
         OracleR(ScriptedActionModel([]), env, 1.5)
-    with pytest.raises(BadInput, match="needs --oracle-r"):
+    with pytest.raises(BadInput, match="it needs oracle_r"):
         NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", backtrack=True, oracle_flip=0.2)
     out = run_nav_evaluation(NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", backtrack=True,
                                             oracle_r=True, oracle_flip=0.2, baselines=False, progress=False))

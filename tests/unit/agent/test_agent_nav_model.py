@@ -569,6 +569,8 @@ def test_an_ensemble_combines_its_members_r_and_s_as_asked() -> None:
 def test_eval_nav_rejects_an_unknown_or_single_model_ensemble_combine(tiny: tuple[Path, dict, list],
                                                                        capsys: pytest.CaptureFixture[str]) -> None:
     from evaluation.nav import NavEvalOptions, make_model
+    from pydantic import ValidationError
+
     from kg_schema.errors import BadInput
     from services.agent.nav_model.model import EnsembleActionModel
 
@@ -577,10 +579,10 @@ def test_eval_nav_rejects_an_unknown_or_single_model_ensemble_combine(tiny: tupl
     assert isinstance(pair, EnsembleActionModel) and (pair.r_combine, pair.s_combine) == ("min", "median")
     with pytest.raises(BadInput, match="combine an ensemble"):
         make_model(str(out), 2.0, "r2r", ensemble_r="min")
-    with pytest.raises(BadInput, match="ensemble-r must be one of"):
+    with pytest.raises(ValidationError, match="ensemble_r"):
         NavEvalOptions(data_dir=DATA_DIR, dataset="r2r", split="val_seen", ensemble_r="mode")
     code = cli_main(["eval", "nav", "--data", str(DATA_DIR), "--dataset", "r2r", "--split", "val_seen",
-                     "--model", str(out), "--backtrack", "--ensemble-r", "min", "--limit", "1", "--quiet"])
+                     "--model", str(out), "--backtrack", "--set", "ensemble_r=min", "--limit", "1", "--quiet"])
     err = capsys.readouterr().err
     assert code == 2 and "combine an ensemble" in err and err.count("\n") == 1
 
@@ -661,10 +663,10 @@ def test_the_r_readings_report_the_policys_probabilities(tiny: tuple[Path, dict,
     # Through eval nav: a learned model reads it; the heuristic has no policy to read (one-line error).
     out, _, _ = tiny
     code = cli_main(["eval", "nav", "--data", str(DATA_DIR), "--dataset", "r2r", "--split", "val_seen",
-                     "--model", str(out), "--backtrack", "--r-reading", "policy", "--limit", "2", "--quiet",
-                     "--no-baselines", "--json"])
+                     "--model", str(out), "--backtrack", "--set", "r_reading=policy", "--limit", "2", "--quiet",
+                     "--set", "baselines=false", "--json"])
     assert code == 0 and json.loads(capsys.readouterr().out)["r_reading"] == "policy"
     code = cli_main(["eval", "nav", "--data", str(DATA_DIR), "--dataset", "r2r", "--split", "val_seen",
-                     "--model", "heuristic", "--backtrack", "--r-reading", "policy", "--limit", "1", "--quiet"])
+                     "--model", "heuristic", "--backtrack", "--set", "r_reading=policy", "--limit", "1", "--quiet"])
     err = capsys.readouterr().err
     assert code == 2 and "reads a learned model's policy" in err and err.count("\n") == 1

@@ -28,7 +28,7 @@ def test_an_invalid_setting_from_the_environment_is_one_line_naming_the_variable
     monkeypatch.setenv("EVENTKG_MAX_MOVES", "abc")
     get_agent_settings.cache_clear()            # settings are read once per process
     code = main(["eval", "nav", "--data", str(DATA_DIR), "--dataset", "r2r", "--split", "val_seen",
-                 "--limit", "1", "--quiet", "--no-baselines"])
+                 "--limit", "1", "--quiet", "--set", "baselines=false"])
     get_agent_settings.cache_clear()
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1
