@@ -335,7 +335,8 @@ def test_threshold_by_move_is_checked_reported_and_read_from_the_cli(data: Path,
                                             threshold_by_move=(0.25, 0.25, 0.6), progress=False, baselines=False))
     assert out["threshold_by_move"] == [0.25, 0.25, 0.6] and out["threshold"] == 0.25
     assert main(["eval", "nav", "--data", str(data), "--dataset", "r2r", "--split", "val_seen",
-                 "--set", "baselines=false", "--quiet", "--backtrack", "--set", "threshold_by_move=[0.25,0.2,0.6]"]) == 0
+                 "--set", "baselines=false", "--quiet", "--backtrack",
+                 "--set", "threshold_by_move=[0.25,0.2,0.6]"]) == 0
     assert "x by move 0.25,0.2,0.6" in capsys.readouterr().out
     assert main(["eval", "nav", "--data", str(data), "--dataset", "r2r", "--split", "val_seen", "--backtrack",
                  "--set", "threshold_by_move=[0.2,x]"]) == 2
@@ -532,7 +533,8 @@ def test_the_cli_runs_eval_nav_and_prints_json(data: Path, capsys: pytest.Captur
 def test_the_cli_walks_back_off_the_budget_unless_told(data: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from cli.main import main
 
-    args = ["eval", "nav", "--data", str(data), "--dataset", "r2r", "--split", "val_seen", "--quiet", "--set", "baselines=false"]
+    args = ["eval", "nav", "--data", str(data), "--dataset", "r2r", "--split", "val_seen", "--quiet",
+            "--set", "baselines=false"]
     assert main([*args, "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["walk_back_in_budget"] is False
     assert main([*args, "--json", "--set", "walk_back_in_budget=true"]) == 0
@@ -801,8 +803,8 @@ def test_the_backtrack_rule_is_cautious_for_a_learned_model_on_reverie_and_the_p
 def test_the_result_names_the_backtrack_rule_it_ran(data: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from cli.main import main
 
-    args = ["eval", "nav", "--data", str(data), "--dataset", "r2r", "--split", "val_seen", "--quiet", "--set", "baselines=false",
-            "--backtrack"]
+    args = ["eval", "nav", "--data", str(data), "--dataset", "r2r", "--split", "val_seen", "--quiet",
+            "--set", "baselines=false", "--backtrack"]
     assert main([*args, "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert (out["backtrack_rule"], out["retry"], out["backtrack_max_step"], out["max_backtracks"]) == \

@@ -568,9 +568,9 @@ def test_an_ensemble_combines_its_members_r_and_s_as_asked() -> None:
 
 def test_eval_nav_rejects_an_unknown_or_single_model_ensemble_combine(tiny: tuple[Path, dict, list],
                                                                        capsys: pytest.CaptureFixture[str]) -> None:
-    from evaluation.nav import NavEvalOptions, make_model
     from pydantic import ValidationError
 
+    from evaluation.nav import NavEvalOptions, make_model
     from kg_schema.errors import BadInput
     from services.agent.nav_model.model import EnsembleActionModel
 
