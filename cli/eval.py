@@ -51,36 +51,22 @@ def _plan(args: argparse.Namespace) -> int:
     import asyncio
 
     from evaluation.plan import EvalOptions, run_evaluation
-    from services.agent.environments.alfred_replay import SignalNoise
-    from services.planner.schemas import PlanMode
+    from evaluation.run_config import build
     from services.planner.settings import get_settings
 
     settings = get_settings()
-    s_flip, r_std = args.signal_noise
-    opts = EvalOptions(alfred_dir=args.alfred, split=args.split, policy=args.policy, mode=PlanMode(args.mode),
-                       backtrack=args.backtrack, limit=args.limit, kg_url=args.kg_url or settings.kg_api_url,
-                       k=args.k, use_scene=args.scene, train_split=args.train_split, train_limit=args.train_limit,
-                       concurrency=args.concurrency, progress=not args.quiet,
-                       oracle_grounding=args.oracle_grounding, graph_weight=args.graph_weight,
-                       signal_noise=SignalNoise(s_flip, r_std), signal_seed=args.signal_seed,
-                       named_source=not args.no_named_source, source_every_fetch=args.source_every_fetch,
-                       chain_weight=args.chain_weight, chain_k=args.chain_k, goal_k=args.goal_k,
-                       scene_k=args.scene_k, scene_vote=args.scene_vote, scene_share=args.scene_share,
-                       plans=args.plans)
+    given = {k: v for k, v in {"train_split": args.train_split, "train_limit": args.train_limit,
+                               "policy": args.policy, "mode": args.mode, "backtrack": args.backtrack,
+                               "use_scene": args.scene, "limit": args.limit, "plans": args.plans}.items()
+             if v is not None}
+    if args.quiet:
+        given["progress"] = False
+    opts = build(EvalOptions, "plan", {"alfred_dir": args.alfred, "split": args.split,
+                                       "kg_url": args.kg_url or settings.kg_api_url},
+                 preset=args.preset, config=args.config, given=given, sets=args.set)
     result = asyncio.run(run_evaluation(opts, settings))
     print(json.dumps(result, indent=2) if args.json else _plan_table(result))
     return 0
-
-
-def _signal_noise(text: str) -> tuple[float, float]:
-    """`S_FLIP,R_STD`, e.g. `0.02,0.1`."""
-    try:
-        s_flip, r_std = (float(x) for x in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected S_FLIP,R_STD (two numbers), got {text!r}") from None
-    if not 0.0 <= s_flip <= 1.0 or r_std < 0.0:
-        raise argparse.ArgumentTypeError(f"need 0 <= S_FLIP <= 1 and R_STD >= 0, got {text!r}")
-    return s_flip, r_std
 
 
 def _plan_table(r: dict[str, Any]) -> str:
@@ -159,69 +145,40 @@ def _add_extraction(evals: argparse._SubParsersAction) -> None:
 
 
 def _add_plan(evals: argparse._SubParsersAction) -> None:
-    """`eval plan`."""
+    """`eval plan`: the run's main options here; the kg policy's knobs and the ablations in a preset,
+    a config file or --set."""
     from evaluation.plan_baselines import NEAREST_GOAL, ORACLE_MODE_PLAN
-    from services.planner.settings import (
-        CHAIN_K,
-        CHAIN_WEIGHT,
-        GOAL_K,
-        GRAPH_WEIGHT,
-        SCENE_K,
-        SCENE_SHARE,
-        SCENE_VOTE,
-        SOURCE_EVERY_FETCH,
-    )
+    from evaluation.run_config import preset_names
+    from kg_schema.modes import PlanMode, PolicyName, values
 
-    pl = evals.add_parser("plan", help="ALFRED plan accuracy from the goal alone (HLP) and replay episodes")
+    pl = evals.add_parser("plan", help="ALFRED plan accuracy from the goal alone (HLP) and replay episodes",
+                          epilog="The kg policy's configuration (goal_k, chain_k, graph_weight, chain_weight, "
+                          "scene_k, ...) and the ablations (oracle_grounding, named_source, signal_noise, "
+                          "signal_seed, k, concurrency) are keys of --config / --preset / --set: "
+                          "docs/evaluation.md, \"Configuration\".")
     pl.add_argument("--alfred", type=Path, default=DEFAULT_DATA_DIR,
                     help="data root (or ALFRED folder) holding json_2.1.0/<split>")
     pl.add_argument("--split", required=True,
                     help="split to evaluate: valid_seen, or one carved from train: dev-unseen (held-out floor "
                     "plans), train-holdout (a fixed 1/20 of train's trajectories in seen floor plans)")
-    pl.add_argument("--train-split", default="train",
-                    help="split the kg policy's plan model learns from (must not overlap --split: "
-                    "train-fit for the splits carved from train)")
+    pl.add_argument("--train-split", help="split the kg policy's plan model learns from (default train; must not "
+                    "overlap --split: train-fit for the splits carved from train)")
     pl.add_argument("--train-limit", type=int, help="at most this many train annotations for the plan model")
-    pl.add_argument("--policy", default="kg", choices=["kg", "llm", NEAREST_GOAL, ORACLE_MODE_PLAN],
-                    help=f"planner policy; baselines: {NEAREST_GOAL} (copy the most similar train goal's plan), "
-                    f"{ORACLE_MODE_PLAN} (ORACLE: the gold pddl_params, then their most common train plan)")
-    pl.add_argument("--graph-weight", type=float, default=GRAPH_WEIGHT,
-                    help="ablation: weight w of the retrieved successors L in the kg policy's score "
-                    "(1-w-v) P_model + w P_graph + v P_chains")
-    pl.add_argument("--chain-weight", type=float, default=CHAIN_WEIGHT,
-                    help="ablation: weight v of the similar train tasks' chains (kNN plan transfer); "
-                    "--graph-weight 0 --chain-weight 0 --goal-k 0 is the planner with retrieval off")
-    pl.add_argument("--chain-k", type=int, default=CHAIN_K,
-                    help="similar train tasks retrieved with their chains (for --goal-k and the chain vote)")
-    pl.add_argument("--goal-k", type=int, default=GOAL_K,
-                    help="ablation: the similar train tasks of the goal's type whose subgoal args read the "
-                    "goal's ambiguous words and unsaid roles (0: off)")
-    pl.add_argument("--scene-k", type=int, default=SCENE_K,
-                    help="without --scene: the likeliest train scenes (from the goal's classes and, with --goal-k, "
-                    "the similar tasks' scenes) whose location priors are mixed (0: off)")
-    pl.add_argument("--scene-vote", type=float, default=SCENE_VOTE,
-                    help="weight of the similar tasks' scenes against the goal's classes in that guess")
-    pl.add_argument("--scene-share", type=float, default=SCENE_SHARE,
-                    help="share of the location prior the guessed scenes' priors take (the rest: scene-free)")
-    pl.add_argument("--oracle-grounding", action="store_true",
-                    help="ORACLE ablation: the kg policy gets the gold pddl_params instead of reading the goal")
-    pl.add_argument("--no-named-source", action="store_true",
-                    help="ablation: the kg policy ignores a source the goal names (\"the pillow from the sofa\")")
-    pl.add_argument("--source-every-fetch", action=argparse.BooleanOptionalAction, default=SOURCE_EVERY_FETCH,
-                    help="the kg policy sends every fetch of the object (the second of a two-object task too) to "
-                    "the source the goal names, not only the first")
-    pl.add_argument("--mode", default="planS", choices=["planD", "planS", "planF"])
-    pl.add_argument("--backtrack", action="store_true", help="replay episodes with the backtracking controller")
-    pl.add_argument("--signal-noise", type=_signal_noise, default=(0.0, 0.0), metavar="S_FLIP,R_STD",
-                    help="noise on the replay's simulated S/R: each S flips with probability S_FLIP, each R gets "
-                    "Gaussian noise of std R_STD (default 0,0: the oracle signal)")
-    pl.add_argument("--signal-seed", type=int, default=0, help="seed of the signal noise")
-    pl.add_argument("--scene", action="store_true",
+    pl.add_argument("--policy", choices=[*values(PolicyName), NEAREST_GOAL, ORACLE_MODE_PLAN],
+                    help=f"planner policy (default kg); baselines: {NEAREST_GOAL} (copy the most similar train "
+                    f"goal's plan), {ORACLE_MODE_PLAN} (ORACLE: the gold pddl_params, then their most common "
+                    "train plan)")
+    pl.add_argument("--mode", choices=values(PlanMode), help="how the planner uses the graph (default planS)")
+    pl.add_argument("--backtrack", action="store_true", default=None,
+                    help="replay episodes with the backtracking controller")
+    pl.add_argument("--scene", action="store_true", default=None,
                     help="give the planner the scene id (scene.floor_plan) for scene-conditioned priors")
     pl.add_argument("--limit", type=int, help="at most this many annotations")
-    pl.add_argument("--k", type=int, default=5, help="similar subtasks retrieved per step")
     pl.add_argument("--kg-url", help="knowledge service URL (default EVENTKG_KG_API_URL)")
-    pl.add_argument("--concurrency", type=int, default=16, help="episodes planned at once")
+    pl.add_argument("--config", type=Path, metavar="FILE", help="a TOML file of run options (flat keys)")
+    pl.add_argument("--preset", choices=preset_names("plan"), help="a named configuration shipped in the repo")
+    pl.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="one run option, over the preset and the config file (repeatable; VALUE in TOML)")
     pl.add_argument("--quiet", action="store_true", help="no progress bars")
     pl.add_argument("--json", action="store_true", help="print the result as JSON")
     pl.add_argument("--plans", type=Path, metavar="FILE",

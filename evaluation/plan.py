@@ -33,6 +33,8 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
+from pydantic import ConfigDict, Field, field_validator
+
 from evaluation.leak_guard import SplitLeak, refuse_environments, refuse_loads
 from evaluation.plan_baselines import (
     NEAREST_GOAL,
@@ -45,6 +47,7 @@ from evaluation.plan_baselines import (
 )
 from evaluation.plan_errors import episode_row
 from kg_schema.graph import Dataset, task_uid
+from kg_schema.modes import values
 from kg_schema.records import Subgoal, Subtask, TaskRecord, normalise_subgoal
 from kg_schema.splits import CARVED_SPLITS, splits_overlap
 from services.agent.backtracking import BacktrackingController
@@ -66,22 +69,12 @@ from services.planner.alfred.source import load_plan_model
 from services.planner.core import PlannerCore, from_wire, query_of, to_wire
 from services.planner.knowledge import Knowledge
 from services.planner.policies.base import Policy
-from services.planner.policies.kg import KgPolicy
-from services.planner.policies.llm import LlmPolicy
+from services.planner.policies.kg_config import KgPolicyConfig
 from services.planner.policies.llm_client import ChatClient
 from services.planner.schemas import PlanMode, PlanRequest, PlanResponse, ReplanRequest
-from services.planner.settings import (
-    CHAIN_K,
-    CHAIN_WEIGHT,
-    GOAL_K,
-    GRAPH_WEIGHT,
-    SCENE_K,
-    SCENE_SHARE,
-    SCENE_VOTE,
-    SOURCE_EVERY_FETCH,
-    PlannerSettings,
-    PolicyName,
-)
+from services.planner.settings import PlannerSettings, PolicyName
+from services.planner.wiring import build_core as build_core_of
+from services.planner.wiring import build_policies
 
 EXTRA_STEPS = 10               # a rollout may run this many steps past the expert's length
 EVAL_CACHE_SIZE = 200_000      # retrieval answers kept during one evaluation (see Knowledge)
@@ -92,34 +85,52 @@ SR_DEFINITION = ("all gold subgoals done in order; a wrong subtask that is not b
                  "is an ordered subsequence of the executed plan'")
 
 
-@dataclass(frozen=True)
-class EvalOptions:
+class EvalOptions(KgPolicyConfig):
+    """One `eventkg eval plan` run: the kg policy's configuration (KgPolicyConfig), what it runs on,
+    and the ablations (oracle grounding, the named source, the replay's signal noise)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, arbitrary_types_allowed=True)
+
     alfred_dir: Path
     split: str
-    policy: str = PolicyName.KG.value
+    policy: str = Field(default=PolicyName.KG.value,
+                        description=f"kg, llm, or a baseline: {NEAREST_GOAL}, {ORACLE_MODE_PLAN}")
     mode: PlanMode = PlanMode.PLAN_S
     backtrack: bool = False
-    limit: int | None = None
+    limit: int | None = Field(default=None, ge=0)
     kg_url: str = "http://127.0.0.1:8100"
-    k: int = 5
-    use_scene: bool = False
+    k: int = Field(default=5, ge=1, le=100)
+    use_scene: bool = Field(default=False, description="give the planner the scene id (scene-conditioned priors)")
     train_split: str = "train"
-    train_limit: int | None = None
-    oracle_grounding: bool = False  # ablation: the kg policy is given the gold pddl_params as its frame
-    graph_weight: float = GRAPH_WEIGHT  # ablation: the kg policy's weight of the retrieved L
-    chain_weight: float = CHAIN_WEIGHT  # ablation: the kg policy's weight of the similar tasks' chains
-    chain_k: int = CHAIN_K              # similar tasks retrieved with their chains
-    goal_k: int = GOAL_K                # ablation: of them, those whose arguments read the goal (0: off)
-    scene_k: int = SCENE_K              # ablation: likeliest scenes mixed when the scene is not given (0: off)
-    scene_vote: float = SCENE_VOTE      # ablation: weight of the similar tasks' scenes in that guess
-    scene_share: float = SCENE_SHARE    # ablation: share of the location prior the guessed scenes take
-    concurrency: int = 16
+    train_limit: int | None = Field(default=None, ge=1)
+    oracle_grounding: bool = Field(default=False, description="ORACLE ablation: the gold pddl_params as the frame")
+    concurrency: int = Field(default=16, ge=1, le=256)
     progress: bool = True
-    named_source: bool = True       # ablation: False, the kg policy ignores a source the goal names
-    source_every_fetch: bool = SOURCE_EVERY_FETCH  # the named source for every fetch of the object, not the first only
-    signal_noise: SignalNoise = field(default_factory=SignalNoise)  # the replay's S/R noise (none: oracle)
+    named_source: bool = Field(default=True, description="ablation: false, ignore a source the goal names")
+    signal_noise: SignalNoise = Field(default_factory=SignalNoise,
+                                      description="the replay's S/R noise [s_flip, r_std] (none: the oracle signal)")
     signal_seed: int = 0
-    plans: Path | None = None       # write each episode's plan here (JSON lines, evaluation/plan_errors.py)
+    plans: Path | None = Field(default=None, description="write each episode's plan here (JSON lines)")
+
+    @field_validator("policy")
+    @classmethod
+    def _known_policy(cls, value: str) -> str:
+        known = [*values(PolicyName), NEAREST_GOAL, ORACLE_MODE_PLAN]
+        if value not in known:
+            raise ValueError(f"policy must be one of {', '.join(known)}")
+        return value
+
+    @field_validator("signal_noise", mode="before")
+    @classmethod
+    def _noise(cls, value: Any) -> Any:
+        if isinstance(value, list | tuple):
+            if len(value) != 2:
+                raise ValueError("signal_noise is [s_flip, r_std]")
+            return SignalNoise(float(value[0]), float(value[1]))
+        return value
+
+    def policy_config(self) -> KgPolicyConfig:
+        return KgPolicyConfig(**self.model_dump(include=set(KgPolicyConfig.model_fields)))
 
 
 @dataclass
@@ -409,24 +420,17 @@ def build_core(opts: EvalOptions, settings: PlannerSettings, client: AsyncKgApiC
                plan_model: AlfredPlanModel | None, chat: ChatClient | None,
                frames: dict[str, Any] | None = None) -> tuple[PlannerCore, Policy]:
     frames = frames or {}
-    weights: dict[str, Any] = {"graph_weight": opts.graph_weight, "chain_weight": opts.chain_weight,
-                               "goal_k": opts.goal_k, "scene_k": opts.scene_k, "scene_vote": opts.scene_vote,
-                               "scene_share": opts.scene_share, "source_every_fetch": opts.source_every_fetch}
-    kg = KgPolicy(plan_model, max_steps=settings.max_plan_steps, **weights)
-    policies: dict[PolicyName, Policy] = {PolicyName.KG: kg}
-    if chat is not None:
-        vocabulary = plan_model.vocabulary.names if plan_model is not None else None
-        policies[PolicyName.LLM] = LlmPolicy(chat, kg, vocabulary)
-    core = PlannerCore(Knowledge(client, cache_size=EVAL_CACHE_SIZE), policies, PolicyName.KG,
-                       chain_k=opts.chain_k if opts.chain_weight > 0 or opts.goal_k > 0 else 0)
+    config = opts.policy_config()
+    core = build_core_of(Knowledge(client, cache_size=EVAL_CACHE_SIZE),
+                         build_policies(plan_model, config, settings.max_plan_steps, chat), config)
     if opts.policy == NEAREST_GOAL:
         return core, NearestGoalCopy(client)
     if opts.policy == ORACLE_MODE_PLAN:
         return core, OracleModePlan(load_train_plans(opts), frames)
     if opts.oracle_grounding:
-        return core, OracleFrameKg(plan_model, frames, max_steps=settings.max_plan_steps, **weights)
+        return core, OracleFrameKg(plan_model, frames, max_steps=settings.max_plan_steps, config=config)
     if not opts.named_source and opts.policy == PolicyName.KG.value:
-        return core, NoNamedSourceKg(plan_model, max_steps=settings.max_plan_steps, **weights)
+        return core, NoNamedSourceKg(plan_model, max_steps=settings.max_plan_steps, config=config)
     return core, core.policy(PolicyName(opts.policy))
 
 

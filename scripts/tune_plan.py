@@ -44,8 +44,10 @@ from services.planner.core import PlannerCore
 from services.planner.knowledge import Knowledge
 from services.planner.policies.base import PlanContext
 from services.planner.policies.kg import KgPolicy
+from services.planner.policies.kg_config import KgPolicyConfig
 from services.planner.schemas import PlanMode
-from services.planner.settings import CHAIN_K, PolicyName
+from services.planner.settings import PolicyName
+from services.planner.wiring import build_core, build_policies
 
 FLOATS = {"graph_weight", "chain_weight", "scene_vote", "scene_share"}
 INTS = {"goal_k", "scene_k"}
@@ -107,8 +109,10 @@ async def sweep(args: argparse.Namespace) -> int:
               flush=True)
         for text in args.configs:
             config = parse_config(text)
-            core = PlannerCore(knowledge, {}, PolicyName.KG, chain_k=int(config.get("chain_k", CHAIN_K)))
-            policy = KgPolicy(model, **{k: v for k, v in config.items() if k not in CORE_INTS})  # type: ignore[arg-type]
+            policy_config = KgPolicyConfig(**config)
+            core = build_core(knowledge, build_policies(model, policy_config, 30, None), policy_config)
+            policy = core.policies[PolicyName.KG]
+            assert isinstance(policy, KgPolicy)
             ev = Evaluator(core, policy, opts)
             started = time.perf_counter()
             await _run_all(episodes, ev.rollout, opts.concurrency, text, False)

@@ -18,11 +18,10 @@ from services.planner.alfred.source import LoadedModel, current_load, load_plan_
 from services.planner.core import PlannerCore
 from services.planner.errors import install_planner_error_handlers
 from services.planner.knowledge import Knowledge
-from services.planner.policies.base import Policy
-from services.planner.policies.kg import KgPolicy
-from services.planner.policies.llm import LlmPolicy
+from services.planner.policies.kg_config import KgPolicyConfig
 from services.planner.policies.llm_client import ChatClient
-from services.planner.settings import PlannerSettings, PolicyName, get_settings
+from services.planner.settings import PlannerSettings, get_settings
+from services.planner.wiring import build_core, build_policies
 from services.web.admission import install_admission
 
 log = logging.getLogger("services.planner")
@@ -46,32 +45,20 @@ def chat_client(settings: PlannerSettings) -> ChatClient:
                       retries=settings.llm_retries, max_tokens=settings.llm_max_tokens)
 
 
-def build_policies(settings: PlannerSettings, plan_model: AlfredPlanModel | None,
-                   chat: ChatClient) -> dict[PolicyName, Policy]:
-    kg = KgPolicy(plan_model, max_steps=settings.max_plan_steps, graph_weight=settings.graph_weight,
-                  chain_weight=settings.chain_weight, goal_k=settings.goal_k, scene_k=settings.scene_k,
-                  scene_vote=settings.scene_vote, scene_share=settings.scene_share,
-                  source_every_fetch=settings.source_every_fetch)
-    vocabulary = plan_model.vocabulary.names if plan_model is not None else None
-    return {PolicyName.KG: kg, PolicyName.LLM: LlmPolicy(chat, kg, vocabulary)}
-
-
 class PlanKnowledge:
     """The plan model the policies use and where it came from; `refresh` rebuilds it from the graph."""
 
     def __init__(self, settings: PlannerSettings, client: AsyncKgApiClient, chat: ChatClient) -> None:
         self.settings, self.client, self.chat = settings, client, chat
+        self.config = KgPolicyConfig.from_file(settings.kg_policy_config)
         self.loaded: LoadedModel | None = None
         self.status = "not loaded"
         self.core: PlannerCore | None = None
 
     def use(self, model: AlfredPlanModel | None) -> None:
-        policies = build_policies(self.settings, model, self.chat)
+        policies = build_policies(model, self.config, self.settings.max_plan_steps, self.chat)
         if self.core is None:
-            # Neither the chain vote nor the goal's neighbours: the similar tasks are not asked for at all.
-            uses = self.settings.chain_weight > 0 or self.settings.goal_k > 0
-            chain_k = self.settings.chain_k if uses else 0
-            self.core = PlannerCore(Knowledge(self.client), policies, self.settings.default_policy, chain_k=chain_k)
+            self.core = build_core(Knowledge(self.client), policies, self.config, self.settings.default_policy)
         else:
             self.core.policies = policies  # one assignment: a request sees the old or the new model
 

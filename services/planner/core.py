@@ -14,7 +14,7 @@ from services.planner import schemas
 from services.planner.knowledge import Knowledge, RetrievalQuery
 from services.planner.policies.base import Decision, PlanContext, Policy
 from services.planner.schemas import Candidate, PlanRequest, PlanResponse, ReplanRequest
-from services.planner.settings import CHAIN_K, PolicyName
+from services.planner.settings import PolicyName
 
 
 def from_wire(s: schemas.Subtask) -> Subtask:
@@ -47,7 +47,7 @@ class PlannerCore:
     knowledge: Knowledge
     policies: dict[PolicyName, Policy]
     default_policy: PolicyName = PolicyName.KG
-    chain_k: int = CHAIN_K  # similar tasks whose chains are retrieved with L (0: none)
+    chain_k: int = 0  # similar tasks whose chains are retrieved with L (0: none; KgPolicyConfig.similar_tasks)
 
     def policy(self, name: PolicyName | None) -> Policy:
         chosen = name or self.default_policy

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from functools import lru_cache
+from pathlib import Path
 
 from pydantic import Field, SecretStr
 from pydantic_settings import SettingsConfigDict
@@ -11,19 +12,6 @@ from kg_schema.modes import PolicyName
 from kg_schema.paths import LOCAL_ENV_FILE
 from services.local_llm import LOCAL_LLM_URL, MODEL_ALIAS
 from services.web.admission import AdmissionConfig
-
-# The kg policy's mixing defaults (chosen on ALFRED valid_seen, confirmed best of a grid on train-holdout;
-# docs/evaluation.md, "Tuned on the hold-out").
-GRAPH_WEIGHT = 0.0  # measured: L's successors lower HLP at every weight tried with goal_k (docs/evaluation.md)
-CHAIN_WEIGHT = 0.0  # measured: the chain vote did not improve HLP at any weight tried (docs/evaluation.md)
-CHAIN_K = 20  # similar train tasks retrieved with their chains (for the goal's arguments and the chain vote)
-GOAL_K = 5    # of them, the most similar of the goal's task type whose arguments read the goal (a majority
-              # of their similarity mass overrules a role the goal names that none used; the goal_k most
-              # similar of any type, unanimous, overrule its task type; docs/evaluation.md, fifth pass)
-SCENE_K = 0   # scenes guessed when none is given (0: off; measured: lowers HLP at every setting tried)
-SCENE_VOTE = 1.0  # how much the similar tasks' scenes weigh against the goal's classes in that guess
-SCENE_SHARE = 1.0  # share of the location prior the guessed scenes' priors take (the rest: scene-free)
-SOURCE_EVERY_FETCH = False  # a source the goal names: mixed into every fetch of the object, not only the first
 
 
 class PlannerSettings(AdmissionConfig):
@@ -52,27 +40,9 @@ class PlannerSettings(AdmissionConfig):
     knowledge_refresh_s: float = Field(
         default=60.0, ge=0, description="seconds between checks of the graph's latest load; a changed load "
         "rebuilds the plan model (0: never check)")
-    graph_weight: float = Field(default=GRAPH_WEIGHT, ge=0, le=1,
-                                description="kg policy: weight of the retrieved successors L (paper eq. 5-6)")
-    chain_weight: float = Field(default=CHAIN_WEIGHT, ge=0, le=1,
-                                description="kg policy: weight of the similar train tasks' chains (kNN transfer)")
-    chain_k: int = Field(default=CHAIN_K, ge=1, le=50,
-                         description="kg policy: similar train tasks retrieved with their chains (read by "
-                         "goal_k and the chain vote)")
-    goal_k: int = Field(default=GOAL_K, ge=0, le=50,
-                        description="kg policy: similar train tasks (of the goal's task type) whose subgoal args "
-                        "disambiguate the goal's words and fill the roles it leaves unsaid (0: off)")
-    scene_k: int = Field(default=SCENE_K, ge=0, le=200,
-                         description="kg policy without a scene: the likeliest train scenes (from the goal's classes "
-                         "and the similar tasks' scenes) whose location priors are mixed (0: off)")
-    scene_vote: float = Field(default=SCENE_VOTE, ge=0,
-                              description="kg policy: weight of the similar tasks' scenes in that guess")
-    scene_share: float = Field(default=SCENE_SHARE, ge=0, le=1,
-                               description="kg policy: share of the location prior the guessed scenes' priors take")
-    source_every_fetch: bool = Field(default=SOURCE_EVERY_FETCH,
-                                     description="kg policy: a source the goal names (\"from the dresser\") is "
-                                     "where every fetch of the object goes (the second of a two-object task "
-                                     "too), not only the first")
+    kg_policy_config: Path | None = Field(
+        default=None, description="a TOML file of the kg policy's configuration (KgPolicyConfig; "
+        "evaluation/presets/plan holds examples); none: the measured defaults")
     retry_after_s: int = Field(default=5, ge=1, description="Retry-After seconds of a 503 answer")
     max_plan_steps: int = Field(default=30, ge=1, description="a plan this long is done, whatever the policy says")
 

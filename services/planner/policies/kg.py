@@ -38,16 +38,8 @@ from services.planner.alfred.roles import GOTO, Roles, abstract, abstract_plan, 
 from services.planner.alfred.templates import describe
 from services.planner.alfred.vocabulary import Vocabulary
 from services.planner.policies.base import Decision, PlanContext, SimilarPlan, candidate_step
+from services.planner.policies.kg_config import KgPolicyConfig
 from services.planner.schemas import Candidate, PlanMode
-from services.planner.settings import (
-    CHAIN_WEIGHT,
-    GOAL_K,
-    GRAPH_WEIGHT,
-    SCENE_K,
-    SCENE_SHARE,
-    SCENE_VOTE,
-    SOURCE_EVERY_FETCH,
-)
 
 __all__ = ["KgPolicy", "chain_votes"]
 MAX_REPEATS = 3
@@ -57,20 +49,19 @@ class KgPolicy:
     name = "kg"
 
     def __init__(self, plan_model: AlfredPlanModel | None = None, max_steps: int = 30,
-                 graph_weight: float = GRAPH_WEIGHT, chain_weight: float = CHAIN_WEIGHT,
-                 goal_k: int = GOAL_K, scene_k: int = SCENE_K, scene_vote: float = SCENE_VOTE,
-                 scene_share: float = SCENE_SHARE, source_every_fetch: bool = SOURCE_EVERY_FETCH) -> None:
-        if graph_weight + chain_weight > 1:
-            raise ValueError(f"graph_weight + chain_weight must be at most 1 (got {graph_weight} + {chain_weight})")
+                 config: KgPolicyConfig | None = None, **knobs: float | int | bool) -> None:
+        """`knobs` override fields of `config` (the defaults when None): `KgPolicy(model, goal_k=0)`."""
+        config = KgPolicyConfig(**{**(config or KgPolicyConfig()).model_dump(), **knobs})
+        self.config = config
         self.plan_model = plan_model
         self.max_steps = max_steps
-        self.graph_weight = graph_weight
-        self.chain_weight = chain_weight
-        self.goal_k = goal_k
-        self.scene_k = scene_k
-        self.scene_vote = scene_vote
-        self.scene_share = scene_share
-        self.source_every_fetch = source_every_fetch
+        self.graph_weight = config.graph_weight
+        self.chain_weight = config.chain_weight
+        self.goal_k = config.goal_k
+        self.scene_k = config.scene_k
+        self.scene_vote = config.scene_vote
+        self.scene_share = config.scene_share
+        self.source_every_fetch = config.source_every_fetch
         self._default_vocabulary = Vocabulary.default()
 
     async def decide(self, ctx: PlanContext, candidates: Sequence[Candidate]) -> Decision:

@@ -32,10 +32,10 @@ def _nav(kg_url: str, planner_url: str, model: Path, mode: str, **kw: object) ->
 
 def test_eval_plan_runs_on_dev_unseen_against_a_train_fit_graph(capsys: pytest.CaptureFixture[str],
                                                                 fit_kg_url: str) -> None:
-    for goal_k in ("5", "0"):  # the similar-task retrieval on and off
+    for preset in ([], ["--preset", "retrieval-off"]):  # the similar-task retrieval on and off
         code = main(["eval", "plan", "--alfred", str(DATA_DIR), "--split", DEV_UNSEEN, "--train-split", TRAIN_FIT,
                      "--limit", "6", "--kg-url", fit_kg_url, "--policy", "kg", "--mode", "planS",
-                     "--goal-k", goal_k, "--json", "--quiet"])
+                     *preset, "--json", "--quiet"])
         assert code == 0
         result = json.loads(capsys.readouterr().out)
         assert result["split"] == DEV_UNSEEN and result["train_split"] == TRAIN_FIT and result["episodes"] == 6

@@ -37,14 +37,14 @@ def test_eval_plan_kg_reports_every_metric(capsys: pytest.CaptureFixture[str], k
 
 
 def test_eval_plan_scene_guess_flags_reach_the_json(capsys: pytest.CaptureFixture[str], kg_url: str) -> None:
-    result = _eval(capsys, kg_url, "--policy", "kg", "--mode", "planS", "--scene-k", "3", "--scene-vote", "2")
+    result = _eval(capsys, kg_url, "--policy", "kg", "--mode", "planS", "--set", "scene_k=3", "--set", "scene_vote=2")
     assert (result["scene_k"], result["scene_vote"]) == (3, 2.0)
     assert 0.0 <= result["hlp_accuracy"] <= result["interaction_accuracy"] <= 1.0
 
 
 def test_eval_plan_with_signal_noise_labels_it(capsys: pytest.CaptureFixture[str], kg_url: str) -> None:
     result = _eval(capsys, kg_url, "--policy", "kg", "--mode", "planS", "--backtrack",
-                   "--signal-noise", "0.05,0.1", "--signal-seed", "2")
+                   "--set", "signal_noise=[0.05,0.1]", "--set", "signal_seed=2")
     assert result["replay"]["signal"] == "noisy s_flip=0.05 r_std=0.1 seed=2"
     assert result["replay"]["signal_noise"] == {"s_flip": 0.05, "r_std": 0.1, "seed": 2}
 

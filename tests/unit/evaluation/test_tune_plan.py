@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import importlib.util
-import inspect
 
 import pytest
 
 from kg_schema.paths import PROJECT_ROOT
-from services.planner.policies.kg import KgPolicy
+from services.planner.policies.kg_config import KgPolicyConfig
 
 
 def _script():
@@ -41,11 +40,9 @@ def test_an_unknown_setting_names_the_known_ones() -> None:
         _script().parse_config("chain_size=3")
 
 
-def test_the_policy_settings_are_kgpolicys_arguments_and_chain_k_is_not() -> None:
+def test_the_settings_the_script_takes_are_the_kg_policys_configuration() -> None:
     tune = _script()
-    params = set(inspect.signature(KgPolicy).parameters)
-    assert params >= tune.FLOATS | tune.INTS | tune.BOOLS
-    assert not tune.CORE_INTS & params
+    assert set(KgPolicyConfig.model_fields) >= tune.FLOATS | tune.INTS | tune.BOOLS | tune.CORE_INTS
 
 
 @pytest.mark.parametrize("text", ["chain_k=51", "chain_k=-1"])

@@ -6,6 +6,7 @@ import asyncio
 
 import pytest
 
+from kg_schema.errors import BadInput
 from kg_schema.graph import Dataset
 from kg_schema.records import Subtask
 from services.kg_api.schemas import RetrieveResponse, StartResponse
@@ -71,7 +72,7 @@ def test_kg_policy_follows_the_plan_model_and_uses_the_graph_text(plan_model: Al
 def test_the_policy_reads_the_named_source_for_every_fetch_only_when_set() -> None:
     from services.planner.alfred import grounding as g
     from services.planner.alfred.plan_model import PlanExample
-    from services.planner.settings import PlannerSettings
+    from services.planner.policies.kg_config import KgPolicyConfig
 
     def two_books(first: str, second: str) -> tuple:
         return (("GotoLocation", (first,)), ("PickupObject", ("book",)), ("GotoLocation", ("sofa",)),
@@ -89,7 +90,7 @@ def test_the_policy_reads_the_named_source_for_every_fetch_only_when_set() -> No
     assert KgPolicy(model).choose(_ctx(goal, done), []).step.args == ("dresser",)  # type: ignore[union-attr]
     every = KgPolicy(model, source_every_fetch=True)
     assert every.choose(_ctx(goal, done), []).step.args == ("coffeetable",)  # type: ignore[union-attr]
-    assert PlannerSettings().source_every_fetch is False  # measured, not made the default (docs/evaluation.md)
+    assert KgPolicyConfig().source_every_fetch is False  # measured, not made the default (docs/evaluation.md)
 
 
 def test_kg_policy_says_done_when_the_plan_is_complete(plan_model: AlfredPlanModel) -> None:
@@ -225,5 +226,5 @@ def test_the_chain_weight_moves_the_choice(plan_model: AlfredPlanModel) -> None:
         PlanContext(**{**ctx.__dict__, "similar": similar}), [])
     assert without.step is not None and without.step.args == ("countertop",)
     assert with_chains.step is not None and with_chains.step.args == ("diningtable",)
-    with pytest.raises(ValueError, match="at most 1"):
+    with pytest.raises(BadInput, match="at most 1"):
         KgPolicy(plan_model, graph_weight=0.5, chain_weight=0.6)
