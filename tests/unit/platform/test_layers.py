@@ -26,8 +26,12 @@ CONTRACTS: dict[str, tuple[str, ...]] = {
     "services.kg_api": ("services.kg_api.client", "services.kg_api.schemas"),
     "services.planner": ("services.planner.schemas",),
 }
-# Everything the planner knows comes from kg_api over HTTP (issue 11): it may not import ingest at all.
-FORBIDDEN: dict[str, tuple[str, ...]] = {"services.planner": ("services.ingest",)}
+# The services read the graph, never the datasets: what the planner knows comes from kg_api over
+# HTTP, and kg_api and the agent know the graph's records only through kg_schema.
+FORBIDDEN: dict[str, tuple[str, ...]] = {"services.planner": ("services.ingest",),
+                                         "services.kg_api": ("services.ingest",),
+                                         "services.agent": ("services.ingest",),
+                                         "services.mcp_server": ("services.ingest",)}
 SERVICES_ABOVE = {"services.planner": ("services.kg_api",), "services.agent": ("services.planner", "services.kg_api"),
                   "services.mcp_server": ("services.planner", "services.kg_api")}
 PACKAGES = ("kg_schema", "services", "evaluation", "bench", "cli")
@@ -107,3 +111,16 @@ def test_the_check_catches_an_upward_import(tmp_path: Path, monkeypatch: pytest.
     monkeypatch.setattr(__import__(__name__, fromlist=["PROJECT_ROOT"]), "PROJECT_ROOT", tmp_path)
     found = violations()
     assert len(found) == 1 and expected in found[0], found
+
+
+@pytest.mark.parametrize("layer", ["services.kg_api", "services.agent"])
+def test_kg_api_and_the_agent_may_not_import_ingest(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                    layer: str) -> None:
+    module_path = tmp_path / f"{layer.replace('.', '/')}/planted.py"
+    module_path.parent.mkdir(parents=True)
+    module_path.write_text("from services.ingest.readers import read_dataset\n", encoding="utf-8")
+    monkeypatch.setattr(__import__(__name__, fromlist=["_modules"]), "_modules",
+                        lambda: [(f"{layer}.planted", module_path)])
+    monkeypatch.setattr(__import__(__name__, fromlist=["PROJECT_ROOT"]), "PROJECT_ROOT", tmp_path)
+    (problem,) = violations()
+    assert f"{layer} may not import services.ingest" in problem
