@@ -29,7 +29,7 @@ if (_policy := openmp_wait_policy(os.environ, os.getloadavg()[0], os.cpu_count()
     os.environ["OMP_WAIT_POLICY"] = _policy
 
 # One module per top-level command, each exposing `register(subparsers)`, in `eventkg --help` order.
-_COMMANDS = ["neo4j", "migrate", "ingest", "kg", "serve", "eval", "train", "bench"]
+_COMMANDS = ["neo4j", "migrate", "ingest", "kg", "serve", "eval", "train", "bench", "report"]
 
 
 def settings_problem(exc: ValidationError) -> str:
