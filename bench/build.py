@@ -24,7 +24,7 @@ from services.neo4j_local.project import local_server
 from services.neo4j_local.server import LocalNeo4j, free_port
 
 BUILD_LIMIT_S = 600.0  # the whole build under 10 minutes
-BUILD_GOAL_S = 360.0  # issue 14's goal for the full fused train build on the 2-core machine
+BUILD_GOAL_S = 360.0  # the goal for the full fused train build on the 2-core machine
 LOAD_RATE_LIMIT = 20_000.0  # nodes + relationships per second of load
 TARGET_COLUMNS = {"build_under_600_s": "build <= 600 s", "build_under_360_s": "build <= 360 s",
                   "load_rate_at_least_20k": "load >= 20k/s"}  # a build's `targets` key -> its table column

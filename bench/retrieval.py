@@ -183,7 +183,7 @@ def run_retrieval_bench(opts: RetrievalBenchOptions, settings: KgApiSettings | N
                        "events_with_embedding": len(events.uids)}
     result["machine"] = {"cpus": os.cpu_count(), "load_avg_1m": round(os.getloadavg()[0], 2)}
     result["targets"] = TARGETS
-    result["pass"] = evaluate_targets(result, novel=True)   # the lead: novel texts
+    result["pass"] = evaluate_targets(result, novel=True)   # the headline: novel texts
     result["pass_mix"] = evaluate_targets(result, novel=False)
     return result
 

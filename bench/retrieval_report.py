@@ -58,7 +58,7 @@ def measured_for_targets(col: dict[str, Any], novel: bool) -> dict[str, Any]:
 
 
 def evaluate_targets(result: dict[str, Any], novel: bool = True) -> dict[str, bool | None]:
-    """Each target on the novel-text figures (`novel`, the lead) or on the measured mix."""
+    """Each target on the novel-text figures (`novel`, the headline) or on the measured mix."""
     m = measured_for_targets(result, novel)
     lat, qps = m["latency"], m["qps"]
     peer = measured_for_targets(result["peer"], novel) if result.get("peer") else None

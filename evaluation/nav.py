@@ -112,7 +112,7 @@ def make_model(name: str, moves_per_clause: float, dataset: str = "r2r", ensembl
     several comma-separated paths (an ensemble: action probabilities averaged, S and R combined by
     `ensemble_s` / `ensemble_r`, which need an ensemble unless they are the mean)."""
     if "," not in name and (ensemble_r, ensemble_s) != ("mean", "mean"):
-        raise BadInput(f"--ensemble-r / --ensemble-s combine an ensemble's members: give --model several "
+        raise BadInput(f"ensemble_r / ensemble_s combine an ensemble's members: give --model several "
                        f"comma-separated checkpoints, not {name!r}")
     if name == "heuristic":
         return HeuristicActionModel(moves_per_clause=moves_per_clause)
@@ -145,7 +145,7 @@ BACKTRACK_RULES = {
     # later moves (mean 0.10 on move 7), so the paper's rule fires on course and cascades (R2R val_seen
     # unaffected; REVERIE hold-out 7.5 against 19.0 without). Judged only on a subtask's first two
     # moves, once per episode, retried without revisiting: the hold-out tied (19.0, 9 won / 9 lost),
-    # val_seen 16.5 -> 17.5 (docs/navigation.md, Session 9).
+    # val_seen 16.5 -> 17.5 (docs/experiments.md).
     "cautious": BacktrackRule("cautious", Retry.UNVISITED.value, max_step=2, max_backtracks=1),
 }
 
@@ -192,7 +192,7 @@ def _agent_model(opts: NavEvalOptions, model_name: str, moves_per_clause: float,
         model.done_needs_target = True  # type: ignore[attr-defined]  # a learned model (hasattr above)
     if opts.r_reading != "head":
         if not learned:
-            raise BadInput(f"--r-reading {opts.r_reading} reads a learned model's policy: give --model a checkpoint")
+            raise BadInput(f"r_reading {opts.r_reading} reads a learned model's policy: give --model a checkpoint")
         model.r_reading = opts.r_reading  # type: ignore[attr-defined]  # a learned model (hasattr above)
     if opts.oracle_r:
         from evaluation.nav_oracle import OracleR
@@ -252,7 +252,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
     (`BacktrackAudit.moves`: instr_id, move index, viewpoint, R, closer, on course, success)."""
     audit_moves = audit_moves or opts.audit_moves
     if audit_moves is not None and not (opts.backtrack and opts.audit):
-        raise BadInput("--audit-moves needs --backtrack --audit (the moves are those of the paired run without "
+        raise BadInput("audit_moves needs backtrack and audit (the moves are those of the paired run without "
                        "backtracking)")
     for out_file in (trajectories, audit_moves):
         if out_file is not None and not Path(out_file).parent.is_dir():

@@ -1,4 +1,4 @@
-"""Why backtracks help or fail (`eventkg eval nav --backtrack --audit`, docs/navigation.md).
+"""Why backtracks help or fail (`eventkg eval nav --preset audit`, docs/navigation.md).
 
 Per backtrack of the run with backtracking (the evaluation knows the goal; the agent never does):
 - `on_course`: the abandoned attempt had brought the agent closer to the goal (shortest-path
@@ -21,7 +21,7 @@ on-course test of a backtrack fired there), and the episode (without backtrackin
 (`r_auc_success`); and pooled over move indices without comparing moves of different indices
 (`r_auc_within_move`, and over moves 2-3, where backtracks fire: `r_auc_within_moves_2_3`): the
 pooled AUC mixes R's rise and fall with the move index into its reading of the moves. `moves()`
-gives the run's moves one by one (`eval nav --audit-moves FILE`).
+gives the run's moves one by one (the `audit_moves` option of `eval nav`).
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ from services.agent.episode import EpisodeResult, StopReason
 from services.agent.metrics import auc
 
 R_CUTS = (0.05, 0.10, 0.15, 0.25)   # thresholds x whose firing share `own_by_step` reports
-BACKTRACK_MOVES = (2, 3)             # the moves where R2R's backtracks fire (docs/navigation.md, Session 9)
+BACKTRACK_MOVES = (2, 3)             # the moves where R2R's backtracks fire (docs/experiments.md)
 
 
 def attempt_spans(result: EpisodeResult) -> list[tuple[int, int]]:

@@ -5,7 +5,7 @@
 episode's goal, the gold path's end (the same "closer" the backtracking audit measures), and `LOW`
 when it does not. The backtracking rule then fires exactly on the wrong turns, so the gain of a rule
 with it bounds what any R could give that rule, the retry and this policy: whether R's reading or
-the retry is what limits backtracking (docs/navigation.md, Session 17). It reads the goal, so it is
+the retry is what limits backtracking (docs/experiments.md). It reads the goal, so it is
 an evaluation tool only, never an agent.
 
 `flip` F > 0 makes it a noisy oracle: each reading is turned over (HIGH for LOW and back) with

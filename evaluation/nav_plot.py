@@ -5,7 +5,7 @@ drawn from `eventkg eval nav --json` outputs (one file per row).
 
 ROWS_DIR holds `<dataset>_<row>.json` files; rows: base, base_bt, planD, planS, planF, planD_bt,
 planS_bt, planF_bt, bt_x015, base_bt (x = 0.25), bt_x035. Missing files are left out of the figure; without a base
-file the base row is the one a `--backtrack --audit` base_bt run paired with; a row no dataset has is
+file the base row is the one a base_bt run with the preset `audit` paired with; a row no dataset has is
 not drawn. EXTRA_DIR (another
 model's rows, e.g. a seed ensemble's base and sweep rows) is drawn in the sweep panel as LABEL.
 """
@@ -28,7 +28,7 @@ def _row(rows: Path, dataset: str, name: str) -> dict[str, Any] | None:
     file = rows / f"{dataset}_{name}.json"
     found = json.loads(file.read_text()) if file.is_file() and file.stat().st_size else None
     if found is None and name == "base":
-        # A `--backtrack --audit` run holds its paired row without backtracking.
+        # An `audit` run holds its paired row without backtracking.
         with_bt = _row(rows, dataset, "base_bt")
         found = ((with_bt or {}).get("backtrack_audit") or {}).get("paired", {}).get("without_backtracking")
     return found

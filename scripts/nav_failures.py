@@ -1,6 +1,6 @@
 """Where REVERIE (or R2R) episodes fail, from the agent's trajectories (`eventkg eval nav ... --trajectories F`).
 
-    eventkg eval nav --data DIR --dataset reverie --split train --limit 600 --model M --no-baselines \
+    eventkg eval nav --data DIR --dataset reverie --split train --limit 600 --model M --set baselines=false \
         --trajectories traj.json
     python scripts/nav_failures.py --data DIR --dataset reverie --split train --trajectories traj.json [--json]
     python scripts/nav_failures.py --data DIR --dataset r2r --split train --trajectories a.json --against b.json
@@ -118,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--split", required=True)
     ap.add_argument("--trajectories", type=Path, required=True, help="the file eval nav --trajectories wrote")
     ap.add_argument("--against", type=Path, help="another run's trajectories: print the episodes won and lost")
-    ap.add_argument("--budget", type=int, default=15, help="the run's --max-moves")
+    ap.add_argument("--budget", type=int, default=15, help="the run's max_moves")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     walks: dict[str, dict[str, list[str]]] = {}

@@ -18,12 +18,12 @@ CONTINUE or DONE, and a failing subtask runs until its action budget ends.
 
 `max_step` N (optional, not the paper's; None by default): priority 2 is judged only on the first
 N readings of a subtask; later readings only CONTINUE or DONE (R trained on short annotated paths
-says little about a long search; docs/navigation.md, Session 9).
+says little about a long search; docs/experiments.md).
 
 `by_move` (x_1, ..., x_k; optional, not the paper's; None by default): the threshold for a subtask's
 n-th reading is x_n (x_k for every reading past the k-th) instead of x: R's level rises with the
 move index on R2R (mean 0.55 on moves 1-3, 0.8 on moves 4-6), so one x is a different quantile on
-each move (docs/navigation.md, Session 10).
+each move (docs/experiments.md).
 
 `reset()` starts a subtask (the first one, the next one after DONE, or the re-planned one after
 BACKTRACK), clearing the reading history and the falling streak.

@@ -94,7 +94,7 @@ class StepRecorder:
 # Was "this candidate is an avoided first move": training never passes `avoid`, so the checkpoints
 # learnt nothing for it (its weights stayed at their initial values) and at run time it only moved
 # the avoided slot's logit, which `choose` masks anyway, and with it the softmax that margins, STOP
-# probabilities and `--r-reading policy` read. Kept at 0, as trained, so checkpoints stay readable.
+# probabilities and `r_reading = "policy"` read. Kept at 0, as trained, so checkpoints stay readable.
 UNUSED_SLOT = 0.0
 
 

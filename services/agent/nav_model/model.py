@@ -13,7 +13,7 @@ With no candidate at all it stops the episode (S = 1, R = 0).
 
 `EnsembleActionModel`: several checkpoints (other seeds) run on the same step; their action
 probabilities are averaged before the same choice (`eval nav --model a.pt,b.pt,c.pt`), S and R
-averaged too unless `--ensemble-s` / `--ensemble-r` ask for another combination (`combine_members`).
+averaged too unless `ensemble_s` / `ensemble_r` ask for another combination (`combine_members`).
 Both answer `outputs_many` (many steps at once, as `eval calibration` reads them) and `outputs`
 (one step, as the agent asks), so the calibration reads exactly what the agent acts on.
 """
@@ -141,7 +141,7 @@ class LearnedActionModel(_ChoosesFromOutputs):
 # the policy's own probability of the chosen move ("policy"), or one less the policy's probability
 # of going back where it just came from ("back": read at the decision after a move, it judges that
 # move). On the agent's own first moves the R head, trained on expert against random moves, barely
-# tells a wrong turn from a right one (docs/navigation.md, Session 17).
+# tells a wrong turn from a right one (docs/experiments.md).
 R_READINGS = ("head", "policy", "back")
 
 
@@ -226,7 +226,7 @@ class EnsembleActionModel(_ChoosesFromOutputs):
 
 
 # How an ensemble combines its members' S or R per step and slot. The mean of three R heads pulls
-# an off-course R up (docs/navigation.md, "Session 5", 1b), so the backtracking rule may read a
+# an off-course R up (docs/experiments.md), so the backtracking rule may read a
 # pessimistic one instead: the lowest member, the median (a majority vote for S at 0.5), the mean
 # less one standard deviation across members (low where their R disagree), or the mean times the
 # share of members whose own choice is that slot (low where their actions disagree).

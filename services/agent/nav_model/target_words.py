@@ -6,7 +6,7 @@ action's verb, not the last words (the heuristic's goal phrase, `read_subtask(..
 the target in 23% of REVERIE train goals). Over the 10,312 REVERIE train goals whose target is
 annotated at the goal, this reader's head word group names the target in 76.0% (the v3 reader, the
 first noun phrase and its last word only: 66.7%; `scripts/target_reader_accuracy.py`, see
-docs/navigation.md, Session 16). R2R routes end in "... and stop at the X": the same rule reads the
+docs/experiments.md). R2R routes end in "... and stop at the X": the same rule reads the
 last clause.
 
 - The action part: the last clause split at " and " (REVERIE's "go to ... and <action>"; "wipe and

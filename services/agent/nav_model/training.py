@@ -25,7 +25,7 @@ Data, per instruction of the split (a seeded sample of `max_episodes` per datase
   (`search_r_labels`). This is a DAgger relabelling of R, not the paper's label: the paper's rule
   scores a move by the annotated sub-path, and REVERIE's paths are 3-6 edges, so every move of the
   agent's 15-move target search past the 6th was "off the path" and R read near 0 there whatever the
-  move did (session 9, docs/navigation.md). R2R units and REVERIE's pieces keep the paper's rule.
+  move did (docs/experiments.md). R2R units and REVERIE's pieces keep the paper's rule.
 - A hold-out for tuning: the first `holdout` instructions of each train file (and every other
   instruction of their paths) are never trained on, so `eventkg eval nav --split train --limit
   <holdout>` measures the model on unseen train instructions.

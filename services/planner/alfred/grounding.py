@@ -203,7 +203,7 @@ def _receptacle_after(mentions: list[Mention], words: list[str], exclude: set[st
 def _destination(m: Mention, words: list[str]) -> bool:
     """The mention follows a bare "to" ("to the desk"), not "next to", "close to" or "in to": where
     the object goes. Reading it so changes 40 train-fit goals' receptacle: 35 become right, none was
-    (docs/evaluation.md, sixth pass)."""
+    (docs/experiments.md)."""
     j = m.start - 1
     if j >= 0 and words[j] in _ARTICLES:
         j -= 1

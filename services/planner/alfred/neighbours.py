@@ -100,7 +100,7 @@ def agreed_roles(frame: TaskFrame, neighbours: Sequence[SimilarPlan], share: flo
     """The frame with each role it names replaced by the value that holds at least `share` of the
     neighbours' similarity mass, when none of them used the goal's own (the rules read the word
     right, the annotator meant another class). Weighted by similarity, not counted: the closest
-    goals are the likeliest to be annotated alike (docs/evaluation.md, fifth pass)."""
+    goals are the likeliest to be annotated alike (docs/experiments.md)."""
     theirs = [roles_of_plan(plan.task_type, plan.plan) for plan in neighbours]
     total = sum(plan.score for plan in neighbours)
     for name in _NAMED_ROLES:

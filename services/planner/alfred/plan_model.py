@@ -261,7 +261,7 @@ class AlfredPlanModel:
         A source the goal names ("from the dresser") is mixed into the navigation before the object's
         first pickup; with `source_every_fetch` into every navigation before a pickup of the object (the
         second of a two-object task too: in train-fit it lies at the named source 223 of 299 times, the
-        first 1,098 of 1,468; docs/evaluation.md, eighth pass)."""
+        first 1,098 of 1,468; docs/experiments.md)."""
         roles = self.roles_for(frame, history, scene)
         tokens = tuple(abstract(s, roles) for s in history)
         out: list[Proposal] = []

@@ -107,3 +107,29 @@ def test_a_graph_that_does_not_record_its_environments_is_refused_by_both_evalua
     assert code == 2
     err = capsys.readouterr().err
     assert "split dev-unseen: the graph at" in err and "does not record the floor plans it was built from" in err
+
+
+def test_the_results_page_is_regenerated_from_runs_on_a_small_graph(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path, fit_kg_url: str, fit_checkpoint: Path) -> None:
+    plan = ["eval", "plan", "--alfred", str(DATA_DIR), "--split", DEV_UNSEEN, "--train-split", TRAIN_FIT,
+            "--limit", "4", "--kg-url", fit_kg_url, "--json", "--quiet"]
+    nav = ["eval", "nav", "--data", str(DATA_DIR), "--dataset", "r2r", "--split", DEV_UNSEEN, "--train-split",
+           TRAIN_FIT, "--model", str(fit_checkpoint), "--kg-url", fit_kg_url, "--limit", "3", "--json", "--quiet",
+           "--set", "baselines=false"]
+    runs = {"plan.json": plan, "nav.json": nav}
+    for name, argv in runs.items():
+        assert main(argv) == 0
+        (tmp_path / name).write_text(capsys.readouterr().out)
+    (tmp_path / "runs.toml").write_text(
+        '[[run]]\nbenchmark = "ALFRED HLP"\nrow = "kg planS"\ncolumn = "dev-unseen"\nmetric = "hlp_accuracy"\n'
+        f'file = "plan.json"\ncommand = "eventkg {" ".join(plan[:6])}"\n\n'
+        '[[run]]\nbenchmark = "R2R SR"\nrow = "learned, base"\ncolumn = "dev-unseen"\nmetric = "sr"\n'
+        f'file = "nav.json"\ncommand = "eventkg {" ".join(nav[:8])}"\n')
+    out = tmp_path / "results.md"
+    assert main(["report", "results", "--runs", str(tmp_path / "runs.toml"), "--out", str(out)]) == 0
+    page = out.read_text()
+    hlp = json.loads((tmp_path / "plan.json").read_text())["hlp_accuracy"]
+    sr = json.loads((tmp_path / "nav.json").read_text())["sr"]
+    assert "ALFRED HLP" in page and "R2R SR" in page
+    assert f"{100 * hlp:.1f}" in page and f"{100 * sr:.1f}" in page
+    assert main(["report", "results", "--runs", str(tmp_path / "runs.toml"), "--out", str(out), "--check"]) == 0

@@ -1,4 +1,4 @@
-"""The planner's knowledge comes from the graph over kg_api (issue 11), against a real kg_api over a
+"""The planner's knowledge comes from the graph over kg_api, against a real kg_api over a
 real Neo4j built by the real ingest from a slice of ALFRED (and R2R) train:
 - the plan model built from kg_api's GET /v1/tasks equals the one built from the same records read
   directly from the dataset files (same tables, same plans);

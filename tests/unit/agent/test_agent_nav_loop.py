@@ -345,7 +345,7 @@ def test_threshold_by_move_is_checked_reported_and_read_from_the_cli(data: Path,
 
 def test_audit_moves_needs_the_paired_audit_and_lists_its_moves(data: Path, tmp_path: Path) -> None:
     moves = tmp_path / "moves.json"
-    with pytest.raises(BadInput, match="--audit-moves needs"):
+    with pytest.raises(BadInput, match="audit_moves needs"):
         run_nav_evaluation(NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", backtrack=True,
                                           progress=False, baselines=False), audit_moves=moves)
     out = run_nav_evaluation(NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", backtrack=True,

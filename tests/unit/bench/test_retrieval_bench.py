@@ -70,7 +70,7 @@ def test_targets_and_peer_comparison_on_the_novel_texts_and_on_the_mix() -> None
     assert evaluate_targets(result, novel=False) == {
         "latency_p50_ms": True, "latency_p99_ms": False, "throughput_qps_32": True, "recall_at_k": True,
         "throughput_vs_peer": False}
-    # the lead: the same run judged on the novel texts alone fails recall and the 200 q/s target
+    # the headline: the same run judged on the novel texts alone fails recall and the 200 q/s target
     assert evaluate_targets(result) == {
         "latency_p50_ms": True, "latency_p99_ms": True, "throughput_qps_32": False, "recall_at_k": False,
         "throughput_vs_peer": True}

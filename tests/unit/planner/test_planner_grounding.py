@@ -110,7 +110,7 @@ def test_a_destination_after_to_is_the_receptacle_not_where_the_object_lies() ->
 
 
 def test_words_annotators_use_for_alfred_classes() -> None:
-    # Mined from train-fit goals the rules read wrong (docs/evaluation.md, ninth pass).
+    # Mined from train-fit goals the rules read wrong (docs/experiments.md).
     assert ground("Put two spray bottles on the metal rack.", VOCAB).recep == "cart"
     assert ground("Put the chilled mug on the shelf rack", VOCAB).recep == "shelf"
     assert ground("Put toilet paper on the holder.", VOCAB).recep == "toiletpaperhanger"

@@ -42,7 +42,7 @@ def test_compose_is_valid_and_wired(tmp_path):
         if name not in ("neo4j", "migrate"):
             assert svc["depends_on"]["migrate"]["condition"] == "service_completed_successfully", name
             assert "healthcheck" in svc, name
-    # The planner's knowledge comes from kg_api only (issue 11): no dataset mount, no data folder setting.
+    # The planner's knowledge comes from kg_api only: no dataset mount, no data folder setting.
     planner = services["planner"]
     assert not planner.get("volumes"), planner.get("volumes")
     assert not any("DATA_DIR" in k for k in planner["environment"]), planner["environment"]
