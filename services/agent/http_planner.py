@@ -1,8 +1,9 @@
-"""The agent's planner client: the planner service over HTTP (POST /v1/plan/next, /v1/plan/replan).
+"""The agent's planner: the planner service over HTTP (POST /v1/plan/next, /v1/plan/replan) through
+its Python client (services.planner.client), as the agent's `Planner` protocol (services.agent.plan).
 
-The agent never imports the planner's code: this client speaks the planner's JSON contract
-(docs/planner.md, the planner's OpenAPI) with plain dicts, and implements the agent's `Planner`
-protocol (services.agent.plan). The planner, in turn, asks kg_api for L over HTTP.
+The agent never imports the planner's code, only its client and wire schemas: the request bodies
+are the planner's JSON contract (docs/planner.md, the planner's OpenAPI). The planner, in turn, asks
+kg_api for L over HTTP.
 """
 
 from __future__ import annotations
@@ -10,11 +11,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-import httpx
-
 from kg_schema.errors import BadInput, StoreUnavailable
 from kg_schema.modes import PlanMode, values
 from services.agent.plan import PlanStep
+from services.planner.client import PlannerClient, PlannerError
+from services.planner.schemas import PlanResponse
 
 PLAN_MODES = values(PlanMode)
 
@@ -32,12 +33,12 @@ class HttpPlanner:
     being re-planned so that none is proposed again (`earlier_failures`)."""
 
     def __init__(self, base_url: str, dataset: str, mode: str, policy: str | None = "kg", k: int = 5,
-                 timeout: float = 30.0, client: httpx.Client | None = None) -> None:
+                 timeout: float = 30.0, client: PlannerClient | None = None) -> None:
         if mode not in PLAN_MODES:
             raise BadInput(f"planner mode must be one of {', '.join(PLAN_MODES)}, got {mode!r}")
         self.base_url = base_url.rstrip("/")
         self.dataset, self.mode, self.policy, self.k = dataset, mode, policy, k
-        self._client = client or httpx.Client(base_url=self.base_url, timeout=timeout)
+        self._client = client or PlannerClient(self.base_url, timeout=timeout)
         self._owns_client = client is None
         self._failures: list[PlanStep] = []
         self._failures_at: int | None = None
@@ -58,13 +59,12 @@ class HttpPlanner:
     def ready(self) -> dict[str, Any]:
         """GET /readyz; StoreUnavailable when the planner (or its kg_api) does not answer ready."""
         try:
-            response = self._client.get("/readyz")
-        except httpx.HTTPError as exc:
+            ready = self._client.ready()
+        except PlannerError as exc:
             raise StoreUnavailable(f"planner at {self.base_url} unreachable: {exc}") from exc
-        body = response.json()
-        if response.status_code != 200:
-            raise StoreUnavailable(f"planner at {self.base_url} is not ready: {body}")
-        return dict(body)
+        if ready.status != "ready":
+            raise StoreUnavailable(f"planner at {self.base_url} is not ready: {ready.model_dump()}")
+        return ready.model_dump()
 
     def _body(self, task: str, caption: str | None, history: Sequence[PlanStep],
               last_subtask: PlanStep | None) -> dict[str, Any]:
@@ -78,29 +78,19 @@ class HttpPlanner:
             body["policy"] = self.policy
         return body
 
-    def _post(self, path: str, body: dict[str, Any]) -> PlanStep:
+    def _step(self, answer: PlanResponse) -> PlanStep:
         self.calls += 1
-        try:
-            response = self._client.post(path, json=body)
-        except httpx.HTTPError as exc:
-            raise StoreUnavailable(f"planner at {self.base_url}{path} unreachable: {exc}") from exc
-        if response.status_code == 422:
-            raise BadInput(f"planner refused the request ({path}): {response.text[:500]}")
-        if response.status_code != 200:
-            raise StoreUnavailable(f"planner {path} answered {response.status_code}: {response.text[:300]}")
-        answer = response.json()
-        self.last_candidates = list(answer.get("candidates") or [])
-        self.fallbacks += int(bool(answer.get("fallback")))
-        sub = answer.get("subtask")
-        if answer.get("done") or not sub:
+        self.last_candidates = [c.model_dump() for c in answer.candidates]
+        self.fallbacks += int(bool(answer.fallback))
+        sub = answer.subtask
+        if answer.done or sub is None:
             return PlanStep(text="", done=True)
-        args = sub.get("args")
-        return PlanStep(text=sub["text"], action=sub.get("action"), args=tuple(args) if args is not None else None)
+        return PlanStep(text=sub.text, action=sub.action, args=tuple(sub.args) if sub.args is not None else None)
 
     def next(self, task: str, caption: str | None, history: Sequence[PlanStep],
              last_subtask: PlanStep | None) -> PlanStep:
         self._failures, self._failures_at = [], None
-        return self._post("/v1/plan/next", self._body(task, caption, history, last_subtask))
+        return self._step(self._client.next(self._body(task, caption, history, last_subtask)))
 
     def replan(self, task: str, caption: str | None, history: Sequence[PlanStep],
                last_subtask: PlanStep | None, failed_subtask: PlanStep, reason: str) -> PlanStep:
@@ -110,7 +100,7 @@ class HttpPlanner:
         body["failed_subtask"] = _subtask(failed_subtask)
         body["reason"] = reason or "backtrack"
         body["earlier_failures"] = [_subtask(s) for s in self._failures]
-        step = self._post("/v1/plan/replan", body)
+        step = self._step(self._client.replan(body))
         self._failures.append(failed_subtask)
         return step
 

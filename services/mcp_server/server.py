@@ -11,13 +11,15 @@ from contextlib import asynccontextmanager
 from dataclasses import dataclass
 from typing import Annotated, Any, Literal
 
-import httpx
 from mcp.server.mcpserver import Context, MCPServer
 from mcp.server.mcpserver.exceptions import ToolError
 from pydantic import BaseModel, Field
 
+from kg_schema.modes import PlanMode
 from services.kg_api.client import AsyncKgApiClient, KgApiError, RetryPolicy
 from services.kg_api.schemas import EventRef, Transition
+from services.planner.client import AsyncPlannerClient
+from services.web.http_client import ServiceError
 
 DatasetName = Literal["alfred", "r2r", "reverie"]
 ModeName = Literal["fused", "separate"]
@@ -45,7 +47,7 @@ def _subtask(s: SubtaskIn | str) -> dict[str, Any]:
 @dataclass
 class Services:
     kg: AsyncKgApiClient
-    planner: httpx.AsyncClient
+    planner: AsyncPlannerClient
 
 
 def _services(ctx: Context) -> Services:
@@ -54,10 +56,15 @@ def _services(ctx: Context) -> Services:
     return services
 
 
-def _kg_error(exc: KgApiError) -> ToolError:
-    status = f" (HTTP {exc.status})" if exc.status else ""
+def _service_error(service: str, exc: ServiceError) -> ToolError:
+    """`<service>: HTTP <status>: <message> (<field>: <msg>; ...)`, so the model sees what to change."""
+    status = f"HTTP {exc.status}: " if exc.status else ""
     fields = _fields(exc.body.get("error", {}).get("fields") if isinstance(exc.body, dict) else None)
-    return ToolError(f"knowledge service: {exc}{status}{fields}")
+    return ToolError(f"{service}: {status}{exc}{fields}")
+
+
+def _kg_error(exc: KgApiError) -> ToolError:
+    return _service_error("knowledge service", exc)
 
 
 def _fields(fields: Any) -> str:
@@ -85,7 +92,9 @@ def build_server(kg_url: str, planner_url: str, api_key: str | None = None, time
         kg = AsyncKgApiClient(kg_url, api_key=api_key, timeout=timeout_s,
                               retry=RetryPolicy(retries=2, backoff_s=0.25, max_backoff_s=2.0,
                                                 overload_wait_s=0.0))
-        planner = httpx.AsyncClient(base_url=planner_url, timeout=timeout_s)
+        planner = AsyncPlannerClient(planner_url, timeout=timeout_s,
+                                     retry=RetryPolicy(retries=2, backoff_s=0.25, max_backoff_s=2.0,
+                                                       overload_wait_s=0.0))
         try:
             yield Services(kg, planner)
         finally:
@@ -190,8 +199,8 @@ def build_server(kg_url: str, planner_url: str, api_key: str | None = None, time
         task: Annotated[str, Field(description="the coarse instruction")],
         history: Annotated[list[SubtaskIn | str], Field(
             description="the subtasks done so far, in order (as returned by this tool, or plain texts)")] = [],  # noqa: B006
-        mode: Annotated[Literal["planD", "planS", "planF"],
-                        Field(description="planD: no graph; planS: the dataset's graph; planF: all")] = "planF",
+        mode: Annotated[PlanMode, Field(description="planD: no graph; planS: the dataset's graph; planF: all")
+                        ] = PlanMode.PLAN_F,
         dataset: DatasetName = "alfred",
         k: Annotated[int, Field(ge=1, le=50)] = 5,
         failed_subtask: Annotated[SubtaskIn | str | None, Field(
@@ -199,37 +208,20 @@ def build_server(kg_url: str, planner_url: str, api_key: str | None = None, time
     ) -> dict[str, Any]:
         """The planner's next subtask for the task after `history` (done=true when the task is complete),
         with the graph candidates it chose from; with failed_subtask, a re-plan of that step."""
-        body: dict[str, Any] = {"task": task, "history": [_subtask(h) for h in history], "mode": mode,
+        body: dict[str, Any] = {"task": task, "history": [_subtask(h) for h in history], "mode": mode.value,
                                 "dataset": dataset, "k": k}
-        path = "/v1/plan/next"
-        if failed_subtask is not None:
-            path = "/v1/plan/replan"
-            body |= {"failed_subtask": _subtask(failed_subtask), "reason": "reported failing by the agent"}
+        planner = _services(ctx).planner
         try:
-            response = await _services(ctx).planner.post(path, json=body)
-        except httpx.TransportError as exc:
-            raise ToolError(f"planner unreachable: {exc!r}") from exc
-        data = _json(response)
-        if response.status_code != 200:
-            raise ToolError(f"planner: HTTP {response.status_code}: {_error_message(data)}")
+            if failed_subtask is None:
+                answer = await planner.next(body)
+            else:
+                answer = await planner.replan(body | {"failed_subtask": _subtask(failed_subtask),
+                                                      "reason": "reported failing by the agent"})
+        except ServiceError as exc:
+            raise _service_error("planner", exc) from exc
+        data = answer.model_dump(mode="json")
         return {"subtask": data.get("subtask"), "done": data.get("done"), "policy": data.get("policy"),
                 "candidates": [{"text": c["text"], "count": c["count"], "score": round(c["score"], 4),
                                 "dataset": c["dataset"]} for c in data.get("candidates", [])]}
 
     return mcp
-
-
-def _json(response: httpx.Response) -> Any:
-    try:
-        return response.json()
-    except ValueError:
-        return {"detail": response.text}
-
-
-def _error_message(body: Any) -> str:
-    """Both envelopes: {"error": {"message", "fields"}} and FastAPI's {"detail": ...}."""
-    if isinstance(body, dict) and isinstance(body.get("error"), dict):
-        return f"{body['error'].get('message')}{_fields(body['error'].get('fields'))}"
-    if isinstance(body, dict) and "detail" in body:
-        return str(body["detail"])
-    return str(body)

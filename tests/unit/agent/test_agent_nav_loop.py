@@ -33,6 +33,7 @@ from services.agent.http_planner import HttpPlanner, WholeInstructionPlanner
 from services.agent.nav_split import read_episodes
 from services.agent.plan import PlanStep
 from services.agent.settings import AgentSettings
+from services.planner.client import PlannerClient
 from tests.unit.agent.nav_world import R2R_INSTRUCTION, SCAN, VP, write_world
 
 
@@ -435,7 +436,7 @@ def test_http_planner_speaks_the_planner_contract() -> None:
         return httpx.Response(200, json={"subtask": {"text": f"step {len(seen)}"}, "done": False,
                                          "candidates": [], "policy": "kg", "mode": "planS", "latency_ms": 1})
 
-    client = httpx.Client(base_url="http://planner", transport=httpx.MockTransport(handler))
+    client = PlannerClient("http://planner", transport=httpx.MockTransport(handler))
     p = HttpPlanner("http://planner", "r2r", "planS", "kg", client=client)
     first = p.next("route", None, (), None)
     assert first == PlanStep("step 1")
