@@ -40,7 +40,8 @@ from services.agent.metrics import VLN_KEYS, vln_summary
 from services.agent.nav_split import read_episodes, runnable_episodes
 from services.agent.plan import Planner
 from services.agent.settings import AgentSettings
-from services.kg_api.schemas import LoadRef
+from services.kg_api.client import KgApiClient, RetryPolicy
+from services.kg_api.schemas import LoadRef, StatsResponse
 
 DATASETS = values(NavDataset)
 MODES = values(NavMode)
@@ -83,17 +84,21 @@ class NavEvalOptions(NavAgentConfig):
         return self
 
 
+def graph_stats(kg_url: str) -> StatsResponse:
+    """GET /v1/stats, patient with the service's admission: on a busy machine the 503 `overloaded`
+    of a loaded kg_api is waited out (up to 5 minutes), not taken for an outage."""
+    with KgApiClient(kg_url, timeout=60, retry=RetryPolicy(overload_wait_s=300.0)) as client:
+        try:
+            return client.stats()
+        except EventKGError as exc:
+            raise EventKGError(f"kg_api at {kg_url}: /v1/stats failed: {exc}") from exc
+
+
 def graph_d_avg(kg_url: str, dataset: str) -> float | None:
     """The graph's D_avg from kg_api GET /v1/stats (None when it has none for the dataset)."""
-    import httpx
-
-    try:
-        response = httpx.get(kg_url.rstrip("/") + "/v1/stats", timeout=60)
-        response.raise_for_status()
-    except httpx.HTTPError as exc:
-        raise EventKGError(f"kg_api at {kg_url}: /v1/stats failed: {exc}") from exc
-    value = (response.json().get("datasets") or {}).get(dataset, {}).get("d_avg")
-    return float(value) if isinstance(value, int | float) and value > 0 else None
+    stats = graph_stats(kg_url).datasets.get(dataset)
+    value = stats.d_avg if stats is not None else None
+    return float(value) if value is not None and value > 0 else None
 
 
 # --- the run ---
@@ -220,14 +225,7 @@ def trained_on(model: ActionModel, dataset: str, split: str, instr_ids: Iterable
 
 def graph_loads(kg_url: str) -> list[LoadRef]:
     """Every (:Load) of the graph behind a kg_api (GET /v1/stats), the leak guard's input."""
-    import httpx
-
-    try:
-        response = httpx.get(kg_url.rstrip("/") + "/v1/stats", timeout=60)
-        response.raise_for_status()
-    except httpx.HTTPError as exc:
-        raise EventKGError(f"kg_api at {kg_url}: /v1/stats failed: {exc}") from exc
-    return [LoadRef.model_validate(ld) for ld in response.json().get("loads") or []]
+    return list(graph_stats(kg_url).loads)
 
 
 def refuse_leaks(opts: NavEvalOptions, priors: TrainPriors, model: ActionModel, model_name: str,
