@@ -4,7 +4,8 @@ the service's own response models.
 Every call is a read, so it is retried, with exponential backoff, on 503 (honouring Retry-After, capped)
 and on connection errors and timeouts; a 503 `overloaded` (the service's admission turning a request
 away under load) is retried for up to `RetryPolicy.overload_wait_s` on top, so a batch job slows down
-instead of failing when the machine is busy. Errors arrive as the domain errors of kg_schema.errors:
+instead of failing when the machine is busy (the send loop and the policy are services.web.http_client's,
+shared with the planner's client). Errors arrive as the domain errors of kg_schema.errors:
 `KgApiBadInput` (a BadInput, 422), `KgApiNotFound` (a NotFound, 404), `KgApiUnavailable` (a
 StoreUnavailable, 503 or unreachable after the retries), `KgApiError` for anything else.
 
@@ -14,19 +15,14 @@ StoreUnavailable, 503 or unreachable after the retries), `KgApiError` for anythi
 
 from __future__ import annotations
 
-import asyncio
 import os
-import random
-import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
-from typing import Any, Generic, TypeVar
+from typing import Any
 from urllib.parse import quote
 
 import httpx
-from pydantic import BaseModel
 
-from kg_schema.errors import BadInput, EventKGError, NotFound, StoreUnavailable
+from kg_schema.errors import BadInput, NotFound, StoreUnavailable
 from services.kg_api.schemas import (
     BatchRetrieveResponse,
     ConceptNextResponse,
@@ -40,18 +36,17 @@ from services.kg_api.schemas import (
     TaskResponse,
 )
 from services.web.health import Health, Readiness
+from services.web.http_client import AsyncJsonClient, ErrorKinds, JsonClient, RetryPolicy, ServiceError
+from services.web.http_client import Call as _Call
+
+__all__ = ["DEFAULT_URL", "AsyncKgApiClient", "KgApiBadInput", "KgApiClient", "KgApiError", "KgApiNotFound",
+           "KgApiUnauthorized", "KgApiUnavailable", "RetryPolicy"]
 
 DEFAULT_URL = "http://127.0.0.1:8100"
-M = TypeVar("M", bound=BaseModel)
 
 
-class KgApiError(EventKGError):
-    def __init__(self, message: str, status: int | None = None, code: str | None = None,
-                 body: Any = None) -> None:
-        super().__init__(message)
-        self.status = status
-        self.code = code
-        self.body = body
+class KgApiError(ServiceError):
+    pass
 
 
 class KgApiBadInput(KgApiError, BadInput):
@@ -70,90 +65,8 @@ class KgApiUnauthorized(KgApiError):
     pass
 
 
-_BY_STATUS: dict[int, type[KgApiError]] = {401: KgApiUnauthorized, 404: KgApiNotFound, 422: KgApiBadInput,
-                                           503: KgApiUnavailable}
-_RETRYABLE_ERRORS = (httpx.TransportError,)  # connect/read errors and timeouts
-
-
-@dataclass(frozen=True)
-class RetryPolicy:
-    retries: int = 3              # attempts after the first
-    backoff_s: float = 0.25       # first delay; doubled each attempt, with jitter
-    max_backoff_s: float = 5.0    # cap, also on the server's Retry-After
-    # Total sleep a call may spend on 503 `overloaded` besides `retries`: back-pressure from the service's
-    # admission, which says come back shortly. 0 for a service calling kg_api on a caller's behalf, so
-    # the overload travels back up instead of piling up behind it.
-    overload_wait_s: float = 30.0
-
-    def delay(self, attempt: int, retry_after: str | None = None) -> float:
-        if retry_after is not None:
-            try:
-                return min(max(float(retry_after), 0.0), self.max_backoff_s)
-            except ValueError:
-                pass
-        base = min(self.backoff_s * (2 ** attempt), self.max_backoff_s)
-        return base * random.uniform(0.5, 1.0)
-
-
-@dataclass(frozen=True)
-class _Call(Generic[M]):
-    method: str
-    path: str
-    model: type[M]
-    json: Any = None
-    params: dict[str, Any] = field(default_factory=dict)
-    retry: bool = True
-    ok_statuses: tuple[int, ...] = (200,)
-
-
-class _Attempts:
-    """One call's retry state, shared by both clients: after each failed try, the delay before the
-    next one, or None to give up."""
-
-    def __init__(self, policy: RetryPolicy, call: _Call[Any]) -> None:
-        self.policy, self.call = policy, call
-        self.left = policy.retries if call.retry else 0
-        self.attempt, self.overload_waited = 0, 0.0
-
-    def _next(self, retry_after: str | None = None) -> float | None:
-        if self.left <= 0:
-            return None
-        self.left -= 1
-        self.attempt += 1
-        return self.policy.delay(self.attempt - 1, retry_after)
-
-    def after_error(self) -> float | None:
-        return self._next()
-
-    def after_response(self, response: httpx.Response) -> float | None:
-        if response.status_code != 503 or 503 in self.call.ok_statuses or not self.call.retry:
-            return None
-        retry_after = response.headers.get("Retry-After")
-        if _error(response).code == "overloaded":
-            # Jittered, so clients turned away together do not all come back in the same instant.
-            wait = self.policy.delay(self.attempt, retry_after) * random.uniform(1.0, 1.5)
-            if self.overload_waited + wait <= self.policy.overload_wait_s:
-                self.overload_waited += wait
-                return wait
-        return self._next(retry_after)
-
-
-def _error(response: httpx.Response) -> KgApiError:
-    try:
-        body = response.json()
-        detail = body.get("error", {}) if isinstance(body, dict) else {}
-    except ValueError:
-        body, detail = response.text, {}
-    message = detail.get("message") or f"HTTP {response.status_code}"
-    kind = _BY_STATUS.get(response.status_code, KgApiError)
-    return kind(f"{response.request.method} {response.request.url.path}: {message}",
-                status=response.status_code, code=detail.get("code"), body=body)
-
-
-def _decode(call: _Call[M], response: httpx.Response) -> M:
-    if response.status_code not in call.ok_statuses:
-        raise _error(response)
-    return call.model.model_validate_json(response.content)
+ERRORS = ErrorKinds("kg_api", KgApiError, KgApiUnavailable,
+                    {401: KgApiUnauthorized, 404: KgApiNotFound, 422: KgApiBadInput})
 
 
 def _query_body(query: RetrieveRequest | dict[str, Any]) -> dict[str, Any]:
@@ -246,40 +159,15 @@ def _api_key(api_key: str | None) -> str | None:
     return api_key if api_key is not None else os.environ.get("EVENTKG_API_KEY") or None
 
 
-def _sleep(seconds: float) -> None:
-    time.sleep(seconds)
-
-
-async def _async_sleep(seconds: float) -> None:
-    # A module-level seam: tests replace this, not asyncio.sleep, which other threads' loops share.
-    await asyncio.sleep(seconds)
-
-
-class KgApiClient:
+class KgApiClient(JsonClient):
     """Sync client. base_url defaults to EVENTKG_KG_API_URL, api_key to EVENTKG_API_KEY."""
+
+    errors = ERRORS
 
     def __init__(self, base_url: str | None = None, *, api_key: str | None = None, timeout: float = 10.0,
                  retry: RetryPolicy | None = None, transport: httpx.BaseTransport | None = None) -> None:
-        self.retry = retry or RetryPolicy()
-        self._http = httpx.Client(base_url=_base_url(base_url), headers=_headers(_api_key(api_key)),
-                                  timeout=timeout, transport=transport)
-
-    @property
-    def base_url(self) -> str:
-        return str(self._http.base_url).rstrip("/")
-
-    def _send(self, call: _Call[M]) -> M:
-        attempts = _Attempts(self.retry, call)
-        while True:
-            try:
-                response = self._http.request(call.method, call.path, json=call.json, params=call.params)
-            except _RETRYABLE_ERRORS as exc:
-                if (delay := attempts.after_error()) is None:
-                    raise KgApiUnavailable(f"kg_api at {self._http.base_url} unreachable: {exc}") from exc
-            else:
-                if (delay := attempts.after_response(response)) is None:
-                    return _decode(call, response)
-            _sleep(delay)
+        super().__init__(_base_url(base_url), headers=_headers(_api_key(api_key)), timeout=timeout, retry=retry,
+                         transport=transport)
 
     def retrieve(self, text: str, *, k: int = 5, mode: str = "fused", dataset: str | None = None,
                  successors: int = 5) -> RetrieveResponse:
@@ -318,42 +206,17 @@ class KgApiClient:
     def ready(self) -> Readiness:
         return self._send(_Requests.ready())
 
-    def close(self) -> None:
-        self._http.close()
-
-    def __enter__(self) -> KgApiClient:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
-class AsyncKgApiClient:
+class AsyncKgApiClient(AsyncJsonClient):
     """Async client; the same calls as KgApiClient, awaited."""
+
+    errors = ERRORS
 
     def __init__(self, base_url: str | None = None, *, api_key: str | None = None, timeout: float = 10.0,
                  retry: RetryPolicy | None = None, transport: httpx.AsyncBaseTransport | None = None) -> None:
-        self.retry = retry or RetryPolicy()
-        self._http = httpx.AsyncClient(base_url=_base_url(base_url), headers=_headers(_api_key(api_key)),
-                                       timeout=timeout, transport=transport)
-
-    @property
-    def base_url(self) -> str:
-        return str(self._http.base_url).rstrip("/")
-
-    async def _send(self, call: _Call[M]) -> M:
-        attempts = _Attempts(self.retry, call)
-        while True:
-            try:
-                response = await self._http.request(call.method, call.path, json=call.json,
-                                                    params=call.params)
-            except _RETRYABLE_ERRORS as exc:
-                if (delay := attempts.after_error()) is None:
-                    raise KgApiUnavailable(f"kg_api at {self._http.base_url} unreachable: {exc}") from exc
-            else:
-                if (delay := attempts.after_response(response)) is None:
-                    return _decode(call, response)
-            await _async_sleep(delay)
+        super().__init__(_base_url(base_url), headers=_headers(_api_key(api_key)), timeout=timeout, retry=retry,
+                         transport=transport)
 
     async def retrieve(self, text: str, *, k: int = 5, mode: str = "fused", dataset: str | None = None,
                        successors: int = 5) -> RetrieveResponse:
@@ -393,12 +256,3 @@ class AsyncKgApiClient:
 
     async def ready(self) -> Readiness:
         return await self._send(_Requests.ready())
-
-    async def aclose(self) -> None:
-        await self._http.aclose()
-
-    async def __aenter__(self) -> AsyncKgApiClient:
-        return self
-
-    async def __aexit__(self, *exc: object) -> None:
-        await self.aclose()

@@ -2,13 +2,10 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import httpx
 import pytest
 
 from kg_schema.errors import BadInput, NotFound, StoreUnavailable
-from services.kg_api import client as client_module
 from services.kg_api.client import (
     AsyncKgApiClient,
     KgApiBadInput,
@@ -17,6 +14,7 @@ from services.kg_api.client import (
     KgApiUnavailable,
     RetryPolicy,
 )
+from tests.unit.web.scripted_http import Script, record_sleeps, scripted
 
 OK = {"hits": [{"event": {"uid": "r2r:e:1", "text": "turn left", "dataset": "r2r"}, "score": 0.9,
                 "successors": [{"event": {"uid": "r2r:e:2", "text": "go up the stairs", "dataset": "r2r"},
@@ -28,29 +26,9 @@ def unavailable() -> httpx.Response:
                           headers={"Retry-After": "7"})
 
 
-Script = list[httpx.Response | Exception]
-
-
-def scripted(script: Script, seen: list[httpx.Request]) -> Callable[[httpx.Request], httpx.Response]:
-    def handler(request: httpx.Request) -> httpx.Response:
-        seen.append(request)
-        step = script.pop(0)
-        if isinstance(step, Exception):
-            raise step
-        return step
-    return handler
-
-
 @pytest.fixture
 def sleeps(monkeypatch: pytest.MonkeyPatch) -> list[float]:
-    slept: list[float] = []
-
-    async def fake_async_sleep(seconds: float) -> None:
-        slept.append(seconds)
-
-    monkeypatch.setattr(client_module, "_sleep", slept.append)
-    monkeypatch.setattr(client_module, "_async_sleep", fake_async_sleep)
-    return slept
+    return record_sleeps(monkeypatch)
 
 
 def sync_client(script: Script, seen: list[httpx.Request], **kw: object) -> KgApiClient:

@@ -24,7 +24,7 @@ LAYERS: list[tuple[str, ...]] = [
 # A service reaches the one below it only through its HTTP contract (client and wire schemas).
 CONTRACTS: dict[str, tuple[str, ...]] = {
     "services.kg_api": ("services.kg_api.client", "services.kg_api.schemas"),
-    "services.planner": ("services.planner.schemas",),
+    "services.planner": ("services.planner.client", "services.planner.schemas"),
 }
 # Everything the planner knows comes from kg_api over HTTP (issue 11): it may not import ingest at all.
 FORBIDDEN: dict[str, tuple[str, ...]] = {"services.planner": ("services.ingest",)}
