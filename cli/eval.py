@@ -127,7 +127,8 @@ def _nav(args: argparse.Namespace) -> int:
                           max_backtracks=args.max_backtracks, backtrack_rule=args.backtrack_rule,
                           threshold_by_move=args.threshold_by_move, rewind=args.rewind,
                           oracle_r=args.oracle_r, oracle_flip=args.oracle_flip, r_reading=args.r_reading)
-    result = run_nav_evaluation(opts, trajectories=args.trajectories, audit_moves=args.audit_moves)
+    result = run_nav_evaluation(opts, trajectories=args.trajectories, audit_moves=args.audit_moves,
+                                episodes_file=args.episodes)
     print(json.dumps(result, indent=2) if args.json else format_table(result))
     return 0
 
@@ -355,6 +356,10 @@ def _add_nav(evals: argparse._SubParsersAction) -> None:
     nv.add_argument("--trajectories", type=Path,
                    help="write the agent's trajectories here, in the R2R/REVERIE result format "
                    "([{instr_id, trajectory: [[viewpoint, heading, elevation], ...]}]) for the official scripts")
+    nv.add_argument("--episodes", type=Path, metavar="FILE",
+                    help="write every episode whole here (JSON list: gold and agent paths, the pieces with their "
+                    "first and last move, S and R per move, the backtracks; docs/nav-episodes.schema.json), "
+                    "for `eventkg serve web`")
     nv.add_argument("--quiet", action="store_true", help="no progress bar (it goes to stderr)")
     nv.add_argument("--json", action="store_true", help="print the result as JSON")
     nv.set_defaults(handler=_nav)

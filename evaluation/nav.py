@@ -21,6 +21,7 @@ from typing import Any
 
 from evaluation.leak_guard import refuse_environments, refuse_loads
 from evaluation.nav_backtracks import BacktrackAudit
+from evaluation.nav_episodes_file import NavEpisodeRecord, episode_record, write_episodes
 from evaluation.nav_priors import TrainPriors, train_priors
 from kg_schema.errors import BadInput, EventKGError
 from kg_schema.instructions import RuleExtractor
@@ -323,15 +324,17 @@ def refuse_leaks(opts: NavEvalOptions, priors: TrainPriors, model: ActionModel, 
 
 
 def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = None,
-                       trajectories: Path | None = None, audit_moves: Path | None = None) -> dict[str, Any]:
+                       trajectories: Path | None = None, audit_moves: Path | None = None,
+                       episodes_file: Path | None = None) -> dict[str, Any]:
     """Run the split (see the module docstring); `trajectories` receives the agent's paths in the
     benchmarks' result format (headings and elevations are written as 0: the scripts read only the
     viewpoints); with the paired audit, `audit_moves` receives the run without backtracking's moves
-    (`BacktrackAudit.moves`: instr_id, move index, viewpoint, R, closer, on course, success)."""
+    (`BacktrackAudit.moves`: instr_id, move index, viewpoint, R, closer, on course, success);
+    `episodes_file` receives every episode whole (evaluation.nav_episodes_file)."""
     if audit_moves is not None and not (opts.backtrack and opts.audit):
         raise BadInput("--audit-moves needs --backtrack --audit (the moves are those of the paired run without "
                        "backtracking)")
-    for out_file in (trajectories, audit_moves):
+    for out_file in (trajectories, audit_moves, episodes_file):
         if out_file is not None and not Path(out_file).parent.is_dir():
             raise BadInput(f"{out_file}: its folder does not exist (checked before the run, not after it)")
     from evaluation.nav_baselines import run_random, run_shortest, run_stop
@@ -382,6 +385,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
     _warm(model, runnable)
     agent_rows: list[dict[str, Any]] = []
     paths: list[dict[str, Any]] = []
+    records: list[NavEpisodeRecord] = []
     base_rows: dict[str, list[dict[str, Any]]] = {b: [] for b in BASELINES}
     unpaired_rows: list[dict[str, Any]] = []
     backtracks = replans = rewinds = rewind_moves = 0
@@ -408,6 +412,8 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
                     unpaired_rows.append(without.metrics)
             agent_rows.append(result.metrics)
             paths.append({"instr_id": ep.instr_id, "trajectory": [[vp, 0.0, 0.0] for vp in result.trajectory]})
+            if episodes_file is not None:
+                records.append(episode_record(ep, result))
             backtracks += result.backtracks
             replans += result.replans
             stops[result.stopped_by.value] = stops.get(result.stopped_by.value, 0) + 1
@@ -423,6 +429,8 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
 
     if trajectories is not None:
         _write_json(Path(trajectories), paths)
+    if episodes_file is not None:
+        write_episodes(Path(episodes_file), records)
     out: dict[str, Any] = {
         **_summary(agent_rows, backtracks, replans),
         "baselines": {b: _summary(rows) for b, rows in base_rows.items()} if opts.baselines else {},
