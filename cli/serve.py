@@ -1,4 +1,4 @@
-"""`eventkg serve kg-api|planner|llm|mcp`: the services, in the foreground."""
+"""`eventkg serve kg-api|planner|web|llm|mcp`: the services, in the foreground."""
 
 from __future__ import annotations
 
@@ -47,6 +47,26 @@ def _planner(args: argparse.Namespace) -> int:
     return 0
 
 
+def _web(args: argparse.Namespace) -> int:
+    from services.webapp.settings import get_settings
+
+    settings = get_settings()
+    if args.print_openapi:
+        from services.web.openapi import openapi_json
+        from services.webapp.app import create_app
+
+        sys.stdout.write(openapi_json(create_app(settings)))
+        return 0
+    import uvicorn
+
+    host, port = args.host or settings.web_host, args.port or settings.web_port
+    print(f"web page at http://{host}:{port}/ (kg_api {settings.kg_api_url}, planner {settings.planner_url})",
+          flush=True)
+    uvicorn.run("services.webapp.app:create_app", factory=True, host=host, port=port, log_level=args.log_level,
+                access_log=args.access_log)
+    return 0
+
+
 def _llm(args: argparse.Namespace) -> int:
     from services.local_llm import LOCAL_LLM_HOST, LOCAL_LLM_PORT, MODEL_ALIAS, server_command
 
@@ -73,7 +93,7 @@ def _mcp(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     from services.local_llm import LOCAL_LLM_PORT
 
-    p = sub.add_parser("serve", help="run a service (kg-api, planner, llm, mcp)")
+    p = sub.add_parser("serve", help="run a service (kg-api, planner, web, llm, mcp)")
     serve = p.add_subparsers(dest="service", required=True, metavar="SERVICE")
     kg = serve.add_parser("kg-api", help="the knowledge service: /v1/retrieve and friends (FastAPI)")
     add_serve_args(kg, "EVENTKG_KG_API", 8100)
@@ -81,6 +101,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     planner = serve.add_parser("planner", help="the planner: /v1/plan/next and /v1/plan/replan (FastAPI)")
     add_serve_args(planner, "EVENTKG_PLANNER", 8300)
     planner.set_defaults(handler=_planner)
+    web = serve.add_parser("web", help="the web page over kg-api and the planner, and eval's episodes files")
+    add_serve_args(web, "EVENTKG_WEB", 8500, workers=False)
+    web.add_argument("--access-log", action="store_true", help="log every request (uvicorn's access log)")
+    web.set_defaults(handler=_web)
     llm = serve.add_parser("llm", help="the offline SmolLM2-135M chat server (OpenAI-compatible)")
     add_serve_args(llm, None, LOCAL_LLM_PORT, workers=False, openapi=False)
     llm.set_defaults(handler=_llm)

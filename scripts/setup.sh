@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Sets up everything on a fresh machine: system packages (Java 17+, Maven), the venv at .venv with
-# torch installed once and reused, the project, the local Neo4j (jars from Maven Central, generated
-# password in .env), started, with the schema migrated. Safe to re-run: finished steps are skipped.
+# Sets up everything on a fresh machine: system packages (Java 17+, Maven, Chromium for the browser
+# tests), the venv at .venv with torch installed once and reused, the project, the clients' and the web
+# page's npm packages (the page built), the local Neo4j (jars from Maven Central, generated password in
+# .env), started, with the schema migrated. Safe to re-run: finished steps are skipped.
 # Options: --no-start (install only), --llm (also build the local SmolLM2 server, about 4 minutes).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -23,6 +24,9 @@ need_apt=()
 command -v java >/dev/null 2>&1 || need_apt+=(openjdk-17-jre-headless)
 command -v mvn >/dev/null 2>&1 || need_apt+=(maven)
 command -v docker-compose >/dev/null 2>&1 || need_apt+=(docker-compose)  # validates docker-compose.yml
+# The web page's tests drive Debian's Chromium with Playwright (Playwright's own browser download is
+# not available on these machines).
+[ -x /usr/bin/chromium ] || need_apt+=(chromium chromium-driver)
 if [ ${#need_apt[@]} -gt 0 ]; then
   step "system packages: ${need_apt[*]}"
   if command -v apt-get >/dev/null 2>&1; then
@@ -65,6 +69,13 @@ else
   echo "setup.sh: go not found: the Go client's tests will fail (install Go 1.22+)" >&2
 fi
 # --- end clients ---
+
+step "web page: npm ci, tsc (services/webapp/frontend)"
+if command -v npm >/dev/null 2>&1; then
+  (cd services/webapp/frontend && npm ci --no-audit --no-fund --loglevel=error && npm run --silent build)
+else
+  echo "setup.sh: npm not found: the web page is not built and its tests will fail (install Node 20+)" >&2
+fi
 
 step "local Neo4j"
 .venv/bin/eventkg neo4j install

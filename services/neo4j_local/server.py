@@ -200,6 +200,9 @@ dbms.security.auth_enabled=true
 server.memory.pagecache.size={self.pagecache}
 db.tx_log.rotation.retention_policy=2 files
 dbms.usage_report.enabled=false
+# Neo4j Browser's product analytics (its "collects product usage data" banner, and its calls out);
+# `client.allow_telemetry` in 5.26 (`clients.allow_telemetry` is the older, migrated name).
+client.allow_telemetry=false
 server.directories.logs={self.home / "logs"}
 server.directories.data={self.home / "data"}
 server.directories.run={self.home / "run"}

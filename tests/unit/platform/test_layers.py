@@ -19,6 +19,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("services.planner",),
     ("services.agent", "services.mcp_server"),
     ("evaluation", "bench"),
+    ("services.webapp",),  # the web page: over kg_api and the planner (HTTP), and eval's files
     ("cli",),
 ]
 # A service reaches the one below it only through its HTTP contract (client and wire schemas).
@@ -27,9 +28,11 @@ CONTRACTS: dict[str, tuple[str, ...]] = {
     "services.planner": ("services.planner.client", "services.planner.schemas"),
 }
 # Everything the planner knows comes from kg_api over HTTP (issue 11): it may not import ingest at all.
-FORBIDDEN: dict[str, tuple[str, ...]] = {"services.planner": ("services.ingest",)}
+FORBIDDEN: dict[str, tuple[str, ...]] = {"services.planner": ("services.ingest",),
+                                         "services.webapp": ("services.ingest",)}
 SERVICES_ABOVE = {"services.planner": ("services.kg_api",), "services.agent": ("services.planner", "services.kg_api"),
-                  "services.mcp_server": ("services.planner", "services.kg_api")}
+                  "services.mcp_server": ("services.planner", "services.kg_api"),
+                  "services.webapp": ("services.planner", "services.kg_api")}
 PACKAGES = ("kg_schema", "services", "evaluation", "bench", "cli")
 
 

@@ -25,3 +25,5 @@ def test_the_population_buffer_scales_with_the_heap(tmp_path) -> None:
     conf = (tmp_path / "conf" / "neo4j.conf").read_text()
     assert "internal.dbms.index.vector.population_ram_buffer_size=128.0" in conf
     assert "server.bolt.listen_address=127.0.0.1:7999" in conf
+    # Neo4j Browser's product analytics off (its banner gone): the 5.26 name, which strict validation knows.
+    assert "\nclient.allow_telemetry=false\n" in conf
