@@ -19,7 +19,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, Field, ValidationError
 
-from evaluation.nav_episodes_file import EpisodeMetrics, EpisodeMove, MoveKind, NavEpisodeRecord
+from evaluation.nav_episodes_file import EPISODES, EpisodeMetrics, EpisodeMove, MoveKind, NavEpisodeRecord
 from evaluation.plan_errors import classify
 from kg_schema.errors import BadInput
 from kg_schema.records import Subgoal
@@ -58,7 +58,9 @@ class OpenedFile(BaseModel):
     kind: FileKind = Field(description="what the file holds, read from its records")
     dataset: str | None = Field(None, description="r2r or reverie (episodes and trajectories)")
     split: str | None = Field(None, description="the split a trajectories file was read against")
-    episodes: list[NavEpisodeRecord] = Field(description="the episodes (episodes and trajectories files; else empty)")
+    episodes: list[NavEpisodeRecord] | None = Field(
+        description="the episodes (episodes and trajectories files; else empty); null for an episodes file "
+        "opened with records=false (the caller holds them: they are the file's own, checked)")
     plans: list[PlanRecord] = Field(description="the plans (plans files; else empty)")
     scans: list[str] = Field(description="the scans the episodes are in, sorted")
 
@@ -77,6 +79,15 @@ def _problem(exc: ValidationError) -> str:
 def _label(item: Any, key: str) -> str | None:
     value = item.get(key) if isinstance(item, dict) else None
     return f"{key} {value}" if isinstance(value, str | int) else None
+
+
+def _text(name: str, content: str | bytes) -> str:
+    if isinstance(content, str):
+        return content
+    try:
+        return content.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise BadFile(name, f"not UTF-8 text (byte {exc.start})") from None
 
 
 def _records(name: str, content: str) -> tuple[list[Any], bool]:
@@ -181,19 +192,32 @@ class TrajectoryReader:
 SplitLookup = Callable[[str, str], dict[str, NavEpisode]]
 
 
-def open_file(name: str, content: str, world: Mp3dWorld, split_episodes: SplitLookup,
+def _episodes_file(name: str, episodes: list[NavEpisodeRecord]) -> OpenedFile:
+    datasets = sorted({e.dataset for e in episodes})
+    return OpenedFile(name=name, kind="episodes", dataset=datasets[0] if len(datasets) == 1 else None,
+                      episodes=episodes, plans=[], scans=sorted({e.scan for e in episodes}))
+
+
+def open_file(name: str, content: str | bytes, world: Mp3dWorld, split_episodes: SplitLookup,
               dataset: str | None = None, split: str | None = None) -> OpenedFile:
     """Read one file (the module docstring); `split_episodes(dataset, split)` gives a split's
     instructions by instr_id, for a trajectories file."""
-    rows, _ = _records(name, content)
+    text = _text(name, content)
+    try:
+        # The common case first, in one pass: a whole episodes file, valid. Anything else is read
+        # record by record below, to name what is wrong where.
+        valid = EPISODES.validate_json(text)
+    except ValidationError:
+        pass
+    else:
+        if valid:
+            return _episodes_file(name, valid)
+    rows, _ = _records(name, text)
     kind = kind_of(name, rows[0])
     if kind == "plans":
         return OpenedFile(name=name, kind=kind, episodes=[], plans=_each(name, rows, "uid", _plan), scans=[])
     if kind == "episodes":
-        episodes: list[NavEpisodeRecord] = _each(name, rows, "instr_id", NavEpisodeRecord.model_validate)
-        datasets = sorted({e.dataset for e in episodes})
-        return OpenedFile(name=name, kind=kind, dataset=datasets[0] if len(datasets) == 1 else None,
-                          episodes=episodes, plans=[], scans=sorted({e.scan for e in episodes}))
+        return _episodes_file(name, _each(name, rows, "instr_id", NavEpisodeRecord.model_validate))
     if not dataset or not split:
         raise BadFile(name, "a trajectories file does not say its dataset and split: give both")
     try:

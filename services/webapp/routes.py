@@ -6,10 +6,11 @@ from __future__ import annotations
 
 import asyncio
 from collections.abc import Callable
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, Path, Query, Request
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
+from starlette.concurrency import run_in_threadpool
 
 from kg_schema.errors import NotFound, StoreUnavailable
 from kg_schema.graph import Dataset
@@ -24,17 +25,19 @@ from services.kg_api.schemas import (
 )
 from services.planner.client import AsyncPlannerClient
 from services.planner.schemas import PlanRequest, Subtask
-from services.web.errors import ErrorResponse, InvalidField
+from services.web.errors import ErrorResponse
 from services.web.health import Health, Readiness
 from services.web.http_client import ServiceError
-from services.webapp.files import OpenedFile, open_file
+from services.webapp.files import BadFile, OpenedFile, open_file
 from services.webapp.scans import ScanView, UnknownScan, scan_view
 from services.webapp.schemas import (
-    OpenFileRequest,
+    FILE_BODY,
+    FileName,
     PlanRun,
     PlanRunRequest,
     PlanRunStep,
     ServiceState,
+    SplitName,
     StatusResponse,
 )
 from services.webapp.settings import WebSettings
@@ -126,17 +129,31 @@ async def plan(request: PlanRunRequest, planner: PlannerDep, settings: SettingsD
                    grounding=grounding)
 
 
-@episodes.post("/files", response_model=OpenedFile, summary="Open an episodes, trajectories or plans file")
-def open_a_file(request: OpenFileRequest, workspace: WorkspaceDep, settings: SettingsDep) -> OpenedFile:
+@episodes.post("/files", response_model=OpenedFile, summary="Open an episodes, trajectories or plans file",
+               openapi_extra=FILE_BODY)
+async def open_a_file(
+        request: Request, workspace: WorkspaceDep, settings: SettingsDep,
+        name: Annotated[FileName, Query(description="the file's name (shown, and named in errors)")],
+        dataset: Annotated[Literal["r2r", "reverie"] | None, Query(description="a trajectories file's dataset")] = None,
+        split: Annotated[SplitName | None, Query(description="a trajectories file's split (val_seen, ...)")] = None,
+        records: Annotated[bool, Query(description="send an episodes file's records back; false: the caller holds "
+                                       "the file, only check it (`episodes` is then null)")] = True,
+) -> Response:
     """The file's records, checked one by one (docs/web.md): `eval nav --episodes` as written,
     `eval nav --trajectories` joined with its split's gold paths and scored again, `eval plan --plans`
     with each plan's first divergence from the gold one."""
-    size_mb = len(request.content.encode()) / 1e6
+    content = await request.body()
+    size_mb = len(content) / 1e6
     if size_mb > settings.web_max_file_mb:
-        raise InvalidField(("content",), f"the file is {size_mb:.1f} MB, more than EVENTKG_WEB_MAX_FILE_MB "
-                           f"({settings.web_max_file_mb:g})")
-    return open_file(request.name, request.content, workspace.world, workspace.split_episodes,
-                     request.dataset, request.split)
+        raise BadFile(name, f"the file is {size_mb:.1f} MB, more than EVENTKG_WEB_MAX_FILE_MB "
+                      f"({settings.web_max_file_mb:g}) allows")
+    opened = await run_in_threadpool(open_file, name, content, workspace.world, workspace.split_episodes, dataset,
+                                     split)
+    if not records and opened.kind == "episodes":
+        opened.episodes = None
+    # Built and checked record by record already: written as it is, without FastAPI validating the whole
+    # answer again (more than half the time of a 1,000-episode file; docs/web.md).
+    return Response(opened.model_dump_json(), media_type="application/json")
 
 
 @episodes.get("/scans/{scan}", response_model=ScanView, responses=_NOT_FOUND,

@@ -4,7 +4,7 @@ planner's (services.planner.schemas)."""
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated
 
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints
 
@@ -60,16 +60,8 @@ class PlanRun(BaseModel):
 
 
 FileName = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=300), NOT_BLANK]
-
-
-class OpenFileRequest(BaseModel):
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
-        {"name": "episodes.json", "content": "[...]"},
-        {"name": "trajectories.json", "content": "[...]", "dataset": "r2r", "split": "val_seen"}]})
-
-    name: FileName = Field(description="the file's name (shown, and named in errors)")
-    content: str = Field(description="the file's text: eval nav --episodes, eval nav --trajectories or eval plan "
-                         "--plans output (at most EVENTKG_WEB_MAX_FILE_MB)")
-    dataset: Literal["r2r", "reverie"] | None = Field(None, description="a trajectories file's dataset")
-    split: Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=40)] | None = Field(
-        None, description="a trajectories file's split (val_seen, val_unseen, train, ...)")
+SplitName = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=40), NOT_BLANK]
+# The body of POST /v1/files: the file itself, as the page read it from disk.
+FILE_BODY = {"requestBody": {"required": True, "description": "the file's bytes: eval nav --episodes, eval nav "
+                             "--trajectories (JSON) or eval plan --plans (JSON lines) output, UTF-8, at most "
+                             "EVENTKG_WEB_MAX_FILE_MB", "content": {"application/json": {"schema": {}}}}}

@@ -14,6 +14,7 @@ import httpx
 import pytest
 from fastapi.testclient import TestClient
 
+from evaluation.nav import NavEvalOptions, run_nav_evaluation
 from kg_schema.paths import PROJECT_ROOT
 from services.kg_api.client import AsyncKgApiClient
 from services.planner.client import AsyncPlannerClient
@@ -147,12 +148,24 @@ def test_a_planner_outage_and_its_knowledge_services_are_told_apart(client: Test
     assert client.post("/v1/plan", json={"task": "walk"}).json()["error"]["code"] == "kg_api_unavailable"
 
 
-def test_files_and_scans(client: TestClient) -> None:
-    bad = client.post("/v1/files", json={"name": "t.json", "content": '[{"instr_id": "1_0", "trajectory": [["x"]]}]',
-                                         "dataset": "r2r", "split": "val_seen"})
+def test_files_and_scans(client: TestClient, data: Path, tmp_path: Path) -> None:
+    bad = client.post("/v1/files", params={"name": "t.json", "dataset": "r2r", "split": "val_seen"},
+                      content=b'[{"instr_id": "1_0", "trajectory": [["x"]]}]')
     assert bad.status_code == 422 and bad.json()["error"]["code"] == "bad_file"
     assert bad.json()["error"]["message"].startswith("t.json: record 1 (instr_id 1_0): trajectory.0: viewpoint x")
-    assert client.post("/v1/files", json={"name": " ", "content": "[]"}).status_code == 422
+    blank = client.post("/v1/files", params={"name": " "}, content=b"[]")
+    assert blank.status_code == 422 and blank.json()["error"]["fields"][0]["loc"] == ["query", "name"]
+    latin = client.post("/v1/files", params={"name": "l.json"}, content="[\"café\"]".encode("latin-1"))
+    assert latin.json()["error"]["message"] == "l.json: not UTF-8 text (byte 5)"
+    # An episodes file, sent back whole or only checked.
+    episodes = tmp_path / "episodes.json"
+    run_nav_evaluation(NavEvalOptions(data_dir=data, dataset="r2r", split="val_seen", progress=False, baselines=False),
+                       episodes_file=episodes)
+    whole = client.post("/v1/files", params={"name": "e.json"}, content=episodes.read_bytes()).json()
+    assert whole["kind"] == "episodes" and len(whole["episodes"]) == 2 and whole["scans"] == [SCAN]
+    checked = client.post("/v1/files", params={"name": "e.json", "records": "false"},
+                          content=episodes.read_bytes()).json()
+    assert checked["episodes"] is None and checked["kind"] == "episodes" and checked["scans"] == [SCAN]
     scan = client.get(f"/v1/scans/{SCAN}")
     assert scan.status_code == 200 and len(scan.json()["viewpoints"]) == 7 and scan.json()["floors"][0]["index"] == 0
     assert client.get("/v1/scans/noSuchScan").status_code == 404
@@ -161,8 +174,10 @@ def test_files_and_scans(client: TestClient) -> None:
 
 def test_a_file_over_the_size_limit_is_refused(data: Path) -> None:
     with TestClient(create_app(settings(data, web_max_file_mb=0.001))) as http:
-        r = http.post("/v1/files", json={"name": "big.json", "content": "[" + "0," * 1000 + "0]"})
-    assert r.status_code == 422 and r.json()["error"]["fields"][0]["loc"] == ["body", "content"]
+        r = http.post("/v1/files", params={"name": "big.json"}, content=("[" + "0," * 1000 + "0]").encode())
+    assert r.status_code == 422 and r.json()["error"]["code"] == "bad_file"
+    assert r.json()["error"]["message"] == ("big.json: the file is 0.0 MB, more than EVENTKG_WEB_MAX_FILE_MB (0.001) "
+                                            "allows")
 
 
 def test_the_page_and_its_scripts_are_served(data: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

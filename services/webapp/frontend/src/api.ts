@@ -32,10 +32,12 @@ export function onUnavailable(listener: Listener): void {
 async function call<T>(method: "GET" | "POST", path: string, body?: unknown): Promise<T> {
   let response: Response;
   try {
+    // A file goes as it is (the browser streams it); anything else as JSON.
+    const payload = body === undefined ? undefined : body instanceof Blob ? body : JSON.stringify(body);
     response = await fetch(path, {
       method,
       headers: body === undefined ? {} : { "Content-Type": "application/json" },
-      body: body === undefined ? undefined : JSON.stringify(body),
+      body: payload,
     });
   } catch (cause) {
     throw new ApiError(0, "web_unreachable", `the web app does not answer: ${String(cause)}`);
@@ -84,6 +86,8 @@ export const api = {
   conceptNext: (key: string, dataset: Dataset) =>
     call<ConceptNextResponse>("GET", `/v1/concepts/${encodeURIComponent(key)}/next?dataset=${dataset}`),
   plan: (body: Schemas["PlanRunRequest"]) => call<PlanRun>("POST", "/v1/plan", body),
-  openFile: (body: Schemas["OpenFileRequest"]) => call<OpenedFile>("POST", "/v1/files", body),
+  /** The file checked by the web app; an episodes file's records are not sent back (the page holds them). */
+  openFile: (file: File, dataset: string, split: string) => call<OpenedFile>("POST", "/v1/files?"
+    + new URLSearchParams({ name: file.name, dataset, ...(split ? { split } : {}), records: "false" }).toString(), file),
   scan: (scan: string) => call<ScanView>("GET", `/v1/scans/${encodeURIComponent(scan)}`),
 };

@@ -87,7 +87,7 @@ function draw(graph: KnowledgeGraph, host: HTMLElement, expand: (node: GraphNode
     const y2 = q.y + NODE_H / 2;
     const mid = (x1 + x2) / 2;
     svg.appendChild(s("path", { d: `M${x1},${y1} C${mid},${y1} ${mid},${y2} ${x2},${y2}`, class: `edge ${edge.kind}`,
-      "data-from": edge.from, "data-to": edge.to }));
+      "data-from": edge.from, "data-to": edge.to, "data-label": edge.label }));
     svg.appendChild(s("text", { x: x2 - 4, y: y2 - 5, class: "edge-label", "text-anchor": "end" }, edge.label));
   }
   for (const node of nodes) {

@@ -72,25 +72,42 @@ export function showError(host: HTMLElement, message: string): void {
   clear(host, h("div", { class: "error", role: "alert", "data-testid": "error" }, message));
 }
 
-/** A long table's rows shown by `keep(i)` (the i-th record), re-applied on each control's change, with
+export interface ListRow {
+  cells: string[];   // HTML, escaped by the caller
+  cls: string;
+}
+
+/** A long list as rows of cells on a CSS grid (`columns`, its template). Rows off screen are not laid
+ * out (content-visibility: auto), so 1,000 of them draw about as fast as a screenful; a table of as
+ * many took a second of layout. */
+export function rowList(testid: string, rowTestid: string, columns: string, head: string[], rows: ListRow[]):
+  HTMLElement {
+  const list = h("div", { class: "list", "data-testid": testid, style: `--columns: ${columns}` });
+  const line = (cells: string[], attrs: string) => `<div ${attrs}>${cells.map((c) => `<span>${c}</span>`).join("")}</div>`;
+  list.innerHTML = line(head.map(esc), 'class="row head"')
+    + rows.map((r, i) => line(r.cells, `class="row ${r.cls}" data-i="${i}" data-testid="${rowTestid}"`)).join("");
+  return list;
+}
+
+/** A list's rows shown by `keep(i)` (the i-th record), re-applied on each control's change, with
  * "showing n of N" in `shown`; a click on a row selects it and calls `choose(i)`. */
-export function filterable(table: HTMLTableElement, total: number, controls: HTMLElement[], shown: HTMLElement,
+export function filterable(list: HTMLElement, total: number, controls: HTMLElement[], shown: HTMLElement,
   keep: (i: number) => boolean, choose: (i: number) => void): () => void {
-  const body = table.tBodies[0]!;
+  const rows = Array.from(list.querySelectorAll<HTMLElement>(".row[data-i]"));
   const apply = () => {
     let n = 0;
-    for (const row of Array.from(body.rows)) {
+    for (const row of rows) {
       const show = keep(Number(row.dataset.i));
-      row.hidden = !show;
+      if (row.hidden === show) row.hidden = !show;   // only rows that change: a style pass each
       n += Number(show);
     }
     shown.textContent = `showing ${n} of ${total}`;
   };
   controls.forEach((control) => control.addEventListener("change", apply));
-  body.addEventListener("click", (ev) => {
-    const row = (ev.target as HTMLElement).closest("tr");
+  list.addEventListener("click", (ev) => {
+    const row = (ev.target as HTMLElement).closest<HTMLElement>(".row[data-i]");
     if (row === null) return;
-    body.querySelector("tr.selected")?.classList.remove("selected");
+    list.querySelector(".row.selected")?.classList.remove("selected");
     row.classList.add("selected");
     choose(Number(row.dataset.i));
   });

@@ -1,8 +1,8 @@
 // Episodes: a file of `eval nav --episodes` or `--trajectories` (or `eval plan --plans`, plansview.ts),
-// read by the web app (POST /v1/files) and shown as a filterable table; an episode chosen from it is
+// read by the web app (POST /v1/files) and shown as a filterable list; an episode chosen from it is
 // drawn on its scan's graph with its pieces, S and R, and backtracks.
 import { api, ApiError, type Episode, type OpenedFile, type ScanView } from "./api.js";
-import { byId, clear, esc, filterable, fmt, h, pieceColour, showError } from "./dom.js";
+import { byId, clear, esc, filterable, fmt, h, pieceColour, rowList, showError } from "./dom.js";
 import { drawEpisode } from "./navgraph.js";
 import { showPlans } from "./plansview.js";
 import { plotSignals } from "./plot.js";
@@ -31,6 +31,8 @@ export function mountEpisodes(): void {
 }
 
 async function openFile(file: File): Promise<void> {
+  // How long opening took, and where (the web app's check, reading the file here, drawing the list): kept on
+  // the body for whoever measures the page (the browser test prints it).
   const started = performance.now();
   const errors = byId("file-error");
   const out = byId("episodes-result");
@@ -38,10 +40,16 @@ async function openFile(file: File): Promise<void> {
   clear(out, h("p", { class: "muted" }, `reading ${file.name}…`));
   const value = (id: string) => byId<HTMLInputElement | HTMLSelectElement>(id).value.trim();
   let opened: OpenedFile;
+  let read = started;
+  let answered = started;
   try {
-    const content = await file.text();
-    opened = await api.openFile({ name: file.name, content, dataset: value("file-dataset") as "r2r" | "reverie",
-      split: value("file-split") || null });
+    opened = await api.openFile(file, value("file-dataset"), value("file-split"));
+    answered = performance.now();
+    if (opened.episodes === null) {
+      // An episodes file, checked by the web app: its records are the file's own.
+      opened.episodes = JSON.parse(await file.text()) as Episode[];
+    }
+    read = performance.now();
   } catch (error) {
     clear(out);
     showError(errors, error instanceof ApiError ? error.message : `${file.name}: ${String(error)}`);
@@ -52,7 +60,12 @@ async function openFile(file: File): Promise<void> {
   } else {
     showEpisodes(opened, out);
   }
-  document.body.dataset.openedMs = (performance.now() - started).toFixed(0);
+  // The list laid out, as the next frame will show it.
+  void out.getBoundingClientRect();
+  const done = performance.now();
+  document.body.dataset.openedMs = (done - started).toFixed(0);
+  document.body.dataset.openedPhases = `web app ${(answered - started).toFixed(0)} ms, read ${(read - answered).toFixed(0)} `
+    + `ms, list ${(done - read).toFixed(0)} ms`;
 }
 
 interface Filters { outcome: string; backtracks: string; scan: string }
@@ -72,7 +85,7 @@ function select(id: string, label: string, options: [string, string][]): HTMLSel
 }
 
 function showEpisodes(opened: OpenedFile, out: HTMLElement): void {
-  const episodes = opened.episodes;
+  const episodes = opened.episodes ?? [];
   const successes = episodes.filter((e) => e.metrics.sr >= 1).length;
   const backtracked = episodes.filter((e) => e.backtracks.length > 0).length;
   const outcome = select("filter-outcome", "outcome", [["", "success and failure"], ["success", "success"],
@@ -82,13 +95,11 @@ function showEpisodes(opened: OpenedFile, out: HTMLElement): void {
   const scan = select("filter-scan", "scan", [["", `every scan (${opened.scans.length})`],
     ...opened.scans.map((s): [string, string] => [s, s])]);
   const shown = h("span", { "data-testid": "shown-count" });
-  const rows = episodes.map((e, i) => `<tr data-i="${i}" data-testid="episode-row" class="${e.metrics.sr >= 1 ? "ok" : "fail"}">`
-    + `<td>${esc(e.instr_id)}</td><td>${esc(e.scan)}</td><td>${e.metrics.sr >= 1 ? "✓" : "✗"}</td>`
-    + `<td>${fmt(e.metrics.ne)}</td><td>${fmt(e.metrics.tl)}</td><td>${e.pieces.length}</td>`
-    + `<td>${e.backtracks.length}</td><td>${e.agent_path.length - 1}</td></tr>`).join("");
-  const table = h("table", { class: "episodes", "data-testid": "episodes-table" });
-  table.innerHTML = "<thead><tr><th>instr_id</th><th>scan</th><th>SR</th><th>NE</th><th>TL</th><th>pieces</th>"
-    + `<th>backtracks</th><th>moves</th></tr></thead><tbody>${rows}</tbody>`;
+  const rows = episodes.map((e) => ({ cls: e.metrics.sr >= 1 ? "ok" : "fail", cells: [esc(e.instr_id), esc(e.scan),
+    e.metrics.sr >= 1 ? "✓" : "✗", fmt(e.metrics.ne), fmt(e.metrics.tl), String(e.pieces.length),
+    String(e.backtracks.length), String(e.agent_path.length - 1)] }));
+  const table = rowList("episodes-table", "episode-row", "104px 120px 44px 64px 64px 72px 100px 72px",
+    ["instr_id", "scan", "SR", "NE", "TL", "pieces", "backtracks", "moves"], rows);
   const detail = h("div", { class: "episode-detail", "data-testid": "episode-detail" });
   const apply = filterable(table, episodes.length, [outcome, backtracks, scan], shown,
     (i) => keep(episodes[i]!, { outcome: outcome.value, backtracks: backtracks.value, scan: scan.value }),
@@ -97,7 +108,7 @@ function showEpisodes(opened: OpenedFile, out: HTMLElement): void {
   clear(out, h("p", { "data-testid": "episodes-summary" }, `${opened.name}${source}: ${episodes.length} episodes, `
     + `SR ${(100 * successes / Math.max(episodes.length, 1)).toFixed(1)}%, ${backtracked} backtracked`),
   h("div", { class: "filters" }, outcome, backtracks, scan, shown),
-  h("div", { class: "split" }, h("div", { class: "table-host" }, table), detail));
+  h("div", { class: "split" }, table, detail));
   apply();
 }
 

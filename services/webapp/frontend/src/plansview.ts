@@ -1,7 +1,7 @@
 // A plans file (`eval plan --plans`): every goal-only plan against its gold one, filterable by exact or
 // not, task type and scene; a chosen plan side by side with the gold one, its first divergence marked.
 import type { OpenedFile, PlanRecord } from "./api.js";
-import { clear, esc, filterable, h } from "./dom.js";
+import { clear, esc, filterable, h, rowList } from "./dom.js";
 
 type Step = string[] | null;
 
@@ -44,12 +44,10 @@ export function showPlans(opened: OpenedFile, out: HTMLElement): void {
   const scene = h("select", { "data-testid": "filter-scene", "aria-label": "scene" },
     option("", `every scene (${scenes.length})`), ...scenes.map((t) => option(t, t)));
   const shown = h("span", { "data-testid": "shown-count" });
-  const table = h("table", { class: "episodes", "data-testid": "plans-table" });
-  table.innerHTML = "<thead><tr><th>uid</th><th>goal</th><th>task type</th><th>scene</th><th>exact</th>"
-    + "<th>first divergence</th></tr></thead><tbody>" + plans.map((p, i) => `<tr data-i="${i}" data-testid="plan-record" `
-    + `class="${p.exact ? "ok" : "fail"}"><td>${esc(p.uid)}</td><td>${esc(p.text)}</td><td>${esc(p.task_type ?? "?")}</td>`
-    + `<td>${esc(p.scene ?? "?")}</td><td>${p.exact ? "✓" : "✗"}</td><td>${p.exact ? "" : `step ${p.divergence}: `
-      + esc(p.divergence_kind ?? "")}</td></tr>`).join("") + "</tbody>";
+  const table = rowList("plans-table", "plan-record", "180px 200px 170px 100px 56px 160px",
+    ["uid", "goal", "task type", "scene", "exact", "first divergence"], plans.map((p) => ({
+      cls: p.exact ? "ok" : "fail", cells: [esc(p.uid), esc(p.text), esc(p.task_type ?? "?"), esc(p.scene ?? "?"),
+        p.exact ? "✓" : "✗", p.exact ? "" : `step ${p.divergence}: ${esc(p.divergence_kind ?? "")}`] })));
   const detail = h("div", { class: "episode-detail", "data-testid": "plan-detail" });
   const keep = (p: PlanRecord) => (outcome.value === "" || (outcome.value === "exact") === p.exact)
     && (type.value === "" || (p.task_type ?? "?") === type.value) && (scene.value === "" || (p.scene ?? "?") === scene.value);
@@ -58,6 +56,6 @@ export function showPlans(opened: OpenedFile, out: HTMLElement): void {
   clear(out, h("p", { "data-testid": "plans-summary" }, `${opened.name}: ${plans.length} plans, ${exact} exact `
     + `(${(100 * exact / Math.max(plans.length, 1)).toFixed(2)}%)`),
   h("div", { class: "filters" }, outcome, type, scene, shown),
-  h("div", { class: "split" }, h("div", { class: "table-host" }, table), detail));
+  h("div", { class: "split" }, table, detail));
   apply();
 }

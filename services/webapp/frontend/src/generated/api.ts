@@ -639,41 +639,6 @@ export interface components {
              */
             rewound?: number;
         };
-        /**
-         * OpenFileRequest
-         * @example {
-         *       "content": "[...]",
-         *       "name": "episodes.json"
-         *     }
-         * @example {
-         *       "content": "[...]",
-         *       "dataset": "r2r",
-         *       "name": "trajectories.json",
-         *       "split": "val_seen"
-         *     }
-         */
-        OpenFileRequest: {
-            /**
-             * Name
-             * @description the file's name (shown, and named in errors)
-             */
-            name: string;
-            /**
-             * Content
-             * @description the file's text: eval nav --episodes, eval nav --trajectories or eval plan --plans output (at most EVENTKG_WEB_MAX_FILE_MB)
-             */
-            content: string;
-            /**
-             * Dataset
-             * @description a trajectories file's dataset
-             */
-            dataset?: ("r2r" | "reverie") | null;
-            /**
-             * Split
-             * @description a trajectories file's split (val_seen, val_unseen, train, ...)
-             */
-            split?: string | null;
-        };
         /** OpenedFile */
         OpenedFile: {
             /**
@@ -699,9 +664,9 @@ export interface components {
             split?: string | null;
             /**
              * Episodes
-             * @description the episodes (episodes and trajectories files; else empty)
+             * @description the episodes (episodes and trajectories files; else empty); null for an episodes file opened with records=false (the caller holds them: they are the file's own, checked)
              */
-            episodes: components["schemas"]["NavEpisodeRecord"][];
+            episodes: components["schemas"]["NavEpisodeRecord"][] | null;
             /**
              * Plans
              * @description the plans (plans files; else empty)
@@ -1726,14 +1691,24 @@ export interface operations {
     };
     open_a_file_v1_files_post: {
         parameters: {
-            query?: never;
+            query: {
+                /** @description the file's name (shown, and named in errors) */
+                name: string;
+                /** @description a trajectories file's dataset */
+                dataset?: ("r2r" | "reverie") | null;
+                /** @description a trajectories file's split (val_seen, ...) */
+                split?: string | null;
+                /** @description send an episodes file's records back; false: the caller holds the file, only check it (`episodes` is then null) */
+                records?: boolean;
+            };
             header?: never;
             path?: never;
             cookie?: never;
         };
+        /** @description the file's bytes: eval nav --episodes, eval nav --trajectories (JSON) or eval plan --plans (JSON lines) output, UTF-8, at most EVENTKG_WEB_MAX_FILE_MB */
         requestBody: {
             content: {
-                "application/json": components["schemas"]["OpenFileRequest"];
+                "application/json": unknown;
             };
         };
         responses: {
