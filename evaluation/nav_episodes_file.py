@@ -116,8 +116,8 @@ def episode_record(episode: NavEpisode, result: NavResult) -> NavEpisodeRecord:
     def add(kind: MoveKind, piece: int | None, s: int | None = None, r: float | None = None) -> int:
         m = len(moves) + 1
         if m >= len(path):
-            raise ValueError(f"{episode.instr_id}: the pieces' moves pass the end of the trajectory ({len(path) - 1} "
-                             "moves)")
+            raise ValueError(f"{episode.instr_id}: the pieces' moves run past the end of the trajectory "
+                             f"({len(path) - 1} moves)")
         moves.append(EpisodeMove(move=m, viewpoint=path[m], kind=kind, piece=piece, s=s, r=r))
         return m
 

@@ -204,7 +204,7 @@ def open_file(name: str, content: str | bytes, world: Mp3dWorld, split_episodes:
     instructions by instr_id, for a trajectories file."""
     text = _text(name, content)
     try:
-        # The common case first, in one pass: a whole episodes file, valid. Anything else is read
+        # The common case first, all at once: a whole episodes file, valid. Anything else is read
         # record by record below, to name what is wrong where.
         valid = EPISODES.validate_json(text)
     except ValidationError:
