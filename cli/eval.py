@@ -98,7 +98,7 @@ def _nav(args: argparse.Namespace) -> int:
         given["progress"] = False
     opts = build(NavEvalOptions, "nav", {"data_dir": args.data, "dataset": args.dataset, "split": args.split},
                  preset=args.preset, config=args.config, given=given, sets=args.set)
-    result = run_nav_evaluation(opts, trajectories=args.trajectories)
+    result = run_nav_evaluation(opts, trajectories=args.trajectories, episodes_file=args.episodes)
     print(json.dumps(result, indent=2) if args.json else format_table(result))
     return 0
 
@@ -234,6 +234,10 @@ def _add_nav(evals: argparse._SubParsersAction) -> None:
     nv.add_argument("--trajectories", type=Path,
                     help="write the agent's trajectories here, in the R2R/REVERIE result format "
                     "([{instr_id, trajectory: [[viewpoint, heading, elevation], ...]}]) for the official scripts")
+    nv.add_argument("--episodes", type=Path, metavar="FILE",
+                    help="write every episode whole here (JSON list: gold and agent paths, the pieces with their "
+                    "first and last move, S and R per move, the backtracks; docs/nav-episodes.schema.json), "
+                    "for `eventkg serve web`")
     nv.add_argument("--quiet", action="store_true", help="no progress bar (it goes to stderr)")
     nv.add_argument("--json", action="store_true", help="print the result as JSON")
     nv.set_defaults(handler=_nav)
