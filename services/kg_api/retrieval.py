@@ -53,7 +53,7 @@ class Retriever:
         (the query's map projections are its fields), so the routes write them out without a
         validation pass."""
         for n, request in enumerate(requests):
-            self._check_length(request.text, ("queries", n, "text") if batched else ("text",))
+            self._check_length(request.text, ("body", "queries", n, "text") if batched else ("body", "text"))
         # An event's text goes to the graph as text (its stored embedding is searched with, in the
         # same round trip); every other text is embedded first (cache, then model).
         by_text = [self.stored is not None and self.embedder.cache.get(r.text) is None
@@ -83,7 +83,7 @@ class Retriever:
             return await (self._events.submit(batch) if self._events is not None else self.store.retrieve_events(batch))
 
     async def start(self, request: StartRequest) -> StartResponse:
-        self._check_length(request.task, ("task",))
+        self._check_length(request.task, ("body", "task"))
         (vector,) = await self.embedder.embed([request.task])
         index = task_index(request.dataset if request.mode == Mode.SEPARATE else None)
         read = self.store.retrieve_start_chains if request.chains else self.store.retrieve_start

@@ -28,7 +28,7 @@ from services.kg_api.schemas import (
 )
 from services.kg_api.stats import stats_response
 from services.web import timing
-from services.web.errors import ErrorResponse, InvalidField
+from services.web.errors import ErrorResponse
 
 _ERRORS: dict[int | str, dict[str, Any]] = {
     401: {"model": ErrorResponse, "description": "when the service sets EVENTKG_API_KEY: the key is missing or "
@@ -100,18 +100,20 @@ async def get_event(
     return EventResponse.model_validate(row)
 
 
-After = Annotated[str | None, Query(max_length=2000, description="the `next` of the previous page; "
-                                    "omit for the first page")]
+After = Annotated[str | None, Query(
+    max_length=2000, description="a position in uid order, normally the `next` of the previous page: the page "
+    "holds the split's tasks whose uid sorts after it (any string is a position: one before the split's first uid "
+    "gives the first page, one past its last an empty page); omit for the first page")]
 
 
 async def _page_rows(read: Callable[[str, str, int], Awaitable[list[dict[str, Any]]]], dataset: Dataset,
                      split: str, after: str | None, limit: int) -> list[dict[str, Any]]:
     """Up to `limit` + 1 rows of a dataset's split after `after` (one more: is there a next page?).
-    The uid prefix selects the split (uids are `<dataset>:<split>:<source id>`); `after` must carry
-    it; 404 when the split holds no task at all."""
+    The uid prefix selects the split (uids are `<dataset>:<split>:<source id>`) and `after` is a
+    position in the same order: every string is one, so a cursor is never refused (the schema says
+    so, and a schema-valid value answered 422 would break the contract); 404 when the split holds no
+    task at all."""
     prefix = f"{dataset.value}:{split}:"
-    if after is not None and not after.startswith(prefix):
-        raise InvalidField(("query", "after"), f"not a task uid of {dataset.value} {split} (they start {prefix!r})")
     rows = await read(prefix, after or prefix, limit + 1)
     if not rows and after is None:
         raise NotFound(f"no {dataset.value} tasks in split {split!r}")

@@ -25,7 +25,11 @@ log = logging.getLogger(__name__)
 
 
 class InvalidField(BadInput):
-    """Input that passed the schema but breaks a runtime rule (e.g. the max text length setting)."""
+    """Input that passed the schema but breaks a runtime rule (e.g. the max text length setting).
+
+    `loc` is the whole location, as FastAPI's validation names it: where the value came from first
+    (`body`, `query`, `path`), then the field (`("body", "queries", 1, "text")`, `("query", "after")`).
+    """
 
     def __init__(self, loc: tuple[str | int, ...], message: str):
         super().__init__(f"{'.'.join(map(str, loc))}: {message}")
@@ -85,7 +89,7 @@ def install_error_handlers(app: FastAPI, retry_after_s: int, classify: Classifie
         assert isinstance(exc, EventKGError)
         mapped = classify(exc) if classify is not None else None
         status, code, message = mapped or (*status_of(exc), str(exc))
-        fields = [{"loc": ["body", *exc.loc], "msg": exc.reason}] if isinstance(exc, InvalidField) else None
+        fields = [{"loc": list(exc.loc), "msg": exc.reason}] if isinstance(exc, InvalidField) else None
         headers = {}
         if status == 503:
             headers["Retry-After"] = str(retry_after_s)

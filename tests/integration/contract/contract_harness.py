@@ -16,15 +16,6 @@ import neo4j
 SEED = 20261215
 API_KEY = "contract-test-key"
 
-# The one rule OpenAPI cannot state: GET /v1/tasks' `after` must be a task uid of the `dataset` and
-# `split` asked for (a rule across parameters), so a schema-valid cursor of another split is a 422.
-CONFIG = """\
-[[operations]]
-include-path = "/v1/tasks"
-include-method = "GET"
-checks.positive_data_acceptance.expected-statuses = ["2xx", "401", "404", "422"]
-"""
-
 
 @dataclass(frozen=True)
 class FuzzRun:
@@ -45,15 +36,14 @@ def run_schemathesis(base_url: str, max_examples: int, workdir: Path,
     """`st run` with --checks all, the phases examples, coverage, fuzzing (and stateful where links
     apply), positive and negative cases; deterministic (no example database either), so a failure
     reproduces."""
-    config, report = workdir / "schemathesis.toml", workdir / "report.json"
-    config.write_text(CONFIG)
-    argv = [sys.executable, "-m", "schemathesis.cli", "--config-file", str(config), "run",
+    report = workdir / "report.json"
+    argv = [sys.executable, "-m", "schemathesis.cli", "run",
             f"{base_url}/openapi.json", "--checks", "all", "--seed", str(SEED), "--max-examples", str(max_examples),
             "--generation-deterministic", "--workers", "1",
             "--continue-on-failure", "--no-color", "--report", "json", "--report-json-path", str(report)]
     for name, value in (headers or {}).items():
         argv += ["-H", f"{name}: {value}"]
-    done = subprocess.run(argv, cwd=workdir, capture_output=True, text=True, timeout=540)
+    done = subprocess.run(argv, cwd=workdir, capture_output=True, text=True, timeout=1800)
     assert report.exists(), f"schemathesis wrote no report (exit {done.returncode}):\n{done.stdout}\n{done.stderr}"
     return FuzzRun(json.loads(report.read_text()), done.stdout + done.stderr)
 

@@ -191,7 +191,9 @@ def test_task_pages_hold_every_task_once_with_the_records_own_subgoals(
 def test_task_pages_refuse_bad_queries_and_an_empty_split_is_404(base_url: str, kg_graph: GraphTruth) -> None:
     assert get(base_url, "/v1/tasks", dataset="alfred", split="valid_unseen").status_code == 404
     assert get(base_url, "/v1/tasks", dataset="alfred", split="train", limit=5001).status_code == 422
-    assert get(base_url, "/v1/tasks", dataset="alfred", split="train", after="r2r:train:x").status_code == 422
+    assert get(base_url, "/v1/tasks", dataset="alfred", split="train", after="x" * 2001).status_code == 422
+    foreign = get(base_url, "/v1/tasks", dataset="alfred", split="train", after="r2r:train:x")  # past the split
+    assert foreign.status_code == 200 and foreign.json()["tasks"] == [] and foreign.json()["next"] is None
 
 
 # --- GET /v1/plans: the same tasks, light (what a plan model counts) ---
@@ -230,7 +232,9 @@ def test_plan_pages_are_the_task_pages_subgoals(base_url: str, kg_graph: GraphTr
 def test_plan_pages_refuse_bad_queries_and_an_empty_split_is_404(base_url: str, kg_graph: GraphTruth) -> None:
     assert get(base_url, "/v1/plans", dataset="alfred", split="valid_unseen").status_code == 404
     assert get(base_url, "/v1/plans", dataset="alfred", split="train", limit=25001).status_code == 422
-    assert get(base_url, "/v1/plans", dataset="alfred", split="train", after="r2r:train:x").status_code == 422
+    assert get(base_url, "/v1/plans", dataset="alfred", split="train", after="x" * 2001).status_code == 422
+    foreign = get(base_url, "/v1/plans", dataset="alfred", split="train", after="r2r:train:x")  # past the split
+    assert foreign.status_code == 200 and foreign.json()["plans"] == [] and foreign.json()["next"] is None
     r = get(base_url, "/v1/plans", dataset="alfred", split="train", limit=25000)
     assert r.status_code == 200 and r.json()["next"] is None
 

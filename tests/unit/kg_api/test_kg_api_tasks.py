@@ -113,7 +113,7 @@ def test_a_task_carries_its_type_scene_and_each_steps_own_subgoal(client: TestCl
     ({"dataset": "alfred", "split": "train; MATCH (n) DETACH DELETE n"}, "split"),
     ({"dataset": "alfred", "split": "train", "limit": 0}, "limit"),
     ({"dataset": "alfred", "split": "train", "limit": "max+1"}, "limit"),
-    ({"dataset": "alfred", "split": "train", "after": "r2r:train:x"}, "after"),
+    ({"dataset": "alfred", "split": "train", "after": "x" * 2001}, "after"),
 ])
 @pytest.mark.parametrize(("path", "largest"), [("/v1/tasks", MAX_TASK_PAGE), ("/v1/plans", MAX_PLAN_PAGE)])
 def test_bad_queries_are_422_naming_the_field(client: TestClient, store: FakeStore, params: dict[str, Any],
@@ -140,6 +140,20 @@ def test_a_split_without_tasks_is_404_but_a_page_past_the_end_is_empty(client: T
     assert "valid_unseen" in r.json()["error"]["message"]
     last = client.get("/v1/tasks", params={"dataset": "alfred", "split": "train", "after": "alfred:train:~"})
     assert last.status_code == 200 and last.json()["tasks"] == [] and last.json()["next"] is None
+
+
+@pytest.mark.parametrize("path", ["/v1/tasks", "/v1/plans"])
+def test_any_cursor_is_a_position_in_uid_order(client: TestClient, store: FakeStore, path: str) -> None:
+    """Every string the schema allows is answered 200: one sorting before the split's uids gives the
+    first page, one after them (another dataset's cursor, say) an empty page."""
+    key = "tasks" if path == "/v1/tasks" else "plans"
+    first = client.get(path, params={"dataset": "alfred", "split": "train"}).json()[key]
+    for after, expected in (("", first), ("a", first), ("alfred:train", first), ("r2r:train:x", []),
+                            ("\u00e9\u0000'}) MATCH (n) DETACH DELETE n //", [])):
+        r = client.get(path, params={"dataset": "alfred", "split": "train", "after": after})
+        assert r.status_code == 200, (after, r.text)
+        assert r.json()[key] == expected and r.json()["next"] is None, after
+    assert all(prefix == "alfred:train:" for prefix, _, _ in store.asked)
 
 
 # --- GET /v1/plans ---

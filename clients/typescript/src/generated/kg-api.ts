@@ -1408,7 +1408,7 @@ export interface operations {
                 dataset: components["schemas"]["Dataset"];
                 /** @description the split the tasks were loaded from */
                 split: string;
-                /** @description the `next` of the previous page; omit for the first page */
+                /** @description a position in uid order, normally the `next` of the previous page: the page holds the split's tasks whose uid sorts after it (any string is a position: one before the split's first uid gives the first page, one past its last an empty page); omit for the first page */
                 after?: string | null;
                 /** @description tasks per page */
                 limit?: number;
@@ -1475,7 +1475,7 @@ export interface operations {
                 dataset: components["schemas"]["Dataset"];
                 /** @description the split the tasks were loaded from */
                 split: string;
-                /** @description the `next` of the previous page; omit for the first page */
+                /** @description a position in uid order, normally the `next` of the previous page: the page holds the split's tasks whose uid sorts after it (any string is a position: one before the split's first uid gives the first page, one past its last an empty page); omit for the first page */
                 after?: string | null;
                 /** @description tasks per page */
                 limit?: number;
