@@ -37,7 +37,8 @@ def profile(driver: neo4j.Driver, settings: KgApiSettings, qs: QuerySet, vectors
 
     def cypher(i: int) -> None:
         read(queries.RETRIEVE_EVENTS, queries=[{"i": 0, "index": EVENT_INDEX, "k": opts.k, "candidates": candidates,
-                                                 "vector": vectors[i].tolist(), "successors": opts.successors}])
+                                                 "vector": vectors[i].tolist(), "successors": opts.successors}],
+             rerank=settings.vector_rerank)
 
     from services.kg_api.app import _encoder
 

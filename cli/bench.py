@@ -83,6 +83,17 @@ def _retrieval(args: argparse.Namespace) -> int:
     return 0
 
 
+def _recall(args: argparse.Namespace) -> int:
+    from bench.recall import RecallBenchOptions, format_table, run_recall_bench
+
+    opts = RecallBenchOptions(data_dir=args.data, split=args.split, datasets=args.datasets or tuple(Dataset),
+                              queries=args.queries, candidates=args.candidates, k=args.k, warmup=args.warmup,
+                              seed=args.seed)
+    result = run_recall_bench(opts)
+    print(json.dumps(result, indent=2) if args.json else format_table(result))
+    return 0
+
+
 def _planner(args: argparse.Namespace) -> int:
     from bench.planner import BenchOptions, run_bench
     from services.planner.settings import get_settings
@@ -140,7 +151,7 @@ def _load(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("bench", help="benchmarks (build, retrieval, planner, load)")
+    p = sub.add_parser("bench", help="benchmarks (build, retrieval, recall, planner, load)")
     benches = p.add_subparsers(dest="bench_command", required=True)
 
     bd = benches.add_parser("build", help="the full graph build by phase, into scratch local Neo4j servers")
@@ -200,6 +211,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     rt.add_argument("--seed", type=int, default=0, help="query sample seed")
     rt.add_argument("--json", action="store_true", help="print the whole report as JSON")
     rt.set_defaults(handler=_retrieval)
+
+    rc = benches.add_parser(
+        "recall", help="candidates fetched from the vector index against recall@k and latency, with and without "
+        "exact re-ranking (the service's retrieval Cypher in-process, novel texts, exact search as the truth)")
+    rc.add_argument("--data", type=Path, default=DEFAULT_DATA_DIR, help="data root the query subtasks come from")
+    rc.add_argument("--split", default="valid_seen", help="held-out split of the query subtasks")
+    rc.add_argument("--datasets", type=datasets, help="comma list (default all)")
+    rc.add_argument("--queries", type=int, default=400, help="measured novel query texts")
+    rc.add_argument("--candidates", type=positive_ints, default=(10, 25, 50, 100, 200, 400),
+                    help="candidate counts asked of the index, comma list; each with and without re-ranking")
+    rc.add_argument("--k", type=int, default=5, help="similar events per query")
+    rc.add_argument("--warmup", type=int, default=50, help="untimed queries first (other texts)")
+    rc.add_argument("--seed", type=int, default=0, help="query sample seed")
+    rc.add_argument("--json", action="store_true")
+    rc.set_defaults(handler=_recall)
 
     pl = benches.add_parser("planner", help="latency of /v1/plan/next with the kg policy (kg_api call included)")
     pl.add_argument("--kg-url", help="knowledge service URL (default EVENTKG_KG_API_URL)")

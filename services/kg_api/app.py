@@ -69,7 +69,7 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     settings: KgApiSettings = app.state.settings
     metrics: Metrics = app.state.metrics
     driver = open_service_driver(settings)
-    store = GraphStore(driver, settings.neo4j_database, settings.neo4j_query_timeout)
+    store = GraphStore(driver, settings.neo4j_database, settings.neo4j_query_timeout, settings.vector_rerank)
     embedder: Embedder | None = None
     stored: StoredVectors | None = None
     retriever: Retriever | None = None

@@ -17,6 +17,14 @@ PING = "RETURN 1 AS ok"
 
 VECTOR_INDEXES = cypher.VECTOR_INDEXES
 
+# The score a candidate of the vector index is ranked by. The index's own score is computed on its
+# int8-quantised copy of the vectors (Neo4j 5.26 quantises by default), which reorders close
+# neighbours: on the full graph the index's top 5 of 100 candidates held 0.92 of the exact top 5 on
+# novel texts. With $rerank the candidates are scored again by exact cosine on the stored embedding
+# (the same [0, 1] scale as the index's score), so the answer is exact search's whenever the true
+# top k are among the candidates (docs/benchmarks.md, "Recall: exact re-ranking").
+_RANKED_BY_QUERY = "CASE WHEN $rerank THEN vector.similarity.cosine(node.embedding, vector) ELSE score END"
+
 # $queries: [{i, index, candidates, k, vector, text, successors}]. One round trip for a whole batch.
 # A query without a vector is an event's text: the stored embedding of that event is searched with,
 # so neither the model nor a separate lookup trip is needed (`searched` is false when no event has
@@ -35,6 +43,7 @@ CALL (q) {{
 CALL (q, vector) {{
   WITH q, vector WHERE vector IS NOT NULL
   CALL db.index.vector.queryNodes(q.index, q.candidates, vector) YIELD node, score
+  WITH q, node, {_RANKED_BY_QUERY} AS score
   WITH q, node, score ORDER BY score DESC, node.uid
   WITH q, collect({{node: node, score: score}})[..q.k] AS top
   UNWIND top AS hit
@@ -53,6 +62,7 @@ RETURN q.i AS i, vector IS NOT NULL AS searched, hits
 # Tasks similar to a coarse instruction, each with its first subtask (STEP i = 0); candidates as above.
 _START_HITS = """
 CALL db.index.vector.queryNodes($index, $candidates, $vector) YIELD node, score
+WITH node, CASE WHEN $rerank THEN vector.similarity.cosine(node.embedding, $vector) ELSE score END AS score
 WITH node, score ORDER BY score DESC, node.uid LIMIT $k
 CALL (node) {
   OPTIONAL MATCH (node)-[s:STEP {i: 0}]->(e:Event)

@@ -54,6 +54,9 @@ class KgApiSettings(Neo4jConfig, EmbeddingConfig, AdmissionConfig):
     vector_candidates: int = Field(
         default=100, ge=1, le=10_000, description="neighbours asked of the vector index before the best k are kept "
         "(its HNSW search explores only as many as asked: asking for k alone misses close matches)")
+    vector_rerank: bool = Field(
+        default=True, description="rank the vector index's candidates by exact cosine on their stored embeddings "
+        "(the index scores an int8-quantised copy, which reorders close neighbours); off: by the index's score")
     graph_batch_in_flight: int = Field(
         default=2, ge=0, description="coalesced graph reads at once: concurrent retrievals (and stored-embedding "
         "lookups) that arrive while these run share the next round trip; 0: every request its own")

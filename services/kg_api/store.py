@@ -45,10 +45,12 @@ EVENT_TEXTS_TIMEOUT_S = 300.0
 
 
 class GraphStore:
-    def __init__(self, driver: neo4j.AsyncDriver, database: str, query_timeout_s: float = 10.0) -> None:
+    def __init__(self, driver: neo4j.AsyncDriver, database: str, query_timeout_s: float = 10.0,
+                 rerank: bool = True) -> None:
         self.driver = driver
         self.database = database
         self.query_timeout_s = query_timeout_s
+        self.rerank = rerank  # vector candidates ranked by exact cosine on their stored embeddings
 
     async def read(self, query: LiteralString, timeout_s: float | None = None, **params: Any) -> list[dict[str, Any]]:
         """Rows of a read; `timeout_s` (default the request timeout) bounds it, a 503 past it."""
@@ -98,10 +100,11 @@ class GraphStore:
         """batch: [{index, candidates, k, vector | text, successors}] -> hits per query, in order.
 
         A query given by `text` (vector None) searches with the stored embedding of the event with
-        that text; None in its place when no event has it (any more).
+        that text; None in its place when no event has it (any more). Candidates are ranked by exact
+        cosine when the store re-ranks (`rerank`), else by the index's score.
         """
         params = [{"text": None, **q, "i": i} for i, q in enumerate(batch)]
-        rows = await self.read(queries.RETRIEVE_EVENTS, queries=params)
+        rows = await self.read(queries.RETRIEVE_EVENTS, queries=params, rerank=self.rerank)
         by_i = {row["i"]: row["hits"] if row["searched"] else None for row in rows}
         return [by_i.get(i, []) for i in range(len(batch))]
 
@@ -115,12 +118,13 @@ class GraphStore:
 
     async def retrieve_start(self, index: str, k: int, candidates: int,
                              vector: list[float]) -> list[dict[str, Any]]:
-        return await self.read(queries.RETRIEVE_START, index=index, k=k, candidates=candidates, vector=vector)
+        return await self.read(queries.RETRIEVE_START, index=index, k=k, candidates=candidates, vector=vector,
+                               rerank=self.rerank)
 
     async def retrieve_start_chains(self, index: str, k: int, candidates: int,
                                     vector: list[float]) -> list[dict[str, Any]]:
         return await self.read(queries.RETRIEVE_START_CHAINS, index=index, k=k, candidates=candidates,
-                               vector=vector)
+                               vector=vector, rerank=self.rerank)
 
     async def task_page(self, prefix: str, after: str, limit: int) -> list[dict[str, Any]]:
         return await self.read(queries.TASK_PAGE, prefix=prefix, after=after, limit=limit)
