@@ -72,7 +72,8 @@ services:
     image: vln-eventkg:latest
     command: ["serve", "planner", "--host", "0.0.0.0", "--port", "8300"]
     environment:
-      EVENTKG_KG_API_URL: http://kg_api:8100
+      # http://kg_api_lb:8100 with the `scale` profile: the planner then calls the kg_api replicas.
+      EVENTKG_KG_API_URL: ${EVENTKG_PLANNER_KG_API_URL:-http://kg_api:8100}
       EVENTKG_KG_API_KEY: ${EVENTKG_API_KEY:-}
       # Everything the planner knows comes from kg_api (the kg policy's ALFRED plan model is built
       # from the graph's train chains, GET /v1/tasks): no data mount. Any OpenAI-compatible endpoint
@@ -93,6 +94,51 @@ services:
       timeout: 5s
       retries: 12
       start_period: 60s
+    restart: unless-stopped
+
+  # `docker compose --profile scale up -d`: EVENTKG_KG_API_REPLICAS kg_api processes (default 2) behind
+  # one HAProxy on 127.0.0.1:8101 (deploy/haproxy-kg-api.cfg; docs/deploy.md says when). The
+  # replicas publish no port; each is one uvicorn worker, so give each about one core.
+  kg_api_replica:
+    build: .
+    image: vln-eventkg:latest
+    profiles: ["scale"]
+    command: ["serve", "kg-api", "--host", "0.0.0.0", "--port", "8100"]
+    environment:
+      <<: *eventkg-env
+      EVENTKG_API_KEY: ${EVENTKG_API_KEY:-}
+      EVENTKG_CORS_ORIGINS: ${EVENTKG_CORS_ORIGINS:-}
+    deploy:
+      replicas: ${EVENTKG_KG_API_REPLICAS:-2}
+    depends_on:
+      migrate:
+        condition: service_completed_successfully
+    healthcheck:
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8100/readyz', timeout=3)"]
+      interval: 10s
+      timeout: 5s
+      retries: 12
+      start_period: 60s
+    restart: unless-stopped
+
+  kg_api_lb:
+    image: haproxy:2.9-alpine
+    profiles: ["scale"]
+    volumes:
+      - ./deploy/haproxy-kg-api.cfg:/usr/local/etc/haproxy/haproxy.cfg:ro
+    ports:
+      - "127.0.0.1:${EVENTKG_KG_API_LB_PORT:-8101}:8100"
+    depends_on:
+      migrate:
+        condition: service_completed_successfully
+      kg_api_replica:
+        condition: service_healthy
+    healthcheck:
+      test: ["CMD-SHELL", "wget -q -O /dev/null http://127.0.0.1:8100/readyz || exit 1"]
+      interval: 10s
+      timeout: 5s
+      retries: 12
+      start_period: 10s
     restart: unless-stopped
 
 volumes:

@@ -156,7 +156,7 @@ def _cmdline(pid: int) -> str:
 
 class LocalNeo4j:
     def __init__(self, home: Path, lib_dir: Path, bolt_port: int, http_port: int,
-                 heap: str = "1g", pagecache: str = "512m", browser: bool = True):
+                 heap: str = "1g", pagecache: str = "512m", browser: bool = True, bolt_tls: Path | None = None):
         self.home = home
         self.lib_dir = lib_dir
         self.bolt_port = bolt_port
@@ -164,6 +164,8 @@ class LocalNeo4j:
         self.heap = heap
         self.pagecache = pagecache
         self.browser = browser
+        # A folder holding `private.key` and `public.crt` (PEM): Bolt then accepts TLS with them too.
+        self.bolt_tls = bolt_tls
 
     @property
     def bolt_uri(self) -> str:
@@ -210,6 +212,16 @@ server.directories.import={self.home / "import"}
 # graph came out as 45 segments (bare search 10.6 ms p50) instead of 2 (2.9 ms). A Neo4j 5.26
 # internal setting; all 8 indexes populate at once, so it is kept to 1/32 of the heap each.
 internal.dbms.index.vector.population_ram_buffer_size={vector_population_buffer_mb(self.heap)}
+"""
+        if self.bolt_tls is not None:
+            # OPTIONAL, not REQUIRED: plain connections (the start-up handshake, bolt://) still work,
+            # and a client that asks for TLS (bolt+s://, neo4j+s://) gets it.
+            conf += f"""dbms.ssl.policy.bolt.enabled=true
+dbms.ssl.policy.bolt.base_directory={self.bolt_tls}
+dbms.ssl.policy.bolt.private_key=private.key
+dbms.ssl.policy.bolt.public_certificate=public.crt
+dbms.ssl.policy.bolt.client_auth=NONE
+server.bolt.tls_level=OPTIONAL
 """
         (self.home / "conf" / "neo4j.conf").write_text(conf, encoding="utf-8")
 
