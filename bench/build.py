@@ -41,18 +41,19 @@ class BuildBenchOptions:
     progress: bool = True
 
 
-def _scratch_server(root: Path, cfg: LocalNeo4jConfig) -> LocalNeo4j:
+def scratch_server(root: Path, heap: str, pagecache: str) -> LocalNeo4j:
+    """A throw-away local Neo4j under `root` (the project's jars, free ports), not started."""
     home = root / "neo4j"
     home.mkdir(parents=True)
-    (home / "lib").symlink_to(local_server(cfg).lib_dir.resolve())
+    (home / "lib").symlink_to(local_server(LocalNeo4jConfig()).lib_dir.resolve())
     return LocalNeo4j(home=home, lib_dir=home / "lib", bolt_port=free_port(), http_port=free_port(),
-                      heap=cfg.neo4j_heap, pagecache=cfg.neo4j_pagecache, browser=False)
+                      heap=heap, pagecache=pagecache, browser=False)
 
 
 def _one_build(method: Method, opts: BuildBenchOptions, emb: EmbeddingConfig) -> dict[str, Any]:
     cfg = LocalNeo4jConfig()
     root = Path(tempfile.mkdtemp(prefix=f"eventkg-bench-build-{method}-"))
-    server = _scratch_server(root, cfg)
+    server = scratch_server(root, cfg.neo4j_heap, cfg.neo4j_pagecache)
     password = secrets.token_urlsafe(12)
     try:
         server.set_initial_password(password)

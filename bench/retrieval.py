@@ -82,7 +82,7 @@ async def _service_run(url: str, qs: QuerySet, opts: RetrievalBenchOptions,
             "levels_novel": levels_novel}
 
 
-def _service_command(port: int, workers: int) -> list[str]:
+def service_command(port: int, workers: int) -> list[str]:
     return [sys.executable, "-m", "cli", "serve", "kg-api", "--host", "127.0.0.1", "--port", str(port),
             "--workers", str(workers), "--log-level", "warning"]
 
@@ -132,7 +132,7 @@ def run_retrieval_bench(opts: RetrievalBenchOptions, settings: KgApiSettings | N
                                      if settings.neo4j_password is not None else {}),
                                   **({} if opts.keep_cache else {"EVENTKG_EMBEDDING_CACHE_SIZE": "0"}),
                                   **opts.service_env})
-            with bm.serve_subprocess(_service_command(port, opts.workers), port, env=env, ready_path="/readyz",
+            with bm.serve_subprocess(service_command(port, opts.workers), port, env=env, ready_path="/readyz",
                                      what="kg_api") as url:
                 service = asyncio.run(_service_run(url, qs, opts, api_key))
             started = True

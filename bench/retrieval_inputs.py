@@ -76,14 +76,19 @@ class EventMatrix:
                 out[i] = self.vectors[self.texts[text]]
         return out
 
-    def top_k(self, query_vectors: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """Indices (by descending cosine) and the k-th best cosine, per query row."""
-        scores = query_vectors @ self.vectors.T
-        k = min(k, scores.shape[1])
-        part = np.argpartition(-scores, k - 1, axis=1)[:, :k]
-        order = np.argsort(-np.take_along_axis(scores, part, axis=1), axis=1)
-        idx = np.take_along_axis(part, order, axis=1)
-        kth = np.take_along_axis(scores, idx[:, -1:], axis=1)[:, 0]
+    def top_k(self, query_vectors: np.ndarray, k: int, chunk: int = 32) -> tuple[np.ndarray, np.ndarray]:
+        """Indices (by descending cosine) and the k-th best cosine, per query row; `chunk` queries
+        at a time (a grown graph's score matrix for every query at once would not fit)."""
+        k = min(k, len(self.vectors))
+        idx = np.empty((len(query_vectors), k), dtype=np.int64)
+        kth = np.empty(len(query_vectors), dtype=np.float32)
+        for start in range(0, len(query_vectors), chunk):
+            scores = query_vectors[start:start + chunk] @ self.vectors.T
+            part = np.argpartition(-scores, k - 1, axis=1)[:, :k]
+            order = np.argsort(-np.take_along_axis(scores, part, axis=1), axis=1)
+            top = np.take_along_axis(part, order, axis=1)
+            idx[start:start + len(top)] = top
+            kth[start:start + len(top)] = np.take_along_axis(scores, top[:, -1:], axis=1)[:, 0]
         return idx, kth
 
 

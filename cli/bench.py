@@ -94,6 +94,21 @@ def _recall(args: argparse.Namespace) -> int:
     return 0
 
 
+def _scale(args: argparse.Namespace) -> int:
+    from bench.scale import ScaleBenchOptions, format_table, run_scale_bench, write_plot
+
+    opts = ScaleBenchOptions(factors=args.factors, data_dir=args.data, split=args.split,
+                             datasets=args.datasets or tuple(Dataset), queries=args.queries, warmup=args.warmup,
+                             clients=args.clients, seconds=args.seconds, seed=args.seed, max_heap=args.max_heap,
+                             max_pagecache=args.max_pagecache, work_dir=args.work_dir, peer=args.peer,
+                             progress=not args.quiet)
+    result = run_scale_bench(opts)
+    if args.plot is not None and result["factors"]:
+        result["plot"] = str(write_plot(result, args.plot))
+    print(json.dumps(result, indent=2) if args.json else format_table(result))
+    return 0
+
+
 def _planner(args: argparse.Namespace) -> int:
     from bench.planner import BenchOptions, run_bench
     from services.planner.settings import get_settings
@@ -151,7 +166,7 @@ def _load(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("bench", help="benchmarks (build, retrieval, recall, planner, load)")
+    p = sub.add_parser("bench", help="benchmarks (build, retrieval, recall, scale, planner, load)")
     benches = p.add_subparsers(dest="bench_command", required=True)
 
     bd = benches.add_parser("build", help="the full graph build by phase, into scratch local Neo4j servers")
@@ -226,6 +241,28 @@ def register(sub: argparse._SubParsersAction) -> None:
     rc.add_argument("--seed", type=int, default=0, help="query sample seed")
     rc.add_argument("--json", action="store_true")
     rc.set_defaults(handler=_recall)
+
+    sc = benches.add_parser(
+        "scale", help="the configured graph grown to each factor with marked synthetic events and tasks, each in a "
+        "scratch local Neo4j sized for it: build time, store size, retrieval p50/p99, q/s and recall@5")
+    sc.add_argument("--factors", type=positive_ints, default=(1, 3, 10),
+                    help="graph sizes as multiples of the configured graph, comma list (1: the real graph alone)")
+    sc.add_argument("--data", type=Path, default=DEFAULT_DATA_DIR, help="data root the query subtasks come from")
+    sc.add_argument("--split", default="valid_seen", help="held-out split of the query subtasks")
+    sc.add_argument("--datasets", type=datasets, help="comma list of the query texts' datasets (default all)")
+    sc.add_argument("--queries", type=int, default=300, help="novel texts for the one-client latency and recall")
+    sc.add_argument("--warmup", type=int, default=100, help="untimed one-client requests first")
+    sc.add_argument("--clients", type=positive_ints, default=(8, 32), help="throughput levels (eventkg bench load)")
+    sc.add_argument("--seconds", type=_positive_float, default=20.0, help="seconds per throughput level")
+    sc.add_argument("--seed", type=int, default=0, help="seed of the synthetic copies and the query sample")
+    sc.add_argument("--max-heap", default="6g", help="cap of the heap sized per factor (JVM size, e.g. 6g)")
+    sc.add_argument("--max-pagecache", default="6g", help="cap of the page cache sized per factor")
+    sc.add_argument("--work-dir", type=Path, help="folder for the scratch servers (default: the temp folder)")
+    sc.add_argument("--peer", choices=["go"], help="each throughput level again by the Go load generator")
+    sc.add_argument("--plot", type=Path, help="also write the figure (PNG) there, e.g. docs/img/scale.png")
+    sc.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    sc.add_argument("--json", action="store_true")
+    sc.set_defaults(handler=_scale)
 
     pl = benches.add_parser("planner", help="latency of /v1/plan/next with the kg policy (kg_api call included)")
     pl.add_argument("--kg-url", help="knowledge service URL (default EVENTKG_KG_API_URL)")

@@ -60,30 +60,30 @@ def interrupted(server: LocalNeo4j) -> bool:
 
 # --- CSV ---
 
-def _text(value: str | None) -> str:
+def csv_text(value: str | None) -> str:
     return "" if value is None else '"' + value.replace('"', '""') + '"'
 
 
-def _number(value: int | float | None) -> str:
+def csv_number(value: int | float | None) -> str:
     return "" if value is None else repr(value)
 
 
-def _strings(values: Sequence[str] | None, where: str) -> str:
+def csv_strings(values: Sequence[str] | None, where: str) -> str:
     if values is None:
         return ""
     for v in values:
         if ARRAY_DELIMITER in v:
             raise BadInput(f"{where}: array value {v!r} contains the import's array delimiter U+001F")
-    return _text(ARRAY_DELIMITER.join(values))
+    return csv_text(ARRAY_DELIMITER.join(values))
 
 
-def _vector_writer(dimension: int) -> Callable[[np.ndarray], str]:
+def vector_writer(dimension: int) -> Callable[[np.ndarray], str]:
     # 9 significant digits round-trip a float32 exactly.
     template = ARRAY_DELIMITER.join(["%.9g"] * dimension)
     return lambda v: template % tuple(v.tolist())
 
 
-class _CsvFile:
+class CsvFile:
     def __init__(self, path: Path, header: list[str]) -> None:
         self.path = path
         self._f = path.open("w", encoding="utf-8", newline="")
@@ -120,7 +120,7 @@ class ImportFiles:
 def write_import_files(folder: Path, parts: list[DatasetImport], progress: BuildProgress = QUIET) -> ImportFiles:
     """The CSV files of the whole graph (all datasets), headers included."""
     folder.mkdir(parents=True, exist_ok=True)
-    files = {name: _CsvFile(folder / f"{name}.csv", header) for name, header in [
+    files = {name: CsvFile(folder / f"{name}.csv", header) for name, header in [
         ("events", EVENT_HEADER), ("concepts", CONCEPT_HEADER), ("tasks", TASK_HEADER), ("is_a", IS_A_HEADER),
         ("step", STEP_HEADER), ("event_next", EVENT_NEXT_HEADER), ("concept_next", CONCEPT_NEXT_HEADER)]}
     counts: dict[str, NextCounts] = {}
@@ -135,43 +135,43 @@ def write_import_files(folder: Path, parts: list[DatasetImport], progress: Build
     return ImportFiles(node_files, rel_files, counts)
 
 
-def _write_dataset(files: dict[str, _CsvFile], part: DatasetImport, progress: BuildProgress) -> NextCounts:
+def _write_dataset(files: dict[str, CsvFile], part: DatasetImport, progress: BuildProgress) -> NextCounts:
     rows, d = part.rows, part.dataset.value
     transitions = part.transitions()
-    vector = _vector_writer(part.event_vectors.shape[1] if len(part.event_vectors) else 0)
-    labels = {"event": _text(f"Event{ARRAY_DELIMITER}{event_label(d)}"),
-              "task": _text(f"Task{ARRAY_DELIMITER}{task_label(d)}")}
+    vector = vector_writer(part.event_vectors.shape[1] if len(part.event_vectors) else 0)
+    labels = {"event": csv_text(f"Event{ARRAY_DELIMITER}{event_label(d)}"),
+              "task": csv_text(f"Task{ARRAY_DELIMITER}{task_label(d)}")}
     bar = progress.bar(len(rows.events) + len(rows.tasks), f"{d}: events and tasks into import files", unit="row")
     for event, v in zip(rows.events.values(), part.event_vectors, strict=True):
         files["events"].write([
-            _text(event.uid), labels["event"], _text(d), _text(event.norm), _text(event.text), _text(event.concept),
-            _text(event.action), _strings(event.args, f"event {event.uid}"), vector(v),
-            _number(transitions.event_freq.get(event.uid)),
+            csv_text(event.uid), labels["event"], csv_text(d), csv_text(event.norm), csv_text(event.text), csv_text(event.concept),
+            csv_text(event.action), csv_strings(event.args, f"event {event.uid}"), vector(v),
+            csv_number(transitions.event_freq.get(event.uid)),
         ])
-        files["is_a"].write([_text(event.uid), _text(event.concept_uid), "IS_A"])
+        files["is_a"].write([csv_text(event.uid), csv_text(event.concept_uid), "IS_A"])
         bar.update(1)
     concept_counts = {r["uid"]: r for r in transitions.concept_rows()}
     for concept in rows.concepts.values():
         c = concept_counts.get(concept.uid, {})
-        files["concepts"].write([_text(concept.uid), _text("Concept"), _text(d), _text(concept.key),
-                                 _text(concept.action), _number(c.get("events")), _number(c.get("n"))])
-    task_vector = _vector_writer(part.task_vectors.shape[1] if len(part.task_vectors) else 0)
+        files["concepts"].write([csv_text(concept.uid), csv_text("Concept"), csv_text(d), csv_text(concept.key),
+                                 csv_text(concept.action), csv_number(c.get("events")), csv_number(c.get("n"))])
+    task_vector = vector_writer(part.task_vectors.shape[1] if len(part.task_vectors) else 0)
     for task, v in zip(rows.tasks, part.task_vectors, strict=True):
         p = task.props()
-        files["tasks"].write([_text(task.uid), labels["task"], _text(d), _text(p["split"]), _text(p["source_id"]),
-                              _text(p["text"]), _text(p["scan"]), _text(p["task_type"]), _text(p["scene"]),
-                              _number(p["n_steps"]),
+        files["tasks"].write([csv_text(task.uid), labels["task"], csv_text(d), csv_text(p["split"]), csv_text(p["source_id"]),
+                              csv_text(p["text"]), csv_text(p["scan"]), csv_text(p["task_type"]), csv_text(p["scene"]),
+                              csv_number(p["n_steps"]),
                               task_vector(v)])
         for s in task.steps:
-            files["step"].write([_text(task.uid), _text(s["event_uid"]), "STEP", _number(s["i"]), _text(s["text"]),
-                                 _number(s["n_actions"]), _text(s["action"]),
-                                 _strings(s["args"], f"step {s['i']} of task {task.uid}")])
+            files["step"].write([csv_text(task.uid), csv_text(s["event_uid"]), "STEP", csv_number(s["i"]), csv_text(s["text"]),
+                                 csv_number(s["n_actions"]), csv_text(s["action"]),
+                                 csv_strings(s["args"], f"step {s['i']} of task {task.uid}")])
         bar.update(1)
     bar.close()
     event_next, concept_next = transitions.event_next_rows(), transitions.concept_next_rows()
     for name, next_rows in (("event_next", event_next), ("concept_next", concept_next)):
         for r in next_rows:
-            files[name].write([_text(r["a"]), _text(r["b"]), "NEXT", _number(r["count"]), _number(r["probability"])])
+            files[name].write([csv_text(r["a"]), csv_text(r["b"]), "NEXT", csv_number(r["count"]), csv_number(r["probability"])])
     return NextCounts(len(event_next), len(concept_next))
 
 
