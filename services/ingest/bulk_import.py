@@ -144,8 +144,8 @@ def _write_dataset(files: dict[str, CsvFile], part: DatasetImport, progress: Bui
     bar = progress.bar(len(rows.events) + len(rows.tasks), f"{d}: events and tasks into import files", unit="row")
     for event, v in zip(rows.events.values(), part.event_vectors, strict=True):
         files["events"].write([
-            csv_text(event.uid), labels["event"], csv_text(d), csv_text(event.norm), csv_text(event.text), csv_text(event.concept),
-            csv_text(event.action), csv_strings(event.args, f"event {event.uid}"), vector(v),
+            csv_text(event.uid), labels["event"], csv_text(d), csv_text(event.norm), csv_text(event.text),
+            csv_text(event.concept), csv_text(event.action), csv_strings(event.args, f"event {event.uid}"), vector(v),
             csv_number(transitions.event_freq.get(event.uid)),
         ])
         files["is_a"].write([csv_text(event.uid), csv_text(event.concept_uid), "IS_A"])
@@ -158,20 +158,21 @@ def _write_dataset(files: dict[str, CsvFile], part: DatasetImport, progress: Bui
     task_vector = vector_writer(part.task_vectors.shape[1] if len(part.task_vectors) else 0)
     for task, v in zip(rows.tasks, part.task_vectors, strict=True):
         p = task.props()
-        files["tasks"].write([csv_text(task.uid), labels["task"], csv_text(d), csv_text(p["split"]), csv_text(p["source_id"]),
-                              csv_text(p["text"]), csv_text(p["scan"]), csv_text(p["task_type"]), csv_text(p["scene"]),
-                              csv_number(p["n_steps"]),
+        files["tasks"].write([csv_text(task.uid), labels["task"], csv_text(d), csv_text(p["split"]),
+                              csv_text(p["source_id"]), csv_text(p["text"]), csv_text(p["scan"]),
+                              csv_text(p["task_type"]), csv_text(p["scene"]), csv_number(p["n_steps"]),
                               task_vector(v)])
         for s in task.steps:
-            files["step"].write([csv_text(task.uid), csv_text(s["event_uid"]), "STEP", csv_number(s["i"]), csv_text(s["text"]),
-                                 csv_number(s["n_actions"]), csv_text(s["action"]),
+            files["step"].write([csv_text(task.uid), csv_text(s["event_uid"]), "STEP", csv_number(s["i"]),
+                                 csv_text(s["text"]), csv_number(s["n_actions"]), csv_text(s["action"]),
                                  csv_strings(s["args"], f"step {s['i']} of task {task.uid}")])
         bar.update(1)
     bar.close()
     event_next, concept_next = transitions.event_next_rows(), transitions.concept_next_rows()
     for name, next_rows in (("event_next", event_next), ("concept_next", concept_next)):
         for r in next_rows:
-            files[name].write([csv_text(r["a"]), csv_text(r["b"]), "NEXT", csv_number(r["count"]), csv_number(r["probability"])])
+            files[name].write([csv_text(r["a"]), csv_text(r["b"]), "NEXT", csv_number(r["count"]),
+                               csv_number(r["probability"])])
     return NextCounts(len(event_next), len(concept_next))
 
 
