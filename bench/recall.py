@@ -30,8 +30,10 @@ from kg_schema.paths import DEFAULT_DATA_DIR
 from services.kg_api import queries
 from services.kg_api.settings import KgApiSettings
 
-RECALL_TARGET = 0.98        # recall@k on novel texts against exact search, re-ranked, default candidates
-ADDED_P50_LIMIT_MS = 1.0    # what re-ranking may add to the retrieval's p50
+RECALL_TARGET = 0.98        # recall@k on novel texts against exact search, with the service's settings
+ADDED_P50_LIMIT_MS = 1.0    # what those may add to the p50 of the baseline below
+# The baseline: the index alone at the candidate count the service asked for before it re-ranked.
+BASELINE = (100, 0)
 
 
 @dataclass(frozen=True)
@@ -40,7 +42,8 @@ class RecallBenchOptions:
     split: str = "valid_seen"
     datasets: tuple[Dataset, ...] = tuple(Dataset)
     queries: int = 400
-    candidates: tuple[int, ...] = (10, 25, 50, 100, 200, 400)
+    candidates: tuple[int, ...] = (10, 25, 50, 100, 150, 200, 400)
+    rerank: tuple[int, ...] = (10,)     # re-ranked counts tried at each candidate count, besides 0 and all
     k: int = 5
     successors: int = 5
     warmup: int = 50
@@ -49,12 +52,8 @@ class RecallBenchOptions:
 
 @dataclass(frozen=True)
 class Config:
-    candidates: int
-    rerank: bool
-
-    @property
-    def name(self) -> str:
-        return f"{self.candidates}{'+rerank' if self.rerank else ''}"
+    candidates: int  # asked of the vector index
+    rerank: int      # the best of them by the index's score re-ranked by exact cosine (0: none)
 
 
 def search(session: neo4j.Session, vector: np.ndarray, config: Config, k: int, successors: int,
@@ -92,7 +91,7 @@ def trade_off(driver: neo4j.Driver, database: str, events: EventMatrix, vectors:
                                "recall_at_k": round(statistics.fmean(
                                    recall_per_query(events, uid_index, returned[config], measured, k)), 4),
                                "latency_ms": bm.summary_ms(ms[config])}
-        plain = Config(config.candidates, False)
+        plain = Config(config.candidates, 0)
         if config.rerank and plain in ms:
             added = [a - b for a, b in zip(ms[config], ms[plain], strict=True)]
             row["added_ms"] = {"p50": round(bm.percentile(added, 50), 3), "mean": round(statistics.fmean(added), 3)}
@@ -112,23 +111,27 @@ def run_recall_bench(opts: RecallBenchOptions, settings: KgApiSettings | None = 
                            opts.warmup, opts.seed, exact_share=0.0)
         encode, backend = service_encoder(settings)
         vectors = np.asarray(encode(qs.warmup + qs.texts), dtype=np.float32)
-        configs = [Config(c, r) for c in opts.candidates for r in (False, True)]
+        tried = {Config(c, min(r, c)) for c in opts.candidates for r in (0, c, *opts.rerank)}
+        service = Config(settings.vector_candidates, min(settings.vector_rerank, settings.vector_candidates))
+        configs = sorted(tried | {Config(*BASELINE), service}, key=lambda c: (c.candidates, c.rerank))
         started = time.perf_counter()
         rows = trade_off(driver, settings.neo4j_database, events, vectors, configs, opts.k, opts.successors,
                          len(qs.warmup))
         seconds = time.perf_counter() - started
     finally:
         driver.close()
-    default = next((r for r in rows if r["rerank"] and r["candidates"] == settings.vector_candidates), None)
+    default = next(r for r in rows if (r["candidates"], r["rerank"]) == (service.candidates, service.rerank))
+    baseline = next(r for r in rows if (r["candidates"], r["rerank"]) == BASELINE)
     return {
         "what": "RETRIEVE_EVENTS in-process (vector search + ranking + NEXT successors), fused index, novel texts",
         "k": opts.k, "successors": opts.successors, "events": len(events.uids), "queries": len(qs.texts),
         "warmup": len(qs.warmup), "encoder": backend, "split": opts.split, "seed": opts.seed,
-        "default_candidates": settings.vector_candidates, "rows": rows, "seconds": round(seconds, 1),
+        "default": {"candidates": service.candidates, "rerank": service.rerank},
+        "baseline": {"candidates": BASELINE[0], "rerank": BASELINE[1]}, "rows": rows, "seconds": round(seconds, 1),
         "targets": {"recall_at_k": RECALL_TARGET, "added_p50_ms": ADDED_P50_LIMIT_MS},
-        "pass": None if default is None else {
-            "recall_at_k": default["recall_at_k"] >= RECALL_TARGET,
-            "added_p50_ms": default["added_ms"]["p50"] <= ADDED_P50_LIMIT_MS},
+        "added_p50_ms": round(default["latency_ms"]["p50"] - baseline["latency_ms"]["p50"], 2),
+        "pass": {"recall_at_k": default["recall_at_k"] >= RECALL_TARGET,
+                 "added_p50_ms": default["latency_ms"]["p50"] - baseline["latency_ms"]["p50"] <= ADDED_P50_LIMIT_MS},
         "load_average": {"before": [round(x, 2) for x in load_before],
                          "after": [round(x, 2) for x in os.getloadavg()]},
     }
@@ -138,15 +141,15 @@ def format_table(result: dict[str, Any]) -> str:
     lines = [f"{result['what']}: {result['events']:,} events, {result['queries']} queries "
              f"(+{result['warmup']} warm-up), k={result['k']}, load average "
              f"{result['load_average']['before'][0]} -> {result['load_average']['after'][0]}",
-             "| candidates | re-ranked | recall@k | p50 ms | p99 ms | re-ranking added, p50 ms |",
+             "| candidates | re-ranked | recall@k | p50 ms | p99 ms | re-ranking added, paired p50 ms |",
              "|---|---|---|---|---|---|"]
     for r in result["rows"]:
         added = r.get("added_ms", {}).get("p50")
-        lines.append(f"| {r['candidates']} | {'yes' if r['rerank'] else 'no'} | {r['recall_at_k']:.4f} | "
+        lines.append(f"| {r['candidates']} | {r['rerank']} | {r['recall_at_k']:.4f} | "
                      f"{r['latency_ms']['p50']} | {r['latency_ms']['p99']} | {'-' if added is None else added} |")
-    verdict = result["pass"]
-    if verdict is not None:
-        lines.append(f"at the default {result['default_candidates']} candidates, re-ranked: recall@k >= "
-                     f"{result['targets']['recall_at_k']} {'yes' if verdict['recall_at_k'] else 'NO'}; added p50 <= "
-                     f"{result['targets']['added_p50_ms']} ms {'yes' if verdict['added_p50_ms'] else 'NO'}")
+    verdict, default, base = result["pass"], result["default"], result["baseline"]
+    lines.append(f"the service's settings ({default['candidates']} candidates, {default['rerank']} re-ranked): "
+                 f"recall@k >= {result['targets']['recall_at_k']} {'yes' if verdict['recall_at_k'] else 'NO'}; "
+                 f"p50 {result['added_p50_ms']:+} ms against the index alone at {base['candidates']} candidates, "
+                 f"within {result['targets']['added_p50_ms']} ms {'yes' if verdict['added_p50_ms'] else 'NO'}")
     return "\n".join(lines)

@@ -87,7 +87,8 @@ def _recall(args: argparse.Namespace) -> int:
     from bench.recall import RecallBenchOptions, format_table, run_recall_bench
 
     opts = RecallBenchOptions(data_dir=args.data, split=args.split, datasets=args.datasets or tuple(Dataset),
-                              queries=args.queries, candidates=args.candidates, k=args.k, warmup=args.warmup,
+                              queries=args.queries, candidates=args.candidates, rerank=args.rerank, k=args.k,
+                              warmup=args.warmup,
                               seed=args.seed)
     result = run_recall_bench(opts)
     print(json.dumps(result, indent=2) if args.json else format_table(result))
@@ -234,8 +235,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     rc.add_argument("--split", default="valid_seen", help="held-out split of the query subtasks")
     rc.add_argument("--datasets", type=datasets, help="comma list (default all)")
     rc.add_argument("--queries", type=int, default=400, help="measured novel query texts")
-    rc.add_argument("--candidates", type=positive_ints, default=(10, 25, 50, 100, 200, 400),
-                    help="candidate counts asked of the index, comma list; each with and without re-ranking")
+    rc.add_argument("--candidates", type=positive_ints, default=(10, 25, 50, 100, 150, 200, 400),
+                    help="candidate counts asked of the index, comma list")
+    rc.add_argument("--rerank", type=positive_ints, default=(10,),
+                    help="at each candidate count, how many of the best by the index's score are re-ranked by "
+                    "exact cosine, comma list (default 10; none and all of them are always measured)")
     rc.add_argument("--k", type=int, default=5, help="similar events per query")
     rc.add_argument("--warmup", type=int, default=50, help="untimed queries first (other texts)")
     rc.add_argument("--seed", type=int, default=0, help="query sample seed")

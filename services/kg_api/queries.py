@@ -17,13 +17,17 @@ PING = "RETURN 1 AS ok"
 
 VECTOR_INDEXES = cypher.VECTOR_INDEXES
 
-# The score a candidate of the vector index is ranked by. The index's own score is computed on its
-# int8-quantised copy of the vectors (Neo4j 5.26 quantises by default), which reorders close
-# neighbours: on the full graph the index's top 5 of 100 candidates held 0.92 of the exact top 5 on
-# novel texts. With $rerank the candidates are scored again by exact cosine on the stored embedding
-# (the same [0, 1] scale as the index's score), so the answer is exact search's whenever the true
-# top k are among the candidates (docs/benchmarks.md, "Recall: exact re-ranking").
-_RANKED_BY_QUERY = "CASE WHEN $rerank THEN vector.similarity.cosine(node.embedding, vector) ELSE score END"
+# How the vector index's candidates are ranked. The index scores them on its int8-quantised copy of
+# the vectors (Neo4j 5.26 quantises by default), which reorders close neighbours. With $rerank = M > 0
+# the best M candidates by that score (at least k) are scored again by exact cosine on their stored
+# embeddings (the same [0, 1] scale) and ranked by it. Quantisation only swaps near neighbours, so a
+# few suffice: on the full graph re-ranking the best 10 of 150 candidates found what re-ranking all
+# 150 did, while reading a stored embedding costs about 25 us a candidate (docs/benchmarks.md,
+# "Recall: exact re-ranking"). The candidates are cut by score alone (no property read for each of
+# them); the answer's order, by exact score, breaks its ties by uid.
+_RERANKED = "CASE WHEN $rerank > 0 THEN vector.similarity.cosine(hit.node.embedding, vector) ELSE hit.score END"
+_RESCORED = "CASE WHEN $rerank > 0 THEN vector.similarity.cosine(node.embedding, $vector) ELSE score END"
+_KEPT = "CASE WHEN $rerank > {k} THEN $rerank ELSE {k} END"
 
 # $queries: [{i, index, candidates, k, vector, text, successors}]. One round trip for a whole batch.
 # A query without a vector is an event's text: the stored embedding of that event is searched with,
@@ -43,8 +47,11 @@ CALL (q) {{
 CALL (q, vector) {{
   WITH q, vector WHERE vector IS NOT NULL
   CALL db.index.vector.queryNodes(q.index, q.candidates, vector) YIELD node, score
-  WITH q, node, {_RANKED_BY_QUERY} AS score
-  WITH q, node, score ORDER BY score DESC, node.uid
+  WITH q, vector, node, score ORDER BY score DESC
+  WITH q, vector, collect({{node: node, score: score}})[..{_KEPT.format(k="q.k")}] AS nearest
+  UNWIND nearest AS hit
+  WITH q, hit.node AS node, {_RERANKED} AS score
+  ORDER BY score DESC, node.uid
   WITH q, collect({{node: node, score: score}})[..q.k] AS top
   UNWIND top AS hit
   WITH q, hit.node AS node, hit.score AS score
@@ -60,14 +67,15 @@ RETURN q.i AS i, vector IS NOT NULL AS searched, hits
 """
 
 # Tasks similar to a coarse instruction, each with its first subtask (STEP i = 0); candidates as above.
-_START_HITS = """
+_START_HITS = f"""
 CALL db.index.vector.queryNodes($index, $candidates, $vector) YIELD node, score
-WITH node, CASE WHEN $rerank THEN vector.similarity.cosine(node.embedding, $vector) ELSE score END AS score
-WITH node, score ORDER BY score DESC, node.uid LIMIT $k
-CALL (node) {
-  OPTIONAL MATCH (node)-[s:STEP {i: 0}]->(e:Event)
+WITH node, score ORDER BY score DESC LIMIT {_KEPT.format(k="$k")}
+WITH node, {_RESCORED} AS score
+ORDER BY score DESC, node.uid LIMIT $k
+CALL (node) {{
+  OPTIONAL MATCH (node)-[s:STEP {{i: 0}}]->(e:Event)
   RETURN s, e LIMIT 1
-}
+}}
 """
 _FIRST = f"CASE WHEN e IS NULL THEN null ELSE {{i: s.i, text: s.text, event: e {_EVENT}}} END AS first"
 RETRIEVE_START = f"""{_START_HITS}

@@ -52,11 +52,12 @@ class KgApiSettings(Neo4jConfig, EmbeddingConfig, AdmissionConfig):
         "lookup (a text that is no event's then waits for the slower of the two, not both; off by default: "
         "on 2 cores shared with Neo4j the wasted guesses cost what the overlap saves)")
     vector_candidates: int = Field(
-        default=100, ge=1, le=10_000, description="neighbours asked of the vector index before the best k are kept "
+        default=150, ge=1, le=10_000, description="neighbours asked of the vector index before the best k are kept "
         "(its HNSW search explores only as many as asked: asking for k alone misses close matches)")
-    vector_rerank: bool = Field(
-        default=True, description="rank the vector index's candidates by exact cosine on their stored embeddings "
-        "(the index scores an int8-quantised copy, which reorders close neighbours); off: by the index's score")
+    vector_rerank: int = Field(
+        default=10, ge=0, le=10_000, description="the best this many of the vector index's candidates (at least k; "
+        "by the index's score, computed on an int8-quantised copy of the vectors) are scored again by exact cosine "
+        "on their stored embeddings and ranked by it (0: ranked by the index's score)")
     graph_batch_in_flight: int = Field(
         default=2, ge=0, description="coalesced graph reads at once: concurrent retrievals (and stored-embedding "
         "lookups) that arrive while these run share the next round trip; 0: every request its own")

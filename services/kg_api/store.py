@@ -46,11 +46,11 @@ EVENT_TEXTS_TIMEOUT_S = 300.0
 
 class GraphStore:
     def __init__(self, driver: neo4j.AsyncDriver, database: str, query_timeout_s: float = 10.0,
-                 rerank: bool = True) -> None:
+                 rerank: int = 0) -> None:
         self.driver = driver
         self.database = database
         self.query_timeout_s = query_timeout_s
-        self.rerank = rerank  # vector candidates ranked by exact cosine on their stored embeddings
+        self.rerank = rerank  # the best this many vector candidates re-ranked by exact cosine
 
     async def read(self, query: LiteralString, timeout_s: float | None = None, **params: Any) -> list[dict[str, Any]]:
         """Rows of a read; `timeout_s` (default the request timeout) bounds it, a 503 past it."""
@@ -100,8 +100,8 @@ class GraphStore:
         """batch: [{index, candidates, k, vector | text, successors}] -> hits per query, in order.
 
         A query given by `text` (vector None) searches with the stored embedding of the event with
-        that text; None in its place when no event has it (any more). Candidates are ranked by exact
-        cosine when the store re-ranks (`rerank`), else by the index's score.
+        that text; None in its place when no event has it (any more). The best `rerank` candidates by
+        the index's score are ranked by exact cosine (none when 0).
         """
         params = [{"text": None, **q, "i": i} for i, q in enumerate(batch)]
         rows = await self.read(queries.RETRIEVE_EVENTS, queries=params, rerank=self.rerank)

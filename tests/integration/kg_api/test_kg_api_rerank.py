@@ -66,7 +66,7 @@ def _query_vectors(truth: GraphTruth, n: int, seed: int = 7) -> list[np.ndarray]
 
 
 def _store_search(server: Neo4jServer, vectors: list[np.ndarray], index: str, candidates: int,
-                  rerank: bool) -> list[list[dict[str, Any]]]:
+                  rerank: int) -> list[list[dict[str, Any]]]:
     async def run() -> list[list[dict[str, Any]]]:
         settings = app_settings(server)
         driver = open_service_driver(settings)
@@ -100,7 +100,7 @@ def test_reranked_candidates_are_exact_searchs_top_k(neo4j_server: Neo4jServer, 
     vectors = _query_vectors(kg_graph, QUERIES)
     index = EVENT_INDEX if dataset is None else event_index(Dataset(dataset))
     # As many candidates as the index holds: the true top k are among them, so the ranking decides.
-    answers = _store_search(neo4j_server, vectors, index, len(exact.uids), rerank=True)
+    answers = _store_search(neo4j_server, vectors, index, len(exact.uids), rerank=len(exact.uids))
     _assert_exact(answers, [exact.top(v, K) for v in vectors])
 
 
@@ -108,7 +108,7 @@ def test_without_reranking_the_scores_are_the_indexs_quantised_ones(neo4j_server
                                                                     kg_graph: GraphTruth) -> None:
     exact = Exact(kg_graph, None)
     vectors = _query_vectors(kg_graph, QUERIES)
-    answers = _store_search(neo4j_server, vectors, EVENT_INDEX, len(exact.uids), rerank=False)
+    answers = _store_search(neo4j_server, vectors, EVENT_INDEX, len(exact.uids), rerank=0)
     by_uid = {uid: i for i, uid in enumerate(exact.uids)}
     errors = [abs(h["score"] - (1 + float(exact.matrix[by_uid[h["event"]["uid"]]] @ v)) / 2)
               for hits, v in zip(answers, vectors, strict=True) for h in hits]
@@ -119,7 +119,7 @@ def test_without_reranking_the_scores_are_the_indexs_quantised_ones(neo4j_server
 
 def test_the_service_answers_exact_search_over_http(start_app: AppFactory, kg_graph: GraphTruth) -> None:
     """Novel texts embedded by the service's own encoder, and event texts (their stored embedding);
-    the service asks the index for as many candidates as there are events."""
+    the service asks the index for as many candidates as there are events and re-ranks them all."""
     exact = Exact(kg_graph, None)
     events = kg_graph.events()
     texts = [f"then {e['text']} carefully" for e in events[:: max(1, len(events) // QUERIES)]][:QUERIES]
@@ -128,7 +128,7 @@ def test_the_service_answers_exact_search_over_http(start_app: AppFactory, kg_gr
     stored = {e["text"]: np.asarray(e["embedding"]) for e in events}
     event_texts = [e["text"] for e in events[1:: max(1, len(events) // QUERIES)]][:QUERIES]
     truths += [exact.top(stored[t], K) for t in event_texts]
-    with start_app(vector_candidates=len(exact.uids)) as url:
+    with start_app(vector_candidates=len(exact.uids), vector_rerank=len(exact.uids)) as url:
         r = httpx.post(url + "/v1/retrieve/batch", timeout=60,
                        json={"queries": [{"text": t, "k": K, "successors": 0} for t in texts + event_texts]})
     assert r.status_code == 200, r.text
