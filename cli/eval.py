@@ -92,7 +92,8 @@ def _nav(args: argparse.Namespace) -> int:
 
     given = {k: v for k, v in {"mode": args.mode, "policy": args.policy, "model": args.model,
                                "backtrack": args.backtrack, "limit": args.limit, "kg_url": args.kg_url,
-                               "planner_url": args.planner_url, "train_split": args.train_split}.items()
+                               "planner_url": args.planner_url, "train_split": args.train_split,
+                               "observation": args.observation}.items()
              if v is not None}
     if args.quiet:
         given["progress"] = False
@@ -222,6 +223,10 @@ def _add_nav(evals: argparse._SubParsersAction) -> None:
                     "action-model, or several comma-separated (an ensemble; default EVENTKG_ACTION_MODEL)")
     nv.add_argument("--backtrack", action="store_true", default=None,
                     help="the backtracking controller's priority 2 (the rule: the presets paper / cautious)")
+    nv.add_argument("--observation", choices=["oracle", "detector"],
+                    help="the object names the agent sees: the annotated boxes (oracle, default; REVERIE's success "
+                    "test reads the same boxes) or a seeded detector's (30%% missed, 10%% swapped for another "
+                    "object of the house; detector_miss / detector_swap)")
     nv.add_argument("--limit", type=int, help="at most this many instructions")
     nv.add_argument("--kg-url", help="kg_api URL: take D_avg (for W) from its /v1/stats instead of the train split")
     nv.add_argument("--planner-url", help="planner service URL (default EVENTKG_PLANNER_URL, http://127.0.0.1:8300)")

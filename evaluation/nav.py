@@ -32,6 +32,7 @@ from kg_schema.splits import vln_split
 from services.agent.action_model import ActionModel
 from services.agent.backtracking import BacktrackingController
 from services.agent.config import Combine, NavAgentConfig, RReading
+from services.agent.environments.detector import DetectorNoise, ObservationKind
 from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWorld, NavEpisode
 from services.agent.environments.mp3d_navigation import NAV_MAX_SUBTASKS, Mp3dNavigation, Retry, Rewind
 from services.agent.episode import run_episode
@@ -72,9 +73,20 @@ class NavEvalOptions(NavAgentConfig):
     oracle_flip: float = Field(default=0.0, ge=0.0, le=1.0,
                                description="with oracle_r: each reading turned over with this probability")
     audit_moves: Path | None = Field(default=None, description="with audit: the paired run's moves, written here")
+    observation: ObservationKind = Field(default=ObservationKind.ORACLE,
+                                         description="the object names the agent sees: the annotations (oracle) "
+                                         "or a seeded detector's (services.agent.environments.detector)")
+    detector_miss: float = Field(default=0.3, ge=0.0, le=1.0, description="detector: share of objects missed")
+    detector_swap: float = Field(default=0.1, ge=0.0, le=1.0,
+                                 description="detector: share named as another object of the house")
 
     @model_validator(mode="after")
     def _experiments(self) -> NavEvalOptions:
+        if self.observation is ObservationKind.ORACLE and (self.detector_miss, self.detector_swap) != (0.3, 0.1):
+            raise BadInput("detector_miss / detector_swap set the detector's rates: give observation detector too")
+        if self.detector_miss + self.detector_swap > 1:
+            raise BadInput(f"detector_miss + detector_swap must be at most 1, got {self.detector_miss} + "
+                           f"{self.detector_swap}")
         if self.oracle_flip and not self.oracle_r:
             raise BadInput("oracle_flip turns the ORACLE R's readings over: it needs oracle_r")
         if not self.backtrack and (given := [n for n in ("audit", "oracle_r") if getattr(self, n)]):
@@ -265,8 +277,10 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
     started = time.perf_counter()
     episodes, errors = read_episodes(opts.data_dir, opts.dataset, opts.split)
     world = Mp3dWorld(opts.data_dir)
+    detector = (DetectorNoise(opts.detector_miss, opts.detector_swap, opts.seed).for_world(world)
+                if opts.observation is ObservationKind.DETECTOR else None)
     env = Mp3dGraphEnvironment(world, max_moves=settings.max_moves if opts.max_moves is None else opts.max_moves,
-                               walk_back_in_budget=opts.walk_back_in_budget)
+                               walk_back_in_budget=opts.walk_back_in_budget, detector=detector)
     priors = train_priors(Path(opts.data_dir), opts.dataset, opts.train_split)
     d_avg, d_avg_source = priors.d_avg, f"{opts.train_split} split (project reader)"
     if opts.kg_url:
@@ -363,7 +377,8 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         "threshold_by_move": None if controller.by_move is None else list(controller.by_move),
         "d_avg": round(d_avg, 4), "d_avg_source": d_avg_source,
         "moves_per_clause": round(priors.moves_per_clause, 4), "max_moves": env.max_moves,
-        "environment": env.name, "stopped_by": stops, "walk_back_in_budget": env.walk_back_in_budget,
+        "environment": env.name, "observation": opts.observation.value, "stopped_by": stops,
+        "walk_back_in_budget": env.walk_back_in_budget,
         "backtrack_rule": rule.name, "retry": rule.retry, "least_sure_below": opts.least_sure_below,
         "restore_heading": opts.restore_heading, "done_needs_target": gate,
         "oracle_r": opts.oracle_r, "oracle_flip": opts.oracle_flip, "r_reading": opts.r_reading,
@@ -443,7 +458,11 @@ def format_table(result: dict[str, Any]) -> str:
             pair = audit["paired"]
             lines.append(f"paired with no backtracking: {pair['recovered']} recovered, {pair['broken']} broken "
                          f"(net {pair['net']:+d}) of {pair['episodes_with_backtracks']} episodes that backtracked")
-    if result["dataset"] == "reverie":
+    if result.get("observation") == ObservationKind.DETECTOR.value:
+        cfg = result.get("config", {})
+        lines.append(f"object names through a seeded detector: {cfg.get('detector_miss')} missed, "
+                     f"{cfg.get('detector_swap')} swapped for another object of the house; SR reads the boxes")
+    elif result["dataset"] == "reverie":
         lines.append("REVERIE: object names come from the oracle BBox annotations, and SR tests the same boxes")
     if result["errors"]:
         lines.append(f"{result['errors']} records skipped:")

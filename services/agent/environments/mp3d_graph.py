@@ -26,7 +26,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -193,6 +193,7 @@ class Mp3dWorld:
         self.bbox_dir = self.data_dir / "reverie" / "BBox"
         self._graphs: dict[str, ScanGraph] = {}
         self._objects = lru_cache(maxsize=object_cache)(self._load_objects)
+        self._house_names: dict[str, tuple[str, ...]] = {}
 
     def graph(self, scan: str) -> ScanGraph:
         found = self._graphs.get(scan)
@@ -209,9 +210,22 @@ class Mp3dWorld:
     def _load_objects(self, scan: str, viewpoint: str) -> tuple[ViewObject, ...]:
         return read_objects(self.bbox_dir / f"{scan}_{viewpoint}.json", viewpoint)
 
+    def house_names(self, scan: str) -> tuple[str, ...]:
+        """Every object name annotated at any viewpoint of the scan, sorted."""
+        found = self._house_names.get(scan)
+        if found is None:
+            graph = self.graph(scan)
+            found = tuple(sorted({o.name for vp in graph.positions for o in self.objects(scan, vp)}))
+            self._house_names[scan] = found
+        return found
+
     def target_visible(self, scan: str, viewpoint: str, obj_id: str) -> bool:
         """REVERIE's success test: the object has a non-empty `visible_pos` in the viewpoint's BBox file."""
         return any(o.obj_id == str(obj_id) for o in self.objects(scan, viewpoint))
+
+
+# (scan, viewpoint, the annotated objects) -> the objects the agent is shown there
+Detector = Callable[[str, str, tuple[ViewObject, ...]], tuple[ViewObject, ...]]
 
 
 # --- episodes, observations ---
@@ -277,7 +291,8 @@ class Mp3dGraphEnvironment:
 
     name = ENVIRONMENT_NAME
 
-    def __init__(self, world: Mp3dWorld, max_moves: int = DEFAULT_MAX_MOVES, walk_back_in_budget: bool = True) -> None:
+    def __init__(self, world: Mp3dWorld, max_moves: int = DEFAULT_MAX_MOVES, walk_back_in_budget: bool = True,
+                 detector: Detector | None = None) -> None:
         """`walk_back_in_budget` False: the moves of a walk back count in TL (the benchmarks' rule: every
         walked edge is trajectory length) but not in the `max_moves` budget, which then limits the
         agent's own decisions only (the budget is this project's setting, not a benchmark rule)."""
@@ -286,6 +301,9 @@ class Mp3dGraphEnvironment:
         self.world = world
         self.max_moves = max_moves
         self.walk_back_in_budget = walk_back_in_budget
+        # What the agent sees of the annotated objects (services.agent.environments.detector); None:
+        # the annotations themselves (oracle). Scoring always reads the annotations.
+        self.detector = detector
         self._state: _State | None = None
 
     def check(self, episode: NavEpisode) -> ScanGraph:
@@ -341,6 +359,8 @@ class Mp3dGraphEnvironment:
         here = st.trajectory[-1]
         st.neighbours = st.graph.neighbours(here)
         objects = self.world.objects(st.episode.scan, here)
+        if self.detector is not None:
+            objects = self.detector(st.episode.scan, here, objects)
         visited = set(st.trajectory)
         candidates = []
         for i, vp in enumerate(st.neighbours):
