@@ -93,7 +93,7 @@ def _nav(args: argparse.Namespace) -> int:
     given = {k: v for k, v in {"mode": args.mode, "policy": args.policy, "model": args.model,
                                "backtrack": args.backtrack, "limit": args.limit, "kg_url": args.kg_url,
                                "planner_url": args.planner_url, "train_split": args.train_split,
-                               "observation": args.observation}.items()
+                               "instruction": args.instruction, "observation": args.observation}.items()
              if v is not None}
     if args.quiet:
         given["progress"] = False
@@ -223,6 +223,9 @@ def _add_nav(evals: argparse._SubParsersAction) -> None:
                     "action-model, or several comma-separated (an ensemble; default EVENTKG_ACTION_MODEL)")
     nv.add_argument("--backtrack", action="store_true", default=None,
                     help="the backtracking controller's priority 2 (the rule: the presets paper / cautious)")
+    nv.add_argument("--instruction", choices=["full", "coarse"],
+                    help="full (default): the dataset's instruction; coarse (R2R): only its goal, the last sentence "
+                    "(the last two when it is shorter than 4 words), so the planner must supply the route")
     nv.add_argument("--observation", choices=["oracle", "detector"],
                     help="the object names the agent sees: the annotated boxes (oracle, default; REVERIE's success "
                     "test reads the same boxes) or a seeded detector's (30%% missed, 10%% swapped for another "

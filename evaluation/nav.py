@@ -15,7 +15,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -26,8 +26,8 @@ from evaluation.nav_backtracks import BacktrackAudit
 from evaluation.nav_episodes_file import NavEpisodeRecord, episode_record, write_episodes
 from evaluation.nav_priors import TrainPriors, train_priors
 from kg_schema.errors import BadInput, EventKGError
-from kg_schema.instructions import RuleExtractor
-from kg_schema.modes import NavDataset, NavMode, PolicyName, values
+from kg_schema.instructions import RuleExtractor, coarse_goal
+from kg_schema.modes import InstructionKind, NavDataset, NavMode, PolicyName, values
 from kg_schema.splits import vln_split
 from services.agent.action_model import ActionModel
 from services.agent.backtracking import BacktrackingController
@@ -73,6 +73,9 @@ class NavEvalOptions(NavAgentConfig):
     oracle_flip: float = Field(default=0.0, ge=0.0, le=1.0,
                                description="with oracle_r: each reading turned over with this probability")
     audit_moves: Path | None = Field(default=None, description="with audit: the paired run's moves, written here")
+    instruction: InstructionKind = Field(default=InstructionKind.FULL,
+                                         description="full: the dataset's instruction; coarse (R2R): only its goal "
+                                         "part (kg_schema.instructions.coarse_goal), the planner must supply the route")
     observation: ObservationKind = Field(default=ObservationKind.ORACLE,
                                          description="the object names the agent sees: the annotations (oracle) "
                                          "or a seeded detector's (services.agent.environments.detector)")
@@ -82,6 +85,9 @@ class NavEvalOptions(NavAgentConfig):
 
     @model_validator(mode="after")
     def _experiments(self) -> NavEvalOptions:
+        if self.instruction is InstructionKind.COARSE and self.dataset is not NavDataset.R2R:
+            raise BadInput(f"instruction coarse cuts an R2R route down to its goal; {self.dataset}'s instructions "
+                           "are coarse goals already")
         if self.observation is ObservationKind.ORACLE and (self.detector_miss, self.detector_swap) != (0.3, 0.1):
             raise BadInput("detector_miss / detector_swap set the detector's rates: give observation detector too")
         if self.detector_miss + self.detector_swap > 1:
@@ -276,6 +282,8 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
     settings = settings or get_agent_settings()
     started = time.perf_counter()
     episodes, errors = read_episodes(opts.data_dir, opts.dataset, opts.split)
+    if opts.instruction is InstructionKind.COARSE:
+        episodes = [replace(ep, instruction=coarse_goal(ep.instruction)) for ep in episodes]
     world = Mp3dWorld(opts.data_dir)
     detector = (DetectorNoise(opts.detector_miss, opts.detector_swap, opts.seed).for_world(world)
                 if opts.observation is ObservationKind.DETECTOR else None)
@@ -377,7 +385,8 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         "threshold_by_move": None if controller.by_move is None else list(controller.by_move),
         "d_avg": round(d_avg, 4), "d_avg_source": d_avg_source,
         "moves_per_clause": round(priors.moves_per_clause, 4), "max_moves": env.max_moves,
-        "environment": env.name, "observation": opts.observation.value, "stopped_by": stops,
+        "environment": env.name, "instruction": opts.instruction.value,
+        "observation": opts.observation.value, "stopped_by": stops,
         "walk_back_in_budget": env.walk_back_in_budget,
         "backtrack_rule": rule.name, "retry": rule.retry, "least_sure_below": opts.least_sure_below,
         "restore_heading": opts.restore_heading, "done_needs_target": gate,

@@ -166,3 +166,20 @@ class PunctuationExtractor:
 
     def split(self, paragraph: str) -> list[str]:
         return [p.text for p in split_punctuation(paragraph)]
+
+
+_SENTENCE_BREAK = re.compile(r"(?<=[.!?])\s+")
+COARSE_MIN_WORDS = 4
+
+
+def coarse_goal(instruction: str) -> str:
+    """The goal part of a fine-grained route instruction (R2R's `--instruction coarse`): its last
+    sentence, or its last two when the last has fewer than COARSE_MIN_WORDS words ("Stop.", "Wait
+    there."). An instruction of one sentence is its own goal."""
+    sentences = [s.strip() for s in _SENTENCE_BREAK.split(" ".join(instruction.split())) if s.strip()]
+    if not sentences:
+        return instruction
+    goal = sentences[-1]
+    if len(goal.split()) < COARSE_MIN_WORDS and len(sentences) > 1:
+        goal = f"{sentences[-2]} {goal}"
+    return goal

@@ -34,3 +34,10 @@ class NavDataset(StrEnum):
 
     R2R = "r2r"
     REVERIE = "reverie"
+
+
+class InstructionKind(StrEnum):
+    """What a navigation agent is told: the dataset's instruction, or only its goal part (R2R)."""
+
+    FULL = "full"
+    COARSE = "coarse"
