@@ -51,6 +51,7 @@ def test_eval_nav_gives_the_agent_only_the_goal(tmp_path: Path, monkeypatch: pyt
                                                progress=False, baselines=False))
     assert (full["instruction"], coarse["instruction"]) == ("full", "coarse")
     assert told == [coarse_goal(t) for t in full_texts]
-    assert all(c.startswith("Turn around") and not t.startswith("Turn around") for t, c in zip(told, full_texts, strict=True))
+    pairs = zip(told, full_texts, strict=True)
+    assert all(c.startswith("Turn around") and not t.startswith("Turn around") for t, c in pairs)
     with pytest.raises(BadInput, match="coarse goals already"):
         NavEvalOptions(data_dir=data, dataset="reverie", split="val_seen", instruction="coarse")
