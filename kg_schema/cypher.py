@@ -48,13 +48,58 @@ WITH t, row
 WHERE NOT EXISTS { (t)-[:STEP]->() }
 UNWIND row.steps AS s
 MATCH (e:Event {uid: s.event_uid})
-CREATE (t)-[:STEP {i: s.i, text: s.text, n_actions: s.n_actions, action: s.action, args: s.args}]->(e)
+CREATE (t)-[:STEP {i: s.i, text: s.text, n_actions: s.n_actions, action: s.action, args: s.args,
+                  end_objects: s.end_objects}]->(e)
 """)
+# Tasks written before steps carried their end objects: the steps that lack them.
+TASKS_WITHOUT_STEP_ENDS = (
+    "MATCH (t:Task {dataset: $dataset, split: $split})-[s:STEP]->() WHERE s.end_objects IS NULL "
+    "RETURN DISTINCT t.uid AS uid"
+)
+SET_STEP_ENDS = """
+UNWIND $rows AS row
+MATCH (:Task {uid: row.uid})-[s:STEP]->()
+WHERE s.end_objects IS NULL AND s.i < size(row.ends) AND row.ends[s.i] IS NOT NULL
+SET s.end_objects = row.ends[s.i]
+"""
 
 STEP_SEQUENCES = _per_dataset("""
 MATCH (t:{TASK})-[s:STEP]->(e:Event)
 RETURN t.uid AS task, s.i AS i, e.uid AS event, e.concept AS concept
 """)
+
+STEP_ENDS = _per_dataset("""
+MATCH (:{TASK})-[s:STEP]->(e:Event)
+RETURN e.uid AS event, e.concept AS concept, s.n_actions AS n_actions, s.end_objects AS end_objects
+""")
+DELETE_EVENT_ENDS = _per_dataset(
+    "MATCH (:{EVENT})-[r:ENDS_NEAR]->() CALL (r) { DELETE r } IN TRANSACTIONS OF 50000 ROWS"
+)
+DELETE_CONCEPT_ENDS = (
+    "MATCH (:Concept {dataset: $dataset})-[r:ENDS_NEAR]->() CALL (r) { DELETE r } IN TRANSACTIONS OF 50000 ROWS"
+)
+MERGE_OBJECT_CLASSES = "UNWIND $names AS name MERGE (:ObjectClass {name: name})"
+CREATE_EVENT_ENDS = """
+UNWIND $rows AS row
+MATCH (a:Event {uid: row.a}), (o:ObjectClass {name: row.name})
+CREATE (a)-[:ENDS_NEAR {count: row.count, share: row.share}]->(o)
+"""
+CREATE_CONCEPT_ENDS = """
+UNWIND $rows AS row
+MATCH (a:Concept {uid: row.a}), (o:ObjectClass {name: row.name})
+CREATE (a)-[:ENDS_NEAR {count: row.count, share: row.share}]->(o)
+"""
+SET_EVENT_END_STATS = """
+UNWIND $rows AS row MATCH (e:Event {uid: row.uid})
+SET e.ends_known = row.known, e.ends_source = row.source, e.duration_counts = row.duration_counts,
+    e.duration_mean = row.duration_mean
+"""
+SET_CONCEPT_END_STATS = """
+UNWIND $rows AS row MATCH (c:Concept {uid: row.uid})
+SET c.ends_known = row.known, c.ends_source = row.source, c.duration_counts = row.duration_counts,
+    c.duration_mean = row.duration_mean
+"""
+DELETE_ORPHAN_OBJECT_CLASSES = "MATCH (o:ObjectClass) WHERE NOT EXISTS { ()-[:ENDS_NEAR]->(o) } DELETE o"
 
 DELETE_EVENT_NEXT = _per_dataset(
     "MATCH (:{EVENT})-[r:NEXT]->() CALL (r) { DELETE r } IN TRANSACTIONS OF 50000 ROWS"
@@ -93,7 +138,7 @@ SET l.status = $status, l.counts = $counts, l.finished_at = datetime(), l.durati
 # --- statistics ---
 
 def _label_counts() -> str:
-    labels = ["Task", "Event", "Concept", "Load"]
+    labels = ["Task", "Event", "Concept", "ObjectClass", "Load"]
     for d in Dataset:
         labels += [task_label(d), event_label(d)]
     parts = [f"MATCH (n:{label}) RETURN '{label}' AS name, count(n) AS n" for label in labels]
@@ -109,6 +154,7 @@ MATCH ()-[r:STEP]->() RETURN 'STEP' AS name, count(r) AS n
 UNION ALL MATCH (:Event)-[r:NEXT]->() RETURN 'NEXT_EVENT' AS name, count(r) AS n
 UNION ALL MATCH (:Concept)-[r:NEXT]->() RETURN 'NEXT_CONCEPT' AS name, count(r) AS n
 UNION ALL MATCH ()-[r:IS_A]->() RETURN 'IS_A' AS name, count(r) AS n
+UNION ALL MATCH ()-[r:ENDS_NEAR]->() RETURN 'ENDS_NEAR' AS name, count(r) AS n
 """
 
 DATASET_STATS = """

@@ -59,3 +59,11 @@ def concept_uid(dataset: Dataset | str, key: str) -> str:
 
 def task_uid(dataset: Dataset | str, split: str, source_id: str) -> str:
     return f"{Dataset(dataset).value}:{split}:{source_id}"
+
+
+#: ENDS_NEAR kept per event or concept, the most frequent object classes first: the largest REVERIE
+#: concepts end at a few hundred distinct names, and the tail is noise for a subtask's end.
+ENDS_KEPT = 16
+#: Durations (`duration_counts`) are counted per number of actions up to this one; the last bucket
+#: holds this and longer.
+DURATION_CAP = 40

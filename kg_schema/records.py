@@ -30,6 +30,9 @@ class Subtask:
     action: str | None = None          # ALFRED: high_pddl discrete_action.action
     args: tuple[str, ...] | None = None  # ALFRED: discrete_action.args (lower-cased)
     n_actions: int | None = None       # primitive actions (ALFRED low_actions) or path edges (R2R/REVERIE)
+    # The object classes where the subtask ends: ALFRED its subgoal's objects and receptacles,
+    # R2R/REVERIE the names REVERIE's boxes annotate at its end viewpoint. None: not known.
+    end_objects: tuple[str, ...] | None = None
 
     @property
     def subgoal(self) -> Subgoal | None:

@@ -217,6 +217,14 @@ func (c *KgAPI) ConceptNext(ctx context.Context, key string, dataset Dataset, li
 	return &out, c.t.do(ctx, http.MethodGet, "/v1/concepts/"+url.PathEscape(key)+"/next", q, nil, &out)
 }
 
+// ConceptEnds returns what a concept looks like when it is done: where its steps end and how long they last.
+func (c *KgAPI) ConceptEnds(ctx context.Context, key string, dataset Dataset) (*ConceptEndsResponse, error) {
+	var out ConceptEndsResponse
+	q := url.Values{}
+	q.Set("dataset", string(dataset))
+	return &out, c.t.do(ctx, http.MethodGet, "/v1/concepts/"+url.PathEscape(key)+"/ends", q, nil, &out)
+}
+
 // Stats returns node and relationship counts, the embedding model and per-dataset D_avg.
 func (c *KgAPI) Stats(ctx context.Context) (*StatsResponse, error) {
 	var out StatsResponse

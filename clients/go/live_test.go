@@ -44,6 +44,10 @@ type facts struct {
 		Key        string  `json:"key"`
 		Dataset    Dataset `json:"dataset"`
 		Successors []link  `json:"successors"`
+		Ends       []struct {
+			Name  string `json:"name"`
+			Count int    `json:"count"`
+		} `json:"ends"`
 	} `json:"concept"`
 	Labels  map[string]int `json:"labels"`
 	R2RText string         `json:"r2r_text"`
@@ -203,6 +207,32 @@ func TestLiveKgAPI(t *testing.T) {
 		}
 		if !reflect.DeepEqual(got, linkMap(f.Concept.Successors)) || r.OutCount != total {
 			t.Fatalf("%+v", r)
+		}
+	})
+	t.Run("concept ends", func(t *testing.T) {
+		r, err := l.kg.ConceptEnds(ctx, f.Concept.Key, f.Concept.Dataset)
+		if err != nil {
+			t.Fatal(err)
+		}
+		if r.Concept.Key != f.Concept.Key || r.Ends.Known == 0 || len(r.Ends.Objects) != len(f.Concept.Ends) {
+			t.Fatalf("%+v", r)
+		}
+		for i, o := range r.Ends.Objects {
+			if o.Name != f.Concept.Ends[i].Name || o.Count != f.Concept.Ends[i].Count {
+				t.Fatalf("object %d: %+v, truth %+v", i, o, f.Concept.Ends[i])
+			}
+		}
+		hits, err := l.kg.Retrieve(ctx, RetrieveRequest{Text: f.Event.Text, K: 2, Ends: true})
+		if err != nil {
+			t.Fatal(err)
+		}
+		for _, h := range hits.Hits {
+			if h.Ends == nil || h.Ends.Concept == nil {
+				t.Fatalf("hit without ends: %+v", h)
+			}
+		}
+		if _, err := l.kg.ConceptEnds(ctx, "NoSuchAction nothing", Alfred); !errors.Is(err, ErrNotFound) {
+			t.Fatalf("%v", err)
 		}
 	})
 	t.Run("stats", func(t *testing.T) {

@@ -32,6 +32,7 @@ type RetrieveRequest struct {
 	Mode       Mode    `json:"mode,omitempty"`
 	Dataset    Dataset `json:"dataset,omitempty"`
 	Successors *int    `json:"successors,omitempty"` // a pointer: 0 successors is a valid ask
+	Ends       bool    `json:"ends,omitempty"`       // each hit's concept's end knowledge (Hit.Ends)
 }
 
 type BatchRetrieveRequest struct {
@@ -76,6 +77,24 @@ type Hit struct {
 	Event      EventRef     `json:"event"`
 	Score      float64      `json:"score"`
 	Successors []Transition `json:"successors"`
+	Ends       *EndsNear    `json:"ends"` // nil unless the request asked for it
+}
+
+// EndObject is an object class where steps end: how many, and their share of the known ones.
+type EndObject struct {
+	Name  string  `json:"name"`
+	Count int     `json:"count"`
+	Share float64 `json:"share"`
+}
+
+// EndsNear is what an event or concept looks like when it is done (ENDS_NEAR and durations).
+type EndsNear struct {
+	Concept        *string     `json:"concept"`
+	Known          int         `json:"known"`
+	Source         *string     `json:"source"`
+	DurationMean   *float64    `json:"duration_mean"`
+	DurationCounts []int       `json:"duration_counts"`
+	Objects        []EndObject `json:"objects"`
 }
 
 type RetrieveResponse struct {
@@ -177,6 +196,7 @@ type EventResponse struct {
 	Event        EventDetail  `json:"event"`
 	Successors   []Transition `json:"successors"`
 	Predecessors []Transition `json:"predecessors"`
+	Ends         EndsNear     `json:"ends"`
 }
 
 type TaskResponse struct {
@@ -202,6 +222,11 @@ type ConceptNextResponse struct {
 	Concept    ConceptRef          `json:"concept"`
 	OutCount   int                 `json:"out_count"`
 	Successors []ConceptTransition `json:"successors"`
+}
+
+type ConceptEndsResponse struct {
+	Concept ConceptRef `json:"concept"`
+	Ends    EndsNear   `json:"ends"`
 }
 
 type ModelInfo struct {

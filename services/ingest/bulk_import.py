@@ -69,7 +69,7 @@ def csv_number(value: int | float | None) -> str:
 
 
 def csv_strings(values: Sequence[str] | None, where: str) -> str:
-    if values is None:
+    if not values:  # an empty array imports as no property (a quoted "" would be [""])
         return ""
     for v in values:
         if ARRAY_DELIMITER in v:
@@ -104,8 +104,9 @@ CONCEPT_HEADER = ["uid:ID(Concept)", ":LABEL", "dataset", "key", "action", "n_ev
 TASK_HEADER = ["uid:ID(Task)", ":LABEL", "dataset", "split", "source_id", "text", "scan", "task_type",
                "scene", "n_steps:long", "embedding:float[]"]
 IS_A_HEADER = [":START_ID(Event)", ":END_ID(Concept)", ":TYPE"]
+# An empty end_objects field imports as no property: the build's Cypher step then sets the empty lists.
 STEP_HEADER = [":START_ID(Task)", ":END_ID(Event)", ":TYPE", "i:long", "text", "n_actions:long", "action",
-               "args:string[]"]
+               "args:string[]", "end_objects:string[]"]
 EVENT_NEXT_HEADER = [":START_ID(Event)", ":END_ID(Event)", ":TYPE", "count:long", "probability:double"]
 CONCEPT_NEXT_HEADER = [":START_ID(Concept)", ":END_ID(Concept)", ":TYPE", "count:long", "probability:double"]
 
@@ -165,7 +166,8 @@ def _write_dataset(files: dict[str, CsvFile], part: DatasetImport, progress: Bui
         for s in task.steps:
             files["step"].write([csv_text(task.uid), csv_text(s["event_uid"]), "STEP", csv_number(s["i"]),
                                  csv_text(s["text"]), csv_number(s["n_actions"]), csv_text(s["action"]),
-                                 csv_strings(s["args"], f"step {s['i']} of task {task.uid}")])
+                                 csv_strings(s["args"], f"step {s['i']} of task {task.uid}"),
+                                 csv_strings(s["end_objects"], f"end objects of step {s['i']} of task {task.uid}")])
         bar.update(1)
     bar.close()
     event_next, concept_next = transitions.event_next_rows(), transitions.concept_next_rows()

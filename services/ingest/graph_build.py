@@ -54,7 +54,7 @@ class TaskRow:
     text: str
     scan: str | None
     task_type: str | None
-    steps: list[dict]  # {i, event_uid, text, n_actions, action, args}
+    steps: list[dict]  # {i, event_uid, text, n_actions, action, args, source_i, end_objects}
     scene: str | None = None
 
     def props(self) -> dict:
@@ -98,7 +98,8 @@ def build_rows(records: Iterable[TaskRecord]) -> GraphRows:
             # are the most common among its steps, not necessarily this one's.
             steps.append({"i": len(steps), "event_uid": euid, "text": sub.text.strip(),
                           "n_actions": sub.n_actions, "action": sub.action,
-                          "args": list(sub.args) if sub.args is not None else None, "source_i": i})
+                          "args": list(sub.args) if sub.args is not None else None, "source_i": i,
+                          "end_objects": list(sub.end_objects) if sub.end_objects is not None else None})
         rows.tasks.append(TaskRow(uid, dataset.value, rec.split, rec.source_id, rec.text.strip(),
                                   rec.scan, rec.task_type, steps, rec.scene))
     for event in rows.events.values():

@@ -1,9 +1,9 @@
-"""Writing graph rows to Neo4j in UNWIND batches; deriving NEXT from STEP.
+"""Writing graph rows to Neo4j in UNWIND batches; deriving NEXT and the end knowledge from STEP.
 
 Resumable by construction: events are upserted; a task is written with all its steps in one
-transaction and skipped when already present; NEXT and frequencies are recomputed from the STEP
-relationships at the end of every load. A load killed at any point and run again converges to the
-graph a clean load gives.
+transaction and skipped when already present; NEXT, frequencies and what events end near
+(ENDS_NEAR, durations) are recomputed from the STEP relationships at the end of every load. A load
+killed at any point and run again converges to the graph a clean load gives.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ import neo4j
 from kg_schema import cypher
 from kg_schema.db import run_autocommit
 from kg_schema.graph import Dataset
+from services.ingest.end_knowledge import StepEnd, count_ends
 from services.ingest.progress import QUIET, BuildProgress
 from services.ingest.transitions import NextCounts, StepRow, count_transitions
 
@@ -94,6 +95,37 @@ class Loader:
         self.run(cypher.DELETE_ORPHAN_CONCEPTS, dataset=dataset.value)
         self.timings["load"] += time.perf_counter() - t0
         return NextCounts(len(counts.event_next), len(counts.concept_next))
+
+    def fill_step_ends(self, dataset: Dataset, split: str, tasks: dict[str, list[list[str] | None]]) -> int:
+        """Give the steps of tasks written before steps carried end objects theirs (`tasks`: uid -> the
+        end objects of each step); returns how many tasks had steps without them."""
+        lacking = [r["uid"] for r in self._read(cypher.TASKS_WITHOUT_STEP_ENDS, dataset=dataset.value, split=split)]
+        rows = [{"uid": uid, "ends": tasks[uid]} for uid in sorted(lacking) if uid in tasks]
+        t0 = time.perf_counter()
+        self._write_rows(cypher.SET_STEP_ENDS, rows, f"{dataset.value}: step end objects")
+        self.timings["load"] += time.perf_counter() - t0
+        return len(rows)
+
+    def derive_ends(self, dataset: Dataset) -> int:
+        """Recompute ENDS_NEAR and the durations of the dataset's events and concepts from all its STEP;
+        returns the ENDS_NEAR relationships written."""
+        t0 = time.perf_counter()
+        steps = [StepEnd(r["event"], r["concept"], r["n_actions"],
+                         tuple(r["end_objects"]) if r["end_objects"] is not None else None)
+                 for r in self._read(cypher.STEP_ENDS[dataset])]
+        ends = count_ends(dataset, steps)
+        run_autocommit(self.driver, self.database, cypher.DELETE_EVENT_ENDS[dataset])
+        run_autocommit(self.driver, self.database, cypher.DELETE_CONCEPT_ENDS, dataset=dataset.value)
+        for batch in batches(ends.names(), self.batch_size * 5):
+            self.run(cypher.MERGE_OBJECT_CLASSES, names=list(batch))
+        event_ends, concept_ends = ends.event_end_rows(), ends.concept_end_rows()
+        self._write_rows(cypher.CREATE_EVENT_ENDS, event_ends, f"{dataset.value}: event ENDS_NEAR")
+        self._write_rows(cypher.CREATE_CONCEPT_ENDS, concept_ends, f"{dataset.value}: concept ENDS_NEAR")
+        self._write_rows(cypher.SET_EVENT_END_STATS, ends.event_rows(), f"{dataset.value}: event durations")
+        self._write_rows(cypher.SET_CONCEPT_END_STATS, ends.concept_rows(), f"{dataset.value}: concept durations")
+        self.run(cypher.DELETE_ORPHAN_OBJECT_CLASSES)
+        self.timings["load"] += time.perf_counter() - t0
+        return len(event_ends) + len(concept_ends)
 
     def _write_rows(self, query: str, rows: list[dict], desc: str) -> None:
         with self._bar(len(rows), desc) as bar:

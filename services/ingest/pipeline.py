@@ -31,7 +31,7 @@ from services.neo4j_local.server import LocalNeo4j
 
 Method = Literal["auto", "cypher", "import"]
 # The load phase of an import build, in order.
-IMPORT_PHASES = ("import_files", "server_stop", "import_tool", "server_start", "index")
+IMPORT_PHASES = ("import_files", "server_stop", "import_tool", "server_start", "index", "ends")
 
 
 @dataclass
@@ -48,6 +48,7 @@ class DatasetSummary:
     subtasks: int = 0
     event_next: int = 0
     concept_next: int = 0
+    ends_near: int = 0
     skipped: list[str] = field(default_factory=list)
     adjusted: dict[str, int] = field(default_factory=dict)
     seconds: dict[str, float] = field(default_factory=dict)
@@ -57,7 +58,7 @@ class DatasetSummary:
         """Nodes + relationships this load wrote (events, concepts, tasks; IS_A, STEP, NEXT)."""
         steps = self.subtasks if self.tasks_written == self.tasks_read else 0
         return (self.events + self.concepts + self.tasks_written + self.events + steps
-                + self.event_next + self.concept_next)
+                + self.event_next + self.concept_next + self.ends_near)
 
     @property
     def load_rate(self) -> float:
@@ -246,8 +247,12 @@ def _ingest_one(loader: Loader, data_dir: Path, dataset: Dataset, split: str, em
         loader.write_tasks(dataset, [{"uid": t.uid, "props": t.props(), "steps": t.steps, "embedding": v}
                                      for t, v in zip(new_tasks, task_vectors, strict=True)])
         summary.tasks_written = len(new_tasks)
+        loader.fill_step_ends(dataset, split, {t.uid: [s["end_objects"] for s in t.steps]
+                                               for t in rows.tasks if t.uid in done})
         progress.phase(f"{dataset.value}: write NEXT (events and concepts)")
         summary.event_next, summary.concept_next = loader.derive_next(dataset)
+        progress.phase(f"{dataset.value}: write ENDS_NEAR and durations (events and concepts)")
+        summary.ends_near = loader.derive_ends(dataset)
         summary.seconds["embed"] = round(t_embed, 2)
         status = "complete"
     finally:
@@ -293,6 +298,13 @@ def _build_by_import(driver: neo4j.Driver, database: str, server: LocalNeo4j, da
     t0 = time.perf_counter()
     Migrator(driver, database, MIGRATIONS_DIR, dimension).migrate()  # constraints + vector index population
     seconds["index"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    ends = Loader(driver, database, progress=progress)
+    for summary, part in zip(summaries, parts, strict=True):
+        progress.phase(f"{part.dataset.value}: write ENDS_NEAR and durations (events and concepts)")
+        ends.fill_step_ends(part.dataset, split, {t.uid: [s["end_objects"] for s in t.steps] for t in part.rows.tasks})
+        summary.ends_near = ends.derive_ends(part.dataset)
+    seconds["ends"] = time.perf_counter() - t0
     seconds["load"] = sum(seconds[k] for k in IMPORT_PHASES)
     for dataset, summary in zip(datasets, summaries, strict=True):
         summary.seconds["load"] = round(seconds["load"], 2)  # one import for all datasets

@@ -25,6 +25,7 @@ import httpx
 from kg_schema.errors import BadInput, NotFound, StoreUnavailable
 from services.kg_api.schemas import (
     BatchRetrieveResponse,
+    ConceptEndsResponse,
     ConceptNextResponse,
     EventResponse,
     PlanPage,
@@ -87,10 +88,12 @@ class _Requests:
 
     @staticmethod
     def retrieve(text: str, k: int, mode: str, dataset: str | None,
-                 successors: int) -> _Call[RetrieveResponse]:
-        body = {"text": text, "k": k, "mode": mode, "successors": successors}
+                 successors: int, ends: bool = False) -> _Call[RetrieveResponse]:
+        body: dict[str, Any] = {"text": text, "k": k, "mode": mode, "successors": successors}
         if dataset is not None:
             body["dataset"] = dataset
+        if ends:
+            body["ends"] = True
         return _Call("POST", "/v1/retrieve", RetrieveResponse, json=body)
 
     @staticmethod
@@ -128,6 +131,10 @@ class _Requests:
     def concept_next(key: str, dataset: str, limit: int) -> _Call[ConceptNextResponse]:
         return _Call("GET", f"/v1/concepts/{_quote(key)}/next", ConceptNextResponse,
                      params={"dataset": dataset, "limit": limit})
+
+    @staticmethod
+    def concept_ends(key: str, dataset: str) -> _Call[ConceptEndsResponse]:
+        return _Call("GET", f"/v1/concepts/{_quote(key)}/ends", ConceptEndsResponse, params={"dataset": dataset})
 
     @staticmethod
     def stats() -> _Call[StatsResponse]:
@@ -170,8 +177,8 @@ class KgApiClient(JsonClient):
                          transport=transport)
 
     def retrieve(self, text: str, *, k: int = 5, mode: str = "fused", dataset: str | None = None,
-                 successors: int = 5) -> RetrieveResponse:
-        return self._send(_Requests.retrieve(text, k, mode, dataset, successors))
+                 successors: int = 5, ends: bool = False) -> RetrieveResponse:
+        return self._send(_Requests.retrieve(text, k, mode, dataset, successors, ends))
 
     def retrieve_batch(self, queries: Sequence[RetrieveRequest | dict[str, Any]]) -> list[RetrieveResponse]:
         return self._send(_Requests.retrieve_batch(queries)).results
@@ -197,6 +204,9 @@ class KgApiClient(JsonClient):
     def concept_next(self, key: str, dataset: str, *, limit: int = 20) -> ConceptNextResponse:
         return self._send(_Requests.concept_next(key, dataset, limit))
 
+    def concept_ends(self, key: str, dataset: str) -> ConceptEndsResponse:
+        return self._send(_Requests.concept_ends(key, dataset))
+
     def stats(self) -> StatsResponse:
         return self._send(_Requests.stats())
 
@@ -219,8 +229,8 @@ class AsyncKgApiClient(AsyncJsonClient):
                          transport=transport)
 
     async def retrieve(self, text: str, *, k: int = 5, mode: str = "fused", dataset: str | None = None,
-                       successors: int = 5) -> RetrieveResponse:
-        return await self._send(_Requests.retrieve(text, k, mode, dataset, successors))
+                       successors: int = 5, ends: bool = False) -> RetrieveResponse:
+        return await self._send(_Requests.retrieve(text, k, mode, dataset, successors, ends))
 
     async def retrieve_batch(
         self, queries: Sequence[RetrieveRequest | dict[str, Any]]
@@ -247,6 +257,9 @@ class AsyncKgApiClient(AsyncJsonClient):
 
     async def concept_next(self, key: str, dataset: str, *, limit: int = 20) -> ConceptNextResponse:
         return await self._send(_Requests.concept_next(key, dataset, limit))
+
+    async def concept_ends(self, key: str, dataset: str) -> ConceptEndsResponse:
+        return await self._send(_Requests.concept_ends(key, dataset))
 
     async def stats(self) -> StatsResponse:
         return await self._send(_Requests.stats())

@@ -15,6 +15,23 @@ _CONCEPT = "{.uid, .dataset, .key, .action, .n_events}"
 
 PING = "RETURN 1 AS ok"
 
+
+def _ends(node: str) -> str:
+    """What `node` (an event or concept, possibly null) ends near: its ENDS_NEAR by count (name breaks
+    ties), how many steps that counts over, their source, and its duration distribution; null for null."""
+    return f"""CALL ({node}) {{
+    OPTIONAL MATCH ({node})-[r:ENDS_NEAR]->(o:ObjectClass)
+    WITH r, o ORDER BY r.count DESC, o.name
+    RETURN [x IN collect(CASE WHEN r IS NULL THEN null ELSE {{name: o.name, count: r.count, share: r.share}} END)
+            WHERE x IS NOT NULL] AS objects
+  }}"""
+
+
+def _ends_map(node: str, key: str) -> str:
+    return (f"CASE WHEN {node} IS NULL THEN null ELSE {{concept: {key}, known: coalesce({node}.ends_known, 0), "
+            f"source: {node}.ends_source, duration_mean: {node}.duration_mean, "
+            f"duration_counts: coalesce({node}.duration_counts, []), objects: objects}} END")
+
 VECTOR_INDEXES = cypher.VECTOR_INDEXES
 
 # How the vector index's candidates are ranked. The index scores them on its int8-quantised copy of
@@ -36,7 +53,7 @@ _KEPT = "CASE WHEN $rerank > {k} THEN $rerank ELSE {k} END"
 # The index is asked for `candidates` >= k neighbours and the best k kept: Neo4j's HNSW search explores
 # only as many candidates as asked, so asking for k alone misses close matches (even exact ones) at
 # small k. Per hit, NEXT successors by count (uid breaks ties, so answers are stable), cut to
-# q.successors.
+# q.successors. With q.ends, each hit's concept's end knowledge too (null otherwise).
 RETRIEVE_EVENTS = f"""
 UNWIND $queries AS q
 CALL (q) {{
@@ -60,8 +77,13 @@ CALL (q, vector) {{
     WITH r, s ORDER BY r.count DESC, s.uid
     RETURN collect({{event: s {_EVENT}, count: r.count, probability: r.probability}}) AS successors
   }}
-  WITH node, score, successors ORDER BY score DESC, node.uid
-  RETURN collect({{event: node {_EVENT}, score: score, successors: successors[..q.successors]}}) AS hits
+  CALL (node, q) {{
+    OPTIONAL MATCH (node)-[:IS_A]->(c:Concept) WHERE q.ends
+    {_ends("c")}
+    RETURN {_ends_map("c", "c.key")} AS ends
+  }}
+  WITH node, score, successors, ends ORDER BY score DESC, node.uid
+  RETURN collect({{event: node {_EVENT}, score: score, successors: successors[..q.successors], ends: ends}}) AS hits
 }}
 RETURN q.i AS i, vector IS NOT NULL AS searched, hits
 """
@@ -166,8 +188,9 @@ CALL (e) {{
   WITH r, p ORDER BY r.count DESC, p.uid LIMIT $limit
   RETURN collect({{event: p {_EVENT}, count: r.count, probability: r.probability}}) AS predecessors
 }}
+{_ends("e")}
 RETURN e {{.uid, .text, .dataset, .action, .args, .norm, .concept, .frequency}} AS event,
-       successors, predecessors
+       successors, predecessors, {_ends_map("e", "e.concept")} AS ends
 """
 
 TASK_DETAIL = f"""
@@ -192,6 +215,12 @@ CALL (c) {{
   RETURN collect({{concept: n {_CONCEPT}, count: r.count, probability: r.probability}}) AS successors
 }}
 RETURN c {_CONCEPT} AS concept, out_count, successors
+"""
+
+CONCEPT_ENDS = f"""
+MATCH (c:Concept {{uid: $uid}})
+{_ends("c")}
+RETURN c {_CONCEPT} AS concept, {_ends_map("c", "c.key")} AS ends
 """
 
 

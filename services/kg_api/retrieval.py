@@ -76,7 +76,7 @@ class Retriever:
         return {"index": event_index(request.dataset if request.mode == Mode.SEPARATE else None), "k": request.k,
                 "candidates": max(request.k, self.vector_candidates),
                 "vector": None if vector is None else vector.tolist(), "text": request.text,
-                "successors": request.successors}
+                "successors": request.successors, "ends": request.ends}
 
     async def _search(self, batch: list[dict[str, Any]]) -> list[list[dict[str, Any]] | None]:
         with timing.span("graph"):

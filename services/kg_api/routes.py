@@ -15,6 +15,7 @@ from services.kg_api.deps import KEY_OPTIONAL, RuntimeDep, require_api_key
 from services.kg_api.schemas import (
     BatchRetrieveRequest,
     BatchRetrieveResponse,
+    ConceptEndsResponse,
     ConceptNextResponse,
     EventResponse,
     PlanPage,
@@ -182,6 +183,22 @@ async def concept_next(
     if row is None:
         raise NotFound(f"no concept {key!r} in {dataset.value}")
     return ConceptNextResponse.model_validate(row)
+
+
+@router.get("/concepts/{key:path}/ends", response_model=ConceptEndsResponse, responses=_NOT_FOUND,
+            tags=["graph"], summary="What a concept looks like when it is done")
+async def concept_ends(
+    key: Annotated[str, Path(description="the concept's key, e.g. `GotoLocation countertop` (URL-encoded)",
+                             examples=["GotoLocation countertop"])],
+    dataset: Annotated[Dataset, Query(description="the concept's dataset: keys are unique per dataset")],
+    rt: RuntimeDep,
+) -> ConceptEndsResponse:
+    """The object classes where the concept's steps end (ENDS_NEAR: count, and share of the steps whose end
+    objects are known), and its duration distribution, pooled over all its events."""
+    row = await rt.store.concept_ends(concept_uid(dataset, key))
+    if row is None:
+        raise NotFound(f"no concept {key!r} in {dataset.value}")
+    return ConceptEndsResponse.model_validate(row)
 
 
 @router.get("/stats", response_model=StatsResponse, tags=["graph"], summary="Graph counts, model, D_avg")

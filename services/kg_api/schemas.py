@@ -20,7 +20,7 @@ from pydantic import (
 from pydantic.json_schema import JsonSchemaValue
 from pydantic_core import CoreSchema
 
-from kg_schema.graph import Dataset
+from kg_schema.graph import DURATION_CAP, ENDS_KEPT, Dataset
 
 # The services strip surrounding whitespace before they count characters; the document says so with a
 # pattern (some character that is not whitespace), or a blank text is valid by the schema and refused.
@@ -173,6 +173,8 @@ class RetrieveRequest(_ShapedByMode):
         default=None, validate_default=True, description="required with mode=separate, refused with fused")
     successors: JsonInt = Field(default=5, ge=0, le=100,
                                 description="most NEXT successors returned per hit, by count")
+    ends: bool = Field(default=False, description="also return, per hit, what its concept ends near "
+                       "(`Hit.ends`); null on every hit when false")
 
     _check_dataset = field_validator("dataset")(_dataset_for_mode)
 
@@ -195,10 +197,35 @@ class RetrieveSeparate(RetrieveRequest):
 RetrieveRequest.shapes = (RetrieveFused, RetrieveSeparate)
 
 
+class EndObject(BaseModel):
+    name: str = Field(description="an object class: ALFRED's object and receptacle names, REVERIE's box names",
+                      examples=["sink"])
+    count: int = Field(description="steps that end where this object is")
+    share: float = Field(description="count / steps whose end objects are known (`known`)")
+
+
+class EndsNear(BaseModel):
+    """What an event or concept looks like when it is done, mined from the steps that are it."""
+
+    concept: str | None = Field(description="the concept's key (for an event: its concept's)",
+                                examples=["walk into kitchen"])
+    known: int = Field(description="steps whose end objects are known: the shares' denominator")
+    source: str | None = Field(description="where the end objects come from (null: not mined yet)",
+                               examples=["reverie boxes at the aligned end viewpoint"])
+    duration_mean: float | None = Field(
+        description="mean actions per step (ALFRED primitive actions, R2R/REVERIE path edges)")
+    duration_counts: list[int] = Field(
+        description="steps per number of actions, from 0 (the last entry also counts longer steps, "
+        f"from {DURATION_CAP} on)")
+    objects: list[EndObject] = Field(description=f"the most frequent end objects (at most {ENDS_KEPT}), by count")
+
+
 class Hit(BaseModel):
     event: EventRef
     score: float = Field(description=_SCORE, examples=[0.97])
     successors: list[Transition] = Field(description="what followed the event, by count (highest first)")
+    ends: EndsNear | None = Field(default=None, description="with `ends: true`: what the event's concept ends "
+                                  "near, pooled over all its events' steps")
 
 
 class RetrieveResponse(BaseModel):
@@ -272,6 +299,7 @@ class EventResponse(BaseModel):
     event: EventDetail
     successors: list[Transition] = Field(description="NEXT out of the event, by count (highest first)")
     predecessors: list[Transition] = Field(description="NEXT into the event, by count (highest first)")
+    ends: EndsNear = Field(description="what this event's own steps end near")
 
 
 class TaskDetail(TaskRef):
@@ -325,6 +353,11 @@ class PlanPage(BaseModel):
     plans: list[TaskPlan] = Field(description="tasks of the dataset and split in uid order")
     next: str | None = Field(description="pass as `after` for the next page; null on the last page")
     load: LoadRef | None = Field(description="the latest load of the graph (null in a graph without Load records)")
+
+
+class ConceptEndsResponse(BaseModel):
+    concept: ConceptRef
+    ends: EndsNear = Field(description="what the concept ends near, pooled over all its events' steps")
 
 
 class ConceptNextResponse(BaseModel):

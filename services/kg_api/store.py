@@ -97,7 +97,7 @@ class GraphStore:
         return await self.read(queries.VECTOR_INDEXES)
 
     async def retrieve_events(self, batch: list[dict[str, Any]]) -> list[list[dict[str, Any]] | None]:
-        """batch: [{index, candidates, k, vector | text, successors}] -> hits per query, in order.
+        """batch: [{index, candidates, k, vector | text, successors, ends}] -> hits per query, in order.
 
         A query given by `text` (vector None) searches with the stored embedding of the event with
         that text; None in its place when no event has it (any more). The best `rerank` candidates by
@@ -150,6 +150,10 @@ class GraphStore:
 
     async def concept_next(self, uid: str, limit: int) -> dict[str, Any] | None:
         rows = await self.read(queries.CONCEPT_NEXT, uid=uid, limit=limit)
+        return rows[0] if rows else None
+
+    async def concept_ends(self, uid: str) -> dict[str, Any] | None:
+        rows = await self.read(queries.CONCEPT_ENDS, uid=uid)
         return rows[0] if rows else None
 
     async def counts(self, query: LiteralString) -> dict[str, int]:

@@ -17,7 +17,7 @@ from pydantic import BaseModel, Field
 
 from kg_schema.modes import PlanMode
 from services.kg_api.client import AsyncKgApiClient, KgApiError, RetryPolicy
-from services.kg_api.schemas import EventRef, Transition
+from services.kg_api.schemas import EndsNear, EventRef, Transition
 from services.planner.client import AsyncPlannerClient
 from services.web.http_client import ServiceError
 
@@ -86,6 +86,14 @@ def _transition(t: Transition) -> dict[str, Any]:
     return {**_event(t.event), "count": t.count, "probability": round(t.probability, 4)}
 
 
+def _ends(e: EndsNear | None) -> dict[str, Any] | None:
+    if e is None:
+        return None
+    return {"concept": e.concept, "steps_known": e.known, "source": e.source,
+            "mean_actions": None if e.duration_mean is None else round(e.duration_mean, 2),
+            "objects": [{"name": o.name, "count": o.count, "share": round(o.share, 4)} for o in e.objects]}
+
+
 def build_server(kg_url: str, planner_url: str, api_key: str | None = None, timeout_s: float = 30.0) -> MCPServer:
     @asynccontextmanager
     async def lifespan(_: MCPServer) -> AsyncIterator[Services]:
@@ -111,15 +119,19 @@ def build_server(kg_url: str, planner_url: str, api_key: str | None = None, time
         mode: Annotated[ModeName, Field(description="fused: all datasets; separate: one dataset's")] = "fused",
         dataset: Annotated[DatasetName | None, Field(description="required with mode=separate")] = None,
         successors: Annotated[int, Field(ge=0, le=100, description="successors per subtask, by count")] = 5,
+        ends: Annotated[bool, Field(description="also what each subtask's concept ends near")] = False,
     ) -> dict[str, Any]:
         """The k subtasks in the graph most similar to `text`, each with the subtasks that followed it
-        (NEXT count and probability): what an agent usually does next."""
+        (NEXT count and probability): what an agent usually does next. With `ends`, each also says
+        where its concept's steps end (object classes, by count) and how many actions they take."""
         try:
-            r = await _services(ctx).kg.retrieve(text, k=k, mode=mode, dataset=dataset, successors=successors)
+            r = await _services(ctx).kg.retrieve(text, k=k, mode=mode, dataset=dataset, successors=successors,
+                                                 ends=ends)
         except KgApiError as exc:
             raise _kg_error(exc) from exc
         return {"hits": [{**_event(h.event), "score": round(h.score, 4),
-                          "successors": [_transition(s) for s in h.successors]} for h in r.hits]}
+                          "successors": [_transition(s) for s in h.successors],
+                          **({"ends": _ends(h.ends)} if ends else {})} for h in r.hits]}
 
     @mcp.tool()
     async def similar_tasks(
@@ -182,6 +194,20 @@ def build_server(kg_url: str, planner_url: str, api_key: str | None = None, time
         return {"key": r.concept.key, "dataset": r.concept.dataset.value, "out_count": r.out_count,
                 "successors": [{"key": s.concept.key, "count": s.count, "probability": round(s.probability, 4)}
                                for s in r.successors]}
+
+    @mcp.tool()
+    async def concept_ends(
+        ctx: Context,
+        key: Annotated[str, Field(description="a concept key, e.g. 'GotoLocation countertop' or 'go kitchen'")],
+        dataset: DatasetName,
+    ) -> dict[str, Any]:
+        """What a concept looks like when it is done: the object classes where its steps end (count and
+        share of the steps whose end is known) and how many actions its steps take."""
+        try:
+            r = await _services(ctx).kg.concept_ends(key, dataset)
+        except KgApiError as exc:
+            raise _kg_error(exc) from exc
+        return {"key": r.concept.key, "dataset": r.concept.dataset.value, **(_ends(r.ends) or {})}
 
     @mcp.tool()
     async def graph_stats(ctx: Context) -> dict[str, Any]:

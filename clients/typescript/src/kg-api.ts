@@ -16,6 +16,8 @@ export type StartResponse = S["StartResponse"];
 export type EventResponse = S["EventResponse"];
 export type TaskResponse = S["TaskResponse"];
 export type ConceptNextResponse = S["ConceptNextResponse"];
+export type ConceptEndsResponse = S["ConceptEndsResponse"];
+export type EndsNear = S["EndsNear"];
 export type StatsResponse = S["StatsResponse"];
 export type Readiness = S["Readiness"];
 export type Hit = S["Hit"];
@@ -31,7 +33,8 @@ type Sendable<T, Left extends PropertyKey = never> = T extends { mode: "separate
 /** One query of a batch: mode fused (the default) without a dataset, or separate with one. */
 export type RetrieveQuery = Sendable<RetrieveRequest>;
 /** Options of a retrieval besides the text: k (default 5), mode (fused, the default, without a
- * dataset | separate with one), successors per hit (default 5). */
+ * dataset | separate with one), successors per hit (default 5), ends (each hit's concept's end
+ * knowledge, default false). */
 export type RetrieveOptions = Sendable<RetrieveRequest, "text">;
 export type StartOptions = Sendable<StartRequest, "task">;
 
@@ -78,6 +81,11 @@ export class KgApiClient {
     return unwrap(this.http.GET("/v1/concepts/{key}/next", {
       params: { path: { key }, query: { dataset, ...(limit === undefined ? {} : { limit }) } },
     }));
+  }
+
+  /** What a concept looks like when it is done: where its steps end (ENDS_NEAR) and how long they last. */
+  conceptEnds(key: string, dataset: Dataset): Promise<ConceptEndsResponse> {
+    return unwrap(this.http.GET("/v1/concepts/{key}/ends", { params: { path: { key }, query: { dataset } } }));
   }
 
   /** Node and relationship counts, the embedding model, per-dataset D_avg. */

@@ -28,7 +28,7 @@ interface Link { uid: string; count: number }
 interface Facts {
   event: { uid: string; text: string; dataset: string; successors: Link[]; predecessors: Link[] };
   task: { uid: string; text: string; dataset: string; steps: { i: number; text: string; event: string }[] };
-  concept: { key: string; dataset: "alfred" | "r2r" | "reverie"; successors: Link[] };
+  concept: { key: string; dataset: "alfred" | "r2r" | "reverie"; successors: Link[]; ends: { name: string; count: number }[] };
   labels: Record<string, number>;
   r2r_text: string;
 }
@@ -103,6 +103,16 @@ describe("kg_api", () => {
     assert.deepEqual(asMap(r.successors.map((s) => ({ uid: s.concept.uid, count: s.count }))),
       asMap(facts.concept.successors));
     assert.equal(r.out_count, facts.concept.successors.reduce((a, s) => a + s.count, 0));
+  });
+
+  it("conceptEnds: where the concept's steps end, by count", async () => {
+    const r = await kg.conceptEnds(facts.concept.key, facts.concept.dataset);
+    assert.equal(r.concept.key, facts.concept.key);
+    assert.deepEqual(r.ends.objects.map((o) => ({ name: o.name, count: o.count })), facts.concept.ends);
+    assert.ok(r.ends.known > 0 && r.ends.source);
+    const hits = await kg.retrieve(facts.event.text, { k: 2, ends: true });
+    assert.ok(hits.hits.every((h) => h.ends !== null && h.ends !== undefined && h.ends.concept));
+    await assert.rejects(kg.conceptEnds("NoSuchAction nothing", "alfred"), NotFoundError);
   });
 
   it("stats: the node counts per label", async () => {

@@ -35,11 +35,11 @@ from typing import Any
 import networkx as nx
 
 from kg_schema.errors import BadInput
+from kg_schema.viewpoint_objects import BBOX_DIR, VIEWS_PER_ROW, ViewObject, bbox_file, read_objects
 from services.agent import metrics
 
 ENVIRONMENT_NAME = "mp3d-navigation-graph (Matterport3D connectivity + REVERIE object boxes, no images)"
 HEADING_STEP = math.radians(30)           # the simulator's discrete heading increment
-VIEWS_PER_ROW = 12
 DEFAULT_MAX_MOVES = 15
 
 
@@ -156,41 +156,13 @@ def read_scan_graph(file: Path, scan: str) -> ScanGraph:
 
 # --- objects annotated around a viewpoint ---
 
-@dataclass(frozen=True)
-class ViewObject:
-    obj_id: str                 # for the metrics only; never shown to the agent
-    name: str                   # words, `#` replaced by spaces
-    views: frozenset[int]       # view indices (0-35) it is visible in
-
-    @property
-    def headings(self) -> frozenset[int]:
-        return frozenset(v % VIEWS_PER_ROW for v in self.views)
-
-
-def read_objects(file: Path, viewpoint: str) -> tuple[ViewObject, ...]:
-    """Objects with a non-empty `visible_pos` in a BBox file; a missing file means none."""
-    try:
-        data = json.loads(Path(file).read_text())
-    except FileNotFoundError:
-        return ()
-    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise BadInput(f"{file} is not a readable BBox file: {exc}") from exc
-    out = []
-    for obj_id, info in (data.get(viewpoint) or {}).items():
-        views = frozenset(int(v) for v in info.get("visible_pos") or ())
-        if views:
-            name = " ".join(str(info.get("name", "")).replace("#", " ").split())
-            out.append(ViewObject(str(obj_id), name, views))
-    return tuple(sorted(out, key=lambda o: (o.name, o.obj_id)))
-
-
 class Mp3dWorld:
     """The data of all scans under `data_dir`, loaded lazily and cached."""
 
     def __init__(self, data_dir: Path, object_cache: int = 20_000) -> None:
         self.data_dir = Path(data_dir)
         self.connectivity_dir = self.data_dir / "mp3d" / "connectivity"
-        self.bbox_dir = self.data_dir / "reverie" / "BBox"
+        self.bbox_dir = self.data_dir / BBOX_DIR
         self._graphs: dict[str, ScanGraph] = {}
         self._objects = lru_cache(maxsize=object_cache)(self._load_objects)
         self._house_names: dict[str, tuple[str, ...]] = {}
@@ -208,7 +180,7 @@ class Mp3dWorld:
         return self._objects(scan, viewpoint)
 
     def _load_objects(self, scan: str, viewpoint: str) -> tuple[ViewObject, ...]:
-        return read_objects(self.bbox_dir / f"{scan}_{viewpoint}.json", viewpoint)
+        return read_objects(bbox_file(self.bbox_dir, scan, viewpoint), viewpoint)
 
     def house_names(self, scan: str) -> tuple[str, ...]:
         """Every object name annotated at any viewpoint of the scan, sorted."""

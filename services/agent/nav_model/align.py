@@ -1,75 +1,19 @@
-"""Sub-instruction <-> sub-path alignment for training (FGR2R's `chunk_view` exists for val_seen only).
+"""Scoring the sub-instruction <-> sub-path rule (`kg_schema.alignment`) against FGR2R's human one.
 
-`align(pieces, n_edges)` gives each sub-instruction of a route its `[start, end]` path indices
-(0-based, inclusive, consecutive pieces share their boundary viewpoint, as FGR2R's `chunk_view`
-does 1-based). The rule (`even`, the default, the one ingest's
-`distribute_edges` uses for the graph's n_actions): a piece that only says to stop covers no edge;
-the path's edges are shared evenly among the other pieces, the first ones taking the remainder.
-`words` shares them in proportion to the pieces' word counts instead (measured, not used).
-`accuracy_vs_fgr2r` scores it against FGR2R's human alignment.
+`accuracy_vs_fgr2r` runs the rule on FGR2R's own human sub-instructions and compares each piece's
+end with its `chunk_view`.
 """
 
 from __future__ import annotations
 
 import ast
 import json
-import re
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from kg_schema.instructions import words
+from kg_schema.alignment import STRATEGIES, align, edge_counts
 
-_BARE_STOP = re.compile(
-    r"^(?:(?:and|then)\s+)*(?:stop|wait|halt|pause|stay|remain|stand still)"
-    r"(?:\s+(?:here|there|right there|now|and wait|and wait there))?[\s.!]*$", re.I)
-
-STRATEGIES = ("words", "even")
-
-
-def edge_counts(pieces: Sequence[str], n_edges: int, strategy: str = "even") -> list[int]:
-    """Edges per piece (sums to n_edges when there is a piece); see the module docstring."""
-    if strategy not in STRATEGIES:
-        raise ValueError(f"strategy must be one of {STRATEGIES}, got {strategy!r}")
-    if not pieces:
-        return []
-    moving = [i for i, t in enumerate(pieces) if not _BARE_STOP.match(t.strip())] or list(range(len(pieces)))
-    n_edges = max(0, n_edges)
-    counts = [0] * len(pieces)
-    if strategy == "even":
-        share, extra = divmod(n_edges, len(moving))
-        for rank, i in enumerate(moving):
-            counts[i] = share + (1 if rank < extra else 0)
-        return counts
-    weights = [max(1, len(words(pieces[i]))) for i in moving]
-    # One edge each first (while edges last), the rest in proportion to the words.
-    base = min(1, n_edges // len(moving)) if n_edges >= len(moving) else 0
-    if base:
-        for i in moving:
-            counts[i] = 1
-    left = n_edges - base * len(moving)
-    if n_edges < len(moving):  # fewer edges than moving pieces: the longest pieces get them
-        order = sorted(range(len(moving)), key=lambda r: (-weights[r], r))[:n_edges]
-        for r in order:
-            counts[moving[r]] = 1
-        return counts
-    total = sum(weights)
-    exact = [left * w / total for w in weights]
-    floors = [int(x) for x in exact]
-    rest = left - sum(floors)
-    order = sorted(range(len(moving)), key=lambda r: (-(exact[r] - floors[r]), r))[:rest]
-    for r in range(len(moving)):
-        counts[moving[r]] += floors[r] + (1 if r in order else 0)
-    return counts
-
-
-def align(pieces: Sequence[str], n_edges: int, strategy: str = "even") -> list[tuple[int, int]]:
-    """[start, end] path indices (0-based, inclusive) of each piece."""
-    spans, at = [], 0
-    for n in edge_counts(pieces, n_edges, strategy):
-        spans.append((at, at + n))
-        at += n
-    return spans
+__all__ = ["STRATEGIES", "accuracy_vs_fgr2r", "align", "edge_counts"]
 
 
 def _fgr2r_items(file: Path) -> list[dict[str, Any]]:

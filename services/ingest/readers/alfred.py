@@ -7,7 +7,8 @@ names (`train`, `valid_seen`, ...); `val_seen`/`val_unseen` are accepted for `va
 Each `turk_annotations.anns[j]` gives one TaskRecord, source_id `<task folder>/<trial folder>/ann<j>`:
 the coarse task is `task_desc`, the subtasks are `high_descs` aligned in order with the subgoals of
 `plan.high_pddl` without NoOp; each subtask carries the subgoal's `discrete_action.action`, its args
-and `n_actions` = number of `plan.low_actions` with that subgoal's `high_idx`.
+and `n_actions` = number of `plan.low_actions` with that subgoal's `high_idx`; its `end_objects` are
+the object classes its args name (`subgoal_objects`).
 
 When an annotation has m high_descs for k subgoals (m != k):
 - m = k - 1 and two consecutive subgoals are identical (same action and args, e.g. the two
@@ -138,6 +139,12 @@ def _annotations(traj: Any) -> list[Any]:
     return anns
 
 
+def subgoal_objects(args: tuple[str, ...] | None) -> tuple[str, ...]:
+    """Where a subgoal ends, as object classes: the objects and receptacles its args name (a
+    GotoLocation's place, a PutObject's object and receptacle), distinct and sorted."""
+    return tuple(sorted({a.strip().lower() for a in args or () if a and a.strip()}))
+
+
 def scene_of(traj_id: str) -> str | None:
     """ALFRED names a task folder `<task type>-<object>-<mrecep>-<receptacle>-<scene number>`."""
     number = traj_id.split("/", 1)[0].rsplit("-", 1)[-1]
@@ -174,7 +181,8 @@ def _trajectory_tasks(traj: Any, traj_id: str, file: str, split: str,
         report.tasks += 1
         yield TaskRecord(
             dataset=Dataset.ALFRED, split=split, source_id=source_id, text=task_desc.strip(),
-            subtasks=tuple(Subtask(text, g.action, g.args, g.n_actions) for text, g in pairs),
+            subtasks=tuple(Subtask(text, g.action, g.args, g.n_actions, end_objects=subgoal_objects(g.args))
+                           for text, g in pairs),
             file=file, task_type=task_type, scene=scene_of(traj_id))
 
 

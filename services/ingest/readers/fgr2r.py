@@ -21,6 +21,7 @@ from difflib import SequenceMatcher
 from pathlib import Path
 from typing import Any
 
+from kg_schema.alignment import edge_counts
 from kg_schema.graph import Dataset
 from kg_schema.instructions import word_spans, words
 from kg_schema.records import Subtask, TaskRecord
@@ -33,7 +34,7 @@ from services.ingest.readers.common import (
     non_empty_str,
     record_label,
 )
-from services.ingest.readers.r2r import distribute_edges, goal_task, list_field, load_items, path_fields
+from services.ingest.readers.r2r import goal_task, list_field, load_items, path_fields
 from services.ingest.records import ReadReport
 
 
@@ -135,7 +136,7 @@ def human_subtasks(split: HumanSplit) -> tuple[Subtask, ...]:
     if view is not None and len(view) == len(texts) and all(e >= s for s, e in view):
         edges = [e - s for s, e in view]
     else:
-        edges = distribute_edges(len(split.path) - 1, texts)
+        edges = edge_counts(texts, len(split.path) - 1)
     return tuple(Subtask(text=t, n_actions=n) for t, n in zip(texts, edges, strict=True))
 
 

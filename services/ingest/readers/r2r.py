@@ -6,8 +6,11 @@ Splits: `train`, `val_seen`, ...; ALFRED spellings are mapped (`valid_seen` -> `
 
 Each `instructions[i]` of a path gives one TaskRecord, source_id `<path_id>_<i>`:
 - subtasks: the paragraph split by the extractor (rule-based by default, `kg_schema.instructions`);
-- n_actions: the path's len(path)-1 edges spread over the subtasks (`distribute_edges`), since the
-  extractor does not know which viewpoints a sub-instruction covers;
+- n_actions: the path's len(path)-1 edges spread over the subtasks (`kg_schema.alignment`), since
+  the extractor does not know which viewpoints a sub-instruction covers;
+- end_objects: the object names REVERIE's boxes annotate at the viewpoint where that share of edges
+  ends (`kg_schema.viewpoint_objects`; a viewpoint without boxes gives none). Without a
+  `reverie/BBox` folder beside the data they are unknown, counted in `end_objects_unknown`;
 - the coarse task, derived from where the instruction ends (`goal_task`): the last "stop / wait /
   stand <at|in|near|in front of|...> <place>" phrase gives "go to <place>"; without one, the last
   subtask that is more than a bare "stop"/"wait there".
@@ -23,11 +26,13 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from kg_schema.alignment import BARE_STOP, edge_counts, spans
 from kg_schema.errors import BadInput
 from kg_schema.graph import Dataset
 from kg_schema.instructions import Extractor, RuleExtractor
 from kg_schema.records import Subtask, TaskRecord
 from kg_schema.splits import source_split, vln_items_of, vln_split
+from kg_schema.viewpoint_objects import BBOX_DIR, object_names
 from services.ingest.readers.common import (
     Malformed,
     display_path,
@@ -40,11 +45,6 @@ from services.ingest.readers.common import (
 )
 from services.ingest.records import ReadReport
 
-# A sub-instruction that only says to stop: it covers no path edge.
-_BARE_STOP = re.compile(
-    r"^(?:(?:and|then)\s+)*(?:stop|wait|halt|pause|stay|remain|stand still)"
-    r"(?:\s+(?:here|there|right there|now|and wait|and wait there))?$", re.I)
-
 _STOP_VERB = r"(?:stop|wait|stand|halt|pause|remain|stay|end up|finish)"
 _RELATION = (r"in front of|next to|close to|on top of|at the foot of|at|in|on|near|by|beside|inside|"
              r"outside|under|underneath|beneath|before|between|behind|across from|opposite|against|to|into")
@@ -55,19 +55,6 @@ _GOAL = re.compile(
 _PLACE_END = re.compile(
     r"(?<=\S)\s*(?:,|\b(?:and|then|so|until|once|when|while|where|facing|which|that|as)\b).*$", re.I)
 _MAX_PLACE_WORDS = 12
-
-
-def distribute_edges(n_edges: int, texts: list[str]) -> list[int]:
-    """Spread a path's edges over its subtasks: bare stops get none, the others an even share
-    (the first ones take the remainder). Sums to n_edges whenever there is a subtask."""
-    if not texts:
-        return []
-    moving = [i for i, t in enumerate(texts) if not _BARE_STOP.match(t.strip())] or list(range(len(texts)))
-    share, extra = divmod(max(n_edges, 0), len(moving))
-    counts = [0] * len(texts)
-    for rank, i in enumerate(moving):
-        counts[i] = share + (1 if rank < extra else 0)
-    return counts
 
 
 def _clean(text: str) -> str:
@@ -83,15 +70,41 @@ def goal_task(paragraph: str, subtasks: list[str]) -> str:
             if place and place[0].lower() not in {"there", "here"}:
                 return "go to " + _clean(" ".join(place))
     for text in reversed(subtasks):
-        if not _BARE_STOP.match(text.strip()):
+        if not BARE_STOP.match(text.strip()):
             return _clean(re.sub(r"^(?:(?:and|then)\s+)+", "", text.strip(), flags=re.I))
     return _clean(paragraph)
 
 
-def route_subtasks(paragraph: str, path: list[str], extractor: Extractor) -> tuple[Subtask, ...]:
+class EndObjects:
+    """The object names at a scan's viewpoints, read from a BBox folder once per viewpoint."""
+
+    def __init__(self, bbox_dir: Path) -> None:
+        self.bbox_dir = bbox_dir
+        self._names: dict[tuple[str, str], tuple[str, ...]] = {}
+
+    def at(self, scan: str, viewpoint: str) -> tuple[str, ...]:
+        key = (scan, viewpoint)
+        found = self._names.get(key)
+        if found is None:
+            found = self._names[key] = object_names(self.bbox_dir, scan, viewpoint)
+        return found
+
+
+def end_objects_of(data_dir: Path) -> EndObjects | None:
+    """The BBox folder of a data root (or of the root above a dataset folder); None without one."""
+    for root in (Path(data_dir), Path(data_dir).parent):
+        if (root / BBOX_DIR).is_dir():
+            return EndObjects(root / BBOX_DIR)
+    return None
+
+
+def route_subtasks(paragraph: str, path: list[str], extractor: Extractor, scan: str = "",
+                   ends: EndObjects | None = None) -> tuple[Subtask, ...]:
     texts = [t for t in (s.strip() for s in extractor.split(paragraph)) if t]
-    edges = distribute_edges(len(path) - 1, texts)
-    return tuple(Subtask(text=t, n_actions=n) for t, n in zip(texts, edges, strict=True))
+    edges = edge_counts(texts, len(path) - 1)
+    last = [end for _, end in spans(edges)]
+    return tuple(Subtask(text=t, n_actions=n, end_objects=ends.at(scan, path[e]) if ends else None)
+                 for t, n, e in zip(texts, edges, last, strict=True))
 
 
 def path_fields(item: Any, id_key: str) -> tuple[str, list[str], str]:
@@ -123,8 +136,8 @@ def load_items(file: Path, split: str | None = None) -> list[Any]:
     return items if split is None else vln_items_of(items, split)
 
 
-def _records(items: list[Any], file: str, split: str, extractor: Extractor,
-             report: ReadReport) -> Iterator[TaskRecord]:
+def _records(items: list[Any], file: str, split: str, extractor: Extractor, report: ReadReport,
+             ends: EndObjects | None) -> Iterator[TaskRecord]:
     for n, item in enumerate(items):
         try:
             path_id, path, scan = path_fields(item, "path_id")
@@ -139,11 +152,13 @@ def _records(items: list[Any], file: str, split: str, extractor: Extractor,
             if not non_empty_str(paragraph):
                 report.skip(file, source_id, "instruction is not a non-empty string")
                 continue
-            subtasks = route_subtasks(paragraph, path, extractor)
+            subtasks = route_subtasks(paragraph, path, extractor, scan, ends)
             if not subtasks:
                 report.skip(file, source_id, "no sub-instruction extracted")
                 continue
             report.tasks += 1
+            if ends is None:
+                report.count("end_objects_unknown")
             yield TaskRecord(
                 dataset=Dataset.R2R, split=split, source_id=source_id,
                 text=goal_task(paragraph, [s.text for s in subtasks]), subtasks=subtasks,
@@ -159,4 +174,5 @@ def read_r2r(data_dir: Path, split: str, limit: int | None = None, extractor: Ex
     items = load_items(path, split)
     file = display_path(path, data_dir)
     report = ReadReport(Dataset.R2R, split, files=[file])
-    return limited(_records(items, file, split, extractor or RuleExtractor(), report), limit), report
+    ends = end_objects_of(data_dir)
+    return limited(_records(items, file, split, extractor or RuleExtractor(), report, ends), limit), report

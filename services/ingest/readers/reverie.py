@@ -10,7 +10,7 @@ same path_id for all 4,150 records, i.e. independent human descriptions of the s
 paragraph `instructions_l[i % L]` (L = len(instructions_l)), so every goal is used once and paragraphs
 are reused in order when goals outnumber them (`reverie_route_reused`); paragraphs left without a goal
 are counted in `reverie_route_unused`. Each TaskRecord: source_id `<id>_<i>`, text = the goal, subtasks =
-the paired paragraph split by the extractor, n_actions from the path edges as in the R2R reader.
+the paired paragraph split by the extractor, n_actions and end_objects from the path as in the R2R reader.
 """
 
 from __future__ import annotations
@@ -31,12 +31,19 @@ from services.ingest.readers.common import (
     non_empty_str,
     record_label,
 )
-from services.ingest.readers.r2r import list_field, load_items, path_fields, route_subtasks
+from services.ingest.readers.r2r import (
+    EndObjects,
+    end_objects_of,
+    list_field,
+    load_items,
+    path_fields,
+    route_subtasks,
+)
 from services.ingest.records import ReadReport
 
 
-def _records(items: list[Any], file: str, split: str, extractor: Extractor,
-             report: ReadReport) -> Iterator[TaskRecord]:
+def _records(items: list[Any], file: str, split: str, extractor: Extractor, report: ReadReport,
+             ends: EndObjects | None) -> Iterator[TaskRecord]:
     for n, item in enumerate(items):
         try:
             record_id, path, scan = path_fields(item, "id")
@@ -57,11 +64,13 @@ def _records(items: list[Any], file: str, split: str, extractor: Extractor,
                 continue
             if i >= len(routes):
                 report.count("reverie_route_reused")
-            subtasks = route_subtasks(routes[i % len(routes)], path, extractor)
+            subtasks = route_subtasks(routes[i % len(routes)], path, extractor, scan, ends)
             if not subtasks:
                 report.skip(file, source_id, "no sub-instruction extracted")
                 continue
             report.tasks += 1
+            if ends is None:
+                report.count("end_objects_unknown")
             yield TaskRecord(dataset=Dataset.REVERIE, split=split, source_id=source_id, text=goal.strip(),
                              subtasks=subtasks, file=file, scan=scan, path=tuple(path))
 
@@ -76,4 +85,5 @@ def read_reverie(data_dir: Path, split: str, limit: int | None = None, extractor
     items = load_items(path, split)
     file = display_path(path, data_dir)
     report = ReadReport(Dataset.REVERIE, split, files=[file])
-    return limited(_records(items, file, split, extractor or RuleExtractor(), report), limit), report
+    ends = end_objects_of(data_dir)
+    return limited(_records(items, file, split, extractor or RuleExtractor(), report, ends), limit), report

@@ -64,7 +64,8 @@ def graph_facts(truth: GraphTruth) -> dict[str, Any]:
         "task": {"uid": task["uid"], "text": task["text"], "dataset": "alfred",
                  "steps": [{"i": i, "text": t, "event": e} for i, t, e in truth.sequence(task["uid"])]},
         "concept": {"key": concept["key"], "dataset": "alfred",
-                    "successors": [{"uid": u, "count": n} for u, n in truth.concept_successors(concept["uid"])]},
+                    "successors": [{"uid": u, "count": n} for u, n in truth.concept_successors(concept["uid"])],
+                    "ends": [{"name": name, "count": n} for name, n, _ in truth.ends(concept["uid"])["objects"]]},
         "labels": {k: v for k, v in labels.items() if k in
                    ("Event", "Task", "Concept", "AlfredEvent", "R2REvent", "ReverieEvent", "AlfredTask")},
         "r2r_text": r2r["text"],

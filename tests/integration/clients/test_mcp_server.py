@@ -20,8 +20,8 @@ from services.neo4j_local.server import free_port
 from tests.integration.clients.clients_harness import Live
 
 pytestmark = pytest.mark.integration
-TOOLS = {"similar_subtasks", "similar_tasks", "get_event", "get_task", "concept_next", "graph_stats",
-         "plan_next_subtask"}
+TOOLS = {"similar_subtasks", "similar_tasks", "get_event", "get_task", "concept_next", "concept_ends",
+         "graph_stats", "plan_next_subtask"}
 
 
 def _argv(live: Live, *extra: str) -> list[str]:
@@ -67,6 +67,15 @@ def test_stdio_tools_answer_from_the_live_services(live: Live) -> None:
             concept = _data(await client.call_tool("concept_next", {"key": facts["concept"]["key"],
                                                                     "dataset": "alfred", "limit": 100}))
             assert concept["out_count"] == sum(s["count"] for s in facts["concept"]["successors"])
+
+            ends = _data(await client.call_tool("concept_ends", {"key": facts["concept"]["key"],
+                                                                 "dataset": "alfred"}))
+            assert [(o["name"], o["count"]) for o in ends["objects"]] == [
+                (o["name"], o["count"]) for o in facts["concept"]["ends"]]
+            assert ends["steps_known"] > 0 and ends["source"]
+            hits = _data(await client.call_tool("similar_subtasks", {"text": facts["event"]["text"], "k": 2,
+                                                                      "ends": True}))
+            assert all(h["ends"]["concept"] for h in hits["hits"])
 
             stats = _data(await client.call_tool("graph_stats", {}))
             assert all(stats["labels"][k] == v for k, v in facts["labels"].items())

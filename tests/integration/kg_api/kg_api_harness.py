@@ -4,13 +4,14 @@ or the service's queries), and the real app served by uvicorn on a free port."""
 
 from __future__ import annotations
 
+from collections import Counter
 from contextlib import AbstractContextManager
 from typing import Any
 
 import neo4j
 
 from bench.harness import serve_app_in_thread
-from kg_schema.graph import Dataset
+from kg_schema.graph import DURATION_CAP, ENDS_KEPT, Dataset
 from kg_schema.settings import EmbeddingConfig
 from services.ingest.pipeline import ingest
 from services.kg_api.app import create_app
@@ -77,6 +78,21 @@ class GraphTruth:
             "MATCH (t)-[b:STEP]->(:Event)-[:IS_A]->(x:Concept) WHERE b.i = a.i + 1 "
             "WITH c, count(DISTINCT x) AS d ORDER BY d DESC, c.uid LIMIT 1 RETURN c.uid AS uid, c.key AS key",
             dataset=dataset)[0]
+
+    def ends(self, uid: str, of: str = "concept") -> dict[str, Any]:
+        """ENDS_NEAR recomputed from the STEP relationships of a concept's events (or of one event):
+        per name the steps ending there, the most frequent first; the steps' durations."""
+        match = ("MATCH (:Concept {uid: $uid})<-[:IS_A]-(:Event)<-[s:STEP]-(:Task)" if of == "concept"
+                 else "MATCH (:Event {uid: $uid})<-[s:STEP]-(:Task)")
+        steps = self.rows(f"{match} RETURN s.end_objects AS ends, s.n_actions AS n", uid=uid)
+        known = [s["ends"] for s in steps if s["ends"] is not None]
+        counts = Counter(name for ends in known for name in set(ends))
+        top = sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))[:ENDS_KEPT]
+        actions = [s["n"] for s in steps if s["n"] is not None]
+        durations = Counter(min(n, DURATION_CAP) for n in actions)
+        return {"known": len(known), "objects": [(name, n, n / len(known)) for name, n in top],
+                "duration_counts": [durations.get(i, 0) for i in range(max(durations, default=-1) + 1)],
+                "duration_mean": sum(actions) / len(actions) if actions else None}
 
     def count(self, query: str) -> int:
         return int(self.rows(query)[0]["n"])

@@ -66,7 +66,7 @@ def test_import_files_keep_quotes_commas_newlines_and_nulls(tmp_path):
     assert [(s["i:long"], s["n_actions:long"]) for s in steps] == [("0", "7"), ("1", ""), ("0", "3")]
     # A null is an unquoted empty field, an empty string would be "": the importer tells them apart.
     text = (tmp_path / "step.csv").read_text(encoding="utf-8")
-    assert ',STEP,1,"Go to the fridge",,"GotoLocation","fridge"\n' in text
+    assert ',STEP,1,"Go to the fridge",,"GotoLocation","fridge",\n' in text
     # Each step keeps its own subgoal (the event's is the most common among its steps).
     assert (steps[0]["action"], steps[0]["args:string[]"]) == ("PutObject", f"knife{ARRAY_DELIMITER}countertop")
 

@@ -9,10 +9,11 @@ from pathlib import Path
 
 import pytest
 
+from kg_schema.alignment import edge_counts
 from kg_schema.errors import BadInput
 from kg_schema.graph import Dataset
 from services.ingest.readers import read_alfred, read_all, read_dataset, read_fgr2r, read_r2r, read_reverie
-from services.ingest.readers.r2r import distribute_edges, goal_task
+from services.ingest.readers.r2r import goal_task
 from services.ingest.records import ReadReport
 from tests.conftest import DATA_DIR
 
@@ -193,12 +194,12 @@ def test_goal_task_rule():
     assert goal_task("Wait.", []) == "wait"
 
 
-def test_distribute_edges():
-    assert distribute_edges(5, ["a", "b", "stop"]) == [3, 2, 0]   # bare stops cover no edge
-    assert distribute_edges(4, ["a", "b", "c"]) == [2, 1, 1]
-    assert distribute_edges(2, ["wait there", "stop"]) == [1, 1]  # only stops: spread over all
-    assert distribute_edges(0, ["a", "b"]) == [0, 0]
-    assert distribute_edges(3, []) == []
+def test_edge_counts_even():
+    assert edge_counts(["a", "b", "stop"], 5) == [3, 2, 0]   # bare stops cover no edge
+    assert edge_counts(["a", "b", "c"], 4) == [2, 1, 1]
+    assert edge_counts(["wait there", "stop"], 2) == [1, 1]  # only stops: spread over all
+    assert edge_counts(["a", "b"], 0) == [0, 0]
+    assert edge_counts([], 3) == []
 
 
 def _write_items(path: Path, items: object) -> Path:
@@ -323,3 +324,42 @@ def test_reader_accepts_the_dataset_folder(tmp_path: Path):
     shutil.copy(DATA_DIR / "r2r" / "R2R_val_seen.json", tmp_path / "R2R_val_seen.json")
     records, _ = drain(read_r2r(tmp_path, "val_seen", limit=3))
     assert records[0].file == "R2R_val_seen.json"
+
+
+def _names_at(scan: str, viewpoint: str) -> tuple[str, ...]:
+    """The BBox file read here independently: names of objects with a non-empty visible_pos."""
+    file = DATA_DIR / "reverie" / "BBox" / f"{scan}_{viewpoint}.json"
+    if not file.exists():
+        return ()
+    data = json.loads(file.read_text()).get(viewpoint) or {}
+    return tuple(sorted({" ".join(o["name"].replace("#", " ").split()) for o in data.values() if o["visible_pos"]}))
+
+
+@pytest.mark.parametrize("reader", [read_r2r, read_reverie])
+def test_vln_end_objects_are_the_boxes_where_each_share_of_the_path_ends(reader):
+    records, report = drain(reader(DATA_DIR, "train", limit=60))
+    assert "end_objects_unknown" not in report.adjusted
+    empty = 0
+    for rec in records:
+        at = 0
+        for sub in rec.subtasks:
+            at += sub.n_actions
+            assert sub.end_objects == _names_at(rec.scan, rec.path[at])
+            empty += sub.end_objects == ()
+        assert rec.subtasks[-1].end_objects == _names_at(rec.scan, rec.path[-1])  # the last ends at the goal
+    assert empty  # viewpoints without boxes are valid ends with no objects
+
+
+def test_vln_end_objects_are_unknown_without_the_box_folder(tmp_path: Path):
+    items = json.loads((DATA_DIR / "r2r" / "R2R_train.json").read_text())[:2]
+    _write_items(tmp_path / "r2r" / "R2R_train.json", items)
+    records, report = drain(read_r2r(tmp_path, "train"))
+    assert records and all(s.end_objects is None for r in records for s in r.subtasks)
+    assert report.adjusted["end_objects_unknown"] == len(records)
+
+
+def test_alfred_end_objects_are_the_subgoal_objects():
+    records, _ = drain(read_alfred(SLICED.parent.parent.parent, "train", limit=30))
+    for rec in records:
+        for sub in rec.subtasks:
+            assert sub.end_objects == tuple(sorted(set(sub.args)))

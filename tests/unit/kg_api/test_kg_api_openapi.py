@@ -37,7 +37,8 @@ def test_every_route_and_field_is_documented() -> None:
     schema = create_app(KgApiSettings(_env_file=None)).openapi()  # type: ignore[call-arg]
     assert set(schema["paths"]) == {
         "/healthz", "/readyz", "/metrics", "/v1/retrieve", "/v1/retrieve/batch", "/v1/retrieve/start",
-        "/v1/events/{uid}", "/v1/tasks", "/v1/tasks/{uid}", "/v1/plans", "/v1/concepts/{key}/next", "/v1/stats"}
+        "/v1/events/{uid}", "/v1/tasks", "/v1/tasks/{uid}", "/v1/plans", "/v1/concepts/{key}/next",
+        "/v1/concepts/{key}/ends", "/v1/stats"}
     models = schema["components"]["schemas"]
     for name in ("RetrieveRequest", "BatchRetrieveRequest", "StartRequest"):
         assert models[name].get("examples"), name

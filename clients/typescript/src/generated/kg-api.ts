@@ -226,6 +226,27 @@ export interface paths {
         patch?: never;
         trace?: never;
     };
+    "/v1/concepts/{key}/ends": {
+        parameters: {
+            query?: never;
+            header?: never;
+            path?: never;
+            cookie?: never;
+        };
+        /**
+         * What a concept looks like when it is done
+         * @description The object classes where the concept's steps end (ENDS_NEAR: count, and share of the steps whose end
+         *     objects are known), and its duration distribution, pooled over all its events.
+         */
+        get: operations["concept_ends_v1_concepts__key__ends_get"];
+        put?: never;
+        post?: never;
+        delete?: never;
+        options?: never;
+        head?: never;
+        patch?: never;
+        trace?: never;
+    };
     "/v1/stats": {
         parameters: {
             query?: never;
@@ -320,6 +341,12 @@ export interface components {
              */
             event: string;
         };
+        /** ConceptEndsResponse */
+        ConceptEndsResponse: {
+            concept: components["schemas"]["ConceptRef"];
+            /** @description what the concept ends near, pooled over all its events' steps */
+            ends: components["schemas"]["EndsNear"];
+        };
         /** ConceptNextResponse */
         ConceptNextResponse: {
             concept: components["schemas"]["ConceptRef"];
@@ -396,6 +423,63 @@ export interface components {
              * @description 'load' (from the latest Load record) or 'graph' (computed)
              */
             source: string;
+        };
+        /** EndObject */
+        EndObject: {
+            /**
+             * Name
+             * @description an object class: ALFRED's object and receptacle names, REVERIE's box names
+             * @example sink
+             */
+            name: string;
+            /**
+             * Count
+             * @description steps that end where this object is
+             */
+            count: number;
+            /**
+             * Share
+             * @description count / steps whose end objects are known (`known`)
+             */
+            share: number;
+        };
+        /**
+         * EndsNear
+         * @description What an event or concept looks like when it is done, mined from the steps that are it.
+         */
+        EndsNear: {
+            /**
+             * Concept
+             * @description the concept's key (for an event: its concept's)
+             * @example walk into kitchen
+             */
+            concept: string | null;
+            /**
+             * Known
+             * @description steps whose end objects are known: the shares' denominator
+             */
+            known: number;
+            /**
+             * Source
+             * @description where the end objects come from (null: not mined yet)
+             * @example reverie boxes at the aligned end viewpoint
+             */
+            source: string | null;
+            /**
+             * Duration Mean
+             * @description mean actions per step (ALFRED primitive actions, R2R/REVERIE path edges)
+             */
+            duration_mean: number | null;
+            /**
+             * Duration Counts
+             * @description steps per number of actions, from 0 (the last entry also counts longer steps, from 40 on)
+             */
+            duration_counts: number[];
+            /**
+             * Objects
+             * @description the most frequent end objects (at most 16), by count
+             */
+            objects: components["schemas"]["EndObject"][];
         };
         /** ErrorDetail */
         ErrorDetail: {
@@ -510,6 +594,8 @@ export interface components {
              * @description NEXT into the event, by count (highest first)
              */
             predecessors: components["schemas"]["Transition"][];
+            /** @description what this event's own steps end near */
+            ends: components["schemas"]["EndsNear"];
         };
         /** Health */
         Health: {
@@ -533,6 +619,8 @@ export interface components {
              * @description what followed the event, by count (highest first)
              */
             successors: components["schemas"]["Transition"][];
+            /** @description with `ends: true`: what the event's concept ends near, pooled over all its events' steps */
+            ends?: components["schemas"]["EndsNear"] | null;
         };
         /**
          * LoadRef
@@ -666,6 +754,12 @@ export interface components {
              * @default 5
              */
             successors?: number;
+            /**
+             * Ends
+             * @description also return, per hit, what its concept ends near (`Hit.ends`); null on every hit when false
+             * @default false
+             */
+            ends?: boolean;
         };
         /**
          * RetrieveRequest
@@ -727,6 +821,12 @@ export interface components {
              * @default 5
              */
             successors?: number;
+            /**
+             * Ends
+             * @description also return, per hit, what its concept ends near (`Hit.ends`); null on every hit when false
+             * @default false
+             */
+            ends?: boolean;
         };
         /**
          * StartFused
@@ -1620,6 +1720,70 @@ export interface operations {
                 };
                 content: {
                     "application/json": components["schemas"]["ConceptNextResponse"];
+                };
+            };
+            /** @description when the service sets EVENTKG_API_KEY: the key is missing or wrong (`WWW-Authenticate: Bearer`) */
+            401: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorResponse"];
+                };
+            };
+            /** @description no such node */
+            404: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorResponse"];
+                };
+            };
+            /** @description invalid input; `error.fields` names each field */
+            422: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorResponse"];
+                };
+            };
+            /** @description Neo4j unavailable; retry after the Retry-After seconds */
+            503: {
+                headers: {
+                    /** @description seconds to wait before retrying */
+                    "Retry-After"?: number;
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ErrorResponse"];
+                };
+            };
+        };
+    };
+    concept_ends_v1_concepts__key__ends_get: {
+        parameters: {
+            query: {
+                /** @description the concept's dataset: keys are unique per dataset */
+                dataset: components["schemas"]["Dataset"];
+            };
+            header?: never;
+            path: {
+                /** @description the concept's key, e.g. `GotoLocation countertop` (URL-encoded) */
+                key: string;
+            };
+            cookie?: never;
+        };
+        requestBody?: never;
+        responses: {
+            /** @description Successful Response */
+            200: {
+                headers: {
+                    [name: string]: unknown;
+                };
+                content: {
+                    "application/json": components["schemas"]["ConceptEndsResponse"];
                 };
             };
             /** @description when the service sets EVENTKG_API_KEY: the key is missing or wrong (`WWW-Authenticate: Bearer`) */

@@ -357,6 +357,63 @@ export interface components {
          * @enum {string}
          */
         Dataset: "alfred" | "r2r" | "reverie";
+        /** EndObject */
+        EndObject: {
+            /**
+             * Name
+             * @description an object class: ALFRED's object and receptacle names, REVERIE's box names
+             * @example sink
+             */
+            name: string;
+            /**
+             * Count
+             * @description steps that end where this object is
+             */
+            count: number;
+            /**
+             * Share
+             * @description count / steps whose end objects are known (`known`)
+             */
+            share: number;
+        };
+        /**
+         * EndsNear
+         * @description What an event or concept looks like when it is done, mined from the steps that are it.
+         */
+        EndsNear: {
+            /**
+             * Concept
+             * @description the concept's key (for an event: its concept's)
+             * @example walk into kitchen
+             */
+            concept: string | null;
+            /**
+             * Known
+             * @description steps whose end objects are known: the shares' denominator
+             */
+            known: number;
+            /**
+             * Source
+             * @description where the end objects come from (null: not mined yet)
+             * @example reverie boxes at the aligned end viewpoint
+             */
+            source: string | null;
+            /**
+             * Duration Mean
+             * @description mean actions per step (ALFRED primitive actions, R2R/REVERIE path edges)
+             */
+            duration_mean: number | null;
+            /**
+             * Duration Counts
+             * @description steps per number of actions, from 0 (the last entry also counts longer steps, from 40 on)
+             */
+            duration_counts: number[];
+            /**
+             * Objects
+             * @description the most frequent end objects (at most 16), by count
+             */
+            objects: components["schemas"]["EndObject"][];
+        };
         /** EpisodeMetrics */
         EpisodeMetrics: {
             /**
@@ -528,6 +585,8 @@ export interface components {
              * @description NEXT into the event, by count (highest first)
              */
             predecessors: components["schemas"]["Transition"][];
+            /** @description what this event's own steps end near */
+            ends: components["schemas"]["EndsNear"];
         };
         /** Floor */
         Floor: {
@@ -563,6 +622,8 @@ export interface components {
              * @description what followed the event, by count (highest first)
              */
             successors: components["schemas"]["Transition"][];
+            /** @description with `ends: true`: what the event's concept ends near, pooled over all its events' steps */
+            ends?: components["schemas"]["EndsNear"] | null;
         };
         /**
          * Mode
@@ -951,6 +1012,12 @@ export interface components {
              * @default 5
              */
             successors?: number;
+            /**
+             * Ends
+             * @description also return, per hit, what its concept ends near (`Hit.ends`); null on every hit when false
+             * @default false
+             */
+            ends?: boolean;
         };
         /**
          * RetrieveRequest
@@ -1012,6 +1079,12 @@ export interface components {
              * @default 5
              */
             successors?: number;
+            /**
+             * Ends
+             * @description also return, per hit, what its concept ends near (`Hit.ends`); null on every hit when false
+             * @default false
+             */
+            ends?: boolean;
         };
         /** ScanView */
         ScanView: {
