@@ -124,6 +124,14 @@ def _calibration(args: argparse.Namespace) -> int:
     return 0
 
 
+def _ends(args: argparse.Namespace) -> int:
+    from evaluation.end_probe import format_probe, run_end_probe
+
+    result = run_end_probe(args.data, args.dataset, args.split, args.kg_url, args.limit)
+    print(json.dumps(result, indent=2) if args.json else format_probe(result))
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("eval", help="evaluations (subtask extraction, ALFRED plans and goal grounding, "
                        "R2R/REVERIE navigation)")
@@ -133,6 +141,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     _add_grounding(evals)
     _add_nav(evals)
     _add_calibration(evals)
+    _add_ends(evals)
+
+
+def _add_ends(evals: argparse._SubParsersAction) -> None:
+    """`eval ends`."""
+    en = evals.add_parser("ends", help="whether the graph's ENDS_NEAR recognises where R2R/REVERIE steps end "
+                          "(AUC over each path's viewpoints, against the step's own words)")
+    en.add_argument("--data", type=Path, default=DEFAULT_DATA_DIR, help="data root (r2r/, reverie/ with BBox/)")
+    en.add_argument("--dataset", required=True, choices=["r2r", "reverie"])
+    en.add_argument("--split", required=True, help="split whose steps are scored, e.g. dev-unseen")
+    en.add_argument("--kg-url", required=True, help="kg_api over a graph that holds none of the split")
+    en.add_argument("--limit", type=int, help="at most this many tasks")
+    en.add_argument("--json", action="store_true", help="print the result as JSON")
+    en.set_defaults(handler=_ends)
 
 
 def _add_extraction(evals: argparse._SubParsersAction) -> None:
