@@ -218,10 +218,28 @@ def _agent_model(opts: NavEvalOptions, model_name: str, moves_per_clause: float,
         if not learned:
             raise BadInput(f"r_reading {opts.r_reading} reads a learned model's policy: give --model a checkpoint")
         model.r_reading = opts.r_reading  # type: ignore[attr-defined]  # a learned model (hasattr above)
+    if opts.end_weight > 0:
+        model = _with_end_knowledge(model, opts)
     if opts.oracle_r:
         from evaluation.nav_oracle import OracleR
         model = OracleR(model, env, opts.oracle_flip, opts.seed)
     return model, learned, gate
+
+
+def _with_end_knowledge(model: ActionModel, opts: NavEvalOptions) -> ActionModel:
+    """The graph's expected end objects on the learned model's choices: only where the graph reaches
+    the agent (planS, planF), so base and planD stay the rows without it."""
+    from services.agent.end_knowledge import GraphEndKnowledge
+
+    if opts.mode not in (NavMode.PLAN_S, NavMode.PLAN_F):
+        raise BadInput(f"end_weight reads the graph, which mode {opts.mode.value} does not: use planS or planF")
+    if not hasattr(model, "end_knowledge"):
+        raise BadInput("end_weight weighs a learned model's choices: give --model a checkpoint")
+    if not opts.kg_url:
+        raise BadInput("end_weight asks kg_api for the expected end objects: give --kg-url")
+    model.end_knowledge = GraphEndKnowledge(opts.kg_url, k=opts.k)
+    model.end_weight = opts.end_weight  # type: ignore[attr-defined]
+    return model
 
 
 def _members(model: ActionModel) -> list[Any]:

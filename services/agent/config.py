@@ -74,6 +74,9 @@ class NavAgentConfig(BaseModel):
     r_reading: RReading = Field(default=RReading.HEAD, description="what the backtracking rule reads as R")
     max_moves: int | None = Field(default=None, ge=1, description="moves per episode (None: EVENTKG_MAX_MOVES, 15)")
     k: int = Field(default=5, ge=1, le=100, description="similar subtasks the planner retrieves per step")
+    end_weight: float = Field(default=0.0, ge=0.0, le=10.0,
+                              description="weight of the graph's expected end objects of the current subtask on "
+                              "each move and STOP (planS / planF only; 0: off)")
 
     @model_validator(mode="after")
     def _coherent(self) -> NavAgentConfig:

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from services.agent.action_model import ActionChoice, StepRecord
+from services.agent.end_knowledge import EndKnowledge, toward_expected_ends
 from services.agent.environments.mp3d_graph import NavObservation
 from services.agent.heuristic_model import landmark_match
 from services.agent.nav_model.checkpoint import Checkpoint, CheckpointError, first_line, load_checkpoint
@@ -44,6 +45,8 @@ class _ChoosesFromOutputs:
     dataset: str
     done_needs_target: bool = False    # S = 1 and STOP only with the instruction's target in view (REVERIE)
     r_reading: str = "head"            # what a choice reports as R (R_READINGS)
+    end_knowledge: EndKnowledge | None = None  # the graph's expected end objects per subtask (planS/planF)
+    end_weight: float = 0.0            # their weight on each move and STOP (`toward_expected_ends`)
 
     def outputs_many(self, steps: Sequence[StepInput]) -> Outputs:
         raise NotImplementedError
@@ -62,6 +65,8 @@ class _ChoosesFromOutputs:
         if not observation.candidates:
             return ActionChoice(None, 1, 0.0, stop=True)
         probs, s, r = self.outputs(observation, subtask, instruction, history, avoid)
+        if self.end_knowledge is not None and self.end_weight > 0:
+            probs = toward_expected_ends(probs, observation, self.end_knowledge(subtask), self.end_weight)
         if self.done_needs_target:
             probs, s = done_only_at_target(probs, s, observation, instruction)
         return choose(probs, s, r, observation, history, avoid, self.s_threshold, self.r_reading)
