@@ -71,7 +71,7 @@ CALL (t) {
   MATCH (t)-[s:STEP]->(e:Event)
   WITH s, e ORDER BY s.i
   RETURN collect({i: s.i, event: e.uid, text: s.text, n_actions: s.n_actions, action: s.action,
-                  args: s.args}) AS steps
+                  args: s.args, end_objects: s.end_objects}) AS steps
 }
 RETURN t.uid AS uid, t.dataset AS dataset, t.split AS split, t.source_id AS source_id, t.text AS text,
        t.scan AS scan, t.task_type AS task_type, t.scene AS scene, t.n_steps AS n_steps,
@@ -289,7 +289,8 @@ class ImportWriter:
                 self.files["step"].write([
                     csv_text(t["uid"]), csv_text(s["event"]), "STEP", csv_number(s["i"]), csv_text(s["text"]),
                     csv_number(s["n_actions"]), csv_text(s["action"]),
-                    csv_strings(s["args"], f"step {s['i']} of task {t['uid']}")])
+                    csv_strings(s["args"], f"step {s['i']} of task {t['uid']}"),
+                    csv_strings(s.get("end_objects"), f"end objects of step {s['i']} of task {t['uid']}")])
 
     def next_rows(self, name: str, rows: list[dict[str, Any]], uids: dict[str, str] | None = None) -> None:
         for r in rows:
