@@ -58,6 +58,7 @@ class KgPolicy:
         self.graph_weight = config.graph_weight
         self.chain_weight = config.chain_weight
         self.goal_k = config.goal_k
+        self.similar_parts = frozenset(config.similar_parts)
         self.scene_k = config.scene_k
         self.scene_vote = config.scene_vote
         self.scene_share = config.scene_share
@@ -93,16 +94,20 @@ class KgPolicy:
         similar = [p for p in ctx.similar if p.scene == ctx.scene] if ctx.scene is not None else ctx.similar
         # The goal_k most similar tasks, all of one task type, overrule the type read from the words,
         # unless the words name the transformation (heat, cool, clean, look at): that is explicit.
-        voted = unanimous_type(similar, self.goal_k) if frame.task_type not in STATED_TYPES else None
+        parts = self.similar_parts
+        voted = (unanimous_type(similar, self.goal_k)
+                 if "type" in parts and frame.task_type not in STATED_TYPES else None)
         if voted is not None and voted != frame.task_type:
             frame = model.ground(ctx.task, ctx.scene, task_type=voted)
         neighbours = same_type(similar, frame.task_type, self.goal_k)
         if not neighbours:
             return frame
-        read = fill_roles(model.ground(ctx.task, ctx.scene, word_hints(neighbours), role_hints(neighbours),
-                                       frame.task_type), neighbours)
+        read = (model.ground(ctx.task, ctx.scene, word_hints(neighbours), role_hints(neighbours), frame.task_type)
+                if "hints" in parts else frame)
+        if "fill" in parts:
+            read = fill_roles(read, neighbours)
         # A role the goal names is overruled only by a majority of the neighbours' similarity mass.
-        return agreed_roles(read, neighbours)
+        return agreed_roles(read, neighbours) if "agree" in parts else read
 
     def scenes(self, ctx: PlanContext, model: AlfredPlanModel, frame: TaskFrame) -> list[tuple[str, float]]:
         """Without a given scene, the `scene_k` likeliest train scenes (`alfred/scenes.py`): from the

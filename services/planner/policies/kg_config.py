@@ -11,10 +11,13 @@ similar tasks read the goal's ambiguous words and unsaid roles. The defaults are
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from kg_schema.errors import BadInput
+
+SimilarPart = Literal["type", "hints", "fill", "agree"]
 
 
 class KgPolicyConfig(BaseModel):
@@ -28,6 +31,11 @@ class KgPolicyConfig(BaseModel):
                          description="similar train tasks retrieved with their chains (for goal_k and the chain vote)")
     goal_k: int = Field(default=5, ge=0, le=50, description="of them, the most similar of the goal's task type whose "
                         "arguments read the goal (0: the similar-task retrieval off)")
+    similar_parts: tuple[SimilarPart, ...] = Field(
+        default=("type", "hints", "fill", "agree"),
+        description="what the goal_k similar tasks may change in the goal's reading: `type` (their unanimous task "
+        "type), `hints` (their classes and roles as word priors), `fill` (a role the goal leaves unsaid), `agree` "
+        "(a named role a majority of them replaced)")
     scene_k: int = Field(default=0, ge=0, le=200, description="without a scene: the likeliest train scenes whose "
                          "location priors are mixed (0: off; measured, lowers HLP at every setting tried)")
     scene_vote: float = Field(default=1.0, ge=0, description="weight of the similar tasks' scenes against the "
