@@ -38,7 +38,7 @@ from services.agent.environments.mp3d_navigation import NAV_MAX_SUBTASKS, Mp3dNa
 from services.agent.episode import run_episode
 from services.agent.heuristic_model import HeuristicActionModel
 from services.agent.http_planner import HttpPlanner, WholeInstructionPlanner
-from services.agent.metrics import VLN_KEYS, vln_summary
+from services.agent.metrics import VLN_KEYS, cluster_bootstrap, vln_summary
 from services.agent.nav_split import read_episodes, runnable_episodes
 from services.agent.plan import Planner
 from services.agent.settings import AgentSettings
@@ -128,6 +128,17 @@ def _summary(rows: list[dict[str, Any]], backtracks: int = 0, replans: int = 0) 
     s = vln_summary(rows)
     return {"episodes": s["episodes"], "sr": s["SR"], "spl": s["SPL"], "ne": s["NE"], "tl": s["TL"],
             "osr": s["OSR"], "backtracks": backtracks, "replans": replans}
+
+
+def _by_scan(rows: list[dict[str, Any]], scans: list[str]) -> dict[str, Any]:
+    """SR per scan, and a 95% bootstrap interval of SR over scans (the houses are the unit that
+    varies between splits: a held-out split has only a few)."""
+    by: dict[str, list[float]] = {}
+    for row, scan in zip(rows, scans, strict=True):
+        by.setdefault(scan, []).append(float(row["SR"]))
+    interval = cluster_bootstrap([float(r["SR"]) for r in rows], scans)
+    return {"sr_by_scan": {s: {"episodes": len(v), "sr": sum(v) / len(v)} for s, v in sorted(by.items())},
+            "sr_scan_interval": list(interval) if interval is not None else None}
 
 
 def make_model(name: str, moves_per_clause: float, dataset: str = "r2r", ensemble_r: str = "mean",
@@ -349,6 +360,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
     records: list[NavEpisodeRecord] = []
     base_rows: dict[str, list[dict[str, Any]]] = {b: [] for b in BASELINES}
     unpaired_rows: list[dict[str, Any]] = []
+    scans: list[str] = []
     backtracks = replans = rewinds = rewind_moves = 0
     stops: dict[str, int] = {}
     navigation = Mp3dNavigation(env, model, retry=Retry(rule.retry), restore_heading=opts.restore_heading,
@@ -373,6 +385,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
                 if without is not None:
                     unpaired_rows.append(without.metrics)
             agent_rows.append(result.metrics)
+            scans.append(ep.scan)
             paths.append({"instr_id": ep.instr_id, "trajectory": [[vp, 0.0, 0.0] for vp in result.trajectory]})
             if episodes_file is not None:
                 records.append(episode_record(ep, result))
@@ -395,6 +408,7 @@ def run_nav_evaluation(opts: NavEvalOptions, settings: AgentSettings | None = No
         write_episodes(Path(episodes_file), records)
     out: dict[str, Any] = {
         **_summary(agent_rows, backtracks, replans),
+        **_by_scan(agent_rows, scans),
         "baselines": {b: _summary(rows) for b, rows in base_rows.items()} if opts.baselines else {},
         "dataset": opts.dataset, "split": vln_split(opts.split), "mode": opts.mode,
         "policy": opts.policy if opts.mode != "base" else None, "model": model.name,

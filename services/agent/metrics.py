@@ -181,3 +181,21 @@ def auc(scores: Sequence[float], positive: Sequence[bool]) -> float | None:
         i = j + 1
     r_pos = ranks[:len(pos)].sum()
     return float((r_pos - len(pos) * (len(pos) + 1) / 2) / (len(pos) * len(neg)))
+
+
+def cluster_bootstrap(values: Sequence[float], clusters: Sequence[str], n: int = 2000, seed: int = 0,
+                      level: float = 0.95) -> tuple[float, float] | None:
+    """A percentile bootstrap interval of the mean of `values` resampling whole clusters (scans:
+    episodes of one house are not independent); None with fewer than two clusters."""
+    groups: dict[str, list[float]] = {}
+    for v, c in zip(values, clusters, strict=True):
+        groups.setdefault(c, []).append(float(v))
+    if len(groups) < 2:
+        return None
+    sums = np.array([sum(g) for g in groups.values()])
+    counts = np.array([len(g) for g in groups.values()])
+    rng = np.random.default_rng(seed)
+    picks = rng.integers(0, len(groups), size=(n, len(groups)))
+    means = sums[picks].sum(axis=1) / counts[picks].sum(axis=1)
+    tail = (1.0 - level) / 2
+    return float(np.quantile(means, tail)), float(np.quantile(means, 1.0 - tail))

@@ -75,3 +75,15 @@ def test_vln_episode_and_summary() -> None:
     out = vln_summary([a, b])
     assert out == {"episodes": 2, "TL": 10.0, "NE": 3.75, "SR": 0.5, "SPL": pytest.approx(5 / 12), "OSR": 1.0}
     assert path_weighted(0.5, 10, 20) == 0.25
+
+
+def test_the_scan_bootstrap_resamples_whole_scans():
+    from services.agent.metrics import cluster_bootstrap
+
+    values = [1.0] * 10 + [0.0] * 10
+    assert cluster_bootstrap(values, ["a"] * 20) is None                 # one house: no interval
+    lo, hi = cluster_bootstrap(values, ["a"] * 10 + ["b"] * 10)          # two houses, all or nothing
+    assert lo == 0.0 and hi == 1.0
+    lo, hi = cluster_bootstrap(values, ["a", "b"] * 10)                  # each house half right
+    assert lo == hi == 0.5
+    assert cluster_bootstrap(values, ["a", "b"] * 10, seed=3) == cluster_bootstrap(values, ["a", "b"] * 10, seed=3)
