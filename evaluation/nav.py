@@ -248,7 +248,7 @@ def _with_end_knowledge(model: ActionModel, opts: NavEvalOptions) -> ActionModel
         raise BadInput("end_weight weighs a learned model's choices: give --model a checkpoint")
     if not opts.kg_url:
         raise BadInput("end_weight asks kg_api for the expected end objects: give --kg-url")
-    model.end_knowledge = GraphEndKnowledge(opts.kg_url, k=opts.k)
+    model.end_knowledge = GraphEndKnowledge(opts.kg_url, opts.dataset, fused=opts.mode is NavMode.PLAN_F, k=opts.k)
     model.end_weight = opts.end_weight  # type: ignore[attr-defined]
     return model
 

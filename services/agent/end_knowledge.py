@@ -1,7 +1,8 @@
 """What the graph expects around the end of the agent's current subtask, and how it weighs a choice.
 
-`GraphEndKnowledge(kg_url)` asks kg_api for the events most similar to the subtask with their
-concepts' ENDS_NEAR (`POST /v1/retrieve` with `ends: true`) and pools them: each object class gets
+`GraphEndKnowledge(kg_url, dataset)` asks kg_api for the events most similar to the subtask with
+their concepts' ENDS_NEAR (`POST /v1/retrieve` with `ends: true`; the dataset's own events, as
+planS reads the graph, or with `fused` every dataset's, as planF does) and pools them: each object class gets
 the mean over the hits of its share, weighted by the hit's similarity. A subtask text is asked once.
 `toward_expected_ends` adds `weight` x (the pooled shares of the objects seen) to each move's and
 to STOP's probability, so the agent leans toward directions (and stopping where) the similar
@@ -23,9 +24,10 @@ EndKnowledge = Callable[[str], dict[str, float]]
 
 
 class GraphEndKnowledge:
-    def __init__(self, kg_url: str, k: int = 5, timeout_s: float = 60.0) -> None:
+    def __init__(self, kg_url: str, dataset: str, fused: bool = True, k: int = 5, timeout_s: float = 60.0) -> None:
         self.kg_url = kg_url
         self.k = k
+        self.dataset = None if fused else dataset
         self._client = KgApiClient(kg_url, timeout=timeout_s, retry=RetryPolicy(overload_wait_s=300.0))
         self._known: dict[str, dict[str, float]] = {}
 
@@ -38,7 +40,8 @@ class GraphEndKnowledge:
 
     def _ask(self, text: str) -> dict[str, float]:
         try:
-            hits = self._client.retrieve(text, k=self.k, successors=0, ends=True).hits
+            hits = self._client.retrieve(text, k=self.k, mode="fused" if self.dataset is None else "separate",
+                                         dataset=self.dataset, successors=0, ends=True).hits
         except KgApiError as exc:
             raise KgApiError(f"kg_api at {self.kg_url}: the end knowledge of {text!r}: {exc}") from exc
         pooled: dict[str, float] = {}

@@ -36,12 +36,12 @@ def _hit(score: float, objects: dict[str, float] | None) -> SimpleNamespace:
 
 
 def test_similar_subtasks_are_pooled_by_similarity_and_asked_once():
-    knowledge = GraphEndKnowledge("http://127.0.0.1:9")
+    knowledge = GraphEndKnowledge("http://127.0.0.1:9", "reverie", fused=False)
     asked: list[str] = []
 
     def retrieve(text: str, **kw: object) -> SimpleNamespace:
         asked.append(text)
-        assert kw["ends"] is True
+        assert kw["ends"] is True and kw["mode"] == "separate" and kw["dataset"] == "reverie"
         return SimpleNamespace(hits=[_hit(0.75, {"sink": 1.0}), _hit(0.25, {"sink": 0.5, "towel": 1.0})])
 
     knowledge._client = SimpleNamespace(retrieve=retrieve)  # type: ignore[assignment]
