@@ -32,10 +32,11 @@ class KgPolicyConfig(BaseModel):
     goal_k: int = Field(default=5, ge=0, le=50, description="of them, the most similar of the goal's task type whose "
                         "arguments read the goal (0: the similar-task retrieval off)")
     similar_parts: tuple[SimilarPart, ...] = Field(
-        default=("type", "hints", "fill", "agree"),
+        default=("type", "fill"),
         description="what the goal_k similar tasks may change in the goal's reading: `type` (their unanimous task "
         "type), `hints` (their classes and roles as word priors), `fill` (a role the goal leaves unsaid), `agree` "
-        "(a named role a majority of them replaced)")
+        "(a named role a majority of them replaced). Default: the parts that hold on unseen floor plans "
+        "(dev-unseen HLP, each alone against retrieval off 25.37: type 25.42, fill 25.63, agree 24.86, hints 23.45)")
     scene_k: int = Field(default=0, ge=0, le=200, description="without a scene: the likeliest train scenes whose "
                          "location priors are mixed (0: off; measured, lowers HLP at every setting tried)")
     scene_vote: float = Field(default=1.0, ge=0, description="weight of the similar tasks' scenes against the "

@@ -60,8 +60,10 @@ def test_the_policy_reads_an_ambiguous_word_as_its_neighbours_did(plan_model: Al
     alone = KgPolicy(plan_model).frame(_ctx(goal, ()), plan_model)
     assert alone.recep == "diningtable"
     desk = (SimilarPlan("Put a mug on the desk.", 0.9, PLACE, PLACE_MUG_DESK),)
-    assert KgPolicy(plan_model, goal_k=5).frame(_ctx(goal, desk), plan_model).recep == "desk"
+    assert KgPolicy(plan_model, goal_k=5, similar_parts=HINTS).frame(_ctx(goal, desk), plan_model).recep == "desk"
     assert KgPolicy(plan_model, goal_k=0).frame(_ctx(goal, desk), plan_model) == alone
+    # The default reading takes no word hints from the neighbours (they do not carry over to unseen floor plans).
+    assert KgPolicy(plan_model, goal_k=5).frame(_ctx(goal, desk), plan_model) == alone
     other_type = (SimilarPlan("Put a heated mug on the desk.", 0.9, HEAT, PLACE_MUG_DESK),)
     assert KgPolicy(plan_model, goal_k=5).frame(_ctx(goal, other_type), plan_model) == alone
 
@@ -69,12 +71,13 @@ def test_the_policy_reads_an_ambiguous_word_as_its_neighbours_did(plan_model: Al
 def test_with_the_scene_known_only_its_tasks_read_the_goal(plan_model: AlfredPlanModel) -> None:
     goal = "Put a mug on the table."
     desk = (SimilarPlan("Put a mug on the desk.", 0.9, PLACE, PLACE_MUG_DESK, "FloorPlan301"),)
-    policy = KgPolicy(plan_model, goal_k=5)
+    policy = KgPolicy(plan_model, goal_k=5, similar_parts=HINTS)
     assert policy.frame(_ctx(goal, desk, scene="FloorPlan301"), plan_model).recep == "desk"
     elsewhere = policy.frame(_ctx(goal, desk, scene="FloorPlan1"), plan_model)
     assert elsewhere == KgPolicy(plan_model, goal_k=0).frame(_ctx(goal, (), scene="FloorPlan1"), plan_model)
 
 
+HINTS = ("type", "hints", "fill", "agree")  # every part of the neighbours' reading
 HEAT_CUP = tuple((a, tuple("cup" if x == "apple" else x for x in args)) for a, args in HEAT_TO_SINK)
 SLICE = (("GotoLocation", ("countertop",)), ("PickupObject", ("knife",)), ("GotoLocation", ("apple",)),
          ("SliceObject", ("apple",)), ("PutObject", ("knife", "countertop")), ("PickupObject", ("apple",)),
@@ -116,7 +119,8 @@ def test_a_word_is_read_by_the_class_its_role_had_in_the_neighbours(plan_model: 
                         ("PutObject", ("mug", "desk")))
     similar = (SimilarPlan("Put a mug on the table.", 0.9, PLACE, fetched_at_table),)
     assert word_hints(similar)["diningtable"] == word_hints(similar)["desk"]  # any role: a tie
-    frame = KgPolicy(plan_model, goal_k=5).frame(_ctx("Put a mug on the table.", similar), plan_model)
+    frame = KgPolicy(plan_model, goal_k=5, similar_parts=HINTS).frame(_ctx("Put a mug on the table.", similar),
+                                                                       plan_model)
     assert frame.recep == "desk"
 
 
