@@ -173,7 +173,7 @@ class RetrieveRequest(_ShapedByMode):
         default=None, validate_default=True, description="required with mode=separate, refused with fused")
     successors: JsonInt = Field(default=5, ge=0, le=100,
                                 description="most NEXT successors returned per hit, by count")
-    ends: bool = Field(default=False, description="also return, per hit, what its concept ends near "
+    ends: StrictBool = Field(default=False, description="also return, per hit, what its concept ends near "
                        "(`Hit.ends`); null on every hit when false")
 
     _check_dataset = field_validator("dataset")(_dataset_for_mode)

@@ -32,7 +32,7 @@ def _document(url: str) -> dict[str, Any]:
 def test_with_a_key_every_v1_operation_refuses_anonymous_and_wrong_keys(live: dict[bool, Services]) -> None:
     url = live[True].kg_url
     ops = operations(_document(url))
-    assert len(ops) == 9, [str(op) for op in ops]  # GET /v1/plans is the ninth
+    assert len(ops) == 10, [str(op) for op in ops]  # GET /v1/concepts/{key}/ends is the tenth
     for op in ops:
         for headers in [ANONYMOUS, *WRONG]:
             r = _call(url, op, headers)
