@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
 import math
 import os
 import secrets
@@ -30,12 +31,21 @@ import numpy as np
 from bench import harness as bm
 from bench.retrieval_inputs import EventMatrix, held_out_texts
 from bench.retrieval_peers import recall_per_query, service_encoder
-from bench.scale_graph import SYNTHETIC_LABEL, GrownGraph, SourceGraph, copy_loads, read_source, write_grown
+from bench.scale_graph import (
+    SYNTHETIC_LABEL,
+    GrownGraph,
+    SourceGraph,
+    copy_loads,
+    neighbourhoods,
+    read_source,
+    write_grown,
+)
+from kg_schema.errors import MigrationError
 from kg_schema.graph import EVENT_INDEX, Dataset
 from kg_schema.paths import DEFAULT_DATA_DIR, MIGRATIONS_DIR
 from kg_schema.settings import Neo4jConfig
 from services.kg_api.settings import KgApiSettings
-from services.neo4j_local.server import LocalNeo4j, size_mb
+from services.neo4j_local.server import LocalNeo4j, LocalServerError, size_mb
 
 P99_GROWTH_LIMIT = 2.0   # p99 at the largest factor at most this times the 1x figure
 RECALL_TARGET = 0.97     # recall@k at the largest factor
@@ -225,6 +235,7 @@ def run_scale_bench(opts: ScaleBenchOptions, settings: KgApiSettings | None = No
     encode, backend = service_encoder(settings)
     vectors = np.asarray(encode(texts), dtype=np.float32)
     factors: list[dict[str, Any]] = []
+    failures: list[dict[str, Any]] = []
     for factor in opts.factors:
         size = sizing(source, factor, opts.max_heap, opts.max_pagecache)
         root = Path(tempfile.mkdtemp(prefix=f"eventkg-bench-scale-x{factor}-", dir=opts.work_dir))
@@ -233,7 +244,7 @@ def run_scale_bench(opts: ScaleBenchOptions, settings: KgApiSettings | None = No
         server = None
         try:
             server, cfg, grown, seconds = build_grown(root, source, factor, opts.seed, size)
-            graph = _inspect(server, cfg)
+            graph = {**_inspect(server, cfg), "neighbour_cosine": neighbourhoods(grown, len(source.events), opts.seed)}
             _say(opts, f"x{factor}: built in {seconds['total']:.0f} s ({graph['store_mb']:.0f} MB); measuring")
             measured = _measure(opts, cfg, grown, texts, warmup, vectors, k)
             factors.append({"factor": factor, "events": grown.counts["events"], "tasks": grown.counts["tasks"],
@@ -242,13 +253,19 @@ def run_scale_bench(opts: ScaleBenchOptions, settings: KgApiSettings | None = No
                             "load_average": {"before": load_before,
                                              "after": [round(x, 2) for x in os.getloadavg()]}})
             del grown
+            # Each factor's figures as soon as they exist: a later factor may not fit the machine.
+            _say(opts, f"x{factor}: {json.dumps(factors[-1])}")
+        except (RuntimeError, OSError, MemoryError, LocalServerError, MigrationError) as exc:
+            failures.append({"factor": factor, "error": f"{type(exc).__name__}: {exc}"[:2000],
+                             "heap": size.heap, "pagecache": size.pagecache})
+            _say(opts, f"x{factor}: failed: {failures[-1]['error']}")
         finally:
             if server is not None:
                 server.stop()
             shutil.rmtree(root, ignore_errors=True)
     return {"source": {"uri": settings.neo4j_uri, "events": len(source.events), "tasks": len(source.tasks)},
             "queries": len(texts), "warmup": len(warmup), "k": k, "split": opts.split, "seed": opts.seed,
-            "encoder": backend, "synthetic_label": SYNTHETIC_LABEL, "factors": factors,
+            "encoder": backend, "synthetic_label": SYNTHETIC_LABEL, "factors": factors, "failed": failures,
             "targets": {"p99_growth_max": P99_GROWTH_LIMIT, "recall_at_k_min": RECALL_TARGET},
             "verdict": verdict(factors), "cpu_count": os.cpu_count()}
 
@@ -282,6 +299,8 @@ def format_table(result: dict[str, Any]) -> str:
             + " / ".join(str(lv[c]["latency_ms"].get("p99")) for c in lv) + " | "
             + " / ".join(str(lv[c]["codes"].get("503", 0)) for c in lv) + f" | {f['recall_at_k']} | "
             f"{f['load_average']['before'][0]} -> {f['load_average']['after'][0]} |")
+    lines += [f"x{f['factor']} failed (heap {f['heap']}, page cache {f['pagecache']}): {f['error']}"
+              for f in result.get("failed", [])]
     v = result["verdict"]
     if v is not None:
         lines.append(f"x{v['factor']} against x1: p99 {v['p99_growth']}x (limit {P99_GROWTH_LIMIT}x: "

@@ -114,18 +114,22 @@ def _rows(driver: neo4j.Driver, database: str, query: LiteralString) -> Iterator
             yield record.data()
 
 
-def _matrix(rows: list[dict[str, Any]]) -> np.ndarray:
-    vectors = np.asarray([r.pop("embedding") for r in rows], dtype=np.float32)
-    return vectors / np.maximum(np.linalg.norm(vectors, axis=1, keepdims=True), 1e-12)
+def _with_vectors(rows: Iterator[dict[str, Any]]) -> tuple[list[dict[str, Any]], np.ndarray]:
+    """The rows without their embedding, and the embeddings as unit float32 rows: each is converted
+    as it arrives (a list of Python floats takes eight times the memory)."""
+    out, vectors = [], []
+    for row in rows:
+        vectors.append(np.asarray(row.pop("embedding"), dtype=np.float32))
+        out.append(row)
+    matrix = np.vstack(vectors) if vectors else np.zeros((0, 0), dtype=np.float32)
+    return out, matrix / np.maximum(np.linalg.norm(matrix, axis=1, keepdims=True), 1e-12)
 
 
 def read_source(driver: neo4j.Driver, database: str) -> SourceGraph:
-    events = list(_rows(driver, database, SOURCE_EVENTS))
+    events, event_vectors = _with_vectors(_rows(driver, database, SOURCE_EVENTS))
     if not events:
         raise RuntimeError("the graph has no event with an embedding: build it first (`eventkg ingest`)")
-    event_vectors = _matrix(events)
-    tasks = list(_rows(driver, database, SOURCE_TASKS))
-    task_vectors = _matrix(tasks)
+    tasks, task_vectors = _with_vectors(_rows(driver, database, SOURCE_TASKS))
     return SourceGraph(events, event_vectors, list(_rows(driver, database, SOURCE_CONCEPTS)), tasks, task_vectors,
                        list(_rows(driver, database, SOURCE_EVENT_NEXT)),
                        list(_rows(driver, database, SOURCE_CONCEPT_NEXT)),
@@ -349,14 +353,30 @@ def write_grown(folder: Path, source: SourceGraph, factor: int, seed: int) -> Gr
     return GrownGraph(files, uids, texts, vectors, counts)
 
 
-def neighbour_cosines(vectors: np.ndarray, sample: np.ndarray, exclude_self: bool = True,
-                      chunk: int = 256) -> np.ndarray:
+def neighbour_cosines(vectors: np.ndarray, sample: np.ndarray, chunk: int = 64) -> np.ndarray:
     """The cosine of each sampled row's nearest other row: how dense the neighbourhoods are."""
     out = np.empty(len(sample), dtype=np.float32)
     for start in range(0, len(sample), chunk):
         rows = sample[start:start + chunk]
         scores = vectors[rows] @ vectors.T
-        if exclude_self:
-            scores[np.arange(len(rows)), rows] = -np.inf
+        scores[np.arange(len(rows)), rows] = -np.inf
         out[start:start + len(rows)] = scores.max(axis=1)
+    return out
+
+
+def neighbourhoods(grown: GrownGraph, real_events: int, seed: int, n: int = 500) -> dict[str, dict[str, float]]:
+    """Nearest-neighbour cosines (quartiles) of sampled real events among the real ones and in the grown
+    graph, and of sampled synthetic events in the grown graph: whether the copies keep the real
+    neighbourhoods (a synthetic event as near its neighbours as a real one is to its own)."""
+    rng = np.random.default_rng([seed, 2])
+    real = rng.choice(real_events, size=min(n, real_events), replace=False)
+
+    def quartiles(values: np.ndarray) -> dict[str, float]:
+        return {name: round(float(np.percentile(values, q)), 4) for name, q in (("p25", 25), ("p50", 50), ("p75", 75))}
+
+    out = {"real_among_real": quartiles(neighbour_cosines(grown.vectors[:real_events], real))}
+    if len(grown.vectors) > real_events:
+        synthetic = rng.choice(np.arange(real_events, len(grown.vectors)), size=min(n, real_events), replace=False)
+        out["real_in_grown"] = quartiles(neighbour_cosines(grown.vectors, real))
+        out["synthetic_in_grown"] = quartiles(neighbour_cosines(grown.vectors, synthetic))
     return out

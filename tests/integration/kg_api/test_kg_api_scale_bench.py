@@ -104,6 +104,8 @@ def test_bench_scale_end_to_end(kg_graph: GraphTruth, neo4j_server: Neo4jServer,
         assert f["synthetic_nodes"] == f["marked_nodes"] == expected
         assert f["store_mb"] > 0 and f["build_s"]["total"] > 0 and f["errors"] == 0
         assert 0.0 <= f["recall_at_k"] <= 1.0 and f["latency_ms"]["n"] == 12
+        expected_keys = {"real_among_real"} | ({"real_in_grown", "synthetic_in_grown"} if f["factor"] > 1 else set())
+        assert set(f["neighbour_cosine"]) == expected_keys
         level: dict[str, Any] = f["levels"]["2"]
         assert level["qps"] > 0 and level["codes"].get("200", 0) > 0
     assert result["verdict"]["factor"] == 2
