@@ -7,6 +7,12 @@ served at once, at most `queue` more wait in arrival order, and none waits longe
 a request beyond that is answered at once with 503 `overloaded` and `Retry-After`, so a client
 learns early that it should back off instead of timing out.
 
+With a latency target the number served at once adapts between 2 and `limit`: a window of served
+requests slower than the target (their 90th percentile, admission wait excluded) cuts it by a
+quarter, one well under the target while requests were waiting raises it by one. A fixed limit
+suits the machine it was sized on; on slower or shared cores the same number in flight only
+queues for the CPU, and every one of them answers late.
+
 Pure ASGI (no per-request thread or task) and single-threaded by the event loop, so the counters
 need no lock. Health, readiness, metrics and the OpenAPI document are never queued.
 """
@@ -15,6 +21,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import time
 from collections import deque
 from collections.abc import Callable
 from typing import Any
@@ -44,6 +51,12 @@ def max_wait_field(default: float, note: str = "") -> Any:
                  "`overloaded` (bounds the latency a client sees under overload)" + note)
 
 
+def target_field(default: float, note: str = "") -> Any:
+    return Field(default=default, ge=0, description="latency target of a served /v1 request (ms, admission "
+                 "wait excluded): the number served at once adapts between 2 and the admission limit to keep "
+                 "the slowest tenth of requests under it (0: the limit is fixed)" + note)
+
+
 class AdmissionConfig(BaseSettings):
     """The admission settings both services share (mixed into their settings classes; a service may
     give them other defaults with the field functions above)."""
@@ -54,18 +67,32 @@ class AdmissionConfig(BaseSettings):
     admission_limit: int = limit_field(16)
     admission_queue: int = queue_field(64)
     admission_max_wait_ms: float = max_wait_field(500.0)
+    admission_target_ms: float = target_field(0.0)
     overload_retry_after_s: int = Field(default=1, ge=1, description="Retry-After seconds of a 503 `overloaded`")
 
 
-class AdmissionQueue:
-    """`limit` requests at once, `queue` more waiting FIFO, each for at most `max_wait_s`."""
+WINDOW = 16            # served requests judged together against the latency target
+SHRINK = 0.75          # the limit's cut when a window's 90th percentile is over the target
+GROW_BELOW = 0.7       # the limit grows by one when it is under this share of the target
+# The fewest served at once: with two, one request's model call overlaps another's graph read (kg_api);
+# with one, the cores idle in turn and fewer answers come back without a shorter wait.
+MIN_LIMIT = 2
 
-    def __init__(self, limit: int, queue: int, max_wait_s: float) -> None:
+
+class AdmissionQueue:
+    """`limit` requests at once (or fewer, adapted to `target_s`), `queue` more waiting FIFO, each for
+    at most `max_wait_s`."""
+
+    def __init__(self, limit: int, queue: int, max_wait_s: float, target_s: float = 0.0) -> None:
         self.limit = limit
         self.queue = queue
         self.max_wait_s = max_wait_s
+        self.target_s = target_s
+        self.current = limit  # the number served at once now: `limit` unless a target adapts it
         self.active = 0
         self._waiters: deque[asyncio.Future[None]] = deque()
+        self._window: list[float] = []
+        self._demand = False  # a request waited or was turned away during the window
         self.rejected = 0
 
     @property
@@ -77,9 +104,10 @@ class AdmissionQueue:
         # Slots of waiters that timed out stay in the deque until release() passes them: they must
         # neither hold a free place back nor count against the queue's length.
         waiting = self.waiting
-        if self.active < self.limit and not waiting:
+        if self.active < self.current and not waiting:
             self.active += 1
             return True
+        self._demand = True
         if waiting >= self.queue or self.max_wait_s <= 0:
             self.rejected += 1
             return False
@@ -101,14 +129,35 @@ class AdmissionQueue:
         self.rejected += 1
         return False
 
-    def release(self) -> None:
-        """The request is done: hand its place to the longest waiter, if any."""
+    def release(self, served_s: float | None = None) -> None:
+        """The request is done (served for `served_s` seconds): hand its place to the longest waiter,
+        if any and the limit still allows it."""
+        if served_s is not None and self.target_s > 0:
+            self._observe(served_s)
+        self.active -= 1
+        # Under a shrunk limit no waiter goes in; under a grown one more than one may.
+        while self.active < self.current and self._hand_over():
+            self.active += 1
+
+    def _hand_over(self) -> bool:
         while self._waiters:
             slot = self._waiters.popleft()
             if not slot.done():
                 slot.set_result(None)
-                return
-        self.active -= 1
+                return True
+        return False
+
+    def _observe(self, served_s: float) -> None:
+        self._window.append(served_s)
+        if len(self._window) < WINDOW:
+            return
+        slow = sorted(self._window)[int(0.9 * (len(self._window) - 1))]
+        if slow > self.target_s:
+            self.current = max(min(MIN_LIMIT, self.limit), min(self.current - 1, int(self.current * SHRINK)))
+        elif slow < GROW_BELOW * self.target_s and self._demand:
+            self.current = min(self.limit, self.current + 1)
+        self._window.clear()
+        self._demand = False
 
 
 class AdmissionMiddleware:
@@ -138,15 +187,17 @@ class AdmissionMiddleware:
             await send({"type": "http.response.start", "status": 503, "headers": self._headers})
             await send({"type": "http.response.body", "body": self._body})
             return
+        start = time.perf_counter()
         try:
             await self.app(scope, receive, send)
         finally:
-            self.admission.release()
+            self.admission.release(time.perf_counter() - start)
 
 
 def install_admission(app: FastAPI, config: AdmissionConfig, on_reject: Callable[[], None] | None = None) -> None:
     """Adds the middleware when a limit is set (0: every request is taken in at once)."""
     if config.admission_limit > 0:
         app.add_middleware(AdmissionMiddleware, admission=AdmissionQueue(
-            config.admission_limit, config.admission_queue, config.admission_max_wait_ms / 1000),
+            config.admission_limit, config.admission_queue, config.admission_max_wait_ms / 1000,
+            config.admission_target_ms / 1000),
             retry_after_s=config.overload_retry_after_s, on_reject=on_reject)

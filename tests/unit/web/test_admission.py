@@ -16,7 +16,14 @@ from services.kg_api.app import create_app as create_kg_api
 from services.kg_api.settings import KgApiSettings
 from services.planner.app import create_app as create_planner
 from services.planner.settings import PlannerSettings
-from services.web.admission import AdmissionConfig, AdmissionMiddleware, AdmissionQueue, install_admission
+from services.web.admission import (
+    MIN_LIMIT,
+    WINDOW,
+    AdmissionConfig,
+    AdmissionMiddleware,
+    AdmissionQueue,
+    install_admission,
+)
 
 
 def _blocking_app(limit: int, queue: int, max_wait_ms: float) -> tuple[FastAPI, dict[str, object]]:
@@ -117,6 +124,46 @@ def test_a_waiter_cancelled_while_queued_does_not_leak_its_place() -> None:
         return q.active, q.waiting
 
     assert asyncio.run(scenario()) == (0, 0)
+
+
+async def _serve(q: AdmissionQueue, served_s: float, n: int,
+                 pending: list[asyncio.Future[bool]]) -> list[tuple[int, int]]:
+    """n times: one more request arrives, then one served for `served_s` finishes; (limit, active) after each."""
+    seen = []
+    for _ in range(n):
+        pending.append(asyncio.ensure_future(q.acquire()))
+        await asyncio.sleep(0)
+        q.release(served_s)
+        await asyncio.sleep(0)
+        seen.append((q.current, q.active))
+    return seen
+
+
+@pytest.mark.parametrize("target_s", [0.0, 0.05])
+def test_with_a_target_the_limit_shrinks_while_requests_are_slower_and_grows_back_to_the_limit(target_s: float) -> None:
+    async def scenario() -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
+        q = AdmissionQueue(limit=8, queue=1000, max_wait_s=600, target_s=target_s)
+        for _ in range(8):
+            assert await q.acquire()
+        pending: list[asyncio.Future[bool]] = []
+        slow = await _serve(q, 0.2, WINDOW * 6, pending)
+        fast = await _serve(q, 0.01, WINDOW * 12, pending)
+        for future in pending:
+            future.cancel()
+        await asyncio.gather(*pending, return_exceptions=True)
+        return slow, fast
+
+    slow, fast = asyncio.run(scenario())
+    if not target_s:  # a fixed limit: served times do not matter
+        assert {limit for limit, _ in slow + fast} == {8} and all(active == 8 for _, active in slow + fast)
+        return
+    limits = [limit for limit, _ in slow]
+    assert limits[0] == 8 and limits[-1] == MIN_LIMIT and limits == sorted(limits, reverse=True)
+    assert slow[WINDOW - 1][0] == 6  # a quarter off after the first slow window
+    # no more served at once than the limit, once the requests over it have finished
+    assert all(active <= limit for limit, active in slow[WINDOW * 3:] + fast)
+    grown = [limit for limit, _ in fast]
+    assert grown == sorted(grown) and grown[-1] == 8 and fast[-1][1] == 8  # back to the limit, never past it
 
 
 @pytest.mark.parametrize("limit", [0, 8])
