@@ -10,20 +10,20 @@ from pydantic_settings import NoDecode
 
 from kg_schema.settings import EmbeddingConfig, Neo4jConfig
 from services.kg_api.schemas import DEFAULT_MAX_TEXT_LENGTH
-from services.web.admission import AdmissionConfig, limit_field, max_wait_field, queue_field, target_field
+from services.web.admission import AdmissionConfig, limit_field, max_wait_field, queue_field
 
 
 class KgApiSettings(Neo4jConfig, EmbeddingConfig, AdmissionConfig):
     # Tighter than the planner's (AdmissionConfig): a retrieval is CPU on this machine's cores, so a
-    # request beyond those the cores can serve only waits; answering it 503 at once keeps the p99 of
-    # the rest bounded while the service stays saturated. The limit adapts to the latency target: 8
-    # at once suits two idle fast cores, while on slower or shared ones the same 8 only queue for the
-    # CPU (docs/benchmarks.md, "32 clients on a shared machine").
+    # request beyond the 16 in the system only waits; answering it 503 at once keeps the p99 of the
+    # rest bounded while the service stays saturated (docs/benchmarks.md, "Services under load").
+    # A fixed 8 suits two idle fast cores; on slower or shared ones the same 8 only queue for the CPU,
+    # and queue 4, 40 ms and a target of 80 ms bound the p99 better ("32 clients on a shared machine").
+    # Not the default: on a busy machine that sheds at 4 clients already.
     admission_limit: int = limit_field(8, ". kg_api's default; the planner's is 16 (the admission "
                                        "variables set both services)")
-    admission_queue: int = queue_field(4, ". kg_api's default; the planner's is 64")
-    admission_max_wait_ms: float = max_wait_field(40.0, ". kg_api's default; the planner's is 500")
-    admission_target_ms: float = target_field(80.0, ". kg_api's default; the planner's is 0")
+    admission_queue: int = queue_field(8, ". kg_api's default; the planner's is 64")
+    admission_max_wait_ms: float = max_wait_field(150.0, ". kg_api's default; the planner's is 500")
     kg_api_host: str = Field(default="127.0.0.1", description="interface `eventkg serve kg-api` binds")
     kg_api_port: int = Field(default=8100, ge=1, le=65535, description="port `eventkg serve kg-api` binds")
     api_key: SecretStr | None = Field(

@@ -19,12 +19,10 @@ from tests.integration.kg_api.kg_api_harness import GraphTruth
 pytestmark = pytest.mark.integration
 
 
-def test_bench_load_against_the_live_service(kg_graph: GraphTruth, start_app: AppFactory) -> None:
-    # A fixed admission limit above the clients: whether an adaptive one sheds depends on the machine's speed.
-    with start_app(admission_target_ms=0) as url:
-        opts = LoadOptions(url=url, clients=(1, 4), seconds=60.0, max_requests=16, warmup=2, data_dir=DATA_DIR,
-                           datasets=(Dataset.ALFRED, Dataset.R2R), peer="go")
-        result = run_load(opts)
+def test_bench_load_against_the_live_service(kg_graph: GraphTruth, base_url: str) -> None:
+    opts = LoadOptions(url=base_url, clients=(1, 4), seconds=60.0, max_requests=16, warmup=2, data_dir=DATA_DIR,
+                       datasets=(Dataset.ALFRED, Dataset.R2R), peer="go")
+    result = run_load(opts)
     assert result["mix"] == "retrieve" and result["endpoint"] == "POST /v1/retrieve"  # read from its OpenAPI
     assert [level["clients"] for level in result["peer_levels"]] == [1, 4]  # each level again, by the Go generator
     for level in result["levels"] + result["peer_levels"]:
