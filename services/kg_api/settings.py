@@ -16,9 +16,11 @@ from services.web.admission import AdmissionConfig, limit_field, max_wait_field,
 class KgApiSettings(Neo4jConfig, EmbeddingConfig, AdmissionConfig):
     # Tighter than the planner's (AdmissionConfig): a retrieval is CPU on this machine's cores, so a
     # request beyond the 16 in the system only waits; answering it 503 at once keeps the p99 of the
-    # rest bounded while the service stays saturated (docs/benchmarks.md, "kg_api: one client stage
-    # by stage, and admission for the p99").
-    admission_limit: int = limit_field(8, ". kg_api's default; the planner's is 16 (the three admission "
+    # rest bounded while the service stays saturated (docs/benchmarks.md, "Services under load").
+    # A fixed 8 suits two idle fast cores; on slower or shared ones the same 8 only queue for the CPU,
+    # and queue 4, 40 ms and a target of 80 ms bound the p99 better ("32 clients on a shared machine").
+    # Not the default: on a busy machine that sheds at 4 clients already.
+    admission_limit: int = limit_field(8, ". kg_api's default; the planner's is 16 (the admission "
                                        "variables set both services)")
     admission_queue: int = queue_field(8, ". kg_api's default; the planner's is 64")
     admission_max_wait_ms: float = max_wait_field(150.0, ". kg_api's default; the planner's is 500")
