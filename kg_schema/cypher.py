@@ -79,26 +79,19 @@ DELETE_CONCEPT_ENDS = (
     "MATCH (:Concept {dataset: $dataset})-[r:ENDS_NEAR]->() CALL (r) { DELETE r } IN TRANSACTIONS OF 50000 ROWS"
 )
 MERGE_OBJECT_CLASSES = "UNWIND $names AS name MERGE (:ObjectClass {name: name})"
-CREATE_EVENT_ENDS = """
+# The same for events and concepts (`{NODE}`: the label, a constant here, never input).
+_CREATE_ENDS = """
 UNWIND $rows AS row
-MATCH (a:Event {uid: row.a}), (o:ObjectClass {name: row.name})
+MATCH (a:{NODE} {uid: row.a}), (o:ObjectClass {name: row.name})
 CREATE (a)-[:ENDS_NEAR {count: row.count, share: row.share}]->(o)
 """
-CREATE_CONCEPT_ENDS = """
-UNWIND $rows AS row
-MATCH (a:Concept {uid: row.a}), (o:ObjectClass {name: row.name})
-CREATE (a)-[:ENDS_NEAR {count: row.count, share: row.share}]->(o)
+_SET_END_STATS = """
+UNWIND $rows AS row MATCH (n:{NODE} {uid: row.uid})
+SET n.ends_known = row.known, n.ends_source = row.source, n.duration_counts = row.duration_counts,
+    n.duration_mean = row.duration_mean
 """
-SET_EVENT_END_STATS = """
-UNWIND $rows AS row MATCH (e:Event {uid: row.uid})
-SET e.ends_known = row.known, e.ends_source = row.source, e.duration_counts = row.duration_counts,
-    e.duration_mean = row.duration_mean
-"""
-SET_CONCEPT_END_STATS = """
-UNWIND $rows AS row MATCH (c:Concept {uid: row.uid})
-SET c.ends_known = row.known, c.ends_source = row.source, c.duration_counts = row.duration_counts,
-    c.duration_mean = row.duration_mean
-"""
+CREATE_EVENT_ENDS, CREATE_CONCEPT_ENDS = (_CREATE_ENDS.replace("{NODE}", n) for n in ("Event", "Concept"))
+SET_EVENT_END_STATS, SET_CONCEPT_END_STATS = (_SET_END_STATS.replace("{NODE}", n) for n in ("Event", "Concept"))
 DELETE_ORPHAN_OBJECT_CLASSES = "MATCH (o:ObjectClass) WHERE NOT EXISTS { ()-[:ENDS_NEAR]->(o) } DELETE o"
 
 DELETE_EVENT_NEXT = _per_dataset(

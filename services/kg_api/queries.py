@@ -17,17 +17,17 @@ PING = "RETURN 1 AS ok"
 
 
 def _ends(node: str) -> str:
-    """What `node` (an event or concept, possibly null) ends near: its ENDS_NEAR by count (name breaks
-    ties), how many steps that counts over, their source, and its duration distribution; null for null."""
+    """What `node` (an event or concept, possibly null) ends near: its ENDS_NEAR by count, name
+    breaking ties (empty for null)."""
     return f"""CALL ({node}) {{
-    OPTIONAL MATCH ({node})-[r:ENDS_NEAR]->(o:ObjectClass)
+    MATCH ({node})-[r:ENDS_NEAR]->(o:ObjectClass)
     WITH r, o ORDER BY r.count DESC, o.name
-    RETURN [x IN collect(CASE WHEN r IS NULL THEN null ELSE {{name: o.name, count: r.count, share: r.share}} END)
-            WHERE x IS NOT NULL] AS objects
+    RETURN collect({{name: o.name, count: r.count, share: r.share}}) AS objects
   }}"""
 
 
 def _ends_map(node: str, key: str) -> str:
+    """The `EndsNear` map of `node` (after `_ends`), null for a null node; `key` its concept's key."""
     return (f"CASE WHEN {node} IS NULL THEN null ELSE {{concept: {key}, known: coalesce({node}.ends_known, 0), "
             f"source: {node}.ends_source, duration_mean: {node}.duration_mean, "
             f"duration_counts: coalesce({node}.duration_counts, []), objects: objects}} END")
