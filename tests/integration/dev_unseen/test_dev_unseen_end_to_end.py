@@ -61,6 +61,28 @@ def test_the_eval_nav_cli_names_the_split_and_runs(capsys: pytest.CaptureFixture
     assert json.loads(capsys.readouterr().out)["episodes"] == 3
 
 
+def test_the_graphs_end_objects_weigh_the_agent_in_planf_over_http(fit_kg_url: str, fit_planner_url: str,
+                                                                  fit_checkpoint: Path) -> None:
+    out = _nav(fit_kg_url, fit_planner_url, fit_checkpoint, "planF", end_weight=0.3)
+    assert out["episodes"] == 4 and out["errors"] == 0 and out["config"]["end_weight"] == 0.3
+    assert out["sr_scan_interval"] is None or len(out["sr_scan_interval"]) == 2
+    assert sum(s["episodes"] for s in out["sr_by_scan"].values()) == 4
+
+
+def test_eval_ends_scores_dev_unseen_steps_against_the_train_fit_graph(capsys: pytest.CaptureFixture[str],
+                                                                       fit_kg_url: str) -> None:
+    code = main(["eval", "ends", "--data", str(DATA_DIR), "--dataset", "reverie", "--split", DEV_UNSEEN,
+                 "--kg-url", fit_kg_url, "--limit", "20", "--json"])
+    assert code == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["split"] == DEV_UNSEEN and result["steps"] > 20 and result["last_steps"] == 20
+    assert all(0.0 <= v <= 1.0 for v in result["auc"].values())
+    assert result["steps_with_known_concept"] > 0  # concepts of unseen houses' steps the small graph knows
+    code = main(["eval", "ends", "--data", str(DATA_DIR), "--dataset", "reverie", "--split", TRAIN_FIT,
+                 "--kg-url", fit_kg_url, "--limit", "5"])
+    assert code != 0 and f"holds tasks of the evaluated split {TRAIN_FIT}" in capsys.readouterr().err
+
+
 def test_a_checkpoint_trained_in_a_dev_unseen_house_is_refused(fit_kg_url: str, fit_planner_url: str,
                                                                tmp_path: Path) -> None:
     leaky = tiny_checkpoint(tmp_path / "unseen.pt", DEV_UNSEEN)
