@@ -132,6 +132,14 @@ def _ends(args: argparse.Namespace) -> int:
     return 0
 
 
+def _plan_diff(args: argparse.Namespace) -> int:
+    from evaluation.plan_diff import compare_plans, format_diff
+
+    result = compare_plans(args.a, args.b)
+    print(json.dumps(result, indent=2) if args.json else format_diff(result))
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("eval", help="evaluations (subtask extraction, ALFRED plans and goal grounding, "
                        "R2R/REVERIE navigation)")
@@ -142,6 +150,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     _add_nav(evals)
     _add_calibration(evals)
     _add_ends(evals)
+    _add_plan_diff(evals)
+
+
+def _add_plan_diff(evals: argparse._SubParsersAction) -> None:
+    """`eval plan-diff`."""
+    pd = evals.add_parser("plan-diff", help="on how many episodes two navigation runs planned differently "
+                          "(e.g. planS vs planF), and their SR there")
+    pd.add_argument("a", type=Path, help="the first run's `eval nav --episodes` file")
+    pd.add_argument("b", type=Path, help="the second run's, of the same episodes")
+    pd.add_argument("--json", action="store_true", help="print the result as JSON")
+    pd.set_defaults(handler=_plan_diff)
 
 
 def _add_ends(evals: argparse._SubParsersAction) -> None:

@@ -27,7 +27,7 @@ def _action_model(args: argparse.Namespace) -> int:
                       dagger_search=args.dagger_search, dagger_search_late=args.dagger_search_late,
                       max_episodes=None if args.max_episodes == 0 else args.max_episodes,
                       threads=args.threads, embedding_model=EmbeddingConfig().embedding_model,
-                      priors=priors, progress=not args.quiet)
+                      object_dropout=args.object_dropout, priors=priors, progress=not args.quiet)
 
     def log(entry: dict[str, Any]) -> None:
         if not args.quiet:
@@ -78,6 +78,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                          "measure them with eval nav --split train --limit N")
     am.add_argument("--text", choices=("vocab", "minilm"), default="vocab",
                     help="text input: a learned vocabulary with word attention, or MiniLM sentence vectors")
+    am.add_argument("--object-dropout", type=float, default=0.0, metavar="P",
+                    help="augmentation: leave each object name out of each observation with probability P")
     am.add_argument("--seed", type=int, default=0)
     am.add_argument("--threads", type=int, default=1, help="torch threads (default 1: a shared machine)")
     am.add_argument("--quiet", action="store_true", help="no progress bars or log lines")

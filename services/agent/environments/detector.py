@@ -58,3 +58,22 @@ class DetectorNoise:
                     obj = replace(obj, name=rng.choice(others))
             out.append(obj)
         return tuple(sorted(out, key=lambda o: (o.name, o.obj_id)))
+
+
+@dataclass
+class ObjectDropout:
+    """A training augmentation, not an observation model: every time a viewpoint is observed, each
+    annotated object is left out with probability `rate`, drawn afresh (seeded once per run). The same
+    viewpoint then looks different from one visit to the next, so the object names around it stop
+    working as a fingerprint of the house, and the model leans on what the instruction says instead."""
+
+    rate: float
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.rate < 1.0:
+            raise ValueError(f"object dropout must be in [0, 1), got {self.rate}")
+        self._rng = random.Random(f"dropout:{self.seed}")
+
+    def __call__(self, scan: str, viewpoint: str, objects: Sequence[ViewObject]) -> tuple[ViewObject, ...]:
+        return tuple(o for o in objects if self._rng.random() >= self.rate)

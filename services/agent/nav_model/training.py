@@ -51,6 +51,7 @@ import numpy as np
 from kg_schema.errors import BadInput
 from kg_schema.instructions import RuleExtractor
 from services.agent.backtracking import r_labels
+from services.agent.environments.detector import ObjectDropout
 from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWorld, NavEpisode
 from services.agent.metrics import auc
 from services.agent.nav_model.align import align
@@ -91,6 +92,7 @@ class TrainConfig:
     max_episodes: int | None = 2500   # instructions per dataset (a seeded sample); None = all
     holdout: int = 0                  # the first N instructions per dataset (and their paths): never trained on
     text: str = "vocab"               # "vocab": a learned vocabulary with word attention; "minilm": sentence vectors
+    object_dropout: float = 0.0       # each object name left out of each observation with this probability
     batch_size: int = 256
     lr: float = 2e-3
     hidden: int = 128
@@ -113,6 +115,8 @@ class TrainConfig:
         for name in ("holdout", "dagger_rounds"):
             if getattr(self, name) < 0:
                 raise BadInput(f"{name.replace('_', '-')} must be >= 0, got {getattr(self, name)}")
+        if not 0.0 <= self.object_dropout < 1.0:
+            raise BadInput(f"object-dropout must be in [0, 1), got {self.object_dropout}")
         for name in ("dagger_units", "threads"):
             if getattr(self, name) < 1:
                 raise BadInput(f"{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
@@ -608,7 +612,9 @@ def train(cfg: TrainConfig, settings: AgentSettings | None = None,
     np_rng = np.random.default_rng(cfg.seed)
     extractor = RuleExtractor()
     world = Mp3dWorld(cfg.data_dir)
-    env = Mp3dGraphEnvironment(world, max_moves=settings.max_moves)
+    # Object dropout reaches the samples and the DAgger rollouts; the vocabulary below reads every name.
+    dropout = ObjectDropout(cfg.object_dropout, cfg.seed) if cfg.object_dropout > 0 else None
+    env = Mp3dGraphEnvironment(world, max_moves=settings.max_moves, detector=dropout)
 
     picked = _choose_episodes(cfg, settings, rng)
     chosen, windows, moves_per_clause, skipped = picked.chosen, picked.windows, picked.moves_per_clause, picked.skipped

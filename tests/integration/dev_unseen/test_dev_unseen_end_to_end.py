@@ -69,6 +69,27 @@ def test_the_graphs_end_objects_weigh_the_agent_in_planf_over_http(fit_kg_url: s
     assert sum(s["episodes"] for s in out["sr_by_scan"].values()) == 4
 
 
+def test_plan_diff_compares_plans_and_plans_of_the_same_run_do_not_differ(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], fit_kg_url: str, fit_planner_url: str,
+        fit_checkpoint: Path) -> None:
+    files = {}
+    for mode in ("planS", "planF"):
+        files[mode] = tmp_path / f"{mode}.json"
+        out = run_nav_evaluation(NavEvalOptions(
+            data_dir=DATA_DIR, dataset="r2r", split=DEV_UNSEEN, mode=mode, backtrack=True, limit=4,
+            model=str(fit_checkpoint), kg_url=fit_kg_url, planner_url=fit_planner_url, progress=False,
+            baselines=False, train_split=TRAIN_FIT), AgentSettings(_env_file=None),  # type: ignore[call-arg]
+            episodes_file=files[mode])
+        assert out["errors"] == 0
+    assert main(["eval", "plan-diff", str(files["planS"]), str(files["planF"]), "--json"]) == 0
+    diff = json.loads(capsys.readouterr().out)
+    assert diff["episodes"] == 4
+    assert diff["first_difference_at_replan"] + diff["first_difference_at_first_plan"] == diff["plans_differ"]
+    assert main(["eval", "plan-diff", str(files["planF"]), str(files["planF"]), "--json"]) == 0
+    same = json.loads(capsys.readouterr().out)
+    assert same["plans_differ"] == 0 and same["sr_a"] == same["sr_b"] == diff["sr_b"]
+
+
 def test_eval_ends_scores_dev_unseen_steps_against_the_train_fit_graph(capsys: pytest.CaptureFixture[str],
                                                                        fit_kg_url: str) -> None:
     code = main(["eval", "ends", "--data", str(DATA_DIR), "--dataset", "reverie", "--split", DEV_UNSEEN,

@@ -1,5 +1,6 @@
 """The seeded detector over REVERIE's boxes: its rates as stated (measured on train viewpoints), the
-same draws for the same seed, names changed and nothing else, and scoring untouched."""
+same draws for the same seed, names changed and nothing else, and scoring untouched; and the training
+augmentation that leaves names out afresh on every observation."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ import pytest
 from evaluation.nav import NavEvalOptions, run_nav_evaluation
 from kg_schema.errors import BadInput
 from kg_schema.paths import DEFAULT_DATA_DIR
-from services.agent.environments.detector import DetectorNoise
+from services.agent.environments.detector import DetectorNoise, ObjectDropout
 from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWorld
 from tests.unit.agent.nav_world import write_world
 from tests.unit.agent.test_agent_nav_loop import episode
@@ -80,3 +81,23 @@ def test_eval_nav_runs_with_the_detector_and_says_so(tmp_path: Path) -> None:
     assert out["observation"] == "detector" and out["config"]["detector_miss"] == 0.5 and out["episodes"] >= 1
     with pytest.raises(BadInput, match="give observation detector too"):
         NavEvalOptions(data_dir=data, dataset="reverie", split="val_seen", detector_miss=0.5)
+
+
+def test_object_dropout_leaves_objects_out_at_its_rate_afresh_and_changes_nothing_else() -> None:
+    world = Mp3dWorld(DEFAULT_DATA_DIR)
+    views = [(s, v, world.objects(s, v)) for s, v in _train_viewpoints()]
+    drop = ObjectDropout(0.3, seed=1)
+    total = kept = 0
+    for scan, vp, truth in views:
+        out = drop(scan, vp, truth)
+        assert [o for o in truth if o in out] == list(out) and set(out) <= set(truth)  # kept as they were, in order
+        total, kept = total + len(truth), kept + len(out)
+    assert total > 3000 and abs(1 - kept / total - 0.3) < 0.03
+    scan, vp, truth = next(x for x in views if len(x[2]) >= 8)
+    assert len({drop(scan, vp, truth) for _ in range(6)}) > 1  # the same viewpoint looks different per visit
+    first, second = ObjectDropout(0.3, seed=1), ObjectDropout(0.3, seed=1)  # a seed repeats the whole run
+    assert [first(*x) for x in views] == [second(*x) for x in views]
+    assert [first(*x) for x in views] != [ObjectDropout(0.3, seed=2)(*x) for x in views]
+    assert ObjectDropout(0.0)(scan, vp, truth) == truth
+    with pytest.raises(ValueError):
+        ObjectDropout(1.0)
