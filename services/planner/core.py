@@ -9,6 +9,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 from kg_schema.errors import BadInput
+from kg_schema.graph import Dataset
 from kg_schema.records import Subtask
 from services.planner import schemas
 from services.planner.knowledge import Knowledge, RetrievalQuery
@@ -47,7 +48,16 @@ class PlannerCore:
     knowledge: Knowledge
     policies: dict[PolicyName, Policy]
     default_policy: PolicyName = PolicyName.KG
-    chain_k: int = 0  # similar tasks whose chains are retrieved with L (0: none; KgPolicyConfig.similar_tasks)
+    chain_k: int = 0  # ALFRED: similar tasks whose chains are retrieved with L (0: none; KgPolicyConfig.similar_tasks)
+    route_k: int = 0  # R2R/REVERIE: the same at an instruction's first piece (0: none; KgPolicyConfig.route_k)
+
+    def similar_k(self, request: PlanRequest) -> int:
+        """How many similar tasks this step reads: ALFRED on every step, navigation at its start only
+        (the route expansion of the first piece; a re-plan retries without it)."""
+        if request.dataset is Dataset.ALFRED:
+            return self.chain_k
+        starting = not request.history and not isinstance(request, ReplanRequest)
+        return self.route_k if starting else 0
 
     def policy(self, name: PolicyName | None) -> Policy:
         chosen = name or self.default_policy
@@ -62,10 +72,11 @@ class PlannerCore:
         started = time.perf_counter()
         policy = policy or self.policy(request.policy)
         ctx = context_of(request)
-        if self.chain_k > 0:
+        k = self.similar_k(request)
+        if k > 0:
             candidates, similar = await asyncio.gather(
                 self.knowledge.candidates(query_of(request)),
-                self.knowledge.similar(request.task, self.chain_k, request.mode, request.dataset))
+                self.knowledge.similar(request.task, k, request.mode, request.dataset))
             ctx = replace(ctx, similar=similar)
         else:
             candidates = await self.knowledge.candidates(query_of(request))

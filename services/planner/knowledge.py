@@ -81,10 +81,15 @@ def start_candidates(response: StartResponse) -> list[Candidate]:
     return _ranked(acc)
 
 
-def similar_plan(hit: StartHit) -> SimilarPlan | None:
-    """A similar task with its chain as subgoals; None when its steps carry none (R2R, REVERIE)."""
-    plan = tuple((s.action, tuple(s.args or ())) for s in hit.chain or () if s.action and s.action != NOOP)
-    return SimilarPlan(hit.task.text, hit.score, hit.task_type, plan, hit.scene) if plan else None
+def similar_plan(hit: StartHit) -> SimilarPlan:
+    """A similar task with its chain: as subgoals (ALFRED; R2R/REVERIE steps carry none) and as texts."""
+    chain = hit.chain or ()
+    plan = tuple((s.action, tuple(s.args or ())) for s in chain if s.action and s.action != NOOP)
+    return SimilarPlan(hit.task.text, hit.score, hit.task_type, plan, hit.scene,
+                       steps=tuple(s.text for s in chain), dataset=hit.task.dataset.value)
+
+
+NAVIGATION = (Dataset.R2R, Dataset.REVERIE)
 
 
 class Knowledge:
@@ -103,8 +108,9 @@ class Knowledge:
 
     async def similar(self, task: str, k: int, mode: PlanMode, dataset: Dataset) -> tuple[SimilarPlan, ...]:
         """The k tasks whose goals are closest to `task` (the task index of the mode), each with its whole
-        subgoal chain: one /v1/retrieve/start call with chains. ALFRED only; planD asks nothing."""
-        if mode is PlanMode.PLAN_D or dataset is not Dataset.ALFRED:
+        chain: one /v1/retrieve/start call with chains. For ALFRED the tasks with subgoals, for R2R/REVERIE
+        the navigation tasks (fused, ALFRED's are left out: their steps are not routes); planD asks nothing."""
+        if mode is PlanMode.PLAN_D:
             return ()
         query = RetrievalQuery(text=task, start=True, k=k, mode=mode, dataset=dataset)
         cached = self._similar.get(query)
@@ -112,7 +118,11 @@ class Knowledge:
             return cached
         kg_mode, kg_dataset = query.kg_mode()
         response = await self.client.retrieve_start(task, k=k, mode=kg_mode, dataset=kg_dataset, chains=True)
-        found = tuple(p for p in (similar_plan(h) for h in response.hits) if p is not None)
+        plans = (similar_plan(h) for h in response.hits)
+        if dataset is Dataset.ALFRED:
+            found = tuple(p for p in plans if p.plan)
+        else:
+            found = tuple(p for p in plans if p.steps and p.dataset in {d.value for d in NAVIGATION})
         self._similar.put(query, found)
         return found
 

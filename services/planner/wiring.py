@@ -30,4 +30,4 @@ def build_core(knowledge: Knowledge, policies: dict[PolicyName, Policy], config:
                default_policy: PolicyName = PolicyName.KG) -> PlannerCore:
     """The core over kg_api (`knowledge`, its retrieval cache); it asks for similar tasks only when
     the configuration reads them."""
-    return PlannerCore(knowledge, policies, default_policy, chain_k=config.similar_tasks)
+    return PlannerCore(knowledge, policies, default_policy, chain_k=config.similar_tasks, route_k=config.route_k)

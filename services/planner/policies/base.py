@@ -13,13 +13,16 @@ from services.planner.schemas import Candidate, PlanMode
 
 @dataclass(frozen=True)
 class SimilarPlan:
-    """A train task whose goal is close to this one, with its whole subgoal chain (NoOp excluded)."""
+    """A train task whose goal is close to this one, with its whole subgoal chain (NoOp excluded;
+    ALFRED) or its steps' texts (R2R/REVERIE, whose steps carry no subgoal)."""
 
     text: str
     score: float
     task_type: str | None
     plan: tuple[Subgoal, ...]
     scene: str | None = None  # ALFRED's FloorPlan<n>
+    steps: tuple[str, ...] = ()  # every step's text, in order
+    dataset: str | None = None
 
 
 @dataclass(frozen=True)
@@ -33,7 +36,7 @@ class PlanContext:
     failed: Subtask | None = None      # on re-plan: the subtask judged failing
     reason: str | None = None
     earlier_failures: tuple[Subtask, ...] = ()  # earlier failed attempts at the same step
-    similar: tuple[SimilarPlan, ...] = ()  # L's similar tasks with their chains (ALFRED, planS/planF)
+    similar: tuple[SimilarPlan, ...] = ()  # similar tasks, their chains (planS/planF; R2R/REVERIE: at the start)
 
     @property
     def failures(self) -> tuple[Subtask, ...]:

@@ -8,13 +8,13 @@ score = (1 - w - v) P_model + w P_graph + v P_chains. The end token says when th
 Without a plan model the choice is the retrieved successor with the highest similarity-weighted
 count that does not repeat the last subtask, and the task is done when nothing followed.
 R2R/REVERIE (navigation): the plan is the instruction decomposed by the project's rule extractor;
-the graph's successors replace a failed piece on re-plan (`_decompose`). planD (no graph) is the
+the similar tasks' route steps may expand a coarse instruction's first piece, and the graph's
+successors replace a failed piece on re-plan (`_decompose`). planD (no graph) is the
 stated trivial baseline for ALFRED: a fixed recipe per grounded task type.
 """
 
 from __future__ import annotations
 
-import re
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import asdict
@@ -39,6 +39,7 @@ from services.planner.alfred.templates import describe
 from services.planner.alfred.vocabulary import Vocabulary
 from services.planner.policies.base import Decision, PlanContext, SimilarPlan, candidate_step
 from services.planner.policies.kg_config import KgPolicyConfig
+from services.planner.policies.nav_route import content_words, route_steps
 from services.planner.schemas import Candidate, PlanMode
 
 __all__ = ["KgPolicy", "chain_votes"]
@@ -63,6 +64,8 @@ class KgPolicy:
         self.scene_vote = config.scene_vote
         self.scene_share = config.scene_share
         self.source_every_fetch = config.source_every_fetch
+        self.route_k, self.route_steps = config.route_k, config.route_steps
+        self.route_max_pieces = config.route_max_pieces
         self._default_vocabulary = Vocabulary.default()
 
     async def decide(self, ctx: PlanContext, candidates: Sequence[Candidate]) -> Decision:
@@ -172,45 +175,42 @@ class KgPolicy:
         """R2R/REVERIE: the instruction's own sub-instructions (the project's rule extractor), in order;
         each history step stands for the piece it was planned for (a merged step for all it merged),
         whatever its wording.
+        In planS/planF with `route_k`, a coarse instruction's first piece is walked after the route steps
+        its similar train tasks took (`nav_route.route_steps`), as one step ("route, piece").
         On re-plan the failed piece is replaced: in planS/planF by the retrieved successor (L) sharing
-        the most words with it (ties by score), else (planD, or no candidate shares a word) by the failed
-        piece joined with the next one, so the agent retries with more of the route in view; with
-        nothing left, done."""
+        the most words with it (ties by score), then by the piece itself if it was tried only expanded,
+        else (planD, or no candidate shares a word) by the failed piece joined with the next one, so the
+        agent retries with more of the route in view; with nothing left, done."""
         pieces = _pieces(ctx.task)
         i = _position(pieces, ctx.history)
         if i >= len(pieces):
             return Decision(None)
         step = Subtask(pieces[i])
         if not ctx.failures:
+            if i == 0 and ctx.similar and self.route_k > 0 and len(pieces) <= self.route_max_pieces:
+                route = route_steps(ctx.task, pieces, ctx.similar, self.route_k, self.route_steps)
+                if route:
+                    return Decision(Subtask(", ".join([*route, pieces[0]])))
             return Decision(step)
         failed = list(ctx.failures)
-        target = _content_words(pieces[i])
+        target = content_words(pieces[i])
         best, best_key = None, (0.0, 0.0)
         for c in candidates:
             cand = candidate_step(c)
             if any(cand.same_as(f) for f in failed) or cand.same_as(step):
                 continue
-            overlap = len(target & _content_words(c.text)) / max(1, len(target))
+            overlap = len(target & content_words(c.text)) / max(1, len(target))
             if overlap > 0 and (overlap, c.score) > best_key:
                 best, best_key = cand, (overlap, c.score)
         if best is not None:
             return Decision(best)
+        if not any(step.same_as(f) for f in failed):
+            return Decision(step)
         for j in range(i + 1, len(pieces)):
             merged = Subtask(", ".join(pieces[i:j + 1]))
             if not any(merged.same_as(f) for f in failed):
                 return Decision(merged)
         return Decision(None)
-
-
-_WORDS_IGNORED_TEXT = (
-    "a an the and then to of in on at into onto through past by near with from your you until up down "
-    "turn walk go left right straight stop wait"
-)
-_WORDS_IGNORED = frozenset(_WORDS_IGNORED_TEXT.split())
-
-
-def _content_words(text: str) -> set[str]:
-    return {w for w in re.findall(r"[a-z]+", text.lower()) if w not in _WORDS_IGNORED and len(w) > 2}
 
 
 def _position(pieces: Sequence[str], history: Sequence[Subtask]) -> int:

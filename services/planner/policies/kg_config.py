@@ -43,6 +43,11 @@ class KgPolicyConfig(BaseModel):
                               "goal's classes in that guess")
     scene_share: float = Field(default=1.0, ge=0, le=1,
                                description="share of the location prior the guessed scenes take (the rest: scene-free)")
+    route_k: int = Field(default=0, ge=0, le=50, description="R2R/REVERIE: similar train tasks whose route steps "
+                         "expand a coarse instruction's first piece (`policies/nav_route.py`; planS/planF; 0: off)")
+    route_steps: int = Field(default=1, ge=1, le=5, description="at most this many route steps walked before it")
+    route_max_pieces: int = Field(default=2, ge=1, le=20, description="only instructions of at most this many "
+                                  "pieces are coarse enough to expand (R2R's full routes have 3-5)")
     source_every_fetch: bool = Field(default=False, description="a source the goal names goes into every fetch of "
                                      "the object, not only the first")
 

@@ -15,6 +15,7 @@ from services.planner.alfred.roles import Roles
 from services.planner.knowledge import start_candidates, successor_candidates
 from services.planner.policies.base import PlanContext, SimilarPlan
 from services.planner.policies.kg import KgPolicy, chain_votes
+from services.planner.policies.nav_route import route_steps
 from services.planner.schemas import Candidate, PlanMode
 
 
@@ -161,6 +162,45 @@ def test_r2r_replan_takes_the_successor_sharing_words_with_the_failed_piece_else
     last = _ctx(ROUTE, [*done, failed], dataset=Dataset.R2R, mode=PlanMode.PLAN_D,
                 failed=Subtask("and stop at the bathroom door"))
     assert policy.choose(last, []).done  # nothing left to merge with, no graph: no other idea
+
+
+GOAL = "Walk down the stairs and stop on the landing."
+STAIRS = SimilarPlan("go to the stairs", 0.9, None, (), steps=("Exit the bedroom", "Go down the stairs",
+                                                                 "Wait on the landing"), dataset="r2r")
+HALL = SimilarPlan("go to the landing", 0.8, None, (), steps=("Walk down the hall", "and stop on the landing"),
+                   dataset="r2r")
+
+
+def test_route_steps_are_the_similar_tasks_steps_that_share_a_word_with_the_goal() -> None:
+    pieces = ("Walk down the stairs", "and stop on the landing")
+    # "Exit the bedroom" names nothing of the goal; the chains' last steps are their own goals.
+    assert route_steps(GOAL, pieces, [STAIRS, HALL], k=5, n_steps=2) == ["Go down the stairs"]
+    hall = SimilarPlan("x", 0.5, None, (), steps=("Go to the landing of the stairs", "Walk down the stairs", "Stop"))
+    # The instruction's own pieces are not route steps; the most voted are kept, in the chains' order.
+    assert route_steps(GOAL, pieces, [hall, STAIRS], k=5, n_steps=1) == ["Go down the stairs"]
+    assert route_steps(GOAL, pieces, [hall, STAIRS], k=5, n_steps=2) == ["Go to the landing of the stairs",
+                                                                         "Go down the stairs"]
+    assert route_steps(GOAL, pieces, [hall, STAIRS], k=1, n_steps=2) == ["Go down the stairs"]  # the top task only
+    assert route_steps("Go to the kitchen", ("Go to the kitchen",), [STAIRS, HALL], k=5, n_steps=2) == []
+
+
+def test_a_coarse_goal_is_walked_after_the_similar_tasks_route_and_counts_as_its_first_piece() -> None:
+    policy = KgPolicy(None, route_k=5, route_steps=1)
+    ctx = PlanContext(task="Stop at the bottom of the stairs.", caption=None, history=(), dataset=Dataset.R2R,
+                      mode=PlanMode.PLAN_F, similar=(STAIRS,))
+    first = policy.choose(ctx, []).step
+    assert first == Subtask("Go down the stairs, Stop at the bottom of the stairs")
+    done = PlanContext(task=ctx.task, caption=None, history=(first,), dataset=Dataset.R2R, mode=PlanMode.PLAN_F)
+    assert policy.choose(done, []).done
+    # Failing expanded, the piece is retried as the instruction says it.
+    retry = PlanContext(task=ctx.task, caption=None, history=(), dataset=Dataset.R2R, mode=PlanMode.PLAN_F,
+                        failed=first, reason="r_below_threshold")
+    assert policy.choose(retry, []).step == Subtask("Stop at the bottom of the stairs")
+    # A full route (more pieces than route_max_pieces), or route_k 0, is not expanded.
+    full = PlanContext(task=ROUTE + " Then turn left.", caption=None, history=(), dataset=Dataset.R2R,
+                       mode=PlanMode.PLAN_F, similar=(STAIRS,))
+    assert policy.choose(full, []).step == Subtask("Walk out of the bedroom")
+    assert KgPolicy(None).choose(ctx, []).step == Subtask("Stop at the bottom of the stairs")
 
 
 def test_max_steps_ends_any_plan() -> None:

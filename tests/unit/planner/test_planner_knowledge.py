@@ -68,3 +68,50 @@ def test_prefetch_batches_and_the_cache_answers_afterwards() -> None:
     asyncio.run(run())
     assert [path for path, _ in fake.bodies] == ["/v1/retrieve/batch"]
     assert len(fake.bodies[0][1]["queries"]) == 4
+
+
+def _task(uid: str, dataset: str, steps: list[tuple[str, str | None]], score: float) -> dict:
+    chain = [{"i": i, "text": t, "action": a, "args": [] if a else None, "event": f"{uid}-{i}"}
+             for i, (t, a) in enumerate(steps)]
+    return {"task": {"uid": uid, "dataset": dataset, "split": "train", "source_id": uid, "text": uid,
+                     "n_steps": len(steps)}, "score": score, "first": None, "chain": chain}
+
+
+class FakeStarts(FakeKgApi):
+    def handler(self, request: httpx.Request) -> httpx.Response:
+        body = json.loads(request.content)
+        self.bodies.append((request.url.path, body))
+        if request.url.path == "/v1/retrieve/start":
+            return httpx.Response(200, json={"hits": [
+                _task("r2r-task", "r2r", [("Go down the stairs", None), ("Wait on the landing", None)], 0.9),
+                _task("alfred-task", "alfred", [("go to the sink", "GotoLocation")], 0.8)]})
+        return httpx.Response(200, json={"hits": [HIT]})
+
+
+def test_similar_navigation_tasks_come_with_their_steps_and_alfreds_with_their_subgoals() -> None:
+    fake = FakeStarts()
+    knowledge = fake.knowledge()
+    nav = asyncio.run(knowledge.similar("stop on the landing", 5, PlanMode.PLAN_F, Dataset.R2R))
+    # Fused, an ALFRED task is no route: left out of a navigation plan's similar tasks.
+    assert [(p.text, p.steps, p.dataset) for p in nav] == [
+        ("r2r-task", ("Go down the stairs", "Wait on the landing"), "r2r")]
+    alfred = asyncio.run(knowledge.similar("wash the mug", 5, PlanMode.PLAN_F, Dataset.ALFRED))
+    assert [(p.text, p.plan) for p in alfred] == [("alfred-task", (("GotoLocation", ()),))]
+    assert asyncio.run(knowledge.similar("stop on the landing", 5, PlanMode.PLAN_D, Dataset.R2R)) == ()
+    assert [b["chains"] for path, b in fake.bodies if path == "/v1/retrieve/start"] == [True, True]
+
+
+def test_navigation_reads_similar_tasks_at_its_start_only_and_alfred_on_every_step() -> None:
+    from services.planner.core import PlannerCore
+    from services.planner.schemas import PlanRequest, ReplanRequest
+
+    core = PlannerCore(FakeStarts().knowledge(), {}, chain_k=20, route_k=5)
+    start = PlanRequest(task="stop on the landing", dataset="r2r", mode="planF")
+    later = PlanRequest(task="stop on the landing", dataset="r2r", mode="planF", history=[{"text": "go"}],
+                        last_subtask={"text": "go"})
+    replan = ReplanRequest(task="stop on the landing", dataset="r2r", mode="planF", failed_subtask={"text": "go"},
+                           reason="r_below_threshold")
+    assert [core.similar_k(r) for r in (start, later, replan)] == [5, 0, 0]
+    alfred = PlanRequest(task="wash the mug", dataset="alfred", mode="planS", history=[{"text": "go"}],
+                         last_subtask={"text": "go"})
+    assert core.similar_k(alfred) == 20
