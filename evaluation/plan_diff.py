@@ -3,8 +3,8 @@
 A and B are `eval nav --episodes` files of the same episodes (for instance planS and planF, both with
 backtracking). An episode's plan is the sequence of subtask texts its pieces executed, re-plans
 included; two plans differ when those sequences do (compared as the agent received them, spaces
-collapsed). For the episodes that differ the report gives where the first difference is (the first
-planned piece, or a re-plan) and both runs' SR on them; over all episodes, the SR difference B - A
+collapsed). For the episodes that differ the report gives where the first difference is (at a re-plan
+in either run, or at a step both planned with /v1/plan/next) and both runs' SR on them; over all episodes, the SR difference B - A
 with a bootstrap interval over scans (`cluster_bootstrap`: episodes of one house are not independent).
 """
 
@@ -82,7 +82,7 @@ def compare_plans(a_file: Path, b_file: Path) -> dict[str, Any]:
         "a": str(a_file), "b": str(b_file), "episodes": n,
         "plans_differ": len(differ), "plans_differ_share": round(len(differ) / n, 4) if n else None,
         "first_difference_at_replan": at_replan,
-        "first_difference_at_first_plan": len(differ) - at_replan,
+        "first_difference_at_next": len(differ) - at_replan,
         "sr_a": sr(a, ids), "sr_b": sr(b, ids),
         "sr_a_where_differ": sr(a, differ), "sr_b_where_differ": sr(b, differ),
         "success_only_a": sum(a[i].metrics.sr > b[i].metrics.sr for i in ids),
@@ -96,8 +96,8 @@ def format_diff(r: dict[str, Any]) -> str:
     interval = r["sr_difference_scan_interval"]
     return (f"A {r['a']}\nB {r['b']}\n"
             f"  {r['episodes']} episodes; plans differ on {r['plans_differ']} ({r['plans_differ_share']:.2%}): "
-            f"first at a re-plan {r['first_difference_at_replan']}, in the first plan "
-            f"{r['first_difference_at_first_plan']}\n"
+            f"first at a re-plan {r['first_difference_at_replan']}, at a next step "
+            f"{r['first_difference_at_next']}\n"
             f"  SR A {r['sr_a']}  B {r['sr_b']}  (B - A 95% interval over scans: "
             f"{'-' if interval is None else f'{interval[0]} .. {interval[1]}'})\n"
             f"  where the plans differ: SR A {r['sr_a_where_differ']}  B {r['sr_b_where_differ']}; "

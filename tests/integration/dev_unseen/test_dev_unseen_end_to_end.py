@@ -84,7 +84,7 @@ def test_plan_diff_compares_plans_and_plans_of_the_same_run_do_not_differ(
     assert main(["eval", "plan-diff", str(files["planS"]), str(files["planF"]), "--json"]) == 0
     diff = json.loads(capsys.readouterr().out)
     assert diff["episodes"] == 4
-    assert diff["first_difference_at_replan"] + diff["first_difference_at_first_plan"] == diff["plans_differ"]
+    assert diff["first_difference_at_replan"] + diff["first_difference_at_next"] == diff["plans_differ"]
     assert main(["eval", "plan-diff", str(files["planF"]), str(files["planF"]), "--json"]) == 0
     same = json.loads(capsys.readouterr().out)
     assert same["plans_differ"] == 0 and same["sr_a"] == same["sr_b"] == diff["sr_b"]

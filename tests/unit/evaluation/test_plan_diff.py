@@ -47,7 +47,7 @@ def test_plans_that_differ_at_the_replan_are_counted_there(data: Path, tmp_path:
     b = run_to_file(data, tmp_path / "b.json", ["go along the hall"])
     r = compare_plans(a, b)
     assert (r["episodes"], r["plans_differ"], r["first_difference_at_replan"]) == (2, 2, 2)
-    assert r["first_difference_at_first_plan"] == 0 and r["differ_samples"] == ["e1", "e2"]
+    assert r["first_difference_at_next"] == 0 and r["differ_samples"] == ["e1", "e2"]
     assert r["sr_a"] == r["sr_b"] == r["sr_a_where_differ"] == r["sr_b_where_differ"]
     assert r["success_only_a"] == r["success_only_b"] == 0
     assert compare_plans(a, a)["plans_differ"] == 0
