@@ -282,8 +282,9 @@ def test_missing_or_incompatible_checkpoints_fail_clearly(tmp_path: Path, tiny_v
                                                    ("dagger_rounds", -1, "dagger-rounds must be >= 0"),
                                                    ("dagger_units", 0, "dagger-units must be >= 1"),
                                                    ("threads", 0, "threads must be >= 1"),
-                                                   ("max_episodes", -1, "max-episodes must be >= 1")])
-def test_bad_training_numbers_are_refused_before_any_work(tmp_path: Path, field: str, value: int,
+                                                   ("max_episodes", -1, "max-episodes must be >= 1"),
+                                                   ("object_dropout", 1.0, "object-dropout must be in")])
+def test_bad_training_numbers_are_refused_before_any_work(tmp_path: Path, field: str, value: float,
                                                           message: str) -> None:
     with pytest.raises(BadInput, match=message):
         TrainConfig(data_dir=DATA_DIR, out=tmp_path / "x.pt", **{field: value})
@@ -670,3 +671,20 @@ def test_the_r_readings_report_the_policys_probabilities(tiny: tuple[Path, dict,
                      "--model", "heuristic", "--backtrack", "--set", "r_reading=policy", "--limit", "1", "--quiet"])
     err = capsys.readouterr().err
     assert code == 2 and "reads a learned model's policy" in err and err.count("\n") == 1
+
+
+def test_a_seeded_training_run_is_reproducible_to_the_weight_on_one_machine(tmp_path: Path) -> None:
+    """Sampling, DAgger rollouts and object dropout draw from the seed; one torch thread keeps the
+    arithmetic in one order (across CPU kinds the kernels may still differ: docs/navigation.md)."""
+    import torch
+
+    def weights(out: Path, seed: int) -> dict:
+        train(TrainConfig(data_dir=DATA_DIR, out=out, datasets=("r2r",), epochs=1, dagger_rounds=1, dagger_units=20,
+                          max_episodes=30, seed=seed, object_dropout=0.2, progress=False, cache_dir=None,
+                          priors={"r2r": {"d_avg": 1.39, "moves_per_clause": 1.39}}))
+        return load_checkpoint(out).state_dict
+
+    first, again, other = (weights(tmp_path / f"{n}.pt", seed) for n, seed in (("a", 4), ("b", 4), ("c", 5)))
+    assert first.keys() == again.keys()
+    assert all(torch.equal(first[k], again[k]) for k in first)
+    assert not all(torch.equal(first[k], other[k]) for k in first)
