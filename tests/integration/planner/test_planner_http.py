@@ -109,3 +109,33 @@ def test_kg_api_down_is_503(plan_model: AlfredPlanModel) -> None:
         ready = httpx.get(f"{url}/readyz")
     assert r.status_code == 503 and r.json()["error"]["code"] == "kg_api_unavailable"
     assert ready.status_code == 503
+
+
+def test_a_coarse_r2r_goal_is_expanded_with_the_similar_tasks_route_steps_from_the_graph(
+        kg_url: str, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    from services.kg_api.client import KgApiClient
+    from services.planner.knowledge import similar_plan
+    from services.planner.policies.nav_route import route_steps
+
+    config = tmp_path / "route.toml"
+    config.write_text("route_k = 5\nroute_steps = 1\n")
+    with KgApiClient(kg_url) as kg:
+        goals = [t.text for t in kg.tasks("r2r", "train", limit=40).tasks]
+        expected = {}
+        for goal in goals:  # the graph's own coarse goals, as an agent would be told one
+            similar = [similar_plan(h) for h in kg.retrieve_start(goal, k=5, mode="separate", dataset="r2r",
+                                                                  chains=True).hits]
+            route = route_steps(goal, (goal,), similar, k=5, n_steps=1)
+            if route:
+                expected[goal] = route
+    assert expected, "no goal of the slice has a similar task's step sharing a word with it"
+    goal, route = next(iter(expected.items()))
+    body = {"task": goal, "dataset": "r2r", "mode": "planS", "history": []}
+    with serve_planner(kg_url, None, kg_policy_config=config) as url, httpx.Client(base_url=url, timeout=30) as c:
+        first = c.post("/v1/plan/next", json=body).json()["subtask"]["text"]
+        assert first == ", ".join([*route, goal.strip()])
+        # It stands for the goal's one piece: with it done, the plan is done.
+        after = c.post("/v1/plan/next", json={**body, "history": [{"text": first}], "last_subtask": {"text": first}})
+        assert after.json()["done"]
+    with serve_planner(kg_url, None) as url, httpx.Client(base_url=url, timeout=30) as c:
+        assert c.post("/v1/plan/next", json=body).json()["subtask"]["text"] == goal.strip()  # route_k 0: as said
