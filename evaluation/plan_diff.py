@@ -4,8 +4,9 @@ A and B are `eval nav --episodes` files of the same episodes (for instance planS
 backtracking). An episode's plan is the sequence of subtask texts its pieces executed, re-plans
 included; two plans differ when those sequences do (compared as the agent received them, spaces
 collapsed). For the episodes that differ the report gives where the first difference is (at a re-plan
-in either run, or at a step both planned with /v1/plan/next) and both runs' SR on them; over all episodes, the SR difference B - A
-with a bootstrap interval over scans (`cluster_bootstrap`: episodes of one house are not independent).
+in either run, or at a step both planned with /v1/plan/next) and both runs' SR on them; over all
+episodes, the SR difference B - A with a bootstrap interval over scans (`cluster_bootstrap`: episodes
+of one house are not independent).
 """
 
 from __future__ import annotations
