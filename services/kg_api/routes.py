@@ -47,6 +47,7 @@ router = APIRouter(prefix="/v1", responses=_ERRORS, dependencies=[Depends(requir
 
 _TASK_UID = "alfred:train:pick_and_place_simple-Apple-None-Fridge-1/trial_T20190908_000000_000000/ann0"
 Limit = Annotated[int, Query(ge=1, le=1000, description="most neighbours returned per direction, by count")]
+ConceptDataset = Annotated[Dataset, Query(description="the concept's dataset: keys are unique per dataset")]
 MAX_TASK_PAGE = 5000
 MAX_PLAN_PAGE = 25000
 Split = Annotated[str, Query(min_length=1, max_length=40, pattern=r"^[A-Za-z0-9_-]+$",
@@ -173,7 +174,7 @@ async def get_task(uid: Annotated[str, Path(description="task uid", examples=[_T
 async def concept_next(
     key: Annotated[str, Path(description="the concept's key, e.g. `PickupObject apple` (URL-encoded)",
                              examples=["PickupObject apple"])],
-    dataset: Annotated[Dataset, Query(description="the concept's dataset: keys are unique per dataset")],
+    dataset: ConceptDataset,
     rt: RuntimeDep, limit: Limit = 20,
 ) -> ConceptNextResponse:
     """Concepts are addressed by key + dataset (their uid is `<dataset>:c:<key>`), so a client that
@@ -190,7 +191,7 @@ async def concept_next(
 async def concept_ends(
     key: Annotated[str, Path(description="the concept's key, e.g. `GotoLocation countertop` (URL-encoded)",
                              examples=["GotoLocation countertop"])],
-    dataset: Annotated[Dataset, Query(description="the concept's dataset: keys are unique per dataset")],
+    dataset: ConceptDataset,
     rt: RuntimeDep,
 ) -> ConceptEndsResponse:
     """The object classes where the concept's steps end (ENDS_NEAR: count, and share of the steps whose end
