@@ -15,6 +15,9 @@ the benchmarks' evaluation splits (docs/evaluation.md, "Splits"):
   the dev-unseen environments.
 - `train-fit`: the rest of train, what development graphs, plan models, checkpoints and priors are
   built from.
+- `train-fit-a` / `train-fit-b`: train-fit halved by environment (`fold_of`), for cross-fitting: a
+  feature a model reads from the graph is computed for a step in one half from the other half's graph,
+  so that at training, as in an unseen house, it never holds the step's own house.
 
 The environment lists were drawn once and are fixed here: `random.Random(2024)`, ALFRED 3 floor
 plans from each room kind's sorted train floor plans in the order kitchens, living rooms, bedrooms,
@@ -36,6 +39,7 @@ DEV_UNSEEN = "dev-unseen"
 TRAIN_HOLDOUT = "train-holdout"
 TRAIN_FIT = "train-fit"
 CARVED_SPLITS = (DEV_UNSEEN, TRAIN_HOLDOUT, TRAIN_FIT)  # each carved from TRAIN; pairwise disjoint
+TRAIN_FIT_FOLDS = ("train-fit-a", "train-fit-b")         # TRAIN_FIT halved by environment
 
 SPLIT_SEED = 2024
 ALFRED_DEV_UNSEEN_FLOOR_PLANS = frozenset(f"FloorPlan{n}" for n in (
@@ -64,16 +68,26 @@ def alfred_split(split: str) -> str:
 
 def source_split(split: str) -> str:
     """The split whose files a split is read from: `train` for the carved ones, else itself."""
-    return TRAIN if split in CARVED_SPLITS else split
+    return TRAIN if split in CARVED_SPLITS or split in TRAIN_FIT_FOLDS else split
+
+
+def _parts(split: str) -> frozenset[str]:
+    """The disjoint pieces a split is made of: train of all the carved ones, train-fit of its folds."""
+    if split == TRAIN:
+        return frozenset((DEV_UNSEEN, TRAIN_HOLDOUT, *TRAIN_FIT_FOLDS))
+    if split == TRAIN_FIT:
+        return frozenset(TRAIN_FIT_FOLDS)
+    return frozenset((split,))
 
 
 def splits_overlap(a: str, b: str) -> bool:
-    """Whether two split names share records: the same split, or a carved split and `train`.
-    The carved splits are pairwise disjoint. Spellings (`val_seen` / `valid_seen`) are one split."""
+    """Whether two split names share records: the same split, a carved split and `train`, or a fold
+    and train-fit. The carved splits are pairwise disjoint, and so are the two folds. Spellings
+    (`val_seen` / `valid_seen`) are one split."""
     a, b = vln_split(a), vln_split(b)
     if a == b:
         return True
-    return source_split(a) == source_split(b) and not (a in CARVED_SPLITS and b in CARVED_SPLITS)
+    return source_split(a) == source_split(b) and bool(_parts(a) & _parts(b))
 
 
 # --- environments ---
@@ -103,6 +117,20 @@ def leaked_environments(dataset: str, split: str, environments: Iterable[str]) -
 
 
 # --- the carve ---
+
+def fold_of(environment: str) -> str:
+    """The train-fit fold of an environment (a scan or floor plan): by the parity of its name's sha1."""
+    digest = int(hashlib.sha1(environment.encode("utf-8")).hexdigest()[:8], 16)
+    return TRAIN_FIT_FOLDS[digest % 2]
+
+
+def in_split(carved: str, environment: str, split: str) -> bool:
+    """Whether a train record of carved split `carved` in `environment` belongs to `split` (a carved
+    split or a fold of train-fit)."""
+    if split in TRAIN_FIT_FOLDS:
+        return carved == TRAIN_FIT and fold_of(environment) == split
+    return carved == split
+
 
 def alfred_carved_split(traj_id: str) -> str:
     """The carved split an ALFRED train trajectory `<task folder>/<trial folder>` belongs to."""
@@ -134,6 +162,7 @@ def vln_carved_splits(items: Sequence[Any]) -> list[str]:
 
 def vln_items_of(items: Sequence[Any], split: str) -> list[Any]:
     """The path records of `split` among the train file's `items` (all of them for a split not carved)."""
-    if split not in CARVED_SPLITS:
+    if source_split(split) != TRAIN or split == TRAIN:
         return list(items)
-    return [item for item, s in zip(items, vln_carved_splits(items), strict=True) if s == split]
+    return [item for item, s in zip(items, vln_carved_splits(items), strict=True)
+            if in_split(s, str(item.get("scan", "")) if isinstance(item, dict) else "", split)]

@@ -37,7 +37,7 @@ from typing import Any
 from kg_schema.errors import BadInput
 from kg_schema.graph import Dataset
 from kg_schema.records import Subtask, TaskRecord
-from kg_schema.splits import CARVED_SPLITS, alfred_carved_split, alfred_split, source_split
+from kg_schema.splits import TRAIN, alfred_carved_split, alfred_floor_plan, alfred_split, in_split, source_split
 from services.ingest.readers.common import (
     Malformed,
     display_path,
@@ -223,7 +223,8 @@ def read_alfred(data_dir: Path, split: str, limit: int | None = None,
     """Tasks of one ALFRED split, lazily; the report is complete once the iterator is exhausted."""
     split = alfred_split(split)
     files = _trajectory_files(_split_dir(Path(data_dir), source_split(split)))
-    if split in CARVED_SPLITS:
-        files = [f for f in files if alfred_carved_split(_traj_id(f)) == split]
+    if source_split(split) == TRAIN and split != TRAIN:
+        files = [f for f in files if in_split(alfred_carved_split(_traj_id(f)),
+                                              alfred_floor_plan(_traj_id(f).split("/", 1)[0]), split)]
     report = ReadReport(Dataset.ALFRED, split, files=[display_path(f, data_dir) for f in files])
     return limited(_records(files, Path(data_dir), split, report), limit), report

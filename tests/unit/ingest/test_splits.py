@@ -17,11 +17,13 @@ from kg_schema.splits import (
     DEV_UNSEEN,
     SPLIT_SEED,
     TRAIN_FIT,
+    TRAIN_FIT_FOLDS,
     TRAIN_HOLDOUT,
     VLN_DEV_UNSEEN_SCANS,
     VLN_HOLDOUT_INSTRUCTIONS,
     alfred_carved_split,
     alfred_floor_plan,
+    fold_of,
     splits_overlap,
     vln_carved_splits,
 )
@@ -105,3 +107,28 @@ def test_the_navigator_reads_the_same_carve(dataset: str) -> None:
         assert not errors and len(episodes) == COUNTS[dataset][split]
         tasks, _ = read_all(dataset, DEFAULT_DATA_DIR, split)
         assert {e.instr_id for e in episodes} == {t.source_id for t in tasks}
+
+
+def test_the_folds_overlap_train_fit_and_train_but_not_each_other_or_the_held_out_splits() -> None:
+    a, b = TRAIN_FIT_FOLDS
+    for fold in TRAIN_FIT_FOLDS:
+        assert splits_overlap(fold, TRAIN_FIT) and splits_overlap(TRAIN_FIT, fold)
+        assert splits_overlap(fold, "train") and splits_overlap(fold, fold)
+        assert not splits_overlap(fold, DEV_UNSEEN) and not splits_overlap(fold, TRAIN_HOLDOUT)
+        assert not splits_overlap(fold, "val_seen")
+    assert not splits_overlap(a, b)
+
+
+@pytest.mark.parametrize("dataset", ["alfred", "r2r", "reverie"])
+def test_the_folds_partition_train_fit_by_whole_environments(dataset: str) -> None:
+    fit, _ = read_all(dataset, DEFAULT_DATA_DIR, TRAIN_FIT)
+    envs: dict[str, set[str]] = {}
+    ids: Counter[str] = Counter()
+    for fold in TRAIN_FIT_FOLDS:
+        records, _ = read_all(dataset, DEFAULT_DATA_DIR, fold)
+        assert records and {r.split for r in records} == {fold}
+        envs[fold] = {r.scene or r.scan for r in records}
+        assert all(fold_of(e) == fold for e in envs[fold])
+        ids.update(r.source_id for r in records)
+    assert not envs[TRAIN_FIT_FOLDS[0]] & envs[TRAIN_FIT_FOLDS[1]]
+    assert ids == Counter(r.source_id for r in fit)  # a partition of train-fit's tasks
