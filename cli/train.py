@@ -21,13 +21,15 @@ def _action_model(args: argparse.Namespace) -> int:
     if args.split in ("val_unseen", "test", "valid_unseen"):
         raise BadInput(f"the action model trains on train (or val_seen for a check), not {args.split}")
     priors = {d: train_priors(Path(args.data), d, args.split).as_dict() for d in datasets if d in ("r2r", "reverie")}
+    graph = _fold_urls(args.graph_features) if args.graph_features else None
     cfg = TrainConfig(data_dir=args.data, out=args.out, datasets=datasets, split=args.split, epochs=args.epochs,
                       dagger_rounds=args.dagger_rounds, dagger_units=args.dagger_units, seed=args.seed,
                       holdout=args.holdout, text=args.text, dagger_greedy=args.dagger_greedy,
                       dagger_search=args.dagger_search, dagger_search_late=args.dagger_search_late,
                       max_episodes=None if args.max_episodes == 0 else args.max_episodes,
                       threads=args.threads, embedding_model=EmbeddingConfig().embedding_model,
-                      object_dropout=args.object_dropout, priors=priors, progress=not args.quiet)
+                      object_dropout=args.object_dropout, graph_features=graph, graph_k=args.graph_k,
+                      priors=priors, progress=not args.quiet)
 
     def log(entry: dict[str, Any]) -> None:
         if not args.quiet:
@@ -50,6 +52,17 @@ def _action_model(args: argparse.Namespace) -> int:
         for line in skipped["samples"]:
             print(f"  {line}")
     return 0
+
+
+def _fold_urls(value: str) -> dict[str, str]:
+    from kg_schema.errors import BadInput
+    from kg_schema.splits import TRAIN_FIT_FOLDS
+
+    urls = [u.strip() for u in value.split(",") if u.strip()]
+    if len(urls) != len(TRAIN_FIT_FOLDS):
+        raise BadInput(f"--graph-features takes {len(TRAIN_FIT_FOLDS)} kg_api URLs, the graphs of "
+                       f"{' and '.join(TRAIN_FIT_FOLDS)} in that order, got {len(urls)}: {value!r}")
+    return dict(zip(TRAIN_FIT_FOLDS, urls, strict=True))
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -80,6 +93,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                     help="text input: a learned vocabulary with word attention, or MiniLM sentence vectors")
     am.add_argument("--object-dropout", type=float, default=0.0, metavar="P",
                     help="augmentation: leave each object name out of each observation with probability P")
+    am.add_argument("--graph-features", metavar="URL_A,URL_B",
+                    help="the model also reads the graph's expected end objects of each subtask (planS / planF "
+                         "only), cross-fitted: kg_api URLs serving the graphs of train-fit-a and train-fit-b "
+                         "(eventkg ingest --datasets r2r,reverie --split train-fit-a); needs --split train-fit")
+    am.add_argument("--graph-k", type=int, default=5, help="similar events pooled per subtask (graph features)")
     am.add_argument("--seed", type=int, default=0)
     am.add_argument("--threads", type=int, default=1, help="torch threads (default 1: a shared machine)")
     am.add_argument("--quiet", action="store_true", help="no progress bars or log lines")

@@ -229,8 +229,7 @@ def _agent_model(opts: NavEvalOptions, model_name: str, moves_per_clause: float,
         if not learned:
             raise BadInput(f"r_reading {opts.r_reading} reads a learned model's policy: give --model a checkpoint")
         model.r_reading = opts.r_reading  # type: ignore[attr-defined]  # a learned model (hasattr above)
-    if opts.end_weight > 0:
-        model = _with_end_knowledge(model, opts)
+    model = _with_end_knowledge(model, opts)
     if opts.oracle_r:
         from evaluation.nav_oracle import OracleR
         model = OracleR(model, env, opts.oracle_flip, opts.seed)
@@ -238,16 +237,22 @@ def _agent_model(opts: NavEvalOptions, model_name: str, moves_per_clause: float,
 
 
 def _with_end_knowledge(model: ActionModel, opts: NavEvalOptions) -> ActionModel:
-    """The graph's expected end objects on the learned model's choices: only where the graph reaches
-    the agent (planS, planF), so base and planD stay the rows without it."""
+    """The graph's expected end objects for the learned model: as a weight on its choices
+    (`end_weight`) and as the inputs of a checkpoint trained with graph features. Only where the
+    graph reaches the agent (planS, planF), so base and planD stay the rows without it."""
     from services.agent.end_knowledge import GraphEndKnowledge
 
+    reads = bool(getattr(model, "reads_graph", False))
+    if opts.end_weight <= 0 and not reads:
+        return model
+    what = "end_weight" if opts.end_weight > 0 else f"the checkpoint {opts.model} (trained with --graph-features)"
     if opts.mode not in (NavMode.PLAN_S, NavMode.PLAN_F):
-        raise BadInput(f"end_weight reads the graph, which mode {opts.mode.value} does not: use planS or planF")
+        twin = "; its base and planD rows are its twin's, trained without --graph-features" if reads else ""
+        raise BadInput(f"{what} reads the graph, which mode {opts.mode.value} does not: use planS or planF{twin}")
     if not hasattr(model, "end_knowledge"):
         raise BadInput("end_weight weighs a learned model's choices: give --model a checkpoint")
     if not opts.kg_url:
-        raise BadInput("end_weight asks kg_api for the expected end objects: give --kg-url")
+        raise BadInput(f"{what} asks kg_api for the expected end objects: give --kg-url")
     model.end_knowledge = GraphEndKnowledge(opts.kg_url, opts.dataset, fused=opts.mode is NavMode.PLAN_F, k=opts.k)
     model.end_weight = opts.end_weight  # type: ignore[attr-defined]
     return model

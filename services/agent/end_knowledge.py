@@ -7,20 +7,30 @@ the mean over the hits of its share, weighted by the hit's similarity. A subtask
 `toward_expected_ends` adds `weight` x (the pooled shares of the objects seen) to each move's and
 to STOP's probability, so the agent leans toward directions (and stopping where) the similar
 subtasks ended. It reaches the agent only in planS / planF, the modes that read the graph.
+A checkpoint trained with graph features reads the same pooled shares as inputs (nav_model.features).
+
+`CrossFitEnds` gives them at training: a step in one half of train-fit (`kg_schema.splits.fold_of`
+its scan) reads them from the graph of the other half only, so that, as in an unseen house, the
+knowledge never holds the step's own house (its own end objects, or those of the other instructions
+of its path). Each fold's kg_api is checked to hold no task of the half it serves.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 import numpy as np
 
-from services.agent.environments.mp3d_graph import NavObservation
-from services.agent.nav_model.features import STOP
+from kg_schema.errors import BadInput
+from kg_schema.splits import TRAIN_FIT_FOLDS, fold_of, splits_overlap
+from services.agent.environments.mp3d_graph import NavEpisode, NavObservation
+from services.agent.nav_model.features import STOP, expected_score
 from services.kg_api.client import KgApiClient, KgApiError, RetryPolicy
 
 #: subtask text -> object class -> expected share at its end
 EndKnowledge = Callable[[str], dict[str, float]]
+#: (training episode, subtask text) -> the same, as training reads them (`CrossFitEnds`)
+GraphEnds = Callable[[NavEpisode, str], Mapping[str, float]]
 
 
 class GraphEndKnowledge:
@@ -57,9 +67,55 @@ class GraphEndKnowledge:
         self._client.close()
 
 
-def expected_score(names: tuple[str, ...], shares: dict[str, float]) -> float:
-    """How much of what the similar subtasks ended near is among `names` (at most 1)."""
-    return min(1.0, sum(shares.get(n, 0.0) for n in names))
+class CrossFitEnds:
+    """(episode, subtask) -> the expected end objects from the graph of the other train-fit fold
+    (`urls`: fold -> the kg_api serving that fold's graph; the episode's own dataset's events)."""
+
+    def __init__(self, urls: Mapping[str, str], k: int = 5) -> None:
+        if sorted(urls) != sorted(TRAIN_FIT_FOLDS):
+            raise BadInput(f"graph features need a kg_api per train-fit fold ({', '.join(TRAIN_FIT_FOLDS)}), "
+                           f"got {', '.join(sorted(urls)) or 'none'}")
+        self.urls = dict(urls)
+        self.k = k
+        self._graphs: dict[tuple[str, str], GraphEndKnowledge] = {}
+        for fold, url in self.urls.items():
+            _refuse_overlap(url, fold, _other(fold))
+
+    def __call__(self, episode: NavEpisode, subtask: str) -> dict[str, float]:
+        fold = _other(fold_of(episode.scan))
+        key = (fold, episode.dataset)
+        graph = self._graphs.get(key)
+        if graph is None:
+            graph = self._graphs[key] = GraphEndKnowledge(self.urls[fold], episode.dataset, fused=False, k=self.k)
+        return graph(subtask)
+
+    def close(self) -> None:
+        for graph in self._graphs.values():
+            graph.close()
+
+
+def _other(fold: str) -> str:
+    return TRAIN_FIT_FOLDS[1 - TRAIN_FIT_FOLDS.index(fold)]
+
+
+def _refuse_overlap(url: str, fold: str, serves: str) -> None:
+    """The kg_api at `url` (fold `fold`'s graph) serves the steps of `serves`: it must hold none of
+    them and must say what it was built from."""
+    client = KgApiClient(url, timeout=60.0)
+    try:
+        loads = [ld for ld in client.stats().loads if (ld.dataset or "").lower() in ("r2r", "reverie")]
+    except KgApiError as exc:
+        raise KgApiError(f"kg_api at {url} (the {fold} graph): {exc}") from exc
+    finally:
+        client.close()
+    if not loads:
+        raise BadInput(f"the graph at {url} holds no R2R or REVERIE load: build it with "
+                       f"eventkg ingest --datasets r2r,reverie --split {fold}")
+    bad = [ld for ld in loads if ld.split is None or splits_overlap(ld.split, serves)]
+    if bad:
+        names = ", ".join(f"{ld.dataset} {ld.split}" for ld in bad)
+        raise BadInput(f"the graph at {url}, given for {fold}, serves the steps of {serves} but holds "
+                       f"{names}: it must be built from {fold} only")
 
 
 def toward_expected_ends(probs: np.ndarray, observation: NavObservation, shares: dict[str, float],

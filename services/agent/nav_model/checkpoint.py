@@ -38,6 +38,7 @@ class Checkpoint:
     version: int = VERSION
     text_kind: str = "vectors"                      # "tokens": the learned vocabulary `vocab`
     vocab: list[str] = field(default_factory=list)
+    graph_features: bool = False                    # reads the graph's expected end objects (planS / planF)
 
     def save(self, path: Path) -> None:
         import torch
@@ -48,7 +49,7 @@ class Checkpoint:
         torch.save({"format": FORMAT, "version": self.version, "embedding_model": self.embedding_model,
                     "text_dim": self.text_dim, "hidden": self.hidden, "moves_per_clause": self.moves_per_clause,
                     "windows": self.windows, "card": self.card, "state_dict": self.state_dict,
-                    "text_kind": self.text_kind, "vocab": self.vocab}, tmp)
+                    "text_kind": self.text_kind, "vocab": self.vocab, "graph_features": self.graph_features}, tmp)
         tmp.replace(path)
 
 
@@ -85,7 +86,8 @@ def load_checkpoint(path: Path, expect_dim: int | None = None) -> Checkpoint:
                           moves_per_clause={str(k): float(v) for k, v in raw["moves_per_clause"].items()},
                           windows={str(k): int(v) for k, v in raw["windows"].items()},
                           card=dict(raw.get("card") or {}), version=int(raw["version"]),
-                          text_kind=str(raw["text_kind"]), vocab=[str(w) for w in raw["vocab"]])
+                          text_kind=str(raw["text_kind"]), vocab=[str(w) for w in raw["vocab"]],
+                          graph_features=bool(raw.get("graph_features", False)))
         if ckpt.text_kind not in ("tokens", "vectors"):
             raise ValueError(f"text_kind {ckpt.text_kind!r}")
     except (KeyError, TypeError, ValueError, AttributeError) as exc:

@@ -18,6 +18,10 @@ Per step:
   around name the subtask's goal phrase, its landmarks, the current clause's, and whether the
   subtask says to stop; whether the objects around name the instruction's target (head; phrase) or
   its room ("the target is visible here"), and the share of candidates already visited (exploration).
+With graph features (a checkpoint trained with them, `Featurizer(graph=True)`), the step also reads
+what the subtasks most similar to the current one ended near (`ends`: object class -> share, from
+kg_api; services.agent.end_knowledge): per candidate, the share of its objects among them (in the
+slot `UNUSED_SLOT` names), and one more number, the share of the objects around (`GRAPH_SCALARS`).
 Object-name sets and texts are kept as ids into growing tables (`Featurizer.texts`, `.sets`) so that
 a training set stores ints, not vectors.
 """
@@ -25,7 +29,7 @@ a training set stores ints, not vectors.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,6 +46,7 @@ STEP_BINS = 8
 GEOM = 21
 DATASETS = ("r2r", "reverie")
 SCALARS = len(DATASETS) + STEP_BINS + 14
+GRAPH_SCALARS = 1            # with graph features: the expected end objects' share around
 MAX_MOVES_SCALE = 15.0
 
 
@@ -81,26 +86,38 @@ class StepInput:
     history: tuple[Chosen, ...]
     dataset: str
     avoid: frozenset[int] = frozenset()
+    ends: Mapping[str, float] | None = None   # the graph's expected end objects (graph features)
 
 
 class StepRecorder:
     """A featurizer that encodes nothing: `step` returns the `StepInput` (for an ensemble's rows)."""
 
     def step(self, obs: NavObservation, subtask: str, instruction: str, history: Sequence[Chosen],
-             dataset: str, avoid: frozenset[int] = frozenset()) -> StepInput:
-        return StepInput(obs, subtask, instruction, tuple(history), dataset, avoid)
+             dataset: str, avoid: frozenset[int] = frozenset(), ends: Mapping[str, float] | None = None
+             ) -> StepInput:
+        return StepInput(obs, subtask, instruction, tuple(history), dataset, avoid, ends)
+
+
+def expected_score(names: Sequence[str], shares: Mapping[str, float]) -> float:
+    """How much of what the similar subtasks ended near is among `names` (at most 1)."""
+    return min(1.0, sum(shares.get(n, 0.0) for n in names))
 
 
 # Was "this candidate is an avoided first move": training never passes `avoid`, so the checkpoints
 # learnt nothing for it (its weights stayed at their initial values) and at run time it only moved
 # the avoided slot's logit, which `choose` masks anyway, and with it the softmax that margins, STOP
-# probabilities and `r_reading = "policy"` read. Kept at 0, as trained, so checkpoints stay readable.
+# probabilities and `r_reading = "policy"` read. Kept at 0, as trained, so checkpoints stay readable;
+# a checkpoint with graph features reads the candidate's expected-end share there.
 UNUSED_SLOT = 0.0
+UNUSED_INDEX = 10
 
 
 class Featurizer:
-    def __init__(self, vectors: TextVectors | Vocabulary, moves_per_clause: dict[str, float]) -> None:
+    def __init__(self, vectors: TextVectors | Vocabulary, moves_per_clause: dict[str, float],
+                 graph: bool = False) -> None:
         self.vectors = vectors
+        self.graph = graph                 # read the graph's expected end objects (`ends`)
+        self.n_scalars = SCALARS + (GRAPH_SCALARS if graph else 0)
         self.moves_per_clause = dict(moves_per_clause)
         self._heuristics = {d: HeuristicActionModel(m) for d, m in self.moves_per_clause.items()}
         self.texts: dict[str, int] = {}
@@ -138,11 +155,15 @@ class Featurizer:
     # --- one step ---
 
     def step(self, obs: NavObservation, subtask: str, instruction: str, history: Sequence[Chosen],
-             dataset: str) -> StepRow:
+             dataset: str, ends: Mapping[str, float] | None = None) -> StepRow:
+        """One step's row. `ends` is read only by a featurizer with graph features, which needs it
+        (a model trained without them reads no graph)."""
         if dataset not in DATASETS:
             raise ValueError(f"dataset must be one of {DATASETS}, got {dataset!r}")
         if len(obs.candidates) > MAX_CANDIDATES:
             raise ValueError(f"{len(obs.candidates)} candidates; the model takes at most {MAX_CANDIDATES}")
+        if self.graph and ends is None:
+            raise ValueError("this model reads the graph's expected end objects: give the step's ends")
         n_step = len(history)
         reading = read_subtask(subtask)
         whole = read_subtask(instruction)
@@ -168,8 +189,10 @@ class Featurizer:
                 landmark_match((target.head,), c.objects) if target.head else 0.0,
                 landmark_match(target.phrase, c.objects), landmark_match(target.rooms, c.objects),
             )
+            if self.graph:
+                geom[i, UNUSED_INDEX] = expected_score(c.objects, ends or {})
             cands.append(self.set_id(c.objects))
-        scalars = np.zeros(SCALARS, dtype=np.float32)
+        scalars = np.zeros(self.n_scalars, dtype=np.float32)
         scalars[DATASETS.index(dataset)] = 1.0
         scalars[len(DATASETS) + min(n_step, STEP_BINS - 1)] = 1.0
         base = len(DATASETS) + STEP_BINS
@@ -189,12 +212,15 @@ class Featurizer:
             scalars[base + 1] = 1.0
             scalars[base + 2] = math.sin(history[-1].heading)
             scalars[base + 3] = math.cos(history[-1].heading)
+        if self.graph:
+            scalars[SCALARS] = expected_score(obs.around, ends or {})
         return StepRow(sub=self.text_id(subtask), instr=self.text_id(instruction), around=self.set_id(obs.around),
                        cands=cands, geom=geom, hist=[self.set_id(h.objects) for h in history[-HISTORY:]],
                        scalars=scalars)
 
     def encode(self, step: StepInput) -> StepRow:
-        return self.step(step.observation, step.subtask, step.instruction, step.history, step.dataset)
+        return self.step(step.observation, step.subtask, step.instruction, step.history, step.dataset,
+                         step.ends if self.graph else None)
 
 
 @dataclass
@@ -208,7 +234,7 @@ class Packed:
     mask: np.ndarray       # [N, C] bool: a real candidate
     geom: np.ndarray       # [N, C, GEOM] float16
     hist: np.ndarray       # [N, HISTORY] set ids (0 = none)
-    scalars: np.ndarray    # [N, SCALARS] float32
+    scalars: np.ndarray    # [N, SCALARS (+ GRAPH_SCALARS)] float32
 
     def __len__(self) -> int:
         return int(self.sub.shape[0])
@@ -219,7 +245,7 @@ def pack(rows: Sequence[StepRow]) -> Packed:
     out = Packed(sub=np.zeros(n, np.int64), instr=np.zeros(n, np.int64), around=np.zeros(n, np.int64),
                  cands=np.zeros((n, MAX_CANDIDATES), np.int64), mask=np.zeros((n, MAX_CANDIDATES), bool),
                  geom=np.zeros((n, MAX_CANDIDATES, GEOM), np.float16), hist=np.zeros((n, HISTORY), np.int64),
-                 scalars=np.zeros((n, SCALARS), np.float32))
+                 scalars=np.zeros((n, len(rows[0].scalars) if rows else SCALARS), np.float32))
     for i, r in enumerate(rows):
         out.sub[i], out.instr[i], out.around[i] = r.sub, r.instr, r.around
         m = len(r.cands)

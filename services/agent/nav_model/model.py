@@ -48,6 +48,11 @@ class _ChoosesFromOutputs:
     end_knowledge: EndKnowledge | None = None  # the graph's expected end objects per subtask (planS/planF)
     end_weight: float = 0.0            # their weight on each move and STOP (`toward_expected_ends`)
 
+    @property
+    def reads_graph(self) -> bool:
+        """Whether the network takes the graph's expected end objects as inputs (graph features)."""
+        raise NotImplementedError
+
     def outputs_many(self, steps: Sequence[StepInput]) -> Outputs:
         raise NotImplementedError
 
@@ -57,7 +62,9 @@ class _ChoosesFromOutputs:
         """(action probabilities, S, R) per slot (candidates, then STOP at index STOP) for one step."""
         chosen = tuple(chosen_of(h.observation.candidates[h.choice.move]) for h in history
                        if h.choice.move is not None and h.choice.move < len(h.observation.candidates))
-        probs, s, r = self.outputs_many([StepInput(observation, subtask, instruction, chosen, self.dataset, avoid)])
+        ends = self.end_knowledge(subtask) if self.reads_graph and self.end_knowledge is not None else None
+        probs, s, r = self.outputs_many([StepInput(observation, subtask, instruction, chosen, self.dataset, avoid,
+                                                   ends)])
         return probs[0], s[0], r[0]
 
     def act(self, observation: NavObservation, subtask: str, instruction: str,
@@ -114,13 +121,17 @@ class LearnedActionModel(_ChoosesFromOutputs):
         if self.vectors.dim != checkpoint.text_dim:
             raise CheckpointError(f"the checkpoint was trained on {checkpoint.text_dim}-dimensional embeddings "
                                   f"({checkpoint.embedding_model}); {self.vectors.model} gives {self.vectors.dim}")
-        self.featurizer = Featurizer(self.vectors, checkpoint.moves_per_clause)
-        self.net = NavNet(checkpoint.text_dim, checkpoint.hidden, checkpoint.text_kind)
+        self.featurizer = Featurizer(self.vectors, checkpoint.moves_per_clause, graph=checkpoint.graph_features)
+        self.net = NavNet(checkpoint.text_dim, checkpoint.hidden, checkpoint.text_kind, graph=checkpoint.graph_features)
         try:
             self.net.load_state_dict(checkpoint.state_dict)
         except RuntimeError as exc:
             raise CheckpointError(f"the checkpoint's weights do not fit this network ({first_line(exc)})") from exc
         self.net.eval()
+
+    @property
+    def reads_graph(self) -> bool:
+        return self.checkpoint.graph_features
 
     @classmethod
     def load(cls, path: Path, dataset: str, vectors: TextVectors | None = None) -> LearnedActionModel:
@@ -212,6 +223,10 @@ class EnsembleActionModel(_ChoosesFromOutputs):
              s_combine: str = "mean") -> EnsembleActionModel:
         return cls([LearnedActionModel.load(Path(p), dataset) for p in paths],
                    r_combine=r_combine, s_combine=s_combine)
+
+    @property
+    def reads_graph(self) -> bool:
+        return any(m.reads_graph for m in self.members)
 
     def warm(self, texts: Sequence[str]) -> None:
         for m in self.members:

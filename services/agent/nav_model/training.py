@@ -29,6 +29,10 @@ Data, per instruction of the split (a seeded sample of `max_episodes` per datase
 - A hold-out for tuning: the first `holdout` instructions of each train file (and every other
   instruction of their paths) are never trained on, so `eventkg eval nav --split train --limit
   <holdout>` measures the model on unseen train instructions.
+- With graph features (`graph_features`, `--graph-features`): every step of a unit also reads what the
+  subtasks most similar to the unit's ended near (features.py), cross-fitted: from the graph of the
+  train-fit fold that does not hold the episode's house (end_knowledge.CrossFitEnds), so the feature
+  is as noisy at training as in a house the graph has never seen.
 W per dataset = ceil(multiplier x D_avg) (AgentSettings.window), D_avg = path edges per extracted
 piece on the split (the number the graph's STEP n_actions give). Everything is seeded (Python,
 NumPy and torch generators; one torch thread by default), so a run repeats exactly.
@@ -50,7 +54,9 @@ import numpy as np
 
 from kg_schema.errors import BadInput
 from kg_schema.instructions import RuleExtractor
+from kg_schema.splits import TRAIN_FIT
 from services.agent.backtracking import r_labels
+from services.agent.end_knowledge import CrossFitEnds, GraphEnds
 from services.agent.environments.detector import ObjectDropout
 from services.agent.environments.mp3d_graph import Mp3dGraphEnvironment, Mp3dWorld, NavEpisode
 from services.agent.metrics import auc
@@ -93,6 +99,10 @@ class TrainConfig:
     holdout: int = 0                  # the first N instructions per dataset (and their paths): never trained on
     text: str = "vocab"               # "vocab": a learned vocabulary with word attention; "minilm": sentence vectors
     object_dropout: float = 0.0       # each object name left out of each observation with this probability
+    # Graph features: train-fit fold -> the kg_api serving that fold's graph (end_knowledge.CrossFitEnds);
+    # None: a model that reads no graph. `graph_k`: similar events pooled per subtask.
+    graph_features: dict[str, str] | None = None
+    graph_k: int = 5
     batch_size: int = 256
     lr: float = 2e-3
     hidden: int = 128
@@ -124,6 +134,11 @@ class TrainConfig:
             raise BadInput(f"max-episodes must be >= 1 (0 on the command line: all), got {self.max_episodes}")
         if self.dagger_search_late not in ("all", "r"):
             raise BadInput(f"dagger_search_late must be all or r, got {self.dagger_search_late!r}")
+        if self.graph_features is not None and self.split != TRAIN_FIT:
+            raise BadInput(f"graph features are cross-fitted over train-fit's two folds: train on --split "
+                           f"{TRAIN_FIT}, not {self.split}")
+        if self.graph_k < 1:
+            raise BadInput(f"graph-k must be >= 1, got {self.graph_k}")
 
 
 @dataclass(frozen=True)
@@ -255,9 +270,10 @@ def _walk_to(env: Mp3dGraphEnvironment, ep: NavEpisode, upto: int) -> Any:
 
 def expert_and_negatives(ep: NavEpisode, env: Mp3dGraphEnvironment, feat: Featurizer | StepRecorder, window: int,
                          rng: random.Random, out: Samples, extractor: RuleExtractor,
-                         units: Sequence[Unit] | None = None) -> list[Unit]:
+                         units: Sequence[Unit] | None = None, ends: GraphEnds | None = None) -> list[Unit]:
     """The expert and random-rollout samples of one instruction (`units`: the rule pieces and the
-    aligner when None; the whole instruction is always the first unit)."""
+    aligner when None; the whole instruction is always the first unit; `ends`: each unit's graph
+    features, for a model that reads them)."""
     if units is None:
         _, units = units_of(ep, extractor)
     else:
@@ -274,13 +290,14 @@ def expert_and_negatives(ep: NavEpisode, env: Mp3dGraphEnvironment, feat: Featur
     units = list(units)
     for u in units:
         hist: list[Chosen] = []
+        known = ends(ep, u.text) if ends is not None else None
         for j in range(u.start, u.end):
             o = observations[j]
-            row = feat.step(o, u.text, ep.instruction, hist, ds)
+            row = feat.step(o, u.text, ep.instruction, hist, ds, ends=known)
             i = j - u.start + 1
             out.add(row, moves[j], moves[j], float(j + 1 == u.end), _r_label(pos, i, True), 0)
             hist.append(chosen_of(o.candidates[moves[j]]))
-        out.add(feat.step(observations[u.end], u.text, ep.instruction, hist, ds), STOP, STOP, 1.0, 1.0, 0)
+        out.add(feat.step(observations[u.end], u.text, ep.instruction, hist, ds, ends=known), STOP, STOP, 1.0, 1.0, 0)
         if u.end == u.start:
             continue
         # A random rollout from the unit's start: the negatives of R, relabelled toward the end.
@@ -295,7 +312,7 @@ def expert_and_negatives(ep: NavEpisode, env: Mp3dGraphEnvironment, feat: Featur
                 choices = [c for c in choices if c != moves[u.start]]
             taken = rng.choice(choices)
             label = next_hop(env, target)
-            row = feat.step(o, u.text, ep.instruction, hist, ds)
+            row = feat.step(o, u.text, ep.instruction, hist, ds, ends=known)
             arrives = env.state.neighbours[taken] == target
             out.add(row, label, taken, float(arrives), _r_label(neg, i, False), 1)
             hist.append(chosen_of(o.candidates[taken]))
@@ -442,7 +459,8 @@ def net_policy(net: Any, feat: Featurizer) -> Callable[[StepRow], np.ndarray]:
 def dagger_rollouts(policy: Callable[[Any], np.ndarray], feat: Featurizer | StepRecorder,
                     env: Mp3dGraphEnvironment, units: list[tuple[NavEpisode, Unit]],
                     rng: random.Random, out: Samples, progress: bool, windows: dict[str, int],
-                    greedy: bool = False, search: bool = False, late_r_only: bool = False) -> int:
+                    greedy: bool = False, search: bool = False, late_r_only: bool = False,
+                    ends: GraphEnds | None = None) -> int:
     """Roll out sampled actions of `policy` (the action probabilities of a step `feat` encoded;
     its argmax with `greedy`, as the agent acts) from each
     unit's start; relabel every state with the shortest-path next hop toward the unit's end (for
@@ -472,11 +490,12 @@ def dagger_rollouts(policy: Callable[[Any], np.ndarray], feat: Featurizer | Step
         graph = env.state.graph
         found, dist_now = 0, distance_to_any(graph, env.state.trajectory[-1], targets) if searching else 0.0
         hist: list[Chosen] = []
+        known = ends(ep, u.text) if ends is not None else None
         usual = u.end - u.start + 3
         for m in range(env.max_moves if searching else usual):
             if not o.candidates or env.moves_left == 0:
                 break
-            row = feat.step(o, u.text, ep.instruction, hist, ep.dataset)
+            row = feat.step(o, u.text, ep.instruction, hist, ep.dataset, ends=known)
             probs = policy(row).astype(np.float64)
             if searching:
                 # As the agent acts on REVERIE (`done_only_at_target`): no STOP until the target is
@@ -553,7 +572,7 @@ def _choose_episodes(cfg: TrainConfig, settings: AgentSettings, rng: random.Rand
 
 def _expert_samples(chosen: dict[str, list[NavEpisode]], env: Mp3dGraphEnvironment, feat: Featurizer,
                     windows: dict[str, int], rng: random.Random, extractor: RuleExtractor, skipped: list[str],
-                    progress: bool) -> tuple[Samples, list[tuple[NavEpisode, Unit]]]:
+                    progress: bool, ends: GraphEnds | None) -> tuple[Samples, list[tuple[NavEpisode, Unit]]]:
     """The teacher-forcing rows (expert moves and random negatives, `expert_and_negatives`) and the
     units DAgger rolls out from; an episode the environment cannot run goes to `skipped`."""
     samples = Samples()
@@ -564,14 +583,14 @@ def _expert_samples(chosen: dict[str, list[NavEpisode]], env: Mp3dGraphEnvironme
             from tqdm import tqdm
             bar = tqdm(bar, desc=f"samples {ds}", unit="instr")
         for ep in bar:
-            units = expert_and_negatives(ep, env, feat, windows[ds], rng, samples, extractor)
+            units = expert_and_negatives(ep, env, feat, windows[ds], rng, samples, extractor, ends=ends)
             all_units += [(ep, u) for u in units if u.end > u.start]
     return samples, all_units
 
 
 def _dagger_round(cfg: TrainConfig, net: Any, feat: Featurizer, env: Mp3dGraphEnvironment,
                   all_units: list[tuple[NavEpisode, Unit]], rng: random.Random, samples: Samples,
-                  windows: dict[str, int]) -> int:
+                  windows: dict[str, int], ends: GraphEnds | None) -> int:
     """One DAgger round: `dagger_units` units per dataset rolled out by the current net, relabelled by
     the shortest path, added to `samples`; returns the rows added."""
     per_ds: dict[str, list[tuple[NavEpisode, Unit]]] = {}
@@ -580,11 +599,12 @@ def _dagger_round(cfg: TrainConfig, net: Any, feat: Featurizer, env: Mp3dGraphEn
     picked_units = [x for group in per_ds.values() for x in rng.sample(group, min(cfg.dagger_units, len(group)))]
     policy = net_policy(net, feat)
     search = {"search": cfg.dagger_search, "late_r_only": cfg.dagger_search_late == "r"}
-    added = dagger_rollouts(policy, feat, env, picked_units, rng, samples, cfg.progress, windows, **search)
+    added = dagger_rollouts(policy, feat, env, picked_units, rng, samples, cfg.progress, windows, ends=ends,
+                            **search)
     if cfg.dagger_greedy:
         # The agent's own wrong turns are the argmax's: R must learn to read those, not only sampled ones.
         added += dagger_rollouts(policy, feat, env, picked_units, rng, samples, cfg.progress, windows,
-                                 greedy=True, **search)
+                                 greedy=True, ends=ends, **search)
     return added
 
 
@@ -636,23 +656,27 @@ def train(cfg: TrainConfig, settings: AgentSettings | None = None,
     note({"phase": "embed", "texts": len(texts), "object_names": len(names),
           "seconds": round(time.perf_counter() - t0, 1)})
 
-    feat = Featurizer(vectors, moves_per_clause)
+    graph = cfg.graph_features is not None
+    ends = CrossFitEnds(cfg.graph_features, k=cfg.graph_k) if cfg.graph_features is not None else None
+    feat = Featurizer(vectors, moves_per_clause, graph=graph)
     t0 = time.perf_counter()
-    samples, all_units = _expert_samples(chosen, env, feat, windows, rng, extractor, skipped, cfg.progress)
+    samples, all_units = _expert_samples(chosen, env, feat, windows, rng, extractor, skipped, cfg.progress, ends)
     vectors.save()
     note({"phase": "samples", "rows": len(samples), "units": len(all_units),
           "seconds": round(time.perf_counter() - t0, 1)})
 
-    net = NavNet(vectors.dim, cfg.hidden, vectors.kind)
+    net = NavNet(vectors.dim, cfg.hidden, vectors.kind, graph=graph)
     packed, lab = _arrays(samples)
     held = np_rng.choice(len(packed), size=min(5000, len(packed)), replace=False)
     losses = fit(net, packed, lab, feat, cfg.epochs, cfg, np_rng, "teacher forcing", note)
     for rnd in range(cfg.dagger_rounds):
-        added = _dagger_round(cfg, net, feat, env, all_units, rng, samples, windows)
+        added = _dagger_round(cfg, net, feat, env, all_units, rng, samples, windows, ends)
         note({"phase": f"dagger {rnd + 1}", "rows_added": added})
         packed, lab = _arrays(samples)
         losses += fit(net, packed, lab, feat, cfg.dagger_epochs, cfg, np_rng, f"dagger {rnd + 1}", note)
     vectors.save()
+    if ends is not None:
+        ends.close()
     metrics = evaluate_rows(net, packed, lab, feat, held)
     seconds = round(time.perf_counter() - started, 1)
     card = {
@@ -664,6 +688,7 @@ def train(cfg: TrainConfig, settings: AgentSettings | None = None,
         "seed": cfg.seed, "epochs": cfg.epochs, "dagger_rounds": cfg.dagger_rounds, "rows": len(samples),
         "parameters": parameter_count(net), "embedding_model": vectors.model, "text_dim": vectors.dim,
         "text_kind": vectors.kind, "holdout": cfg.holdout,
+        "graph_features": ({"cross_fit": cfg.graph_features, "k": cfg.graph_k} if graph else None),
         "d_avg": {d: round(v, 4) for d, v in picked.d_avgs.items()}, "windows": windows,
         "moves_per_clause": {d: round(v, 4) for d, v in moves_per_clause.items()},
         "losses": [round(x, 4) for x in losses], "held_in": metrics, "threads": cfg.threads,
@@ -674,7 +699,7 @@ def train(cfg: TrainConfig, settings: AgentSettings | None = None,
     card["steps"] = _optimizer_steps(history, len(samples), cfg)
     Checkpoint(state_dict=net.state_dict(), embedding_model=vectors.model, text_dim=vectors.dim,
                hidden=cfg.hidden, moves_per_clause=moves_per_clause, windows=windows, card=card,
-               text_kind=vectors.kind, vocab=list(getattr(vectors, "words", []))).save(cfg.out)
+               text_kind=vectors.kind, vocab=list(getattr(vectors, "words", [])), graph_features=graph).save(cfg.out)
     Path(str(cfg.out) + ".json").write_text(json.dumps(card, indent=2))
     return card
 
