@@ -215,6 +215,9 @@ def _warm(model: ActionModel, episodes: list[NavEpisode]) -> None:
     texts = {ep.instruction for ep in episodes}
     texts.update(p.strip() for ep in episodes for p in extractor.split(ep.instruction) if p.strip())
     warm(sorted(texts))
+    knowledge = getattr(model, "end_knowledge", None)
+    if knowledge is not None and hasattr(knowledge, "prefetch"):
+        knowledge.prefetch(sorted(texts))   # the graph's answers for the same texts, in batches
 
 
 def _agent_model(opts: NavEvalOptions, model_name: str, moves_per_clause: float,

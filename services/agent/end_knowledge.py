@@ -17,7 +17,8 @@ of its path). Each fold's kg_api is checked to hold no task of the half it serve
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -26,6 +27,9 @@ from kg_schema.splits import TRAIN_FIT_FOLDS, fold_of, splits_overlap
 from services.agent.environments.mp3d_graph import NavEpisode, NavObservation
 from services.agent.nav_model.features import STOP, expected_score
 from services.kg_api.client import KgApiClient, KgApiError, RetryPolicy
+from services.kg_api.schemas import Hit
+
+BATCH = 128   # subtasks per /v1/retrieve/batch request (the endpoint takes up to 256)
 
 #: subtask text -> object class -> expected share at its end
 EndKnowledge = Callable[[str], dict[str, float]]
@@ -48,23 +52,47 @@ class GraphEndKnowledge:
             found = self._known[text] = self._ask(text) if text else {}
         return found
 
+    def prefetch(self, subtasks: Iterable[str], batch: int = BATCH) -> None:
+        """Ask for many subtasks at once (`POST /v1/retrieve/batch`): one embedding pass per batch."""
+        todo = sorted({t for t in (" ".join(s.split()) for s in subtasks) if t and t not in self._known})
+        for i in range(0, len(todo), batch):
+            part = todo[i:i + batch]
+            try:
+                results = self._client.retrieve_batch([self._query(t) for t in part])
+            except KgApiError as exc:
+                raise KgApiError(f"kg_api at {self.kg_url}: the end knowledge of {len(part)} subtasks: {exc}") from exc
+            for text, result in zip(part, results, strict=True):
+                self._known[text] = _pooled(result.hits)
+
+    def _query(self, text: str) -> dict[str, Any]:
+        query: dict[str, Any] = {"text": text, "k": self.k, "successors": 0, "ends": True,
+                                 "mode": "fused" if self.dataset is None else "separate"}
+        if self.dataset is not None:
+            query["dataset"] = self.dataset
+        return query
+
     def _ask(self, text: str) -> dict[str, float]:
         try:
             hits = self._client.retrieve(text, k=self.k, mode="fused" if self.dataset is None else "separate",
                                          dataset=self.dataset, successors=0, ends=True).hits
         except KgApiError as exc:
             raise KgApiError(f"kg_api at {self.kg_url}: the end knowledge of {text!r}: {exc}") from exc
-        pooled: dict[str, float] = {}
-        total = sum(max(h.score, 0.0) for h in hits)
-        for h in hits:
-            if h.ends is None or total <= 0:
-                continue
-            for o in h.ends.objects:
-                pooled[o.name] = pooled.get(o.name, 0.0) + o.share * max(h.score, 0.0) / total
-        return pooled
+        return _pooled(hits)
 
     def close(self) -> None:
         self._client.close()
+
+
+def _pooled(hits: Sequence[Hit]) -> dict[str, float]:
+    """Each object class's share at the hits' ends, averaged over the hits weighted by similarity."""
+    pooled: dict[str, float] = {}
+    total = sum(max(h.score, 0.0) for h in hits)
+    for h in hits:
+        if h.ends is None or total <= 0:
+            continue
+        for o in h.ends.objects:
+            pooled[o.name] = pooled.get(o.name, 0.0) + o.share * max(h.score, 0.0) / total
+    return pooled
 
 
 class CrossFitEnds:
@@ -82,12 +110,28 @@ class CrossFitEnds:
             _refuse_overlap(url, fold, _other(fold))
 
     def __call__(self, episode: NavEpisode, subtask: str) -> dict[str, float]:
-        fold = _other(fold_of(episode.scan))
-        key = (fold, episode.dataset)
+        return self._graph(episode)(subtask)
+
+    def prefetch(self, units: Iterable[tuple[NavEpisode, str]]) -> None:
+        """Ask each graph for its steps' subtasks in batches (training asks every unit's text)."""
+        texts: dict[tuple[str, str], list[str]] = {}
+        for episode, subtask in units:
+            texts.setdefault(self._key(episode), []).append(subtask)
+        for key, subtasks in texts.items():
+            self._graph_of(key).prefetch(subtasks)
+
+    def _key(self, episode: NavEpisode) -> tuple[str, str]:
+        return _other(fold_of(episode.scan)), episode.dataset
+
+    def _graph(self, episode: NavEpisode) -> GraphEndKnowledge:
+        return self._graph_of(self._key(episode))
+
+    def _graph_of(self, key: tuple[str, str]) -> GraphEndKnowledge:
         graph = self._graphs.get(key)
         if graph is None:
-            graph = self._graphs[key] = GraphEndKnowledge(self.urls[fold], episode.dataset, fused=False, k=self.k)
-        return graph(subtask)
+            fold, dataset = key
+            graph = self._graphs[key] = GraphEndKnowledge(self.urls[fold], dataset, fused=False, k=self.k)
+        return graph
 
     def close(self) -> None:
         for graph in self._graphs.values():

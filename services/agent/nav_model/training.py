@@ -658,6 +658,11 @@ def train(cfg: TrainConfig, settings: AgentSettings | None = None,
 
     graph = cfg.graph_features is not None
     ends = CrossFitEnds(cfg.graph_features, k=cfg.graph_k) if cfg.graph_features is not None else None
+    if ends is not None:
+        t0 = time.perf_counter()
+        ends.prefetch((ep, t) for eps in chosen.values() for ep in eps
+                      for t in [ep.instruction, *(p.strip() for p in extractor.split(ep.instruction))] if t.strip())
+        note({"phase": "graph features", "seconds": round(time.perf_counter() - t0, 1)})
     feat = Featurizer(vectors, moves_per_clause, graph=graph)
     t0 = time.perf_counter()
     samples, all_units = _expert_samples(chosen, env, feat, windows, rng, extractor, skipped, cfg.progress, ends)

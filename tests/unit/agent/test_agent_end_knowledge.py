@@ -58,3 +58,23 @@ def test_the_modes_without_the_graph_refuse_it(mode: str, tmp_path):
                           kg_url="http://127.0.0.1:9")
     with pytest.raises(BadInput, match="end_weight reads the graph"):
         _with_end_knowledge(SimpleNamespace(end_knowledge=None), opts)  # type: ignore[arg-type]
+
+
+def test_prefetching_asks_in_batches_and_gives_what_one_by_one_gives():
+    knowledge = GraphEndKnowledge("http://127.0.0.1:9", "reverie", fused=False)
+    batches: list[list[dict]] = []
+
+    def retrieve_batch(queries: list[dict]) -> list[SimpleNamespace]:
+        batches.append(queries)
+        assert all(q["ends"] is True and q["mode"] == "separate" and q["dataset"] == "reverie" for q in queries)
+        return [SimpleNamespace(hits=[_hit(0.75, {"sink": 1.0}), _hit(0.25, {"towel": 1.0})]) for _ in queries]
+
+    def retrieve(text: str, **kw: object) -> SimpleNamespace:
+        raise AssertionError(f"{text!r} was prefetched")
+
+    knowledge._client = SimpleNamespace(retrieve_batch=retrieve_batch, retrieve=retrieve)  # type: ignore[assignment]
+    knowledge.prefetch(["walk to the sink", "walk to  the sink", "go to the bed", "open the door", ""], batch=2)
+    assert [len(b) for b in batches] == [2, 1]                         # 3 distinct texts, 2 per request
+    assert knowledge("open the door") == pytest.approx({"sink": 0.75, "towel": 0.25})
+    knowledge.prefetch(["go to the bed"])
+    assert len(batches) == 2                                           # known texts are not asked again

@@ -146,6 +146,9 @@ class _FixedEnds:
     def __call__(self, episode: NavEpisode, subtask: str) -> dict[str, float]:
         return {"door": 0.5, "chair": 0.25}
 
+    def prefetch(self, units: Any) -> None:
+        assert all(isinstance(ep, NavEpisode) and text for ep, text in units)
+
     def close(self) -> None:
         pass
 
