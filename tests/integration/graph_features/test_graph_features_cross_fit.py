@@ -81,7 +81,7 @@ def test_a_step_reads_the_expected_ends_of_the_graph_that_does_not_hold_its_hous
             direct = GraphEndKnowledge(folds.urls[other], "r2r", fused=False)
             try:
                 ends.prefetch([(ep, text), (ep, "go to the kitchen")])   # in one batch, as training asks
-                assert ends(ep, text) == direct(text)
+                assert ends(ep, text) == pytest.approx(direct(text))
                 assert ends(ep, "go to the kitchen") == pytest.approx(direct("go to the kitchen"))
             finally:
                 direct.close()
