@@ -1,4 +1,4 @@
-"""`eventkg serve kg-api|planner|web|llm|mcp`: the services, in the foreground."""
+"""`eventkg serve kg-api|planner|web|llm|mcp|fold-graphs`: the services, in the foreground."""
 
 from __future__ import annotations
 
@@ -6,8 +6,10 @@ import argparse
 import os
 import subprocess
 import sys
+from pathlib import Path
 
-from cli.args import add_serve_args
+from cli.args import add_serve_args, datasets
+from kg_schema.paths import DEFAULT_DATA_DIR
 
 
 def _kg_api(args: argparse.Namespace) -> int:
@@ -90,6 +92,51 @@ def _mcp(args: argparse.Namespace) -> int:
     return 0
 
 
+def _fold_graphs(args: argparse.Namespace) -> int:
+    """Build (once) and serve the two train-fit fold graphs, each by its own kg_api, until interrupted."""
+    import signal
+    import time
+
+    from kg_schema.errors import BadInput
+    from kg_schema.settings import EmbeddingConfig
+    from kg_schema.splits import TRAIN_FIT_FOLDS
+    from services.ingest.fold_graphs import build_fold, fold_graph
+
+    ports = [int(p) for p in args.ports.split(",") if p.strip()]
+    if len(ports) != len(TRAIN_FIT_FOLDS):
+        raise BadInput(f"--ports takes {len(TRAIN_FIT_FOLDS)} ports, one per fold, got {args.ports!r}")
+    if not args.data.is_dir():
+        raise BadInput(f"data directory not found: {args.data}")
+    graphs = [fold_graph(args.root, fold, args.heap, args.pagecache) for fold in TRAIN_FIT_FOLDS]
+    services: list[subprocess.Popen[bytes]] = []
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))   # a `kill` stops the servers too
+    try:
+        for graph in graphs:
+            report = build_fold(graph, args.data, args.datasets, EmbeddingConfig(), limit=args.limit,
+                                progress=not args.quiet)
+            built = "built" if report is not None else "already built"
+            print(f"{graph.fold}: {built}, Neo4j at {graph.server.bolt_uri} (home {graph.server.home})", flush=True)
+        for graph, port in zip(graphs, ports, strict=True):
+            argv = [sys.executable, "-m", "cli", "serve", "kg-api", "--host", "127.0.0.1", "--port", str(port),
+                    "--log-level", args.log_level]
+            services.append(subprocess.Popen(argv, env={**os.environ, **graph.env()}))
+        urls = ",".join(f"http://127.0.0.1:{p}" for p in ports)
+        print(f"serving the fold graphs: eventkg train action-model --split train-fit --graph-features {urls}",
+              flush=True)
+        while all(s.poll() is None for s in services):
+            time.sleep(1.0)
+        return 1    # a kg_api exited on its own (its log says why)
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        for service in services:
+            service.terminate()
+        for service in services:
+            service.wait(timeout=30)
+        for graph in graphs:
+            graph.server.stop()
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     from services.local_llm import LOCAL_LLM_PORT
 
@@ -119,3 +166,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     mcp.add_argument("--host", default="127.0.0.1", help="streamable-http: interface to bind")
     mcp.add_argument("--port", type=int, default=8400, help="streamable-http: port to bind (default 8400; path /mcp)")
     mcp.set_defaults(handler=_mcp)
+    folds = serve.add_parser("fold-graphs", help="the two train-fit fold graphs (built once) and a kg_api for each: "
+                             "what train action-model --graph-features reads")
+    folds.add_argument("--data", type=Path, default=DEFAULT_DATA_DIR, help="folder holding r2r/, reverie/")
+    folds.add_argument("--datasets", type=datasets, default="r2r,reverie", help="comma list (default r2r,reverie)")
+    folds.add_argument("--root", type=Path, default=Path("runs/fold-graphs"),
+                       help="folder of the two Neo4j homes (default runs/fold-graphs)")
+    folds.add_argument("--ports", default="8121,8122", help="kg_api ports of train-fit-a and train-fit-b")
+    folds.add_argument("--limit", type=int, help="at most this many records per dataset (tests)")
+    folds.add_argument("--heap", default="2g", help="each server's JVM heap (default 2g)")
+    folds.add_argument("--pagecache", default="1g", help="each server's page cache (default 1g)")
+    folds.add_argument("--log-level", default="warning", help="the kg_api servers' log level")
+    folds.add_argument("--quiet", action="store_true", help="no progress bars")
+    folds.set_defaults(handler=_fold_graphs)

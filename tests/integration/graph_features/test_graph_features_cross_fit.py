@@ -1,18 +1,21 @@
-"""Graph features over the real services: two train-fit fold graphs (the session's Neo4j and a scratch
-one, each built by the real ingest and served by the real kg_api), the cross-fitting that reads a
-step's features from the other fold's graph, a training run that asks both over HTTP, and `eval nav`
-running the checkpoint in planS on dev-unseen (and refusing base mode)."""
+"""Graph features over the real services: `eventkg serve fold-graphs` building the two train-fit fold
+graphs (real ingest, a scratch Neo4j each) and serving each by the real kg_api, the cross-fitting that
+reads a step's features from the other fold's graph, a training run that asks both over HTTP, and
+`eval nav` running the checkpoint in planS on dev-unseen (and refusing base mode)."""
 
 from __future__ import annotations
 
-import secrets
+import os
+import sys
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-import neo4j
+import httpx
 import pytest
 
+from bench.harness import serve_subprocess
 from evaluation.nav import NavEvalOptions, run_nav_evaluation
 from evaluation.nav_priors import train_priors
 from kg_schema.errors import BadInput
@@ -26,10 +29,10 @@ from services.agent.nav_model.checkpoint import load_checkpoint
 from services.agent.nav_model.training import TrainConfig, train
 from services.agent.nav_split import read_episodes
 from services.agent.settings import AgentSettings
-from services.ingest.pipeline import ingest
-from services.neo4j_local.server import LocalNeo4j, free_port
-from tests.conftest import DATA_DIR, Neo4jServer, reset_graph
-from tests.integration.planner.planner_harness import serve_kg_api, serve_planner
+from services.ingest.fold_graphs import build_fold, fold_graph
+from services.neo4j_local.server import free_port
+from tests.conftest import DATA_DIR
+from tests.integration.planner.planner_harness import serve_planner
 
 pytestmark = pytest.mark.integration
 
@@ -40,31 +43,42 @@ A, B = TRAIN_FIT_FOLDS
 @dataclass
 class FoldGraphs:
     urls: dict[str, str]
+    root: Path
 
 
-def _build(driver: neo4j.Driver, database: str, fold: str) -> None:
-    reset_graph(driver, database)
-    ingest(driver, database, DATA_DIR, [Dataset.R2R], fold, EmbeddingConfig(_env_file=None),  # type: ignore[call-arg]
-           limit=FOLD_LIMIT, progress=False)
+def _ready(url: str, timeout_s: float = 120.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            if httpx.get(url + "/readyz", timeout=2).status_code == 200:
+                return
+        except httpx.TransportError:
+            pass
+        assert time.monotonic() < deadline, f"{url} was not ready"
+        time.sleep(0.25)
 
 
 @pytest.fixture(scope="module")
-def folds(session_driver: neo4j.Driver, neo4j_server: Neo4jServer,
-          tmp_path_factory: pytest.TempPathFactory) -> Iterator[FoldGraphs]:
-    _build(session_driver, neo4j_server.database, A)
-    scratch = LocalNeo4j(home=tmp_path_factory.mktemp("fold-b-neo4j"), lib_dir=PROJECT_ROOT / ".neo4j" / "lib",
-                         bolt_port=free_port(), http_port=free_port(), heap="512m", pagecache="128m", browser=False)
-    password = secrets.token_urlsafe(12)
-    scratch.set_initial_password(password)
-    scratch.start(timeout=180)
-    other = Neo4jServer(scratch.bolt_uri, "neo4j", password)
-    try:
-        with neo4j.GraphDatabase.driver(other.uri, auth=(other.user, other.password)) as driver:
-            _build(driver, "neo4j", B)
-        with serve_kg_api(neo4j_server) as url_a, serve_kg_api(other) as url_b:
-            yield FoldGraphs({A: url_a, B: url_b})
-    finally:
-        scratch.stop()
+def folds(tmp_path_factory: pytest.TempPathFactory) -> Iterator[FoldGraphs]:
+    """`eventkg serve fold-graphs` as a researcher runs it: both folds built into scratch servers
+    and served; stopped with SIGTERM (the servers with it), then reopened to show it builds once."""
+    root = tmp_path_factory.mktemp("fold-graphs")
+    ports = [free_port(), free_port()]
+    argv = [sys.executable, "-m", "cli", "serve", "fold-graphs", "--root", str(root), "--datasets", "r2r",
+            "--limit", str(FOLD_LIMIT), "--ports", ",".join(map(str, ports)), "--heap", "512m",
+            "--pagecache", "128m", "--quiet"]
+    env = {**os.environ, "PYTHONPATH": str(PROJECT_ROOT)}
+    with serve_subprocess(argv, ports[0], env=env, ready_path="/readyz", timeout_s=900, what="serve fold-graphs"):
+        _ready(f"http://127.0.0.1:{ports[1]}")
+        yield FoldGraphs({A: f"http://127.0.0.1:{ports[0]}", B: f"http://127.0.0.1:{ports[1]}"}, root)
+    for fold in (A, B):
+        graph = fold_graph(root, fold, heap="512m", pagecache="128m")
+        try:
+            assert graph.server.running_pid() is None                # SIGTERM stopped its server
+            assert build_fold(graph, DATA_DIR, [Dataset.R2R], EmbeddingConfig(_env_file=None),  # type: ignore[call-arg]
+                              limit=FOLD_LIMIT, progress=False) is None   # already built: nothing loaded again
+        finally:
+            graph.server.stop()
 
 
 def _episode_of(fold: str) -> NavEpisode:
