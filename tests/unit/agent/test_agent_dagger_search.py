@@ -51,7 +51,7 @@ def test_search_r_labels_count_progress_moves_and_off_moves_in_a_row() -> None:
 class _Feat:
     """Encodes a step as its observation (the scripted policy reads the candidates)."""
 
-    def step(self, o: Any, *_: Any) -> Any:
+    def step(self, o: Any, *_: Any, **__: Any) -> Any:
         return o
 
 
