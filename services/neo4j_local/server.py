@@ -242,7 +242,8 @@ server.bolt.tls_level=OPTIONAL
         """Sets the password before the first start; False when the database already has users."""
         if (self.home / "data" / "dbms" / "auth.ini").exists() or (self.home / "data" / "databases").exists():
             return False
-        self.admin("dbms", "set-initial-password", password, heap="256m", what="setting the initial password")
+        # "--" ends the options: a generated password may start with "-" (token_urlsafe), read as an option.
+        self.admin("dbms", "set-initial-password", "--", password, heap="256m", what="setting the initial password")
         return True
 
     def admin(self, *args: str, heap: str = "256m", what: str = "neo4j-admin",

@@ -14,6 +14,7 @@ from services.neo4j_local.server import LocalNeo4j, LocalServerError, free_port,
 
 pytestmark = pytest.mark.integration
 LIB = PROJECT_ROOT / ".neo4j" / "lib"
+PASSWORD = "-local-test-pw"  # a leading "-", as token_urlsafe may give: not read as an option
 
 
 @pytest.fixture
@@ -22,7 +23,7 @@ def server(tmp_path):
         pytest.fail("local Neo4j jars missing: run `eventkg neo4j install`")
     srv = LocalNeo4j(home=tmp_path / "home", lib_dir=LIB, bolt_port=free_port(), http_port=free_port(),
                      heap="512m", pagecache="128m")
-    srv.set_initial_password("local-test-pw")
+    srv.set_initial_password(PASSWORD)
     yield srv
     srv.stop()
 
@@ -35,7 +36,7 @@ def test_start_status_stop(server):
     assert not server.status().running
     status = server.start(timeout=180)
     assert status.running and status.pid
-    with neo4j.GraphDatabase.driver(server.bolt_uri, auth=("neo4j", "local-test-pw")) as driver:
+    with neo4j.GraphDatabase.driver(server.bolt_uri, auth=("neo4j", PASSWORD)) as driver:
         assert driver.execute_query("RETURN 1 AS x")[0][0]["x"] == 1
     assert server.start().pid == status.pid  # already running: the same process, no second server
     assert httpx.get(status.browser_url, timeout=10).status_code == 200
