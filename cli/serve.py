@@ -107,11 +107,14 @@ def _fold_graphs(args: argparse.Namespace) -> int:
         raise BadInput(f"--ports takes {len(TRAIN_FIT_FOLDS)} ports, one per fold, got {args.ports!r}")
     if not args.data.is_dir():
         raise BadInput(f"data directory not found: {args.data}")
-    graphs = [fold_graph(args.root, fold, args.heap, args.pagecache) for fold in TRAIN_FIT_FOLDS]
+    graphs = []
     services: list[subprocess.Popen[bytes]] = []
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))   # a `kill` stops the servers too
     try:
-        for graph in graphs:
+        for fold in TRAIN_FIT_FOLDS:
+            # Opened once the one before listens, so that its free ports are not given out twice.
+            graph = fold_graph(args.root, fold, args.heap, args.pagecache)
+            graphs.append(graph)
             report = build_fold(graph, args.data, args.datasets, EmbeddingConfig(), limit=args.limit,
                                 progress=not args.quiet)
             built = "built" if report is not None else "already built"

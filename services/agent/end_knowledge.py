@@ -73,8 +73,7 @@ class GraphEndKnowledge:
 
     def _ask(self, text: str) -> dict[str, float]:
         try:
-            hits = self._client.retrieve(text, k=self.k, mode="fused" if self.dataset is None else "separate",
-                                         dataset=self.dataset, successors=0, ends=True).hits
+            hits = self._client.retrieve(**self._query(text)).hits
         except KgApiError as exc:
             raise KgApiError(f"kg_api at {self.kg_url}: the end knowledge of {text!r}: {exc}") from exc
         return _pooled(hits)

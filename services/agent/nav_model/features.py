@@ -98,6 +98,11 @@ class StepRecorder:
         return StepInput(obs, subtask, instruction, tuple(history), dataset, avoid, ends)
 
 
+def scalar_count(graph: bool) -> int:
+    """Context numbers per step: SCALARS, and GRAPH_SCALARS more with graph features."""
+    return SCALARS + (GRAPH_SCALARS if graph else 0)
+
+
 def expected_score(names: Sequence[str], shares: Mapping[str, float]) -> float:
     """How much of what the similar subtasks ended near is among `names` (at most 1)."""
     return min(1.0, sum(shares.get(n, 0.0) for n in names))
@@ -117,7 +122,7 @@ class Featurizer:
                  graph: bool = False) -> None:
         self.vectors = vectors
         self.graph = graph                 # read the graph's expected end objects (`ends`)
-        self.n_scalars = SCALARS + (GRAPH_SCALARS if graph else 0)
+        self.n_scalars = scalar_count(graph)
         self.moves_per_clause = dict(moves_per_clause)
         self._heuristics = {d: HeuristicActionModel(m) for d, m in self.moves_per_clause.items()}
         self.texts: dict[str, int] = {}

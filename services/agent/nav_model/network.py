@@ -23,7 +23,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from services.agent.nav_model.features import GEOM, GRAPH_SCALARS, HISTORY, SCALARS, Packed
+from services.agent.nav_model.features import GEOM, HISTORY, Packed, scalar_count
 from services.agent.nav_model.text import MAX_TEXT_TOKENS, PAD
 
 
@@ -71,13 +71,12 @@ def attend(query: torch.Tensor, keys: torch.Tensor, mask: torch.Tensor) -> torch
 
 class NavNet(nn.Module):
     def __init__(self, text_dim: int = 384, hidden: int = 128, kind: str = "vectors", graph: bool = False) -> None:
-        """`graph`: the inputs carry the graph features' scalar (features.GRAPH_SCALARS)."""
+        """`graph`: the inputs carry the graph features' context number (features.scalar_count)."""
         super().__init__()
         self.text_dim, self.hidden, self.kind = text_dim, hidden, kind
         h = hidden
         self.enc = TextEncoder(kind, text_dim, h)
-        n_scalars = SCALARS + (GRAPH_SCALARS if graph else 0)
-        self.ctx = nn.Sequential(nn.Linear(4 * h + n_scalars, h), nn.ReLU(), nn.Linear(h, h), nn.ReLU())
+        self.ctx = nn.Sequential(nn.Linear(4 * h + scalar_count(graph), h), nn.ReLU(), nn.Linear(h, h), nn.ReLU())
         self.ctx_query = nn.Linear(h, 2 * h)
         self.ctx_after = nn.Sequential(nn.Linear(3 * h, h), nn.ReLU())
         self.cand = nn.Sequential(nn.Linear(h + GEOM, h), nn.ReLU())

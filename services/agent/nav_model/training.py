@@ -639,11 +639,10 @@ def train(cfg: TrainConfig, settings: AgentSettings | None = None,
     picked = _choose_episodes(cfg, settings, rng)
     chosen, windows, moves_per_clause, skipped = picked.chosen, picked.windows, picked.moves_per_clause, picked.skipped
 
-    texts: set[str] = set()
-    for eps in chosen.values():
-        for ep in eps:
-            texts.add(ep.instruction)
-            texts.update(p.strip() for p in extractor.split(ep.instruction) if p.strip())
+    # Every text a unit can be: the whole instruction and its rule pieces (the vocabulary's and the graph's).
+    unit_texts = [(ep, t) for eps in chosen.values() for ep in eps
+                  for t in [ep.instruction, *(p.strip() for p in extractor.split(ep.instruction))] if t]
+    texts = {t for _, t in unit_texts}
     t0 = time.perf_counter()
     names = {o.name for eps in chosen.values() for ep in eps for vp in ep.path
              for n in [*env.world.graph(ep.scan).neighbours(vp), vp] for o in world.objects(ep.scan, n)}
@@ -660,8 +659,7 @@ def train(cfg: TrainConfig, settings: AgentSettings | None = None,
     ends = CrossFitEnds(cfg.graph_features, k=cfg.graph_k) if cfg.graph_features is not None else None
     if ends is not None:
         t0 = time.perf_counter()
-        ends.prefetch((ep, t) for eps in chosen.values() for ep in eps
-                      for t in [ep.instruction, *(p.strip() for p in extractor.split(ep.instruction))] if t.strip())
+        ends.prefetch(unit_texts)
         note({"phase": "graph features", "seconds": round(time.perf_counter() - t0, 1)})
     feat = Featurizer(vectors, moves_per_clause, graph=graph)
     t0 = time.perf_counter()

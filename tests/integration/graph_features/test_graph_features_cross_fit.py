@@ -63,7 +63,9 @@ def folds(tmp_path_factory: pytest.TempPathFactory) -> Iterator[FoldGraphs]:
     """`eventkg serve fold-graphs` as a researcher runs it: both folds built into scratch servers
     and served; stopped with SIGTERM (the servers with it), then reopened to show it builds once."""
     root = tmp_path_factory.mktemp("fold-graphs")
-    ports = [free_port(), free_port()]
+    ports = [free_port()]
+    while len(ports) < 2:                       # two picks may give the same free port
+        ports = sorted({*ports, free_port()})
     argv = [sys.executable, "-m", "cli", "serve", "fold-graphs", "--root", str(root), "--datasets", "r2r",
             "--limit", str(FOLD_LIMIT), "--ports", ",".join(map(str, ports)), "--heap", "512m",
             "--pagecache", "128m", "--quiet"]
